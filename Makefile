@@ -1,0 +1,38 @@
+# Every target bootstraps the project venv itself, so one command works on a fresh machine.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+# torch is pinned inside the `marl` extra (torch==2.13.0, the CPU build on local disk), so pip
+# never resolves an unpinned torch.
+STAMP := $(VENV)/.installed-all
+CORE_STAMP := $(VENV)/.installed-core
+PROFILE ?= ci
+
+.PHONY: demo test bench lint paper-tables clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+
+$(CORE_STAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/pip install --quiet -e '.[dev]'
+	touch $@
+
+$(STAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/pip install --quiet -e '.[marl,dist,dev]'
+	touch $@ $(CORE_STAMP)
+
+demo: $(CORE_STAMP)
+	$(BIN)/hebbx evolve --controller hebbian --generations 5 --population 12 --swarm-size 20 --seed 0
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+bench: $(CORE_STAMP)
+	$(BIN)/hebbx bench
+
+lint: $(CORE_STAMP)
+	$(BIN)/ruff check hebbx tests benchmarks
+
+clean:
+	rm -rf $(VENV) .pytest_cache .ruff_cache

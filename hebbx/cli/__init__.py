@@ -1,0 +1,13 @@
+"""The `hebbx` command line. Each submodule registers its commands on `app`."""
+
+import typer
+
+app = typer.Typer(
+    help="hebbx: evolve Hebbian swarm controllers, run the paper's experiments, get its tables.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+# Command modules register themselves on import; keep this list in pipeline order.
+from hebbx.cli import core_commands  # noqa: E402,F401

@@ -1,0 +1,199 @@
+"""Pure functions over explicit swarm state: spawn, reset, step, rollout.
+
+`state = step(cfg, controller, state)` returns a new state and never touches its input;
+`rollout` runs many steps in one compiled call (the same kernel). Arrays carry a leading axis
+of independent worlds and an axis of robots.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from hebbx.control.registry import Controller
+from hebbx.sim import kernel as K
+from hebbx.sim.config import WorldConfig
+from hebbx.sim.maps import MAP_CODES
+from hebbx.sim.rng import seed_states
+
+_SPAWN_BATCH = 64  # candidate positions drawn at once per robot
+_SPAWN_ROUNDS = 50  # failed rounds before the box grows (so spawning always terminates)
+
+
+@dataclass
+class SwarmState:
+    pos: np.ndarray  # (W, N, 2)
+    heading: np.ndarray  # (W, N)
+    prev_out: np.ndarray  # (W, 2, N), last outputs, fed back by recurrent controllers
+    weights: np.ndarray  # (W, P, N): robot innermost (see hebbx.control.network)
+    rules: np.ndarray  # (W, 4P) or (W, 0)
+    weight_sets: np.ndarray  # (W, G, P), Baseline-A deployment only
+    group: np.ndarray  # (W, N) int8, which weight set each robot runs
+    rng: np.ndarray  # (W, 4) uint64, one stream per world
+    spare: np.ndarray  # (W, 2), cached Gaussian per stream
+    fitness_sum: np.ndarray  # (W,), sum over steps of mean light / 255
+    t: int = 0  # control steps done
+
+    @property
+    def n_worlds(self) -> int:
+        return self.pos.shape[0]
+
+    @property
+    def n_robots(self) -> int:
+        return self.pos.shape[1]
+
+    def copy(self) -> SwarmState:
+        return dataclasses.replace(
+            self, **{f.name: getattr(self, f.name).copy()
+                     for f in dataclasses.fields(self) if f.name != "t"})
+
+    def fitness(self) -> np.ndarray:
+        """Per-world fitness so far: time-averaged normalised swarm light."""
+        return self.fitness_sum / max(self.t, 1)
+
+
+def spawn(cfg: WorldConfig, n_robots: int, rng: np.random.Generator):
+    """Start positions (N, 2) and headings (N,) of one world (METHOD section 4).
+
+    The box centre is a uniform point on the spawn circle (or, for spawn_mode "edge", at
+    x = L - 3 with y ~ U[3, L - 3]). Robots are placed one by one, uniform in the box, at least
+    spawn_min_separation from every robot already placed; if a robot finds no room within
+    _SPAWN_ROUNDS batches the box grows by 10%, so the sampler terminates for any swarm size.
+    """
+    if n_robots < 1:
+        raise ValueError(f"swarm_size: must be >= 1, got {n_robots}")
+    cx, cy = cfg.centre
+    if cfg.spawn_mode == "circle":
+        angle = rng.uniform(-np.pi, np.pi)
+        bx, by = cx + cfg.spawn_radius * np.cos(angle), cy + cfg.spawn_radius * np.sin(angle)
+    else:
+        margin = 3.0
+        bx, by = cfg.arena_size - margin, rng.uniform(margin, cfg.arena_size - margin)
+    half = cfg.spawn_box / 2
+    sep2 = cfg.spawn_min_separation ** 2
+    pos = np.empty((n_robots, 2))
+    placed = 0
+    failures = 0
+    while placed < n_robots:
+        cand = rng.uniform(-half, half, size=(_SPAWN_BATCH, 2)) + (bx, by)
+        if placed:
+            d2 = ((cand[:, None, :] - pos[None, :placed, :]) ** 2).sum(-1)
+            ok = np.flatnonzero((d2 >= sep2).all(axis=1))
+        else:
+            ok = np.array([0])
+        if ok.size:
+            pos[placed] = cand[ok[0]]
+            placed += 1
+            failures = 0
+        else:
+            failures += 1
+            if failures >= _SPAWN_ROUNDS:
+                half *= 1.1
+                failures = 0
+    heading = rng.uniform(-np.pi, np.pi, size=n_robots)
+    return pos, heading
+
+
+def reset(cfg: WorldConfig, controller: Controller, genomes: np.ndarray, n_robots: int,
+          seeds: list[np.random.SeedSequence]) -> SwarmState:
+    """One world per row of `genomes` (W, G), each seeded by its own SeedSequence."""
+    genomes = np.atleast_2d(np.asarray(genomes, dtype=np.float64))
+    if len(seeds) != genomes.shape[0]:
+        raise ValueError(f"reset: {genomes.shape[0]} genomes but {len(seeds)} seeds")
+    n_worlds = genomes.shape[0]
+    p = controller.n_weights
+    pos = np.empty((n_worlds, n_robots, 2))
+    heading = np.empty((n_worlds, n_robots))
+    weights = np.empty((n_worlds, p, n_robots))
+    rules = np.zeros((n_worlds, 4 * p if controller.plastic else 0))
+    n_sets = controller.groups if controller.switch_interval_s > 0 else 0
+    weight_sets = np.zeros((n_worlds, n_sets, p))
+    group = np.zeros((n_worlds, n_robots), dtype=np.int8)
+    kernel_streams = []
+    for w, ss in enumerate(seeds):
+        spawn_ss, weight_ss, kernel_ss = ss.spawn(3)
+        pos[w], heading[w] = spawn(cfg, n_robots, np.random.default_rng(spawn_ss))
+        robot_weights, rules[w], weight_sets[w], group[w] = controller.init_robots(
+            genomes[w], n_robots, np.random.default_rng(weight_ss))
+        weights[w] = robot_weights.T
+        kernel_streams.append(kernel_ss)
+    return SwarmState(
+        pos=pos, heading=heading, prev_out=np.zeros((n_worlds, 2, n_robots)), weights=weights,
+        rules=rules, weight_sets=weight_sets, group=group, rng=seed_states(kernel_streams),
+        spare=np.zeros((n_worlds, 2)), fitness_sum=np.zeros(n_worlds), t=0)
+
+
+@dataclass(frozen=True)
+class Recording:
+    """Which per-step records to keep: every `every` steps; weights are the big one."""
+
+    every: int = 1
+    weights: bool = False
+
+
+def _kernel_params(cfg: WorldConfig, controller: Controller, record_every: int):
+    fp = np.zeros(K.N_FP)
+    cx, cy = cfg.centre
+    fp[K.F_ARENA], fp[K.F_CX], fp[K.F_CY], fp[K.F_RADIUS] = cfg.arena_size, cx, cy, cfg.light_radius
+    fp[K.F_SW_CX], fp[K.F_SW_CY] = cfg.switch_centre
+    fp[K.F_DT], fp[K.F_ROBOT_R], fp[K.F_HALF_TRACK] = cfg.dt, cfg.robot_radius, cfg.track / 2
+    fp[K.F_WHEEL_MAX], fp[K.F_V_GAIN], fp[K.F_V_BIAS] = cfg.wheel_speed_max, cfg.v_gain, cfg.v_bias
+    fp[K.F_OMEGA_GAIN], fp[K.F_RANGE], fp[K.F_EMPTY_D] = (cfg.omega_gain, cfg.sensor_range,
+                                                          cfg.empty_distance)
+    fp[K.F_LIGHT_STD], fp[K.F_HEAD_STD], fp[K.F_DIST_STD] = (
+        cfg.light_noise_std, cfg.heading_noise_std, cfg.distance_noise_std)
+    fp[K.F_FAULT_P], fp[K.F_MU] = cfg.fault_prob, controller.mu
+    ip = np.zeros(K.N_IP, dtype=np.int64)
+    ip[K.I_MAP], ip[K.I_SWITCH_STEP] = MAP_CODES[cfg.light_map], cfg.switch_step
+    ip[K.I_COLLISIONS], ip[K.I_COLL_ITERS] = int(cfg.collisions), cfg.collision_iterations
+    ip[K.I_NOISE], ip[K.I_NOISE_EMPTY] = int(cfg.noise), int(cfg.noise_on_empty)
+    ip[K.I_GRID_THRESHOLD] = cfg.grid_threshold
+    ip[K.I_PLASTIC], ip[K.I_RECURRENT] = int(controller.plastic), int(controller.recurrent)
+    switch_steps = int(round(controller.switch_interval_s / cfg.dt))
+    if controller.switch_interval_s > 0:
+        switch_steps = max(switch_steps, 1)
+    ip[K.I_SWITCH_INTERVAL], ip[K.I_RECORD_EVERY] = switch_steps, record_every
+    return fp, ip
+
+
+def rollout(cfg: WorldConfig, controller: Controller, state: SwarmState,
+            n_steps: int | None = None, record: Recording | None = None,
+            in_place: bool = False):
+    """Run n_steps (default: to the end of the trial). Returns (state, records); records is
+    None unless `record` asks for them: dict of arrays pos (W, R, N, 2), heading, light
+    (W, R, N), step (R,), and weights (W, R, N, P) float32 if requested."""
+    if n_steps is None:
+        n_steps = cfg.n_steps - state.t
+    if n_steps < 0:
+        raise ValueError(f"n_steps: must be >= 0, got {n_steps}")
+    if not in_place:
+        state = state.copy()
+    every = record.every if record else 1
+    n_rec = (n_steps + every - 1) // every if record else 0
+    w, p, n = state.weights.shape
+    rec_pos = np.zeros((w, n_rec, n, 2))
+    rec_heading = np.zeros((w, n_rec, n))
+    rec_light = np.zeros((w, n_rec, n))
+    rec_weights = np.zeros((w, n_rec if record and record.weights else 0, n, p), np.float32)
+    fp, ip = _kernel_params(cfg, controller, every)
+    K.run_steps(state.pos, state.heading, state.prev_out, state.weights, state.rules,
+                state.weight_sets, state.group, state.rng, state.spare, state.fitness_sum,
+                state.t, n_steps, fp, ip, np.asarray(controller.sizes, dtype=np.int64),
+                np.asarray(controller.switch_thresholds, dtype=np.float64),
+                np.asarray(controller.switch_probs, dtype=np.float64),
+                rec_pos, rec_heading, rec_light, rec_weights)
+    records = None
+    if record:
+        records = {"step": state.t + every * np.arange(n_rec), "pos": rec_pos,
+                   "heading": rec_heading, "light": rec_light}
+        if record.weights:
+            records["weights"] = rec_weights
+    state.t += n_steps
+    return state, records
+
+
+def step(cfg: WorldConfig, controller: Controller, state: SwarmState) -> SwarmState:
+    """One control step of every world; a new state."""
+    return rollout(cfg, controller, state, 1)[0]
