@@ -12,19 +12,52 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from hebbx._jit import jit
+
+_LN2_HI = 6.93147180369123816490e-01
+_LN2_LO = 1.90821492927058770002e-10
+_INV_LN2 = 1.44269504088896338700e00
+# 2^-k factors for the binary decomposition of the exponent (k = 32, 16, ..., 1)
+_POW2 = ((32.0, 2.0 ** -32), (16.0, 2.0 ** -16), (8.0, 2.0 ** -8), (4.0, 2.0 ** -4),
+         (2.0, 2.0 ** -2), (1.0, 2.0 ** -1))
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def fast_tanh(v):
-    """tanh via one exp: within 3e-16 of libm's tanh and about 3x faster; the hottest call
-    of the simulator."""
-    e = math.exp(-2.0 * abs(v))
-    r = (1.0 - e) / (1.0 + e)
-    return r if v >= 0.0 else -r
+    """tanh(v) = (1 - e) / (1 + e), e = exp(-2|v|), with exp written as branch-free
+    arithmetic (Cody-Waite range reduction, degree-13 Taylor polynomial, power of two by
+    binary decomposition) so that LLVM vectorises the loops calling it; libm's tanh is a
+    scalar call and was the simulator's hottest line. Within 3e-16 of numpy's tanh."""
+    a = min(abs(v), 20.0)  # tanh(20) is 1.0 in float64
+    x = -2.0 * a
+    nf = np.floor(x * _INV_LN2 + 0.5)
+    r = (x - nf * _LN2_HI) - nf * _LN2_LO
+    p = 1.0 / 6227020800.0
+    p = p * r + 1.0 / 479001600.0
+    p = p * r + 1.0 / 39916800.0
+    p = p * r + 1.0 / 3628800.0
+    p = p * r + 1.0 / 362880.0
+    p = p * r + 1.0 / 40320.0
+    p = p * r + 1.0 / 5040.0
+    p = p * r + 1.0 / 720.0
+    p = p * r + 1.0 / 120.0
+    p = p * r + 1.0 / 24.0
+    p = p * r + 1.0 / 6.0
+    p = p * r + 0.5
+    p = p * r + 1.0
+    p = p * r + 1.0
+    m = -nf
+    scale = 1.0
+    for bit, factor in _POW2:
+        c = np.float64(m >= bit)
+        scale = scale * (1.0 + c * (factor - 1.0))
+        m = m - c * bit
+    e = p * scale
+    return math.copysign((1.0 - e) / (1.0 + e), v)
 
 
-@njit(cache=True)
+@jit()
 def forward_update(x, w, rules, sizes, plastic, mu, act_a, act_b, out):
     """Forward x (n_in, B) through weights w (P, B); then, if plastic, the ABCD update in place:
     dW[o, k] = mu * (A post_o pre_k + B pre_k + C post_o + D) with pre = the layer's input and
@@ -45,16 +78,19 @@ def forward_update(x, w, rules, sizes, plastic, mu, act_a, act_b, out):
         n_in = sizes[layer]
         n_out = sizes[layer + 1]
         for o in range(n_out):
-            for b in range(n_members):
-                dst[o, b] = 0.0
+            acc = dst[o]
+            acc[:] = 0.0
             row = off + o * n_in
             for k in range(n_in):
+                wk = w[row + k]
+                pre = src[k]
                 for b in range(n_members):
-                    dst[o, b] += w[row + k, b] * src[k, b]
+                    acc[b] += wk[b] * pre[b]
             for b in range(n_members):
-                dst[o, b] = fast_tanh(dst[o, b])
+                acc[b] = fast_tanh(acc[b])
         if plastic:
             for o in range(n_out):
+                post = dst[o]
                 row = off + o * n_in
                 for k in range(n_in):
                     p = row + k
@@ -62,10 +98,10 @@ def forward_update(x, w, rules, sizes, plastic, mu, act_a, act_b, out):
                     rb = mu * rules[n_params + p]
                     rc = mu * rules[2 * n_params + p]
                     rd = mu * rules[3 * n_params + p]
+                    wk = w[p]
+                    pre = src[k]
                     for b in range(n_members):
-                        post = dst[o, b]
-                        pre = src[k, b]
-                        w[p, b] += ra * post * pre + rb * pre + rc * post + rd
+                        wk[b] += ra * post[b] * pre[b] + rb * pre[b] + rc * post[b] + rd
         off += n_out * n_in
         tmp = src
         src = dst

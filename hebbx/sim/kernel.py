@@ -21,8 +21,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
+from hebbx._jit import jit
 from hebbx.control.network import forward_update
 from hebbx.sim.maps import CIRCULAR, light_at
 from hebbx.sim.rng import normal, uniform
@@ -39,7 +40,7 @@ N_SENSORS = 9
 _TWO_PI = 2.0 * math.pi
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def wrap_angle(a):
     """Into [-pi, pi). Angles here are at most a few turns out, so loops beat fmod."""
     while a >= math.pi:
@@ -49,7 +50,7 @@ def wrap_angle(a):
     return a
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def quadrant(fx, fy):
     """Quadrant of a point (fx, fy) in the robot frame: 0 front [-45, 45), 1 left [45, 135),
     2 back [135, 180] U [-180, -135), 3 right [-135, -45) degrees of bearing atan2(fy, fx).
@@ -63,7 +64,7 @@ def quadrant(fx, fy):
     return 2
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def _consider(i, j, pos, cos_h, sin_h, range2, best_d2, best_j):
     dx = pos[j, 0] - pos[i, 0]
     dy = pos[j, 1] - pos[i, 1]
@@ -77,7 +78,7 @@ def _consider(i, j, pos, cos_h, sin_h, range2, best_d2, best_j):
             best_j[i, q] = j
 
 
-@njit(cache=True)
+@jit()
 def _build_grid(pos, n, cell_min, cell_start, cell_items, cell_of, grid_dims, origin):
     """Counting-sort robots into square cells of side >= cell_min over their bounding box.
     The cell count is kept <= 4 n, so memory stays O(n) however far robots spread."""
@@ -120,7 +121,7 @@ def _build_grid(pos, n, cell_min, cell_start, cell_items, cell_of, grid_dims, or
     origin[2] = cs
 
 
-@njit(cache=True)
+@jit()
 def _neighbours_grid(pos, n, cos_h, sin_h, range2, best_d2, best_j, cell_start, cell_items,
                      cell_of, grid_dims, origin):
     nx = grid_dims[0]
@@ -138,7 +139,7 @@ def _neighbours_grid(pos, n, cos_h, sin_h, range2, best_d2, best_j, cell_start, 
                         _consider(i, j, pos, cos_h, sin_h, range2, best_d2, best_j)
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def _push_apart(pos, i, j, min_d, min_d2):
     dx = pos[j, 0] - pos[i, 0]
     dy = pos[j, 1] - pos[i, 1]
@@ -161,7 +162,7 @@ def _push_apart(pos, i, j, min_d, min_d2):
     return True
 
 
-@njit(cache=True)
+@jit()
 def _resolve_collisions(pos, n, min_d, iterations, use_grid, cell_start, cell_items, cell_of,
                         grid_dims, origin):
     """Gauss-Seidel sweeps of pairwise push-apart until no pair overlaps (or `iterations`)."""
@@ -193,12 +194,12 @@ def _resolve_collisions(pos, n, min_d, iterations, use_grid, cell_start, cell_it
             break
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def _noisy(value, std, s, spare):
     return value + std * normal(s, spare)
 
 
-@njit(cache=True, parallel=True)
+@jit(parallel=True)
 def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng, spare,
               fitness_sum, t0, n_steps, fp, ip, sizes, switch_thresholds, switch_probs,
               rec_pos, rec_heading, rec_light, rec_weights):

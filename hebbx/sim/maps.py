@@ -21,7 +21,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from hebbx._jit import jit
 
 CIRCULAR, LINEAR, BIMODAL, ROSENBROCK = 0, 1, 2, 3
 MAP_CODES = {"circular": CIRCULAR, "linear": LINEAR, "bimodal": BIMODAL, "rosenbrock": ROSENBROCK}
@@ -30,7 +31,7 @@ _BIMODAL_MID_LEVEL = 150.0
 _ROSEN_FMAX = 9.0 + 100.0 * 25.0
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def light_at(kind: int, x: float, y: float, arena: float, cx: float, cy: float, radius: float):
     if x < 0.0 or y < 0.0 or x > arena or y > arena:
         return 0.0
@@ -52,7 +53,7 @@ def light_at(kind: int, x: float, y: float, arena: float, cx: float, cy: float, 
     return 255.0 * (1.0 - math.log1p(f) / math.log1p(_ROSEN_FMAX))
 
 
-@njit(cache=True)
+@jit()
 def _light_many(kind, xs, ys, arena, cx, cy, radius, out):
     for k in range(xs.size):
         out[k] = light_at(kind, xs[k], ys[k], arena, cx, cy, radius)

@@ -11,7 +11,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, uint64
+from numba import uint64
+
+from hebbx._jit import jit
 
 STATE_WORDS = 4
 _U53 = 1.0 / 9007199254740992.0  # 2**-53
@@ -26,12 +28,12 @@ def seed_states(seed_sequences) -> np.ndarray:
     return states
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def _rotl(x, k):
     return (x << uint64(k)) | (x >> uint64(64 - k))
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def next_u64(s):
     result = _rotl(s[1] * uint64(5), 7) * uint64(9)
     t = s[1] << uint64(17)
@@ -44,13 +46,13 @@ def next_u64(s):
     return result
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def uniform(s):
     """U[0, 1) with 53 random bits."""
     return float(next_u64(s) >> uint64(11)) * _U53
 
 
-@njit(cache=True, inline="always")
+@jit(inline="always")
 def normal(s, spare):
     """Standard normal; spare = [has_spare, value] carries the polar method's second draw."""
     if spare[0] != 0.0:

@@ -1,0 +1,99 @@
+"""Core commands: evolve a controller, retest a genome, benchmark the simulator."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from hebbx.cli import app
+
+
+def _fail(message: str) -> None:
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(2)
+
+
+@app.command(epilog="Example: hebbx evolve --controller hebbian --generations 5 "
+                    "--population 6 --swarm-size 20 --seed 0")
+def evolve(
+    controller: Annotated[str, typer.Option(help="Controller kind (hebbian, baseline, "
+                                                 "baseline_a, recurrent, mlp).")] = "hebbian",
+    generations: Annotated[int, typer.Option(min=1)] = 100,
+    population: Annotated[int, typer.Option(min=2)] = 30,
+    swarm_size: Annotated[int, typer.Option(min=1)] = 20,
+    repeats: Annotated[int, typer.Option(min=1, help="Trials per evaluation (median).")] = 3,
+    arena: Annotated[str, typer.Option(help="Training arena preset.")] = "circular",
+    trial_s: Annotated[float, typer.Option(help="Trial length in seconds.")] = 600.0,
+    depth: Annotated[int, typer.Option(help="mlp only: hidden layers.")] = 2,
+    width: Annotated[int, typer.Option(help="mlp only: hidden width.")] = 9,
+    seed: Annotated[int, typer.Option()] = 0,
+    out: Annotated[Path, typer.Option(help="Results root.")] = Path("results"),
+) -> None:
+    """Evolve one controller with CMA-ES on the source-localisation task.
+
+    Writes per-generation records (with the best genome) to
+    RESULTS/adhoc/evolve/<controller>-<arena>-s<seed>/generations.parquet and resumes from
+    its checkpoint if interrupted.
+    """
+    from hebbx.cli.evolve_run import run_evolve
+
+    options = {"depth": depth, "width": width} if controller == "mlp" else {}
+    try:
+        run_evolve(controller, options, generations, population, swarm_size, repeats, arena,
+                   trial_s, seed, out)
+    except ValueError as exc:
+        _fail(str(exc))
+
+
+@app.command(epilog="Example: hebbx simulate results/adhoc/evolve/hebbian-circular-s0 "
+                    "--arena linear --swarm-size 50 --reps 3")
+def simulate(
+    source: Annotated[str, typer.Argument(help="A run folder or generations.parquet (its best "
+                                               "genome), or a .json/.npy genome file.")],
+    controller: Annotated[str | None, typer.Option(
+        help="Controller kind; read from the run's metadata when omitted.")] = None,
+    arena: Annotated[str, typer.Option()] = "circular",
+    swarm_size: Annotated[int, typer.Option(min=1)] = 20,
+    reps: Annotated[int, typer.Option(min=1)] = 3,
+    trial_s: Annotated[float, typer.Option()] = 600.0,
+    seed: Annotated[int, typer.Option()] = 0,
+) -> None:
+    """Retest a controller: fitness of `reps` fresh trials in an arena."""
+    import numpy as np
+
+    from hebbx.cli.genomes import load_genome
+    from hebbx.tasks.swarm import controller_from, trial_fitness, world_from
+
+    try:
+        genome, ctrl_spec = load_genome(source, controller)
+        ctrl = controller_from(ctrl_spec)
+        world = world_from({"arena": arena, "trial_s": trial_s})
+    except (ValueError, FileNotFoundError, KeyError) as exc:
+        _fail(f"{source}: {exc}")
+    started = time.perf_counter()
+    fit = trial_fitness(ctrl, genome[None, :], world, seed, swarm_size, reps)[0]
+    typer.echo(f"{ctrl.kind} in {arena}, {swarm_size} robots, {reps} trials "
+               f"({time.perf_counter() - started:.1f} s)")
+    typer.echo("fitness: " + " ".join(f"{f:.4f}" for f in fit))
+    typer.echo(f"mean {np.mean(fit):.4f}  std {np.std(fit, ddof=1) if reps > 1 else 0:.4f}"
+               f"  median {np.median(fit):.4f}")
+
+
+@app.command(epilog="Example: hebbx bench --steps 300")
+def bench(
+    steps: Annotated[int, typer.Option(min=10, help="Steps per measurement.")] = 600,
+    threads: Annotated[int | None, typer.Option(help="Numba threads (default: all).")] = None,
+    json_out: Annotated[Path | None, typer.Option("--json", help="Also write figures here.")]
+    = None,
+) -> None:
+    """Measure simulator speed: robot-steps/s for the evolution batch (90 worlds x 20 robots,
+    Hebbian, noise and faults on), one world of 20, 100 and 1000 robots, and one generation."""
+    from hebbx.bench import run_bench
+
+    figures = run_bench(steps=steps, threads=threads, echo=typer.echo)
+    if json_out is not None:
+        json_out.write_text(json.dumps(figures, indent=2))

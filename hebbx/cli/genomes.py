@@ -1,0 +1,40 @@
+"""Load a genome (and its controller spec) from a run folder, parquet file or genome file."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+
+from hebbx.cli.evolve_run import CONFIG_KEY
+
+
+def load_genome(source: str, controller: str | None) -> tuple[np.ndarray, dict]:
+    """(genome, controller spec). A generations table gives its best genome over all
+    generations; its metadata names the controller."""
+    path = Path(source)
+    if path.is_dir():
+        path = path / "generations.parquet"
+    if not path.exists():
+        raise FileNotFoundError(f"no such file {path}")
+    if path.suffix == ".parquet":
+        table = pq.read_table(path)
+        best = int(np.argmax(table.column("best").to_numpy()))
+        genome = np.asarray(table.column("best_genome")[best].as_py(), dtype=np.float64)
+        meta = table.schema.metadata or {}
+        spec = json.loads(meta[CONFIG_KEY])["controller"] if CONFIG_KEY in meta else None
+    elif path.suffix == ".npy":
+        genome, spec = np.load(path).astype(np.float64).ravel(), None
+    elif path.suffix == ".json":
+        data = json.loads(path.read_text())
+        genome = np.asarray(data["genome"] if isinstance(data, dict) else data, dtype=float)
+        spec = data.get("controller") if isinstance(data, dict) else None
+    else:
+        raise ValueError(f"unknown genome format {path.suffix!r} (parquet, npy or json)")
+    if controller is not None:
+        spec = {"kind": controller}
+    if spec is None:
+        raise ValueError("the source does not name its controller: pass --controller")
+    return genome, spec

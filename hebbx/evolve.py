@@ -1,0 +1,161 @@
+"""CMA-ES (pycma) over any `evaluate(genomes, seed) -> fitness`, checkpointed every generation.
+
+Randomness: pycma draws its samples through a numpy Generator we hand it (option `randn`,
+with `seed` = nan so it never touches the global np.random); each generation's evaluation
+gets its own SeedSequence child (spawn key (1, generation)). The checkpoint pickles the
+optimiser (which holds that Generator) with the records so far, so a resumed run continues to
+exactly the numbers an uninterrupted one gives.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import pickle
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import cma
+import numpy as np
+
+# evaluate(genomes (pop, G), seed) -> (fitness (pop,), evaluations spent, e.g. env steps)
+Evaluate = Callable[[np.ndarray, np.random.SeedSequence], tuple[np.ndarray, int]]
+
+CHECKPOINT_NAME = "cmaes.pkl"
+
+
+@dataclass(frozen=True)
+class CMAConfig:
+    population: int = 30
+    generations: int = 100
+    sigma0: float = 1.0
+    x0_low: float = -1.0  # x0 ~ U[x0_low, x0_high] (paper: genotype U[-1, 1])
+    x0_high: float = 1.0
+    separable: bool = False  # diagonal covariance, for genomes of thousands of dimensions
+    max_evaluations: int | None = None  # stop once this many evaluations are spent
+
+    def __post_init__(self) -> None:
+        if self.population < 2:
+            raise ValueError(f"population: must be >= 2, got {self.population}")
+        if self.generations < 1:
+            raise ValueError(f"generations: must be >= 1, got {self.generations}")
+        if not self.sigma0 > 0:
+            raise ValueError(f"sigma0: must be > 0, got {self.sigma0}")
+
+
+@dataclass
+class Generation:
+    generation: int
+    best: float
+    median: float
+    mean: float
+    std: float
+    sigma: float
+    evaluations: int  # cumulative
+    wall_s: float
+    best_so_far: float
+    best_genome: list[float] = field(repr=False)  # this generation's best
+
+
+class _GeneratorRandn:
+    """pycma's `randn(*shape)` hook, drawing from our own Generator (picklable)."""
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+
+    def __call__(self, *shape: int) -> np.ndarray:
+        return self.rng.standard_normal(shape)
+
+
+def _child(seed: np.random.SeedSequence, *key: int) -> np.random.SeedSequence:
+    return np.random.SeedSequence(seed.entropy, spawn_key=(*seed.spawn_key, *key))
+
+
+def _new_strategy(genome_size: int, bounds, cfg: CMAConfig, seed: np.random.SeedSequence):
+    x0 = np.random.default_rng(_child(seed, 2)).uniform(cfg.x0_low, cfg.x0_high, genome_size)
+    opts = {
+        "popsize": cfg.population,
+        "seed": math.nan,  # never reseed the global np.random
+        "randn": _GeneratorRandn(np.random.default_rng(_child(seed, 0))),
+        "verbose": -9,
+        "verb_disp": 0,
+        "verb_log": 0,
+        "maxiter": cfg.generations,
+        "tolx": 0, "tolfun": 0, "tolfunhist": 0, "tolstagnation": 10**9, "tolflatfitness": 10**9,
+    }
+    if bounds is not None:
+        opts["bounds"] = [bounds[0], bounds[1]]
+    if cfg.separable:
+        opts["CMA_diagonal"] = True
+    return cma.CMAEvolutionStrategy(x0, cfg.sigma0, opts)
+
+
+def _save(path: Path, payload: dict) -> None:
+    tmp = path.with_suffix(".tmp")
+    with open(tmp, "wb") as fh:
+        pickle.dump(payload, fh, protocol=pickle.HIGHEST_PROTOCOL)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def run_cmaes(evaluate: Evaluate, genome_size: int, bounds: tuple[float, float] | None,
+              cfg: CMAConfig, seed: np.random.SeedSequence,
+              checkpoint_dir: Path | None = None,
+              on_generation: Callable[[Generation], None] | None = None,
+              stop_after: int | None = None) -> list[Generation]:
+    """Maximise fitness with CMA-ES (pycma minimises -F). Returns one record per generation.
+
+    With checkpoint_dir, state is saved after every generation and an existing checkpoint is
+    resumed. `stop_after` ends the call after that many generations of this call (to test
+    interruption); a later call resumes.
+    """
+    ckpt = Path(checkpoint_dir) / CHECKPOINT_NAME if checkpoint_dir is not None else None
+    if ckpt is not None and ckpt.exists():
+        with open(ckpt, "rb") as fh:
+            saved = pickle.load(fh)
+        es, records = saved["es"], saved["records"]
+        best_so_far, evaluations = saved["best_so_far"], saved["evaluations"]
+    else:
+        es = _new_strategy(genome_size, bounds, cfg, seed)
+        records, best_so_far, evaluations = [], -math.inf, 0
+    done_here = 0
+    while len(records) < cfg.generations:
+        if cfg.max_evaluations is not None and evaluations >= cfg.max_evaluations:
+            break
+        if stop_after is not None and done_here >= stop_after:
+            break
+        g = len(records)
+        started = time.perf_counter()
+        genomes = np.asarray(es.ask())
+        fitness, spent = evaluate(genomes, _child(seed, 1, g))
+        fitness = np.asarray(fitness, dtype=np.float64)
+        es.tell(list(genomes), list(-fitness))
+        evaluations += int(spent)
+        best = int(np.argmax(fitness))
+        best_so_far = max(best_so_far, float(fitness[best]))
+        rec = Generation(
+            generation=g, best=float(fitness[best]), median=float(np.median(fitness)),
+            mean=float(fitness.mean()), std=float(fitness.std()), sigma=float(es.sigma),
+            evaluations=evaluations, wall_s=time.perf_counter() - started,
+            best_so_far=best_so_far, best_genome=genomes[best].tolist())
+        records.append(rec)
+        done_here += 1
+        if ckpt is not None:
+            ckpt.parent.mkdir(parents=True, exist_ok=True)
+            _save(ckpt, {"es": es, "records": records, "best_so_far": best_so_far,
+                         "evaluations": evaluations})
+        if on_generation is not None:
+            on_generation(rec)
+    return records
+
+
+def records_columns(records: list[Generation]) -> dict[str, list]:
+    """Column dict of generation records (for a pyarrow Table)."""
+    cols: dict[str, list] = {}
+    for rec in records:
+        for key, value in asdict(rec).items():
+            cols.setdefault(key, []).append(value)
+    return cols

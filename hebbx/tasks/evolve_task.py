@@ -1,0 +1,46 @@
+"""Task "evolve": one CMA-ES run of a controller on the swarm task."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyarrow as pa
+
+from hebbx.evolve import CMAConfig, run_cmaes
+from hebbx.tasks import JobContext, register
+from hebbx.tasks.swarm import controller_from, evaluate, world_from
+
+GENERATION_SCHEMA = pa.schema([
+    ("generation", pa.int64()), ("best", pa.float64()), ("median", pa.float64()),
+    ("mean", pa.float64()), ("std", pa.float64()), ("sigma", pa.float64()),
+    ("evaluations", pa.int64()), ("wall_s", pa.float64()), ("best_so_far", pa.float64()),
+    ("best_genome", pa.list_(pa.float64())),
+])
+
+
+def cma_config(config: dict) -> CMAConfig:
+    return CMAConfig(population=int(config.get("population", 30)),
+                     generations=int(config.get("generations", 100)),
+                     sigma0=float(config.get("sigma0", 1.0)),
+                     separable=bool(config.get("separable", False)))
+
+
+@register("evolve")
+def evolve_task(config: dict, seed: np.random.SeedSequence, ctx: JobContext,
+                stop_after: int | None = None) -> dict[str, pa.Table]:
+    controller = controller_from(config["controller"])
+    world = world_from(config.get("world", {}))
+    swarm_size = int(config.get("swarm_size", 20))
+    repeats = int(config.get("repeats", 3))
+    cma_cfg = cma_config(config)
+
+    def fitness(genomes, gen_seed):
+        return evaluate(controller, genomes, world, gen_seed, swarm_size, repeats), len(genomes)
+
+    def report(rec):
+        ctx.report({"generation": rec.generation + 1, "generations": cma_cfg.generations,
+                    "best": rec.best_so_far})
+
+    records = run_cmaes(fitness, controller.genome_size, controller.bounds, cma_cfg, seed,
+                        ctx.checkpoint_dir, report, stop_after=stop_after)
+    columns = {name: [getattr(r, name) for r in records] for name in GENERATION_SCHEMA.names}
+    return {"generations": pa.table(columns, schema=GENERATION_SCHEMA)}

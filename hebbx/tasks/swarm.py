@@ -1,0 +1,63 @@
+"""The source-localisation task: trial fitness of genomes, all worlds in one batch."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hebbx.control.registry import Controller, make_controller
+from hebbx.sim.config import WorldConfig, preset
+from hebbx.sim.world import Recording, reset, rollout
+
+
+def as_seed_sequence(seed) -> np.random.SeedSequence:
+    if isinstance(seed, np.random.SeedSequence):
+        return seed
+    return np.random.SeedSequence(seed)
+
+
+def trial_fitness(controller: Controller, genomes: np.ndarray, cfg: WorldConfig, seed,
+                  swarm_size: int = 20, repeats: int = 3) -> np.ndarray:
+    """Fitness (pop, repeats): every genome x repeat is one world with a fresh random start
+    (spawn, initial weights, sensor noise), all simulated in one vectorised batch."""
+    genomes = np.atleast_2d(np.asarray(genomes, dtype=np.float64))
+    if repeats < 1:
+        raise ValueError(f"repeats: must be >= 1, got {repeats}")
+    worlds = np.repeat(genomes, repeats, axis=0)
+    seeds = as_seed_sequence(seed).spawn(worlds.shape[0])
+    state = reset(cfg, controller, worlds, swarm_size, seeds)
+    state, _ = rollout(cfg, controller, state, in_place=True)
+    return state.fitness().reshape(genomes.shape[0], repeats)
+
+
+def evaluate(controller: Controller, genomes: np.ndarray, cfg: WorldConfig, seed,
+             swarm_size: int = 20, repeats: int = 3) -> np.ndarray:
+    """F = median over `repeats` trials of each genome (METHOD section 4)."""
+    return np.median(trial_fitness(controller, genomes, cfg, seed, swarm_size, repeats), axis=1)
+
+
+def record_trial(controller: Controller, genome: np.ndarray, cfg: WorldConfig, seed,
+                 swarm_size: int = 20, every: int = 1, weights: bool = False):
+    """One trial with per-step records (positions, headings, light, optionally weights)."""
+    state = reset(cfg, controller, np.atleast_2d(genome), swarm_size,
+                  [as_seed_sequence(seed)])
+    return rollout(cfg, controller, state, record=Recording(every=every, weights=weights))
+
+
+def controller_from(spec: dict) -> Controller:
+    """{"kind": "mlp", "depth": 3, ...} -> Controller."""
+    spec = dict(spec)
+    kind = spec.pop("kind")
+    for key in ("sizes", "hidden", "switch_thresholds", "switch_probs"):
+        if key in spec and spec[key] is not None:
+            spec[key] = tuple(spec[key])
+    return make_controller(kind, **spec)
+
+
+def world_from(spec: dict) -> WorldConfig:
+    """{"arena": "linear", "noise": false, ...} -> WorldConfig (arena preset + overrides)."""
+    spec = dict(spec)
+    arena = spec.pop("arena", "circular")
+    for key in ("light_centre", "switch_centre"):
+        if key in spec and spec[key] is not None:
+            spec[key] = tuple(spec[key])
+    return preset(arena, **spec)
