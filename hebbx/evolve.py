@@ -20,6 +20,8 @@ from pathlib import Path
 import cma
 import numpy as np
 
+from hebbx.seeding import child
+
 # evaluate(genomes (pop, G), seed) -> (fitness (pop,), evaluations spent, e.g. env steps)
 Evaluate = Callable[[np.ndarray, np.random.SeedSequence], tuple[np.ndarray, int]]
 
@@ -69,16 +71,12 @@ class _GeneratorRandn:
         return self.rng.standard_normal(shape)
 
 
-def _child(seed: np.random.SeedSequence, *key: int) -> np.random.SeedSequence:
-    return np.random.SeedSequence(seed.entropy, spawn_key=(*seed.spawn_key, *key))
-
-
 def _new_strategy(genome_size: int, bounds, cfg: CMAConfig, seed: np.random.SeedSequence):
-    x0 = np.random.default_rng(_child(seed, 2)).uniform(cfg.x0_low, cfg.x0_high, genome_size)
+    x0 = np.random.default_rng(child(seed, 2)).uniform(cfg.x0_low, cfg.x0_high, genome_size)
     opts = {
         "popsize": cfg.population,
         "seed": math.nan,  # never reseed the global np.random
-        "randn": _GeneratorRandn(np.random.default_rng(_child(seed, 0))),
+        "randn": _GeneratorRandn(np.random.default_rng(child(seed, 0))),
         "verbose": -9,
         "verb_disp": 0,
         "verb_log": 0,
@@ -130,7 +128,7 @@ def run_cmaes(evaluate: Evaluate, genome_size: int, bounds: tuple[float, float] 
         g = len(records)
         started = time.perf_counter()
         genomes = np.asarray(es.ask())
-        fitness, spent = evaluate(genomes, _child(seed, 1, g))
+        fitness, spent = evaluate(genomes, child(seed, 1, g))
         fitness = np.asarray(fitness, dtype=np.float64)
         es.tell(list(genomes), list(-fitness))
         evaluations += int(spent)

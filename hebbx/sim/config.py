@@ -36,7 +36,7 @@ class WorldConfig:
     v_bias: float = 0.025  # the reference's forward bias (option)
     omega_gain: float = 0.628  # omega = omega_gain * o1
     collisions: bool = True
-    collision_iterations: int = 50  # push-apart sweeps per step at most
+    collision_iterations: int = 1000  # push-apart sweeps per step at most (1-3 usually do)
 
     # --- sensors (METHOD 2) ---
     sensor_range: float = 2.0

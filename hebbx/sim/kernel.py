@@ -202,13 +202,14 @@ def _noisy(value, std, s, spare):
 @jit(parallel=True)
 def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng, spare,
               fitness_sum, t0, n_steps, fp, ip, sizes, switch_thresholds, switch_probs,
-              rec_pos, rec_heading, rec_light, rec_weights):
+              rec_pos, rec_heading, rec_light, rec_weights, rec_inputs):
     """Advance all worlds n_steps from step index t0, in place.
 
     Shapes: pos (W, N, 2), heading (W, N), prev_out (W, 2, N), weights (W, P, N) (robot
     innermost, see hebbx.control.network), rules (W, 4 * P) or (W, 0), weight_sets (W, G, P)
     (G = 0 unless switching), group (W, N), rng (W, 4) uint64, spare (W, 2), fitness_sum
-    (W,); records (W, R, N, ...) with R = 0 when off, else one row per `record_every` steps.
+    (W,); records (W, R, N, ...) with R = 0 when off, else one row per `record_every`
+    steps (weights and network inputs as at the start of the step, before its update).
     """
     n_worlds = pos.shape[0]
     n = pos.shape[1]
@@ -329,6 +330,10 @@ def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng, s
                     rec_pos[w, r, i, 1] = p[i, 1]
                     rec_heading[w, r, i] = h[i]
                     rec_light[w, r, i] = light_now[i]
+                if rec_inputs.shape[1] > 0:
+                    for i in range(n):
+                        for k in range(n_in):
+                            rec_inputs[w, r, i, k] = inputs[k, i]
                 if rec_weights.shape[1] > 0:
                     for i in range(n):
                         for q in range(n_params):

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hebbx.control.registry import Controller
+from hebbx.seeding import children
 from hebbx.sim import kernel as K
 from hebbx.sim.config import WorldConfig
 from hebbx.sim.maps import MAP_CODES
@@ -113,7 +114,7 @@ def reset(cfg: WorldConfig, controller: Controller, genomes: np.ndarray, n_robot
     group = np.zeros((n_worlds, n_robots), dtype=np.int8)
     kernel_streams = []
     for w, ss in enumerate(seeds):
-        spawn_ss, weight_ss, kernel_ss = ss.spawn(3)
+        spawn_ss, weight_ss, kernel_ss = children(ss, 3)
         pos[w], heading[w] = spawn(cfg, n_robots, np.random.default_rng(spawn_ss))
         robot_weights, rules[w], weight_sets[w], group[w] = controller.init_robots(
             genomes[w], n_robots, np.random.default_rng(weight_ss))
@@ -131,6 +132,7 @@ class Recording:
 
     every: int = 1
     weights: bool = False
+    inputs: bool = False  # the rescaled network inputs (sensor vector), as the robot saw them
 
 
 def _kernel_params(cfg: WorldConfig, controller: Controller, record_every: int):
@@ -163,7 +165,8 @@ def rollout(cfg: WorldConfig, controller: Controller, state: SwarmState,
             in_place: bool = False):
     """Run n_steps (default: to the end of the trial). Returns (state, records); records is
     None unless `record` asks for them: dict of arrays pos (W, R, N, 2), heading, light
-    (W, R, N), step (R,), and weights (W, R, N, P) float32 if requested."""
+    (W, R, N), step (R,), and if requested weights (W, R, N, P) and inputs
+    (W, R, N, n_in). Rows are taken at the start of each recorded step."""
     if n_steps is None:
         n_steps = cfg.n_steps - state.t
     if n_steps < 0:
@@ -176,20 +179,23 @@ def rollout(cfg: WorldConfig, controller: Controller, state: SwarmState,
     rec_pos = np.zeros((w, n_rec, n, 2))
     rec_heading = np.zeros((w, n_rec, n))
     rec_light = np.zeros((w, n_rec, n))
-    rec_weights = np.zeros((w, n_rec if record and record.weights else 0, n, p), np.float32)
+    rec_weights = np.zeros((w, n_rec if record and record.weights else 0, n, p))
+    rec_inputs = np.zeros((w, n_rec if record and record.inputs else 0, n, controller.sizes[0]))
     fp, ip = _kernel_params(cfg, controller, every)
     K.run_steps(state.pos, state.heading, state.prev_out, state.weights, state.rules,
                 state.weight_sets, state.group, state.rng, state.spare, state.fitness_sum,
                 state.t, n_steps, fp, ip, np.asarray(controller.sizes, dtype=np.int64),
                 np.asarray(controller.switch_thresholds, dtype=np.float64),
                 np.asarray(controller.switch_probs, dtype=np.float64),
-                rec_pos, rec_heading, rec_light, rec_weights)
+                rec_pos, rec_heading, rec_light, rec_weights, rec_inputs)
     records = None
     if record:
         records = {"step": state.t + every * np.arange(n_rec), "pos": rec_pos,
                    "heading": rec_heading, "light": rec_light}
         if record.weights:
             records["weights"] = rec_weights
+        if record.inputs:
+            records["inputs"] = rec_inputs
     state.t += n_steps
     return state, records
 

@@ -5,14 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from hebbx.control.registry import Controller, make_controller
+from hebbx.seeding import as_seed_sequence, children
 from hebbx.sim.config import WorldConfig, preset
 from hebbx.sim.world import Recording, reset, rollout
-
-
-def as_seed_sequence(seed) -> np.random.SeedSequence:
-    if isinstance(seed, np.random.SeedSequence):
-        return seed
-    return np.random.SeedSequence(seed)
 
 
 def trial_fitness(controller: Controller, genomes: np.ndarray, cfg: WorldConfig, seed,
@@ -23,7 +18,7 @@ def trial_fitness(controller: Controller, genomes: np.ndarray, cfg: WorldConfig,
     if repeats < 1:
         raise ValueError(f"repeats: must be >= 1, got {repeats}")
     worlds = np.repeat(genomes, repeats, axis=0)
-    seeds = as_seed_sequence(seed).spawn(worlds.shape[0])
+    seeds = children(as_seed_sequence(seed), worlds.shape[0])
     state = reset(cfg, controller, worlds, swarm_size, seeds)
     state, _ = rollout(cfg, controller, state, in_place=True)
     return state.fitness().reshape(genomes.shape[0], repeats)

@@ -1,0 +1,133 @@
+"""Controller kinds and the Hebbian ABCD update against the formula, weight for weight."""
+
+import math
+
+import numpy as np
+import pytest
+from reference import forward, hebbian_layer_update
+
+from hebbx.control import batch_forward_update, make_controller
+from hebbx.sim import Recording, WorldConfig, reset, rollout
+
+
+@pytest.mark.parametrize("kind, options, genome_size", [
+    ("hebbian", {}, 4 * (81 + 81 + 18)),
+    ("baseline", {}, 180),
+    ("baseline_a", {}, 360),
+    ("recurrent", {}, 11 * 9 + 81 + 18),
+    ("mlp", {"depth": 1, "width": 3}, 9 * 3 + 3 * 2),
+    ("mlp", {"depth": 3, "width": 36}, 9 * 36 + 36 * 36 * 2 + 36 * 2),
+])
+def test_genome_sizes(kind, options, genome_size):
+    assert make_controller(kind, **options).genome_size == genome_size
+
+
+def test_bounds_only_for_rules():
+    assert make_controller("hebbian").bounds == (-5.0, 5.0)
+    assert make_controller("baseline").bounds is None
+
+
+def test_unknown_kind_is_a_clear_error():
+    with pytest.raises(ValueError, match="unknown kind 'hebian'"):
+        make_controller("hebian")
+
+
+def _layers(flat, sizes):
+    out, off = [], 0
+    for a, b in zip(sizes[:-1], sizes[1:], strict=True):
+        out.append(flat[off:off + a * b].reshape(b, a).tolist())
+        off += a * b
+    return out
+
+
+def test_batch_update_matches_formula_for_every_layer():
+    ctrl = make_controller("hebbian")
+    rng = np.random.default_rng(0)
+    p = ctrl.n_weights
+    rules = rng.uniform(-5, 5, 4 * p)
+    weights = rng.uniform(-1, 1, (p, 3))  # three members
+    x = rng.uniform(-1, 1, (3, 9))
+    before = weights.copy()
+    out = batch_forward_update(x, weights, rules, ctrl.sizes, True, 0.1)
+    a, b, c, d = (_layers(rules[k * p:(k + 1) * p], ctrl.sizes) for k in range(4))
+    for m in range(3):
+        layers = _layers(before[:, m], ctrl.sizes)
+        acts = forward(layers, x[m])
+        np.testing.assert_allclose(out[m], acts[-1], atol=1e-14)
+        want = [hebbian_layer_update(layers[l], acts[l], acts[l + 1], a[l], b[l], c[l], d[l])
+                for l in range(3)]
+        flat = np.concatenate([np.ravel(w) for w in want])
+        np.testing.assert_allclose(weights[:, m], flat, rtol=0, atol=1e-13)
+
+
+def test_kernel_applies_the_update_after_the_action():
+    """Weights recorded at steps 0 and 1 of a trial differ by exactly the ABCD update computed
+    from the inputs the robot saw at step 0 (and the weights before it)."""
+    ctrl = make_controller("hebbian")
+    cfg = WorldConfig()
+    genome = np.random.default_rng(1).uniform(-5, 5, ctrl.genome_size)
+    state = reset(cfg, ctrl, genome[None], 5, [np.random.SeedSequence(2)])
+    _, rec = rollout(cfg, ctrl, state, 2, Recording(weights=True, inputs=True))
+    p = ctrl.n_weights
+    a, b, c, d = (_layers(genome[k * p:(k + 1) * p], ctrl.sizes) for k in range(4))
+    for robot in range(5):
+        layers = _layers(rec["weights"][0, 0, robot], ctrl.sizes)
+        acts = forward(layers, rec["inputs"][0, 0, robot])
+        want = [hebbian_layer_update(layers[l], acts[l], acts[l + 1], a[l], b[l], c[l], d[l])
+                for l in range(3)]
+        np.testing.assert_allclose(rec["weights"][0, 1, robot],
+                                   np.concatenate([np.ravel(w) for w in want]), atol=1e-12)
+
+
+def test_baseline_weights_stay_fixed_and_shared():
+    ctrl = make_controller("baseline")
+    genome = np.random.default_rng(3).normal(size=ctrl.genome_size)
+    state = reset(WorldConfig(), ctrl, genome[None], 4, [np.random.SeedSequence(0)])
+    out, _ = rollout(WorldConfig(), ctrl, state, 20)
+    np.testing.assert_array_equal(out.weights[0], np.tile(genome[:, None], (1, 4)))
+
+
+def test_hebbian_initial_weights_uniform_and_independent_per_robot():
+    ctrl = make_controller("hebbian")
+    weights, rules, _, _ = ctrl.init_robots(np.zeros(ctrl.genome_size), 200,
+                                            np.random.default_rng(0))
+    assert weights.shape == (200, 180)
+    assert weights.min() >= -1 and weights.max() <= 1
+    assert abs(weights.mean()) < 0.01 and abs(weights.var() - 1 / 3) < 0.01
+    assert not np.allclose(weights[0], weights[1])
+    shared = ctrl.replace(weight_init="normal_shared")
+    w2, *_ = shared.init_robots(np.zeros(ctrl.genome_size), 5, np.random.default_rng(0))
+    assert np.all(w2 == w2[0]) and abs(w2.std() - 0.1) < 0.03
+
+
+def test_baseline_a_assigns_sub_groups_50_50():
+    ctrl = make_controller("baseline_a")
+    genome = np.concatenate([np.zeros(180), np.ones(180)])
+    for seed in range(5):
+        weights, _, _, group = ctrl.init_robots(genome, 20, np.random.default_rng(seed))
+        assert (group == 0).sum() == 10 and (group == 1).sum() == 10
+        np.testing.assert_array_equal(weights[:, 0], group.astype(float))
+
+
+def test_recurrent_feeds_back_previous_outputs():
+    ctrl = make_controller("recurrent")
+    genome = np.random.default_rng(4).normal(size=ctrl.genome_size)
+    cfg = WorldConfig(noise=False, fault_prob=0.0)
+    state = reset(cfg, ctrl, genome[None], 3, [np.random.SeedSequence(5)])
+    _, rec = rollout(cfg, ctrl, state, 3, Recording(inputs=True))
+    assert np.all(rec["inputs"][0, 0, :, 9:] == 0.0)  # no previous output at t = 0
+    layers = _layers(genome, ctrl.sizes)
+    for robot in range(3):
+        out0 = forward(layers, rec["inputs"][0, 0, robot])[-1]
+        np.testing.assert_allclose(rec["inputs"][0, 1, robot, 9:], out0, atol=1e-14)
+
+
+def test_network_tanh_matches_math_tanh_over_a_wide_range():
+    ctrl = make_controller("mlp", depth=0)
+    xs = np.concatenate([np.linspace(-40, 40, 2001), [0.0, -0.0, 1e-12, -1e-300]])
+    weights = np.zeros((ctrl.n_weights, xs.size))
+    weights[0, :] = xs  # output 0 <- input 0 with weight x, input 0 = 1
+    inputs = np.zeros((xs.size, 9))
+    inputs[:, 0] = 1.0
+    out = batch_forward_update(inputs, weights, np.zeros(0), ctrl.sizes, False)
+    np.testing.assert_allclose(out[:, 0], [math.tanh(v) for v in xs], rtol=0, atol=4e-16)

@@ -1,0 +1,111 @@
+"""Determinism, checkpoint-resume and a short evolution that improves."""
+
+import numba
+import numpy as np
+import pytest
+
+from hebbx.control import make_controller
+from hebbx.evolve import CMAConfig, run_cmaes
+from hebbx.sim import WorldConfig, reset, rollout, step
+from hebbx.tasks import JobContext
+from hebbx.tasks.evolve_task import evolve_task
+from hebbx.tasks.swarm import evaluate, trial_fitness
+
+SHORT = WorldConfig(trial_s=20.0)
+
+
+def test_same_seed_same_fitness_bit_for_bit():
+    ctrl = make_controller("hebbian")
+    genomes = np.random.default_rng(0).uniform(-1, 1, (4, ctrl.genome_size))
+    a = trial_fitness(ctrl, genomes, SHORT, 11, swarm_size=10, repeats=3)
+    b = trial_fitness(ctrl, genomes, SHORT, 11, swarm_size=10, repeats=3)
+    c = trial_fitness(ctrl, genomes, SHORT, 12, swarm_size=10, repeats=3)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+    assert not np.array_equal(a[:, 0], a[:, 1])  # repeats are fresh starts
+
+
+def test_results_do_not_depend_on_thread_count_or_batching():
+    ctrl = make_controller("hebbian")
+    genomes = np.random.default_rng(1).uniform(-1, 1, (6, ctrl.genome_size))
+    seeds = np.random.SeedSequence(3).spawn(6)
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = rollout(SHORT, ctrl, reset(SHORT, ctrl, genomes, 8, seeds))[0].fitness()
+        numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+        two = rollout(SHORT, ctrl, reset(SHORT, ctrl, genomes, 8, seeds))[0].fitness()
+    finally:
+        numba.set_num_threads(before)
+    alone = [rollout(SHORT, ctrl, reset(SHORT, ctrl, genomes[k:k + 1], 8, [seeds[k]]))[0]
+             .fitness()[0] for k in range(6)]
+    np.testing.assert_array_equal(one, two)
+    np.testing.assert_array_equal(one, alone)
+
+
+def test_step_by_step_equals_one_rollout_and_leaves_input_untouched():
+    ctrl = make_controller("hebbian")
+    genomes = np.random.default_rng(2).uniform(-1, 1, (2, ctrl.genome_size))
+    start = reset(SHORT, ctrl, genomes, 6, np.random.SeedSequence(4).spawn(2))
+    snapshot = start.copy()
+    state = start
+    for _ in range(25):
+        state = step(SHORT, ctrl, state)
+    whole, _ = rollout(SHORT, ctrl, start, 25)
+    for name in ("pos", "heading", "weights", "rng", "fitness_sum"):
+        np.testing.assert_array_equal(getattr(state, name), getattr(whole, name))
+        np.testing.assert_array_equal(getattr(start, name), getattr(snapshot, name))
+
+
+def test_global_random_state_is_untouched():
+    np.random.seed(123)
+    before = np.random.get_state()[1].copy()
+    ctrl = make_controller("hebbian")
+    run_cmaes(lambda g, s: (evaluate(ctrl, g, SHORT, s, 5, 1), len(g)), ctrl.genome_size,
+              ctrl.bounds, CMAConfig(population=4, generations=2), np.random.SeedSequence(0))
+    np.testing.assert_array_equal(np.random.get_state()[1], before)
+
+
+def _toy(genomes, seed):
+    # a noisy sphere: deterministic given the generation's seed
+    noise = np.random.default_rng(seed).normal(0, 0.01, len(genomes))
+    return -np.sum((genomes - 0.5) ** 2, axis=1) + noise, len(genomes)
+
+
+def test_checkpoint_resume_equals_uninterrupted(tmp_path):
+    cfg = CMAConfig(population=8, generations=12)
+    seed = np.random.SeedSequence(9)
+    straight = run_cmaes(_toy, 10, (-5, 5), cfg, seed)
+    first = run_cmaes(_toy, 10, (-5, 5), cfg, seed, tmp_path, stop_after=5)
+    assert len(first) == 5
+    resumed = run_cmaes(_toy, 10, (-5, 5), cfg, seed, tmp_path)
+    assert len(resumed) == 12
+    for a, b in zip(straight, resumed, strict=True):
+        assert (a.generation, a.best, a.median, a.mean, a.std, a.sigma, a.evaluations,
+                a.best_so_far, a.best_genome) == (b.generation, b.best, b.median, b.mean,
+                                                  b.std, b.sigma, b.evaluations, b.best_so_far,
+                                                  b.best_genome)
+
+
+def test_evolve_task_resumes_mid_run_to_the_same_numbers(tmp_path):
+    config = {"controller": {"kind": "hebbian"}, "world": {"arena": "circular", "trial_s": 10},
+              "swarm_size": 5, "repeats": 2, "population": 6, "generations": 4}
+    seed = np.random.SeedSequence(1)
+    whole = evolve_task(config, seed, JobContext())["generations"]
+    ctx = JobContext(checkpoint_dir=tmp_path)
+    evolve_task(config, seed, ctx, stop_after=2)
+    resumed = evolve_task(config, seed, ctx)["generations"]
+    assert whole.drop_columns(["wall_s"]).equals(resumed.drop_columns(["wall_s"]))
+
+
+@pytest.mark.slow
+def test_short_evolution_improves():
+    ctrl = make_controller("baseline")
+    cfg = WorldConfig(trial_s=120.0)
+    records = run_cmaes(lambda g, s: (evaluate(ctrl, g, cfg, s, 10, 2), len(g)),
+                        ctrl.genome_size, ctrl.bounds, CMAConfig(population=12, generations=8),
+                        np.random.SeedSequence(5))
+    best = [r.best for r in records]
+    # the best of the last three generations beats the first generation's best
+    assert max(best[-3:]) > best[0]
+    assert records[-1].best_so_far >= max(best)

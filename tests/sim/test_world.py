@@ -1,0 +1,155 @@
+"""Light maps, fitness, kinematics, collisions and spawning against their definitions."""
+
+import math
+
+import numpy as np
+import pytest
+from helpers import QUIET, parked_controller, state_at
+
+from hebbx.control import make_controller
+from hebbx.sim import Recording, WorldConfig, preset, reset, rollout, spawn
+from hebbx.sim.maps import light
+
+PARKED = QUIET.replace(v_bias=0.0)
+
+
+def test_circular_map_formula_and_zero_outside():
+    cfg = WorldConfig()
+    xs = np.array([15.0, 15.0 + 7.5, 15.0, 0.0, 30.0, -0.1, 30.1, 15.0])
+    ys = np.array([15.0, 15.0, 3.0, 0.0, 15.0, 15.0, 15.0, 31.0])
+    want = [255.0 * max(0.0, 1 - math.hypot(x - 15, y - 15) / 15)
+            if 0 <= x <= 30 and 0 <= y <= 30 else 0.0 for x, y in zip(xs, ys, strict=True)]
+    np.testing.assert_allclose(light(cfg, xs, ys), want, atol=1e-12)
+
+
+def test_linear_bimodal_rosenbrock_landmarks():
+    lin = preset("linear")
+    assert light(lin, 0.0, 10.0) == pytest.approx(255.0)
+    assert light(lin, 30.0, 10.0) == pytest.approx(0.0)
+    assert light(lin, 31.0, 10.0) == 0.0  # outside is dark, not the brightest cell
+    bi = preset("bimodal")
+    assert light(bi, 15.0, 7.5) == pytest.approx(255.0)
+    assert light(bi, 15.0, 22.5) == pytest.approx(255.0)
+    assert light(bi, 15.0, 15.0) == pytest.approx(150.0)
+    ros = preset("rosenbrock")
+    # Rosenbrock's minimum (1, 1) sits at arena (22.5, 15): the brightest point
+    assert light(ros, 22.5, 15.0) == pytest.approx(255.0)
+    grid = light(ros, *np.meshgrid(np.linspace(0, 30, 61), np.linspace(0, 30, 61)))
+    assert grid.max() <= 255.0 + 1e-9 and grid.min() >= 0.0
+
+
+def test_dynamic_switch_moves_the_source_at_300_s():
+    cfg = preset("dynamic")
+    before = light(cfg, 3.0, 3.0, t_step=cfg.switch_step - 1)
+    after = light(cfg, 3.0, 3.0, t_step=cfg.switch_step)
+    assert after == pytest.approx(255.0) and before < 100
+    assert cfg.switch_step == 3000
+
+
+def test_fitness_of_a_swarm_parked_at_the_centre_is_about_one():
+    ctrl = parked_controller()
+    grid = np.stack(np.meshgrid(np.arange(5) * 0.2, np.arange(4) * 0.2), -1).reshape(-1, 2)
+    pos = 15.0 + grid - grid.mean(0)
+    state = state_at(PARKED, ctrl, pos, np.zeros(len(pos)))
+    out, _ = rollout(PARKED.replace(trial_s=5.0), ctrl, state)
+    want = np.mean([1 - math.hypot(x - 15, y - 15) / 15 for x, y in pos])
+    assert out.fitness()[0] == pytest.approx(want, abs=1e-12)
+    assert out.fitness()[0] > 0.97
+    np.testing.assert_allclose(out.pos, state.pos)  # parked means parked
+
+
+def test_fitness_of_a_swarm_parked_at_r12_is_0_2():
+    ctrl = parked_controller()
+    angles = np.linspace(0, 2 * np.pi, 20, endpoint=False)
+    pos = np.stack([15 + 12 * np.cos(angles), 15 + 12 * np.sin(angles)], -1)
+    state = state_at(PARKED, ctrl, pos, np.zeros(20))
+    out, _ = rollout(PARKED.replace(trial_s=5.0), ctrl, state)
+    assert out.fitness()[0] == pytest.approx(0.2, abs=1e-12)
+
+
+def test_straight_line_and_turn_match_unicycle_kinematics():
+    ctrl = parked_controller()  # zero weights: outputs (0, 0), so v = v_bias, omega = 0
+    cfg = QUIET.replace(collisions=False)
+    state = state_at(cfg, ctrl, [(10.0, 10.0)], [0.3])
+    out, _ = rollout(cfg, ctrl, state, 100)
+    dist = 100 * 0.1 * 0.025
+    np.testing.assert_allclose(out.pos[0, 0], [10 + dist * math.cos(0.3),
+                                               10 + dist * math.sin(0.3)], atol=1e-12)
+    # full-turn output: o1 = tanh(w) from a 1-layer net reading the constant light input
+    mlp = make_controller("mlp", depth=0)
+    genome = np.zeros(mlp.genome_size)
+    genome[9 + 8] = 5.0  # output 1 <- light input (= 1 at the centre)
+    o1 = math.tanh(5.0)
+    state = state_at(cfg, mlp, [(15.0, 15.0)], [0.0], genome=genome)
+    out, _ = rollout(cfg.replace(v_bias=0.0), mlp, state, 1)
+    omega = 0.628 * o1
+    wheel = min(omega * 0.085 / 2, 0.147)
+    assert out.heading[0, 0] == pytest.approx(wheel * 2 / 0.085 * 0.1, abs=1e-12)
+
+
+def test_wheel_speed_cap():
+    mlp = make_controller("mlp", depth=0)
+    genome = np.zeros(mlp.genome_size)
+    genome[8] = 50.0  # output 0 saturates: v = 0.1 + 0.025, under the cap of 0.147 m/s
+    genome[9 + 8] = 50.0  # output 1 saturates: omega = 0.628 rad/s
+    cfg = QUIET.replace(collisions=False)
+    state = state_at(cfg, mlp, [(15.0, 15.0)], [0.0], genome=genome)
+    out, _ = rollout(cfg, mlp, state, 1)
+    left = min(max(0.125 - 0.628 * 0.0425, -0.147), 0.147)
+    right = min(max(0.125 + 0.628 * 0.0425, -0.147), 0.147)
+    assert right == 0.147  # the cap binds on the outer wheel
+    v = (left + right) / 2
+    assert out.pos[0, 0, 0] == pytest.approx(15.0 + v * 0.1, abs=1e-12)
+    assert out.heading[0, 0] == pytest.approx((right - left) / 0.085 * 0.1, abs=1e-12)
+
+
+def test_no_two_robots_overlap_after_any_step():
+    ctrl = make_controller("hebbian")
+    rng = np.random.default_rng(5)
+    genomes = rng.uniform(-5, 5, (4, ctrl.genome_size))
+    cfg = WorldConfig(spawn_box=1.0, spawn_min_separation=0.0)  # start piled up
+    state = reset(cfg, ctrl, genomes, 40, np.random.SeedSequence(1).spawn(4))
+    _, rec = rollout(cfg, ctrl, state, 300, Recording())
+    pos = rec["pos"][:, 1:]  # every recorded row after the first step
+    d = np.linalg.norm(pos[:, :, :, None, :] - pos[:, :, None, :, :], axis=-1)
+    iu = np.triu_indices(40, 1)
+    assert d[..., iu[0], iu[1]].min() >= 2 * 0.055 * (1 - 1e-9)
+
+
+def test_collisions_with_cell_grid_too():
+    ctrl = make_controller("baseline")
+    genomes = np.random.default_rng(2).uniform(-1, 1, (1, ctrl.genome_size))
+    cfg = WorldConfig(spawn_box=2.0, spawn_min_separation=0.0, grid_threshold=8)
+    state = reset(cfg, ctrl, genomes, 120, [np.random.SeedSequence(4)])
+    out, _ = rollout(cfg, ctrl, state, 20)
+    d = np.linalg.norm(out.pos[0, :, None] - out.pos[0, None], axis=-1)
+    assert d[np.triu_indices(120, 1)].min() >= 2 * 0.055 * (1 - 1e-9)
+
+
+@pytest.mark.parametrize("n", [1, 20, 100])
+def test_spawn_box_separation_and_determinism(n):
+    cfg = WorldConfig()
+    pos, heading = spawn(cfg, n, np.random.default_rng(7))
+    again, _ = spawn(cfg, n, np.random.default_rng(7))
+    np.testing.assert_array_equal(pos, again)
+    centre = pos.mean(0)
+    assert abs(math.hypot(centre[0] - 15, centre[1] - 15) - 12) < 1.5
+    if n > 1:
+        d = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
+        assert d[np.triu_indices(n, 1)].min() >= 0.2
+    if n <= 20:  # a 3 x 3 m box around a point on the circle
+        assert np.ptp(pos, axis=0).max() <= 3.0
+    assert np.all((heading >= -np.pi) & (heading < np.pi))
+
+
+def test_spawn_terminates_when_the_box_cannot_hold_the_swarm():
+    pos, _ = spawn(WorldConfig(), 1000, np.random.default_rng(0))
+    d2 = ((pos[:, None] - pos[None]) ** 2).sum(-1)
+    np.fill_diagonal(d2, np.inf)
+    assert d2.min() >= 0.04 - 1e-12
+
+
+def test_linear_map_spawns_on_the_dark_side():
+    pos, _ = spawn(preset("linear"), 20, np.random.default_rng(1))
+    assert np.all(np.abs(pos[:, 0] - 27.0) <= 1.5)
+    assert 3.0 - 1.5 <= pos[:, 1].mean() <= 27.0 + 1.5
