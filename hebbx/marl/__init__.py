@@ -1,0 +1,10 @@
+"""MARL substrate: PettingZoo adapters, MADDPG and MATD3 (torch), a resumable trainer.
+
+Modules (import them directly; this package imports nothing heavy on its own):
+
+- ``envs``: ``make_env``, ``env_metadata``, ``run_episode``, observation stacking and seeding.
+- ``common``: ``MARLConfig`` (AgileRL tutorial hyper-parameters), networks, replay buffer, noise.
+- ``maddpg`` / ``matd3``: the two learners (Lowe et al. 2017; Ackermann et al. 2019).
+- ``train``: ``train(...)``, evaluation on the same metric as ``run_episode``, checkpoints.
+- ``toy``: a tiny two-agent cooperative continuous task for tests.
+"""
