@@ -1,0 +1,538 @@
+"""Run a Plan's jobs through a `concurrent.futures.Executor` and store what they return.
+
+Backends: local worker processes (the default; "spawn" start method, so numba threads and
+forked state never leak into workers), a dask.distributed cluster (``client.get_executor``),
+or the calling process (``workers=0``, for debugging). The parent alone holds the store: it
+takes each job's lock, submits the job, and commits its tables and metadata when it comes
+back; workers only compute. So the store needs no shared filesystem on a cluster, a SIGKILL
+of the runner loses only the jobs in flight (their locks die with it, their checkpoints stay),
+and two runners on one store never run the same job.
+
+Threads: with several workers on one machine each worker runs numba (and BLAS) with
+``cores // workers`` threads (``threads_per_worker`` overrides), set before the task imports
+numba (NUMBA_NUM_THREADS, OMP_NUM_THREADS, ...) or with ``numba.set_num_threads``.
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib.metadata
+import json
+import multiprocessing
+import os
+import platform
+import queue
+import socket
+import subprocess
+import sys
+import threading
+import time
+import traceback
+import uuid
+from collections import deque
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
+from concurrent.futures.process import BrokenProcessPool, ProcessPoolExecutor
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import pyarrow as pa
+
+import hebbx
+from hebbx.progress import ProgressSink
+from hebbx.spec import Job, Plan, import_plugins
+from hebbx.store import SCHEMA_VERSION, JobLock, Store
+
+THREAD_VARS = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
+               "MKL_NUM_THREADS")
+Backend = Literal["process", "dask"]
+
+
+class TaskUnavailable(RuntimeError):
+    """The spec's task kind cannot be loaded in this process."""
+
+
+def resolve_task(kind: str) -> Callable:
+    # Registered tasks (plugins, tests) first, so the real task modules are only imported
+    # when a spec needs one of them.
+    from hebbx.tasks import TASKS, get_task
+
+    if kind in TASKS:
+        return TASKS[kind]
+    try:
+        return get_task(kind)
+    except Exception as exc:
+        raise TaskUnavailable(f"task kind {kind!r} is not available: {exc}") from None
+
+
+def cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+# ----------------------------------------------------------------------------- worker side
+
+
+@dataclass(frozen=True)
+class JobPayload:
+    job_id: str
+    kind: str
+    config: dict
+    entropy: int
+    spawn_key: tuple[int, ...]
+    checkpoint_dir: str
+    plugins: tuple[str, ...]
+    threads: int  # 0: leave thread settings alone
+    channel: Any = None  # None: the process worker's queue
+
+
+@dataclass
+class JobOutcome:
+    job_id: str
+    status: Literal["ok", "failed"]
+    tables: dict[str, pa.Table]
+    error: str | None
+    start: float
+    end: float
+    host: str
+    pid: int
+
+
+@dataclass(frozen=True)
+class DaskChannel:
+    """Worker -> client messages on a dask cluster, as worker events on one topic."""
+
+    topic: str
+
+    def put(self, message: dict) -> None:
+        from distributed import get_worker
+
+        get_worker().log_event(self.topic, message)
+
+
+class _LocalChannel:
+    def __init__(self) -> None:
+        self.queue: queue.Queue = queue.Queue()
+
+    def put(self, message: dict) -> None:
+        self.queue.put(message)
+
+
+_worker_queue: Any = None  # set once per worker process by _init_worker
+
+
+def _send(channel: Any, message: dict) -> None:
+    target = channel if channel is not None else _worker_queue
+    if target is None:
+        return
+    try:
+        target.put(message)
+    except Exception:  # progress is best effort: a lost message never fails a job
+        pass
+
+
+def _limit_threads(n: int) -> None:
+    if n <= 0:
+        return
+    for var in THREAD_VARS:
+        os.environ[var] = str(n)
+    if "numba" in sys.modules:  # already imported: the variable is read too late
+        import numba
+
+        numba.set_num_threads(max(1, min(n, numba.config.NUMBA_NUM_THREADS)))
+
+
+def _watch(stop: Any, parent: int) -> None:
+    # Exit as soon as the runner asks, or dies (SIGKILL leaves no one to ask).
+    while not stop.wait(0.2):
+        if os.getppid() != parent:
+            os._exit(1)
+    os._exit(1)
+
+
+def _init_worker(message_queue: Any, stop: Any, parent: int, threads: int) -> None:
+    global _worker_queue
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    _worker_queue = message_queue
+    _limit_threads(threads)
+    threading.Thread(target=_watch, args=(stop, parent), daemon=True).start()
+
+
+def _check_tables(result: Any) -> dict[str, pa.Table]:
+    if not isinstance(result, dict) or not all(
+            isinstance(k, str) and isinstance(v, pa.Table) for k, v in result.items()):
+        raise TypeError(f"a task must return dict[str, pyarrow.Table], got {type(result)}")
+    return result
+
+
+def execute_job(payload: JobPayload) -> JobOutcome:
+    """Run one job in whatever process the executor chose. Never raises for task errors."""
+    from hebbx.tasks import JobContext
+
+    start = time.time()
+    host, pid = socket.gethostname(), os.getpid()
+    job = payload.job_id
+    _send(payload.channel, {"job": job, "event": "start", "host": host, "pid": pid})
+    try:
+        _limit_threads(payload.threads)
+        import_plugins(payload.plugins)
+        task = resolve_task(payload.kind)
+        checkpoints = Path(payload.checkpoint_dir)
+        checkpoints.mkdir(parents=True, exist_ok=True)
+        ctx = JobContext(checkpoint_dir=checkpoints, report=lambda data: _send(
+            payload.channel, {"job": job, "event": "report", "data": dict(data)}))
+        seed = np.random.SeedSequence(payload.entropy, spawn_key=payload.spawn_key)
+        tables = _check_tables(task(copy.deepcopy(payload.config), seed, ctx))
+        return JobOutcome(job, "ok", tables, None, start, time.time(), host, pid)
+    except Exception:
+        return JobOutcome(job, "failed", {}, traceback.format_exc(), start, time.time(),
+                          host, pid)
+
+
+# ----------------------------------------------------------------------------- executors
+
+
+class InlineExecutor(Executor):
+    """Runs each job at submit time in this process (``--workers 0``: pdb works)."""
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        future: Future = Future()
+        future.set_running_or_notify_cancel()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except Exception as exc:
+            future.set_exception(exc)
+        return future
+
+
+class _Pool:
+    """An executor plus its message channel, for one backend."""
+
+    def __init__(self, backend: str, workers: int, threads: int, scheduler: str | None,
+                 jobs: int) -> None:
+        self.backend, self.scheduler = backend, scheduler
+        self.client: Any = None
+        self.cluster: Any = None
+        self._stop: Any = None
+        self.channel: Any = None
+        self._inbox: queue.Queue = queue.Queue()
+        self._mp_queue: Any = None
+        if backend == "dask":
+            self._start_dask(workers)
+        elif workers == 0:
+            local = _LocalChannel()
+            self._inbox = local.queue
+            self.channel, self.threads, self.window = local, 0, 1
+            self.executor: Executor = InlineExecutor()
+        else:
+            self.n = max(1, min(workers, jobs))
+            self.threads = threads or max(1, cores() // self.n)
+            self.window = self.n
+            self._start_processes()
+
+    def _start_processes(self) -> None:
+        ctx = multiprocessing.get_context("spawn")
+        self._mp_queue, self._stop = ctx.Queue(), ctx.Event()
+        self.executor = ProcessPoolExecutor(
+            max_workers=self.n, mp_context=ctx, initializer=_init_worker,
+            initargs=(self._mp_queue, self._stop, os.getpid(), self.threads))
+
+    def _start_dask(self, workers: int) -> None:
+        from distributed import Client, LocalCluster
+
+        if self.scheduler:
+            self.client = Client(self.scheduler)
+        else:
+            self.cluster = LocalCluster(n_workers=workers or cores(), threads_per_worker=1,
+                                        processes=True, host="127.0.0.1",
+                                        dashboard_address=None)
+            self.client = Client(self.cluster)
+        topic = f"hebbx-progress-{uuid.uuid4().hex}"
+        self.client.subscribe_topic(topic, lambda event: self._inbox.put(event[1]))
+        self.channel = DaskChannel(topic)
+        self.threads = 1
+        self.window = max(1, sum(self.client.nthreads().values()))
+        self.executor = self.client.get_executor(pure=False)
+
+    def messages(self) -> list[dict]:
+        out = []
+        for source in (self._mp_queue, self._inbox):
+            while source is not None:
+                try:
+                    out.append(source.get_nowait())
+                except (queue.Empty, OSError, EOFError, ValueError):
+                    break
+        return out
+
+    def restart(self) -> None:
+        """After a worker died, the process pool is broken for good; start a fresh one."""
+        if self.backend == "process" and self._stop is not None:
+            self.close(stop=True)
+            self._start_processes()
+
+    def close(self, stop: bool) -> None:
+        if self._stop is not None:
+            if stop:
+                self._stop.set()  # workers exit now; their jobs stay pending
+            self.executor.shutdown(wait=True, cancel_futures=True)
+        elif self.client is not None:
+            self.executor.shutdown(wait=not stop)
+            self.client.close()
+            if self.cluster is not None:
+                self.cluster.close()
+        else:
+            self.executor.shutdown()
+
+
+# ----------------------------------------------------------------------------- parent side
+
+
+@dataclass
+class RunOptions:
+    workers: int | None = None  # None: one per core; 0: run in this process
+    backend: Backend = "process"
+    scheduler: str | None = None  # dask scheduler address; None: a LocalCluster
+    fail_fast: bool = False
+    restart: bool = False  # discard the checkpoints of the jobs that run
+    threads_per_worker: int | None = None
+    poll_s: float = 0.1
+
+
+@dataclass
+class RunSummary:
+    experiment: str
+    profile: str
+    total: int
+    already: int = 0  # stored before this run
+    completed: int = 0  # run and stored now
+    failed: int = 0
+    elsewhere: int = 0  # finished meanwhile by another runner on the same store
+    left: int = 0  # still pending (interrupted, fail-fast)
+    interrupted: bool = False
+    failures: list[tuple[str, str]] = field(default_factory=list)  # (job, last error line)
+
+    @property
+    def ok(self) -> bool:
+        return self.failed == 0 and self.left == 0 and not self.interrupted
+
+
+def _version(dist: str) -> str | None:
+    try:
+        return importlib.metadata.version(dist)
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
+def git_commit() -> str | None:
+    where = Path(hebbx.__file__).resolve().parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=where, capture_output=True,
+                              text=True, timeout=10)
+        if head.returncode != 0:
+            return None
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=where, capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+
+
+def provenance() -> dict[str, Any]:
+    """What made the records: versions, commit, host. Computed once per run."""
+    return {
+        "hebbx_version": hebbx.__version__, "git_commit": git_commit(),
+        "python_version": platform.python_version(), "numpy_version": np.__version__,
+        "cma_version": _version("cma"), "pettingzoo_version": _version("pettingzoo"),
+        "torch_version": _version("torch"), "pyarrow_version": pa.__version__,
+        "host": socket.gethostname(), "runner_pid": os.getpid(),
+        "schema_version": SCHEMA_VERSION,
+    }
+
+
+def _stamp(t: float) -> datetime:
+    return datetime.fromtimestamp(t, tz=UTC)
+
+
+def _last_line(text: str | None) -> str:
+    lines = [ln for ln in (text or "").strip().splitlines() if ln.strip()]
+    return lines[-1].strip() if lines else "unknown error"
+
+
+class _Run:
+    def __init__(self, plan: Plan, store: Store, options: RunOptions,
+                 progress: ProgressSink) -> None:
+        self.plan, self.store, self.options, self.progress = plan, store, options, progress
+        self.exp, self.profile = plan.spec.name, plan.profile
+        self.summary = RunSummary(self.exp, self.profile, len(plan.jobs))
+        self.base = provenance()
+        self.base["backend"] = options.backend if options.workers != 0 else "inline"
+        self.attempts: dict[str, int] = {}
+
+    def meta(self, job: Job, outcome: JobOutcome) -> dict[str, Any]:
+        spec = self.plan.spec
+        return dict(
+            self.base, experiment=self.exp, profile=self.profile, kind=job.kind,
+            attempt=self.attempts.get(job.id, 0) + 1, index=job.index,
+            position=list(job.position), point=json.dumps(job.labels),
+            config=json.dumps(job.config, sort_keys=True), sources=json.dumps(job.sources),
+            seed_entropy=str(job.entropy), spawn_key=list(job.spawn_key),
+            spec_name=spec.path.name, spec_path=str(spec.path), spec_hash=spec.spec_hash,
+            worker_host=outcome.host, worker_pid=outcome.pid, start=_stamp(outcome.start),
+            end=_stamp(outcome.end), wall_s=outcome.end - outcome.start, error=outcome.error)
+
+    def payload(self, job: Job, pool: _Pool) -> JobPayload:
+        ckpt = self.store.checkpoint_dir(self.exp, self.profile, job.id)
+        if self.options.restart:
+            self.store.clear_checkpoint(self.exp, self.profile, job.id)
+        return JobPayload(job.id, job.kind, job.config, job.entropy, job.spawn_key,
+                          str(ckpt.resolve()), self.plan.spec.plugins, pool.threads,
+                          pool.channel)
+
+    def record(self, job: Job, outcome: JobOutcome) -> bool:
+        meta = self.meta(job, outcome)
+        if outcome.status == "ok":
+            try:
+                self.store.commit(self.exp, self.profile, job.id, outcome.tables, meta,
+                                  job.labels)
+            except Exception:
+                outcome.status, outcome.error = "failed", traceback.format_exc()
+                meta = self.meta(job, outcome)
+            else:
+                self.store.clear_checkpoint(self.exp, self.profile, job.id)
+                self.summary.completed += 1
+                self.progress.finished(job.id, job.describe(), "ok", meta["wall_s"])
+                return True
+        self.store.record_failure(self.exp, self.profile, job.id, meta)
+        self.summary.failed += 1
+        self.summary.failures.append((job.describe(), _last_line(outcome.error)))
+        self.progress.finished(job.id, job.describe(), "failed", meta["wall_s"],
+                               _last_line(outcome.error))
+        return False
+
+    def run(self) -> RunSummary:
+        resolve_task_in_parent(self.plan)
+        self.store.write_plan(self.exp, self.profile, self.plan.manifest())
+        done = self.store.completed(self.exp, self.profile, quarantine=True)
+        self.attempts = {j: r["attempt"] or 0
+                         for j, r in self.store.records(self.exp, self.profile).items()}
+        todo = deque(j for j in self.plan.jobs if j.id not in done)
+        self.summary.already = len(self.plan.jobs) - len(todo)
+        self.progress.begin(f"{self.exp}[{self.profile}]", len(self.plan.jobs),
+                            self.summary.already, len(todo))
+        for problem in self.store.problems:
+            self.progress.note(f"warning: {problem}")
+        if not todo:
+            self.progress.end()
+            return self.summary
+        opts = self.options
+        workers = cores() if opts.workers is None else opts.workers
+        pool = _Pool(opts.backend, workers, opts.threads_per_worker or 0, opts.scheduler,
+                     len(todo))
+        in_flight: dict[Future, tuple[Job, JobLock]] = {}
+        waiting: list[Job] = []  # locked by another runner
+        noted: set[str] = set()
+        stopping = False
+        try:
+            last_retry = 0.0
+            while (todo or in_flight or waiting) and not stopping:
+                if waiting and not todo and time.monotonic() - last_retry > 0.5:
+                    todo.extend(waiting)
+                    waiting.clear()
+                    last_retry = time.monotonic()
+                while todo and len(in_flight) < pool.window:
+                    job = todo.popleft()
+                    lock = self.store.try_lock(self.exp, self.profile, job.id)
+                    if lock is None:
+                        if job.id not in noted:
+                            noted.add(job.id)
+                            self.progress.note(f"{job.describe()}: held by another runner; "
+                                               "waiting for it")
+                        waiting.append(job)
+                        continue
+                    if self.store.is_completed(self.exp, self.profile, job.id):
+                        lock.release()  # another runner finished it meanwhile
+                        self.summary.elsewhere += 1
+                        self.progress.finished(job.id, job.describe(), "skipped", None)
+                        continue
+                    self.progress.submitted(job.id, job.describe())
+                    try:
+                        fut = pool.executor.submit(execute_job, self.payload(job, pool))
+                    except BaseException:
+                        lock.release()
+                        todo.appendleft(job)
+                        raise
+                    in_flight[fut] = (job, lock)
+                if not in_flight:
+                    if waiting:
+                        time.sleep(opts.poll_s)
+                    continue
+                finished, _ = wait(list(in_flight), timeout=opts.poll_s,
+                                   return_when=FIRST_COMPLETED)
+                self.forward(pool)
+                broken = False
+                for fut in finished:
+                    job, lock = in_flight.pop(fut)
+                    try:
+                        outcome = fut.result()
+                    except Exception as exc:  # the worker itself died, or the result
+                        broken |= isinstance(exc, BrokenProcessPool)
+                        now = time.time()
+                        outcome = JobOutcome(job.id, "failed", {}, (
+                            f"worker lost ({type(exc).__name__}: {exc}); killed by a signal "
+                            "or out of memory?"), now, now, "", -1)
+                    try:
+                        if not self.record(job, outcome) and opts.fail_fast:
+                            stopping = True
+                    finally:
+                        lock.release()
+                if broken and not stopping and (todo or waiting):
+                    for fut, (job, lock) in list(in_flight.items()):
+                        in_flight.pop(fut)
+                        lock.release()
+                        todo.appendleft(job)
+                    pool.restart()
+        except KeyboardInterrupt:
+            stopping = True
+            self.summary.interrupted = True
+            self.progress.note("interrupted: stopping workers; rerun to resume")
+        finally:
+            left = len(todo) + len(in_flight) + len(waiting)
+            self.summary.left = left
+            try:
+                pool.close(stop=bool(in_flight) or stopping)
+            finally:
+                for _job, lock in in_flight.values():
+                    lock.release()
+                self.progress.end()
+        return self.summary
+
+    def forward(self, pool: _Pool) -> None:
+        for msg in pool.messages():
+            job = msg.get("job")
+            if msg.get("event") == "start":
+                self.progress.started(job)
+            elif msg.get("event") == "report":
+                self.progress.reported(job, msg.get("data", {}))
+
+
+def resolve_task_in_parent(plan: Plan) -> None:
+    import_plugins(plan.spec.plugins)
+    resolve_task(plan.spec.kind)
+
+
+def run_plan(plan: Plan, store: Store, options: RunOptions | None = None,
+             progress: ProgressSink | None = None) -> RunSummary:
+    """Run every job of ``plan`` not yet stored; returns counts (see RunSummary)."""
+    return _Run(plan, store, options or RunOptions(), progress or ProgressSink()).run()
+
+
+def run_plans(plans: Sequence[Plan], store: Store, options: RunOptions | None = None,
+              progress: ProgressSink | None = None) -> list[RunSummary]:
+    return [run_plan(p, store, options, progress) for p in plans]

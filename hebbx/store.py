@@ -1,0 +1,401 @@
+"""The result store: parquet files under ``results/``, one atomic file per finished job per table.
+
+Layout (see docs/store.md)::
+
+    results/<experiment>/<profile>/
+        plan.json                   the latest plan run here (jobs, labels, configs, analysis)
+        metadata/<job_id>.parquet   one row per job; written last, it commits the job
+        <table>/<job_id>.parquet    the job's records, e.g. generations/, trials/
+        checkpoints/<job_id>/       private to a running job; removed once it is committed
+        locks/<job_id>.lock         flock()ed by the runner that holds the job
+        corrupt/...                 unreadable files moved aside by `hebbx run`
+
+A job counts as stored when its metadata row says ``status = "ok"`` and every table it lists
+is readable. Table files whose job has no such row (a crash between the table and metadata
+writes) are ignored by every reader and replaced when the job runs again, so no job is ever
+counted twice. Nothing here imports the rest of hebbx.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import fcntl
+import json
+import os
+import shutil
+import socket
+import tempfile
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.dataset as ds
+import pyarrow.parquet as pq
+
+SCHEMA_VERSION = 1
+METADATA = "metadata"
+RESERVED_DIRS = frozenset({METADATA, "checkpoints", "locks", "corrupt"})
+# Top-level names under results/ that are not experiments.
+RESERVED_EXPERIMENTS = frozenset({"tables", "exports", "adhoc"})  # adhoc: `hebbx evolve`
+PLAN_FILE = "plan.json"
+
+METADATA_SCHEMA = pa.schema([
+    ("job_id", pa.string()),
+    ("experiment", pa.string()),
+    ("profile", pa.string()),
+    ("kind", pa.string()),
+    ("status", pa.string()),  # "ok" or "failed"
+    ("attempt", pa.int64()),  # 1 on the first try, +1 per rerun of a failed job
+    ("index", pa.int64()),  # position in the plan's job list
+    ("position", pa.list_(pa.int64())),  # index of its value along each matrix axis
+    ("point", pa.string()),  # JSON {axis: label}
+    ("config", pa.string()),  # canonical JSON of the job config (what the id hashes)
+    ("sources", pa.string()),  # JSON: resolved references (experiment, job, generation)
+    ("tables", pa.list_(pa.string())),
+    ("rows", pa.string()),  # JSON {table: number of rows}
+    ("seed_entropy", pa.string()),  # decimal; may exceed int64
+    ("spawn_key", pa.list_(pa.int64())),
+    ("spec_name", pa.string()),
+    ("spec_path", pa.string()),
+    ("spec_hash", pa.string()),  # sha256 of the spec file's bytes
+    ("schema_version", pa.int64()),
+    ("hebbx_version", pa.string()),
+    ("git_commit", pa.string()),
+    ("python_version", pa.string()),
+    ("numpy_version", pa.string()),
+    ("cma_version", pa.string()),
+    ("pettingzoo_version", pa.string()),
+    ("torch_version", pa.string()),
+    ("pyarrow_version", pa.string()),
+    ("backend", pa.string()),
+    ("host", pa.string()),  # where the runner ran
+    ("runner_pid", pa.int64()),
+    ("worker_host", pa.string()),  # where the job ran
+    ("worker_pid", pa.int64()),
+    ("start", pa.timestamp("us", tz="UTC")),
+    ("end", pa.timestamp("us", tz="UTC")),
+    ("wall_s", pa.float64()),
+    ("error", pa.string()),  # traceback of a failed job
+])
+
+
+class StoreError(ValueError):
+    """A store problem the user must fix (bad name, missing experiment)."""
+
+
+def _fsync_dir(directory: Path) -> None:
+    with contextlib.suppress(OSError):  # some filesystems cannot fsync a directory
+        fd = os.open(directory, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def _atomic(path: Path, write) -> None:
+    # Temp name starts with "." so pyarrow.dataset, pandas and DuckDB globs never see it.
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    _fsync_dir(path.parent)
+
+
+def write_parquet_atomic(path: Path, table: pa.Table) -> None:
+    _atomic(path, lambda fh: pq.write_table(table, fh))
+
+
+def write_json_atomic(path: Path, obj: Any) -> None:
+    data = json.dumps(obj, indent=1, sort_keys=True).encode()
+    _atomic(path, lambda fh: fh.write(data))
+
+
+@dataclass
+class JobLock:
+    """An exclusive flock on locks/<job_id>.lock; the kernel drops it if the holder dies."""
+
+    path: Path
+    fd: int
+
+    def release(self) -> None:
+        if self.fd >= 0:
+            fcntl.flock(self.fd, fcntl.LOCK_UN)
+            os.close(self.fd)
+            self.fd = -1
+
+
+def _check_name(name: str, what: str) -> str:
+    if not name or name.startswith(".") or "/" in name or "\\" in name:
+        raise StoreError(f"{what}: {name!r} is not a plain directory name")
+    return name
+
+
+class Store:
+    """A results directory. ``problems`` collects unreadable files met while reading."""
+
+    def __init__(self, root: str | os.PathLike[str] = "results") -> None:
+        self.root = Path(root)
+        self.problems: list[str] = []
+
+    # ------------------------------------------------------------------ paths
+
+    def exp_dir(self, experiment: str, profile: str) -> Path:
+        return self.root / _check_name(experiment, "experiment") / _check_name(profile, "profile")
+
+    def table_path(self, experiment: str, profile: str, table: str, job_id: str) -> Path:
+        return self.exp_dir(experiment, profile) / table / f"{job_id}.parquet"
+
+    def checkpoint_dir(self, experiment: str, profile: str, job_id: str) -> Path:
+        return self.exp_dir(experiment, profile) / "checkpoints" / job_id
+
+    def _report(self, path: Path, exc: BaseException) -> None:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        self.problems.append(f"{path}: unreadable ({first}); skipped")
+
+    # ------------------------------------------------------------------ plans
+
+    def write_plan(self, experiment: str, profile: str, manifest: Mapping[str, Any]) -> None:
+        write_json_atomic(self.exp_dir(experiment, profile) / PLAN_FILE, dict(manifest))
+
+    def read_plan(self, experiment: str, profile: str) -> dict[str, Any] | None:
+        path = self.exp_dir(experiment, profile) / PLAN_FILE
+        try:
+            return json.loads(path.read_text())
+        except FileNotFoundError:
+            return None
+        except (OSError, ValueError) as exc:
+            self._report(path, exc)
+            return None
+
+    def experiments(self) -> list[tuple[str, str]]:
+        """(experiment, profile) pairs that have a plan, sorted."""
+        if not self.root.is_dir():
+            return []
+        found = []
+        for exp in sorted(self.root.iterdir()):
+            if not exp.is_dir() or exp.name in RESERVED_EXPERIMENTS or exp.name.startswith("."):
+                continue
+            for prof in sorted(exp.iterdir()):
+                if (prof / PLAN_FILE).is_file():
+                    found.append((exp.name, prof.name))
+        return found
+
+    # ------------------------------------------------------------------ metadata
+
+    def _files(self, directory: Path, job_ids: Iterable[str] | None = None) -> list[Path]:
+        if job_ids is not None:
+            return [p for j in job_ids if (p := directory / f"{j}.parquet").is_file()]
+        if not directory.is_dir():
+            return []
+        return sorted(p for p in directory.glob("*.parquet") if not p.name.startswith("."))
+
+    def _read_files(self, files: list[Path], schema: pa.Schema | None = None) -> pa.Table | None:
+        """Read many parquet files as one dataset; isolate unreadable ones if that fails."""
+        if not files:
+            return None
+        try:
+            return ds.dataset([str(f) for f in files], format="parquet",
+                              schema=schema).to_table()
+        except (OSError, pa.ArrowException):
+            pass
+        good: list[pa.Table] = []
+        for f in files:
+            try:
+                good.append(pq.read_table(f, schema=schema))
+            except (OSError, pa.ArrowException) as exc:
+                self._report(f, exc)
+        if not good:
+            return None
+        return pa.concat_tables(good, promote_options="default")
+
+    def metadata(self, experiment: str, profile: str) -> pa.Table:
+        """Every readable metadata row of an experiment/profile (failed jobs included)."""
+        files = self._files(self.exp_dir(experiment, profile) / METADATA)
+        table = self._read_files(files, METADATA_SCHEMA)
+        return table if table is not None else METADATA_SCHEMA.empty_table()
+
+    def records(self, experiment: str, profile: str) -> dict[str, dict[str, Any]]:
+        """job_id -> metadata row as a dict."""
+        return {row["job_id"]: row for row in self.metadata(experiment, profile).to_pylist()}
+
+    def _tables_readable(self, experiment: str, profile: str, record: Mapping[str, Any],
+                         quarantine: bool) -> bool:
+        ok = True
+        for table in record["tables"] or []:
+            path = self.table_path(experiment, profile, table, record["job_id"])
+            try:
+                pq.read_metadata(path)
+            except (OSError, pa.ArrowException) as exc:
+                ok = False
+                if isinstance(exc, FileNotFoundError):
+                    self.problems.append(f"{path}: missing; job {record['job_id']} will rerun")
+                else:
+                    self._report(path, exc)
+                    if quarantine:
+                        self.quarantine(experiment, profile, path)
+        return ok
+
+    def completed(self, experiment: str, profile: str, *, verify: bool = True,
+                  quarantine: bool = False) -> dict[str, dict[str, Any]]:
+        """Jobs stored with status ok (and, with ``verify``, readable table footers).
+
+        ``quarantine`` moves unreadable files aside so the job reruns (used by `hebbx run`).
+        """
+        if quarantine:
+            self._quarantine_bad_metadata(experiment, profile)
+        out = {}
+        for job_id, rec in self.records(experiment, profile).items():
+            if rec["status"] != "ok":
+                continue
+            if verify and not self._tables_readable(experiment, profile, rec, quarantine):
+                continue
+            out[job_id] = rec
+        return out
+
+    def is_completed(self, experiment: str, profile: str, job_id: str) -> bool:
+        path = self.exp_dir(experiment, profile) / METADATA / f"{job_id}.parquet"
+        try:
+            rows = pq.read_table(path, schema=METADATA_SCHEMA).to_pylist()
+        except FileNotFoundError:
+            return False
+        except (OSError, pa.ArrowException) as exc:
+            self._report(path, exc)
+            return False
+        return bool(rows) and rows[0]["status"] == "ok" and self._tables_readable(
+            experiment, profile, rows[0], quarantine=False)
+
+    def _quarantine_bad_metadata(self, experiment: str, profile: str) -> None:
+        for path in self._files(self.exp_dir(experiment, profile) / METADATA):
+            try:
+                pq.read_metadata(path)
+            except (OSError, pa.ArrowException) as exc:
+                self._report(path, exc)
+                self.quarantine(experiment, profile, path)
+
+    def quarantine(self, experiment: str, profile: str, path: Path) -> Path:
+        """Move an unreadable file to corrupt/<table>/ so a rerun replaces it."""
+        base = self.exp_dir(experiment, profile)
+        target = base / "corrupt" / path.parent.name / path.name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        n = 1
+        while target.exists():
+            target = target.with_name(f"{path.name}.{n}")
+            n += 1
+        os.replace(path, target)
+        self.problems.append(f"{path}: moved aside to {target}")
+        return target
+
+    # ------------------------------------------------------------------ writing
+
+    def commit(self, experiment: str, profile: str, job_id: str,
+               tables: Mapping[str, pa.Table], meta: Mapping[str, Any],
+               label_columns: Mapping[str, str] | None = None) -> None:
+        """Store a finished job: each table atomically, then its metadata row (the commit).
+
+        ``label_columns`` (axis -> label) are added to every table as string columns beside
+        ``job_id`` so the files are self-describing for pandas / polars / DuckDB.
+        """
+        for name in tables:
+            if name in RESERVED_DIRS or name.startswith((".", "_")) or "/" in name:
+                raise StoreError(f"table name {name!r} is reserved or not a plain name")
+        for name, table in tables.items():
+            write_parquet_atomic(self.table_path(experiment, profile, name, job_id),
+                                 _with_labels(table, job_id, label_columns or {}))
+        row = dict(meta, job_id=job_id, status="ok", tables=sorted(tables),
+                   rows=json.dumps({k: t.num_rows for k, t in sorted(tables.items())}))
+        self._write_metadata(experiment, profile, row)
+
+    def record_failure(self, experiment: str, profile: str, job_id: str,
+                       meta: Mapping[str, Any]) -> None:
+        row = dict(meta, job_id=job_id, status="failed", tables=[], rows="{}")
+        self._write_metadata(experiment, profile, row)
+
+    def _write_metadata(self, experiment: str, profile: str, row: Mapping[str, Any]) -> None:
+        full = {f.name: row.get(f.name) for f in METADATA_SCHEMA}
+        table = pa.Table.from_pylist([full], schema=METADATA_SCHEMA)
+        write_parquet_atomic(
+            self.exp_dir(experiment, profile) / METADATA / f"{row['job_id']}.parquet", table)
+
+    def clear_checkpoint(self, experiment: str, profile: str, job_id: str) -> None:
+        shutil.rmtree(self.checkpoint_dir(experiment, profile, job_id), ignore_errors=True)
+
+    # ------------------------------------------------------------------ locks
+
+    def try_lock(self, experiment: str, profile: str, job_id: str) -> JobLock | None:
+        """Take the job's lock without waiting; None when another process holds it."""
+        path = self.exp_dir(experiment, profile) / "locks" / f"{job_id}.lock"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # Lock files are never unlinked: removing one while another process opens it would
+        # let two processes lock different inodes under the same name.
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            os.close(fd)
+            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                return None
+            raise
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()} {socket.gethostname()}\n".encode())
+        return JobLock(path, fd)
+
+    def running(self, experiment: str, profile: str) -> set[str]:
+        """Job ids whose lock some process holds right now."""
+        locks = self.exp_dir(experiment, profile) / "locks"
+        held = set()
+        for path in locks.glob("*.lock") if locks.is_dir() else []:
+            fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+                fcntl.flock(fd, fcntl.LOCK_UN)
+            except OSError:
+                held.add(path.stem)
+            finally:
+                os.close(fd)
+        return held
+
+    # ------------------------------------------------------------------ reading
+
+    def table_names(self, experiment: str, profile: str) -> list[str]:
+        base = self.exp_dir(experiment, profile)
+        if not base.is_dir():
+            return []
+        return sorted(p.name for p in base.iterdir()
+                      if p.is_dir() and p.name not in RESERVED_DIRS and not p.name.startswith("."))
+
+    def read_table(self, experiment: str, profile: str, table: str,
+                   job_ids: Iterable[str] | None = None) -> pa.Table | None:
+        """The rows of ``table`` from committed ok jobs (or only ``job_ids`` among them).
+
+        Unreadable files are reported in ``problems`` and skipped. None when no rows."""
+        if table == METADATA:
+            meta = self.metadata(experiment, profile)
+            return meta if meta.num_rows else None
+        committed = self.completed(experiment, profile, verify=False)
+        wanted = committed.keys() if job_ids is None else [j for j in job_ids if j in committed]
+        directory = self.exp_dir(experiment, profile) / table
+        return self._read_files(self._files(directory, sorted(wanted)))
+
+
+def _with_labels(table: pa.Table, job_id: str, labels: Mapping[str, str]) -> pa.Table:
+    n = table.num_rows
+    if "job_id" in table.column_names:
+        raise StoreError("a task table may not have its own 'job_id' column")
+    columns = {"job_id": pa.array([job_id] * n, pa.string())}
+    for axis, label in labels.items():
+        name = axis if axis not in table.column_names else f"matrix_{axis}"
+        columns[name] = pa.array([label] * n, pa.string())
+    out = table
+    for i, (name, col) in enumerate(columns.items()):
+        out = out.add_column(i, name, col)
+    return out
