@@ -58,39 +58,36 @@ def fast_tanh(v):
 
 
 @jit()
-def forward_update(x, w, rules, sizes, plastic, mu, act_a, act_b, out):
+def forward_update(x, w, rules, sizes, plastic, mu, act, acc, out):
     """Forward x (n_in, B) through weights w (P, B); then, if plastic, the ABCD update in place:
     dW[o, k] = mu * (A post_o pre_k + B pre_k + C post_o + D) with pre = the layer's input and
     post = its output. Each layer is updated right after its own forward, which equals
     updating after the whole pass since no layer's forward reads another's weights; the
     action therefore uses the weights from before the update. Writes outputs to out
-    (n_out, B); act_a, act_b are scratch (max width, B)."""
+    (n_out, B). Scratch: act (n_layers + 1, max width, B) keeps every layer's activations
+    (one buffer per layer, indexed, never swapped or sliced: views cost reference counting
+    in the innermost loops), acc (B,)."""
     n_layers = sizes.size - 1
     n_params = w.shape[0]
     n_members = w.shape[1]
     for k in range(sizes[0]):
         for b in range(n_members):
-            act_a[k, b] = x[k, b]
+            act[0, k, b] = x[k, b]
     off = 0
-    src = act_a
-    dst = act_b
     for layer in range(n_layers):
         n_in = sizes[layer]
         n_out = sizes[layer + 1]
         for o in range(n_out):
-            acc = dst[o]
-            acc[:] = 0.0
             row = off + o * n_in
-            for k in range(n_in):
-                wk = w[row + k]
-                pre = src[k]
-                for b in range(n_members):
-                    acc[b] += wk[b] * pre[b]
             for b in range(n_members):
-                acc[b] = fast_tanh(acc[b])
+                acc[b] = 0.0
+            for k in range(n_in):
+                for b in range(n_members):
+                    acc[b] += w[row + k, b] * act[layer, k, b]
+            for b in range(n_members):
+                act[layer + 1, o, b] = fast_tanh(acc[b])
         if plastic:
             for o in range(n_out):
-                post = dst[o]
                 row = off + o * n_in
                 for k in range(n_in):
                     p = row + k
@@ -98,17 +95,20 @@ def forward_update(x, w, rules, sizes, plastic, mu, act_a, act_b, out):
                     rb = mu * rules[n_params + p]
                     rc = mu * rules[2 * n_params + p]
                     rd = mu * rules[3 * n_params + p]
-                    wk = w[p]
-                    pre = src[k]
                     for b in range(n_members):
-                        wk[b] += ra * post[b] * pre[b] + rb * pre[b] + rc * post[b] + rd
+                        post = act[layer + 1, o, b]
+                        pre = act[layer, k, b]
+                        w[p, b] += ra * post * pre + rb * pre + rc * post + rd
         off += n_out * n_in
-        tmp = src
-        src = dst
-        dst = tmp
     for o in range(sizes[n_layers]):
         for b in range(n_members):
-            out[o, b] = src[o, b]
+            out[o, b] = act[n_layers, o, b]
+
+
+def scratch(sizes, n_members: int):
+    """(act, acc) buffers for forward_update."""
+    width = int(max(sizes))
+    return np.zeros((len(sizes), width, n_members)), np.zeros(n_members)
 
 
 def batch_forward_update(x, weights, rules, sizes, plastic: bool, mu: float = 0.1):
@@ -116,11 +116,8 @@ def batch_forward_update(x, weights, rules, sizes, plastic: bool, mu: float = 0.
     when plastic (rules: flat [A|B|C|D] shared by all members, or empty)."""
     sizes = np.asarray(sizes, dtype=np.int64)
     xt = np.ascontiguousarray(np.asarray(x, dtype=np.float64).T)
-    width = int(sizes.max())
-    n_members = xt.shape[1]
-    act_a = np.empty((width, n_members))
-    act_b = np.empty((width, n_members))
-    out = np.empty((int(sizes[-1]), n_members))
+    act, acc = scratch(sizes, xt.shape[1])
+    out = np.empty((int(sizes[-1]), xt.shape[1]))
     rules = np.ascontiguousarray(rules, dtype=np.float64)
-    forward_update(xt, weights, rules, sizes, bool(plastic), float(mu), act_a, act_b, out)
+    forward_update(xt, weights, rules, sizes, bool(plastic), float(mu), act, acc, out)
     return out.T.copy()

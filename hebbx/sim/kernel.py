@@ -195,19 +195,19 @@ def _resolve_collisions(pos, n, min_d, iterations, use_grid, cell_start, cell_it
 
 
 @jit(inline="always")
-def _noisy(value, std, s, spare):
-    return value + std * normal(s, spare)
+def _noisy(value, std, s):
+    return value + std * normal(s)
 
 
 @jit(parallel=True)
-def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng, spare,
+def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng,
               fitness_sum, t0, n_steps, fp, ip, sizes, switch_thresholds, switch_probs,
               rec_pos, rec_heading, rec_light, rec_weights, rec_inputs):
     """Advance all worlds n_steps from step index t0, in place.
 
     Shapes: pos (W, N, 2), heading (W, N), prev_out (W, 2, N), weights (W, P, N) (robot
     innermost, see hebbx.control.network), rules (W, 4 * P) or (W, 0), weight_sets (W, G, P)
-    (G = 0 unless switching), group (W, N), rng (W, 4) uint64, spare (W, 2), fitness_sum
+    (G = 0 unless switching), group (W, N), rng (W, 4) uint64, fitness_sum
     (W,); records (W, R, N, ...) with R = 0 when off, else one row per `record_every`
     steps (weights and network inputs as at the start of the step, before its update).
     """
@@ -242,8 +242,8 @@ def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng, s
         best_j = np.empty((n, 4), dtype=np.int64)
         inputs = np.empty((n_in, n))
         light_now = np.empty(n)
-        act_a = np.empty((max_width, n))
-        act_b = np.empty((max_width, n))
+        act = np.zeros((sizes.size, max_width, n))
+        acc = np.empty(n)
         out = np.empty((2, n))
         cell_start = np.empty(4 * n + 2, dtype=np.int64)
         cell_items = np.empty(n, dtype=np.int64)
@@ -253,7 +253,6 @@ def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng, s
         p = pos[w]
         h = heading[w]
         s = rng[w]
-        sp = spare[w]
         wts = weights[w]
         rls = rules[w]
         for step in range(t0, t0 + n_steps):
@@ -289,7 +288,7 @@ def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng, s
                 mean_light += true_light
                 reading = true_light
                 if noise:
-                    reading = _noisy(reading, fp[F_LIGHT_STD], s, sp)
+                    reading = _noisy(reading, fp[F_LIGHT_STD], s)
                 for q in range(4):
                     j = best_j[i, q]
                     if fault_p > 0.0 and uniform(s) < fault_p:
@@ -298,14 +297,14 @@ def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng, s
                         d = math.sqrt(best_d2[i, q])
                         rel = wrap_angle(h[j] - h[i])
                         if noise:
-                            d = _noisy(d, fp[F_DIST_STD], s, sp)
-                            rel = wrap_angle(_noisy(rel, fp[F_HEAD_STD], s, sp))
+                            d = _noisy(d, fp[F_DIST_STD], s)
+                            rel = wrap_angle(_noisy(rel, fp[F_HEAD_STD], s))
                     else:
                         d = empty_d
                         rel = 0.0
                         if noise and noise_empty:
-                            d = _noisy(d, fp[F_DIST_STD], s, sp)
-                            rel = wrap_angle(_noisy(rel, fp[F_HEAD_STD], s, sp))
+                            d = _noisy(d, fp[F_DIST_STD], s)
+                            rel = wrap_angle(_noisy(rel, fp[F_HEAD_STD], s))
                     inputs[q, i] = d - 1.0
                     inputs[4 + q, i] = rel / math.pi
                 inputs[8, i] = reading / 127.5 - 1.0
@@ -339,7 +338,7 @@ def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng, s
                         for q in range(n_params):
                             rec_weights[w, r, i, q] = wts[q, i]
             # --- 3. act (and learn) for all robots at once, 4. move ---
-            forward_update(inputs, wts, rls, sizes, plastic, fp[F_MU], act_a, act_b, out)
+            forward_update(inputs, wts, rls, sizes, plastic, fp[F_MU], act, acc, out)
             for i in range(n):
                 prev_out[w, 0, i] = out[0, i]
                 prev_out[w, 1, i] = out[1, i]

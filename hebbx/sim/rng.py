@@ -1,9 +1,11 @@
 """Per-world random streams inside the compiled kernel.
 
-Each world owns a xoshiro256** state (4 x uint64) seeded from a numpy SeedSequence, plus one
-cached Gaussian (Marsaglia's polar method makes two at a time). Because every world draws only
-from its own stream, results are independent of the thread count and of how worlds are batched;
-the state is plain arrays, so it checkpoints with the rest of the simulation state.
+Each world owns a xoshiro256** state (4 x uint64) seeded from a numpy SeedSequence. Because
+every world draws only from its own stream, results are independent of the thread count and
+of how worlds are batched; the state is a plain array, so it checkpoints with the rest of the
+simulation state. Gaussians come from a 128-layer ziggurat (Marsaglia and Tsang 2000, in
+Doornik's 2005 formulation): one 64-bit draw and one comparison for 98.8% of samples, where
+the polar method needs two draws, a log and a square root for each pair.
 """
 
 from __future__ import annotations
@@ -52,19 +54,53 @@ def uniform(s):
     return float(next_u64(s) >> uint64(11)) * _U53
 
 
+def _ziggurat_tables(blocks: int = 128, r: float = 3.442619855899, v: float = 9.91256303526217e-3):
+    """Layer edges x[i] (x[0] = v / f(r) for the base strip, x[1] = r, x[blocks] = 0) and
+    ratios x[i + 1] / x[i], for equal-area strips under exp(-x^2 / 2)."""
+    x = np.zeros(blocks + 1)
+    f = math.exp(-0.5 * r * r)
+    x[0] = v / f
+    x[1] = r
+    for i in range(2, blocks):
+        x[i] = math.sqrt(-2.0 * math.log(v / x[i - 1] + f))
+        f = math.exp(-0.5 * x[i] * x[i])
+    ratio = x[1:] / x[:-1]
+    return x, ratio, r
+
+
+_ZIG_X, _ZIG_RATIO, _ZIG_R = _ziggurat_tables()
+
+
 @jit(inline="always")
-def normal(s, spare):
-    """Standard normal; spare = [has_spare, value] carries the polar method's second draw."""
-    if spare[0] != 0.0:
-        spare[0] = 0.0
-        return spare[1]
+def normal(s):
+    """Standard normal by the ziggurat: u in (-1, 1) from the top 53 bits, the layer from the
+    low 7 bits of the same draw."""
+    zx = _ZIG_X
+    zr = _ZIG_RATIO
     while True:
-        u = 2.0 * uniform(s) - 1.0
-        v = 2.0 * uniform(s) - 1.0
-        q = u * u + v * v
-        if 0.0 < q < 1.0:
-            break
-    f = math.sqrt(-2.0 * math.log(q) / q)
-    spare[0] = 1.0
-    spare[1] = v * f
-    return u * f
+        bits = next_u64(s)
+        u = 2.0 * (float(bits >> uint64(11)) * _U53) - 1.0
+        i = int(bits & uint64(127))
+        if abs(u) < zr[i]:
+            return u * zx[i]
+        if i == 0:  # the tail beyond r
+            while True:
+                x = math.log(1.0 - uniform(s)) / _ZIG_R
+                y = math.log(1.0 - uniform(s))
+                if -2.0 * y >= x * x:
+                    break
+            return x - _ZIG_R if u < 0.0 else _ZIG_R - x
+        x = u * zx[i]
+        f0 = math.exp(-0.5 * (zx[i] * zx[i] - x * x))
+        f1 = math.exp(-0.5 * (zx[i + 1] * zx[i + 1] - x * x))
+        if f1 + uniform(s) * (f0 - f1) < 1.0:
+            return x
+
+
+@jit()
+def normals(s, n):
+    """n draws from one stream (for tests and tools)."""
+    out = np.empty(n)
+    for k in range(n):
+        out[k] = normal(s)
+    return out

@@ -33,7 +33,6 @@ class SwarmState:
     weight_sets: np.ndarray  # (W, G, P), Baseline-A deployment only
     group: np.ndarray  # (W, N) int8, which weight set each robot runs
     rng: np.ndarray  # (W, 4) uint64, one stream per world
-    spare: np.ndarray  # (W, 2), cached Gaussian per stream
     fitness_sum: np.ndarray  # (W,), sum over steps of mean light / 255
     t: int = 0  # control steps done
 
@@ -123,7 +122,7 @@ def reset(cfg: WorldConfig, controller: Controller, genomes: np.ndarray, n_robot
     return SwarmState(
         pos=pos, heading=heading, prev_out=np.zeros((n_worlds, 2, n_robots)), weights=weights,
         rules=rules, weight_sets=weight_sets, group=group, rng=seed_states(kernel_streams),
-        spare=np.zeros((n_worlds, 2)), fitness_sum=np.zeros(n_worlds), t=0)
+        fitness_sum=np.zeros(n_worlds), t=0)
 
 
 @dataclass(frozen=True)
@@ -183,7 +182,7 @@ def rollout(cfg: WorldConfig, controller: Controller, state: SwarmState,
     rec_inputs = np.zeros((w, n_rec if record and record.inputs else 0, n, controller.sizes[0]))
     fp, ip = _kernel_params(cfg, controller, every)
     K.run_steps(state.pos, state.heading, state.prev_out, state.weights, state.rules,
-                state.weight_sets, state.group, state.rng, state.spare, state.fitness_sum,
+                state.weight_sets, state.group, state.rng, state.fitness_sum,
                 state.t, n_steps, fp, ip, np.asarray(controller.sizes, dtype=np.int64),
                 np.asarray(controller.switch_thresholds, dtype=np.float64),
                 np.asarray(controller.switch_probs, dtype=np.float64),

@@ -2,7 +2,6 @@
 
 import numba
 import numpy as np
-import pytest
 
 from hebbx.control import make_controller
 from hebbx.evolve import CMAConfig, run_cmaes
@@ -98,14 +97,15 @@ def test_evolve_task_resumes_mid_run_to_the_same_numbers(tmp_path):
     assert whole.drop_columns(["wall_s"]).equals(resumed.drop_columns(["wall_s"]))
 
 
-@pytest.mark.slow
 def test_short_evolution_improves():
-    ctrl = make_controller("baseline")
-    cfg = WorldConfig(trial_s=120.0)
-    records = run_cmaes(lambda g, s: (evaluate(ctrl, g, cfg, s, 10, 2), len(g)),
-                        ctrl.genome_size, ctrl.bounds, CMAConfig(population=12, generations=8),
+    """Start the swarm under the light: staying there (turning on the spot) is learnable in a
+    few generations; drifting away costs fitness. Minimising instead of maximising would make
+    the population worse, not better."""
+    ctrl = make_controller("mlp", depth=1, width=3)
+    cfg = WorldConfig(trial_s=60.0, spawn_radius=0.0, light_radius=4.0)
+    records = run_cmaes(lambda g, s: (evaluate(ctrl, g, cfg, s, 5, 2), len(g)),
+                        ctrl.genome_size, ctrl.bounds, CMAConfig(population=10, generations=15),
                         np.random.SeedSequence(5))
-    best = [r.best for r in records]
-    # the best of the last three generations beats the first generation's best
-    assert max(best[-3:]) > best[0]
-    assert records[-1].best_so_far >= max(best)
+    medians = [r.median for r in records]
+    assert np.mean(medians[-3:]) > np.mean(medians[:3]) + 0.01
+    assert records[-1].best_so_far == max(r.best for r in records)
