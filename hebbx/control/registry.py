@@ -30,6 +30,7 @@ class Controller:
     plastic: bool = False
     recurrent: bool = False
     groups: int = 1  # weight sets per genome (Baseline-A: 2 co-evolved sub-groups)
+    group_split: float = 0.5  # fraction of robots running weight set 0 (ratio retests)
     mu: float = 0.1  # Hebbian learning rate
     rule_bound: float = 5.0  # ABCD rules live in [-bound, bound]
     weight_init: str = "uniform"  # per robot U[-1, 1] (paper); normal_shared: N(0, 0.1), shared
@@ -48,6 +49,8 @@ class Controller:
             raise ValueError("groups: plastic controllers have one rule set")
         if len(self.switch_probs) != len(self.switch_thresholds) + 1:
             raise ValueError("switch_probs: need one probability per light band")
+        if not 0.0 <= self.group_split <= 1.0:
+            raise ValueError(f"group_split: must be in [0, 1], got {self.group_split}")
 
     @property
     def n_weights(self) -> int:
@@ -95,8 +98,10 @@ class Controller:
             return weights, genome.copy(), np.zeros((0, p)), group
         sets = genome.reshape(self.groups, p)
         if self.groups > 1:
-            # exact 50/50 (or as even as n allows) random sub-group assignment
-            group = (rng.permutation(n_robots) % self.groups).astype(np.int8)
+            # exactly round(split * n) robots run set 0, chosen at random (50/50 by default)
+            n_first = int(round(self.group_split * n_robots))
+            group = np.ones(n_robots, dtype=np.int8)
+            group[rng.permutation(n_robots)[:n_first]] = 0
         weights = sets[group].copy()
         weight_sets = sets.copy() if self.switch_interval_s > 0 else np.zeros((0, p))
         return weights, np.zeros(0), weight_sets, group

@@ -131,3 +131,32 @@ def test_network_tanh_matches_math_tanh_over_a_wide_range():
     inputs[:, 0] = 1.0
     out = batch_forward_update(inputs, weights, np.zeros(0), ctrl.sizes, False)
     np.testing.assert_allclose(out[:, 0], [math.tanh(v) for v in xs], rtol=0, atol=4e-16)
+
+
+def test_baseline_a_ratio_retests_fix_the_sub_group_sizes():
+    genome = np.concatenate([np.zeros(180), np.ones(180)])
+    for split, n_first in ((1.0, 20), (0.75, 15), (0.25, 5), (0.0, 0)):
+        ctrl = make_controller("baseline_a", group_split=split)
+        _, _, _, group = ctrl.init_robots(genome, 20, np.random.default_rng(1))
+        assert (group == 0).sum() == n_first
+
+
+def test_baseline_a_switch_follows_the_light_bands():
+    """Deployed Baseline-A re-draws its network from the light reading: P(network 0) is
+    1.0 above 229, 0.75 in (178, 229], 0.5 in (127, 178], 0.25 at or below 127."""
+    ctrl = make_controller("baseline_a", switch_interval_s=0.1)
+    genome = np.concatenate([np.zeros(180), np.ones(180)])
+    cfg = WorldConfig(noise=False, fault_prob=0.0, v_bias=0.0, collisions=False)
+    # radius r from the centre reads 255 (1 - r / 15): pick one point per band
+    for light, p_first in ((240.0, 1.0), (200.0, 0.75), (150.0, 0.5), (100.0, 0.25)):
+        r = 15.0 * (1 - light / 255.0)
+        n_worlds = 2000
+        state = reset(cfg, ctrl, np.tile(genome, (n_worlds, 1)), 1,
+                      np.random.SeedSequence(int(light)).spawn(n_worlds))
+        state.pos[:] = (15.0 + r, 15.0)
+        out, _ = rollout(cfg, ctrl, state, 1)
+        share = (out.group == 0).mean()
+        sd = np.sqrt(p_first * (1 - p_first) / n_worlds) + 1e-9
+        assert abs(share - p_first) <= 5 * sd
+        # the robot runs the weights of the network it drew
+        np.testing.assert_array_equal(out.weights[:, 0, 0], out.group[:, 0].astype(float))
