@@ -12,3 +12,4 @@ app = typer.Typer(
 # Command modules register themselves on import; keep this list in pipeline order.
 from hebbx.cli import core_commands  # noqa: E402,F401
 from hebbx.cli import run_commands  # noqa: E402,F401
+from hebbx.cli import figure_commands  # noqa: E402,F401

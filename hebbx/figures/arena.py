@@ -1,0 +1,129 @@
+"""Arena figures: light maps, and swarm trajectories over them (start and end marks).
+
+A dynamic world (cfg.switch_time_s set) is drawn as two panels, before and after the switch,
+each over the map in force then; robots' positions at the switch are marked in both.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hebbx.figures.common import DEFAULT_OUT, new_figure, save
+from hebbx.sim.config import WorldConfig, preset
+from hebbx.sim.maps import light_grid
+
+LIGHT_CMAP = "inferno"
+MAP_TITLES = {"circular": "Circular", "linear": "Linear", "bimodal": "Bi-modal",
+              "rosenbrock": "Rosenbrock"}
+START_STYLE = {"marker": "^", "s": 22, "c": "#2ca02c", "edgecolors": "k", "linewidths": 0.4}
+END_STYLE = {"marker": "*", "s": 40, "c": "#ffd700", "edgecolors": "k", "linewidths": 0.4}
+SWITCH_STYLE = {"marker": "X", "s": 22, "c": "#00bfff", "edgecolors": "k", "linewidths": 0.4}
+
+
+def draw_light_map(ax, cfg: WorldConfig, t_step: int = 0, resolution: float | None = None):
+    """The light map in force at control step t_step as an image; returns the image."""
+    res = resolution or cfg.arena_size / 300
+    xs, ys, values = light_grid(cfg, res, t_step)
+    half = res / 2
+    image = ax.imshow(values, origin="lower", cmap=LIGHT_CMAP, vmin=0, vmax=255,
+                      extent=(xs[0] - half, xs[-1] + half, ys[0] - half, ys[-1] + half),
+                      interpolation="nearest")
+    ax.set_xlim(0, cfg.arena_size)
+    ax.set_ylim(0, cfg.arena_size)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    return image
+
+
+def plot_light_maps(out_dir: str | Path = DEFAULT_OUT, name: str = "light_maps",
+                    arenas: Sequence[str] = ("circular", "linear", "bimodal", "rosenbrock"),
+                    ) -> list[Path]:
+    """The light maps side by side with one shared colour bar."""
+    fig = new_figure(3.0 * len(arenas) + 0.8, 3.2)
+    axes = fig.subplots(1, len(arenas), squeeze=False)[0]
+    image = None
+    for ax, arena in zip(axes, arenas, strict=True):
+        cfg = preset(arena)
+        image = draw_light_map(ax, cfg)
+        ax.set_title(MAP_TITLES.get(cfg.light_map, arena), fontsize=10)
+    fig.colorbar(image, ax=list(axes), label="light (0..255)", shrink=0.85)
+    return save(fig, out_dir, name)
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Positions of one trial, with the world they ran in."""
+
+    label: str
+    pos: np.ndarray  # (R, N, 2)
+    times_s: np.ndarray  # (R,) time of each record
+    cfg: WorldConfig
+
+    def __post_init__(self) -> None:
+        pos = np.asarray(self.pos)
+        if pos.ndim != 3 or pos.shape[2] != 2:
+            raise ValueError(f"{self.label}: pos must be (R, N, 2), got {pos.shape}")
+        if np.shape(self.times_s) != (pos.shape[0],):
+            raise ValueError(f"{self.label}: times_s must have {pos.shape[0]} entries")
+
+
+def _draw_paths(ax, pos: np.ndarray, start_style: dict, end_style: dict,
+                line_colour: str = "#e0f3ff") -> None:
+    for robot in range(pos.shape[1]):
+        ax.plot(pos[:, robot, 0], pos[:, robot, 1], color=line_colour, lw=0.6, alpha=0.75)
+    ax.scatter(pos[0, :, 0], pos[0, :, 1], zorder=3, **start_style)
+    ax.scatter(pos[-1, :, 0], pos[-1, :, 1], zorder=4, **end_style)
+
+
+def _panels(tr: Trajectory) -> list[tuple[str, np.ndarray, int, dict, dict]]:
+    """(title, positions, map step, start style, end style) for each panel of a trajectory."""
+    cfg = tr.cfg
+    switch_s = cfg.switch_time_s
+    if switch_s is None or not (tr.times_s[0] < switch_s <= tr.times_s[-1]):
+        return [(tr.label, tr.pos, 0, START_STYLE, END_STYLE)]
+    cut = int(np.searchsorted(tr.times_s, switch_s))  # first record at or after the switch
+    before = tr.pos[:cut + 1] if cut < len(tr.times_s) else tr.pos
+    after = tr.pos[cut:]
+    return [(f"{tr.label}: 0-{switch_s:g} s", before, 0, START_STYLE, SWITCH_STYLE),
+            (f"{tr.label}: {switch_s:g}-{cfg.trial_s:g} s", after, cfg.switch_step,
+             SWITCH_STYLE, END_STYLE)]
+
+
+def plot_trajectories(trials: Sequence[Trajectory] | Sequence[Sequence[Trajectory]],
+                      out_dir: str | Path = DEFAULT_OUT, name: str = "trajectories",
+                      ) -> list[Path]:
+    """Each trial over its light map (two panels for a dynamic world): start as green
+    triangles, end as yellow stars, positions at the switch as blue crosses. A flat list is
+    one row; a list of lists gives one row per inner list (e.g. a row per method)."""
+    rows = [list(trials)] if trials and isinstance(trials[0], Trajectory) else \
+        [list(row) for row in trials]
+    if not rows or not all(rows):
+        raise ValueError("trajectories: no trials to draw")
+    panel_rows = [[(tr, q) for tr in row for q in _panels(tr)] for row in rows]
+    n_cols = max(len(r) for r in panel_rows)
+    fig = new_figure(3.1 * n_cols + 0.9, 3.2 * len(rows) + 0.4)
+    axes = fig.subplots(len(rows), n_cols, squeeze=False)
+    image = None
+    for r, panels in enumerate(panel_rows):
+        for c in range(n_cols):
+            ax = axes[r, c]
+            if c >= len(panels):
+                ax.set_axis_off()
+                continue
+            tr, (title, pos, map_step, start, end) = panels[c]
+            image = draw_light_map(ax, tr.cfg, map_step)
+            _draw_paths(ax, pos, start, end)
+            ax.set_title(title, fontsize=9)
+    first = axes[0, 0]
+    handles = [first.scatter([], [], label="start", **START_STYLE),
+               first.scatter([], [], label="end", **END_STYLE)]
+    if any(len(_panels(tr)) > 1 for row in rows for tr in row):
+        handles.append(first.scatter([], [], label="at switch", **SWITCH_STYLE))
+    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=8)
+    fig.colorbar(image, ax=axes.ravel().tolist(), label="light (0..255)", shrink=0.85)
+    return save(fig, out_dir, name)
