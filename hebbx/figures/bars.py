@@ -10,6 +10,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
+from matplotlib.patches import Patch
 
 from hebbx.figures.common import (
     DEFAULT_OUT,
@@ -48,22 +49,27 @@ def plot_reality_gap(table, out_dir: str | Path = DEFAULT_OUT, name: str = "real
     ax = fig.add_subplot()
     x = np.arange(len(sim))
     width = 0.38 if real else 0.6
-    real_labelled = False
+    n_real = 0
     for i, (m, v) in enumerate(sim.items()):
         sd = v.std(ddof=1) if v.size > 1 else 0.0
         ax.bar(x[i] - (width / 2 if real else 0), v.mean(), width, yerr=sd, capsize=3,
-               color=colours[m], alpha=0.45, hatch="//", edgecolor=colours[m],
-               label=f"simulation (N = {v.size})" if i == 0 else None)
+               color=colours[m], alpha=0.45, hatch="//", edgecolor=colours[m])
         if real and m in real:
             r = np.asarray(real[m], dtype=np.float64)
             rsd = r.std(ddof=1) if r.size > 1 else 0.0
             ax.bar(x[i] + width / 2, r.mean(), width, yerr=rsd, capsize=3, color=colours[m],
-                   edgecolor="k", linewidth=0.5,
-                   label=None if real_labelled else f"real robots (N = {r.size})")
-            real_labelled = True
+                   edgecolor="k", linewidth=0.5)
+            n_real = max(n_real, r.size)
     ax.set_xticks(x, [method_label(m) for m in sim])
     ax.set_ylabel("fitness (mean ± std)")
     ax.set_title("Reality-gap arena (8 x 8 m, 10 robots)", fontsize=9)
     ax.grid(axis="y", alpha=0.3)
-    ax.legend(fontsize=8)
+    # neutral legend patches: the bars' colours are the methods'
+    n_sim = max(v.size for v in sim.values())
+    handles = [Patch(facecolor="#bbbbbb", edgecolor="#777777", hatch="//",
+                     label=f"simulation (N = {n_sim})")]
+    if n_real:
+        handles.append(Patch(facecolor="#555555", edgecolor="k",
+                             label=f"real robots (N = {n_real})"))
+    ax.legend(handles=handles, fontsize=8)
     return save(fig, out_dir, name)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 from scipy import stats
 
@@ -219,5 +220,7 @@ def plot_marl_curves(table, out_dir: str | Path = DEFAULT_OUT, name: str = "marl
         ax.set_xlabel("timesteps")
         ax.set_ylabel("episode return")
         ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 3))
-        ax.legend(fontsize=8, loc="lower right")
+        handles, _ = ax.get_legend_handles_labels()
+        handles.append(Line2D([], [], color="#555555", ls=":", label="best run"))
+        ax.legend(handles=handles, fontsize=8, loc="lower right")
     return save(fig, out_dir, name)
