@@ -9,7 +9,5 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
-# Command modules register themselves on import; keep this list in pipeline order.
-from hebbx.cli import core_commands  # noqa: E402,F401
-from hebbx.cli import run_commands  # noqa: E402,F401
-from hebbx.cli import figure_commands  # noqa: E402,F401
+# Command modules register themselves on import (help lists them in this order).
+from hebbx.cli import core_commands, figure_commands, run_commands  # noqa: E402,F401
