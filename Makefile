@@ -31,6 +31,15 @@ test: $(STAMP)
 bench: $(CORE_STAMP)
 	$(BIN)/hebbx bench
 
+# Every paper experiment (references run first), then every table and figure, into results/.
+# PROFILE=ci (default) is the small budget CI runs; PROFILE=paper is the paper's budget.
+PAPER_SPECS := experiments/evolution.toml experiments/evolution_single.toml \
+	experiments/architecture.toml experiments/scalability.toml experiments/flexibility.toml \
+	experiments/reality_gap.toml experiments/ratios.toml experiments/dynamics.toml
+paper-tables: $(STAMP)
+	$(BIN)/hebbx run $(PAPER_SPECS) --profile $(PROFILE)
+	$(BIN)/hebbx tables $(PAPER_SPECS) --profile $(PROFILE)
+
 lint: $(CORE_STAMP)
 	$(BIN)/ruff check hebbx tests benchmarks
 
