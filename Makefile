@@ -39,6 +39,7 @@ PAPER_SPECS := experiments/evolution.toml experiments/evolution_single.toml \
 paper-tables: $(STAMP)
 	$(BIN)/hebbx run $(PAPER_SPECS) --profile $(PROFILE)
 	$(BIN)/hebbx tables $(PAPER_SPECS) --profile $(PROFILE)
+	$(BIN)/hebbx figures paper --profile $(PROFILE) $(if $(filter ci,$(PROFILE)),--trial-s 60)
 
 lint: $(CORE_STAMP)
 	$(BIN)/ruff check hebbx tests benchmarks

@@ -10,4 +10,9 @@ app = typer.Typer(
 )
 
 # Command modules register themselves on import (help lists them in this order).
-from hebbx.cli import core_commands, figure_commands, run_commands  # noqa: E402,F401
+from hebbx.cli import (  # noqa: E402,F401
+    core_commands,
+    figure_commands,
+    paper_commands,
+    run_commands,
+)

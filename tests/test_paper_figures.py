@@ -1,0 +1,61 @@
+"""`hebbx figures paper` draws every figure from a small stored set of experiments."""
+
+from pathlib import Path
+
+from typer.testing import CliRunner
+
+from hebbx.cli import app
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+EVOLUTION = """
+[experiment]
+name = "evolution"
+kind = "evolve"
+seed = 1
+[settings]
+population = 4
+generations = 2
+repeats = 1
+swarm_size = 5
+world = {arena = "circular", trial_s = 10.0}
+[matrix]
+controller = ["hebbian", "baseline"]
+run = 2
+"""
+
+REALITY = """
+[experiment]
+name = "reality_gap"
+kind = "retest"
+seed = 2
+[settings]
+repetitions = 3
+swarm_size = 4
+world = {arena = "reality_gap", trial_s = 10.0}
+[matrix]
+controller = ["best:evolution/baseline", "best:evolution/hebbian"]
+"""
+
+
+def test_paper_figures_from_a_small_store(tmp_path: Path):
+    runner = CliRunner()
+    results = tmp_path / "results"
+    for name, text in (("evolution", EVOLUTION), ("reality_gap", REALITY)):
+        spec = tmp_path / f"{name}.toml"
+        spec.write_text(text)
+        res = runner.invoke(app, ["run", str(spec), "--results", str(results), "-j", "0"])
+        assert res.exit_code == 0, res.output
+    out = tmp_path / "figs"
+    res = runner.invoke(app, ["figures", "paper", "--results", str(results), "--out", str(out),
+                              "--trial-s", "10"])
+    assert res.exit_code == 0, res.output
+    for name in ("light_maps", "learning_curves", "trajectories", "weight_dynamics",
+                 "reality_gap"):
+        png = out / f"{name}.png"
+        data = png.read_bytes()
+        assert data[:8] == PNG and len(data) > 10_000, name
+        assert (out / f"{name}.pdf").stat().st_size > 1000
+    # what is not stored is said, not silently dropped
+    assert "skipped architecture grid" in res.output
+    assert "skipped MARL curves" in res.output
