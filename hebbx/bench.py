@@ -40,7 +40,7 @@ def _steps_per_second(cfg, controller, n_worlds, n_robots, steps, seed=0) -> flo
 
 
 def run_bench(steps: int = 600, threads: int | None = None,
-              echo: Callable[[str], None] = print) -> dict:
+              echo: Callable[[str], None] = print, generation: bool = True) -> dict:
     if threads is not None:
         numba.set_num_threads(threads)
     controller = make_controller("hebbian")
@@ -65,14 +65,16 @@ def run_bench(steps: int = 600, threads: int | None = None,
         figures["threading_layer"] = numba.threading_layer()
     except ValueError:
         pass
-    started = time.perf_counter()
-    genomes = np.random.default_rng(1).uniform(-1, 1, (30, controller.genome_size))
-    evaluate(controller, genomes, cfg, 1, swarm_size=20, repeats=3)
-    generation_s = time.perf_counter() - started
-    figures["generation_s"] = generation_s
-    figures["paper_run_s"] = 100 * generation_s
-    echo(f"one generation (30 x 3 trials x 20 robots x {cfg.n_steps} steps): "
-         f"{generation_s:.2f} s; a 100-generation paper run: {100 * generation_s / 60:.1f} min")
+    if generation:
+        started = time.perf_counter()
+        genomes = np.random.default_rng(1).uniform(-1, 1, (30, controller.genome_size))
+        evaluate(controller, genomes, cfg, 1, swarm_size=20, repeats=3)
+        generation_s = time.perf_counter() - started
+        figures["generation_s"] = generation_s
+        figures["paper_run_s"] = 100 * generation_s
+        echo(f"one generation (30 x 3 trials x 20 robots x {cfg.n_steps} steps): "
+             f"{generation_s:.2f} s; a 100-generation paper run: "
+             f"{100 * generation_s / 60:.1f} min")
     target = 5e6
     batch = figures["evolution batch 90 worlds x 20"]["robot_steps_per_s"]
     echo(f"target >= {target / 1e6:.0f} M robot-steps/s for the batch: "

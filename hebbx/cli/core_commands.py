@@ -49,11 +49,13 @@ def evolve(
         _fail(str(exc))
 
 
-@app.command(epilog="Example: hebbx simulate results/adhoc/evolve/hebbian-circular-s0 "
+@app.command(epilog="Example: hebbx simulate best:evolution/hebbian --profile ci "
                     "--arena linear --swarm-size 50 --reps 3")
 def simulate(
-    source: Annotated[str, typer.Argument(help="A run folder or generations.parquet (its best "
-                                               "genome), or a .json/.npy genome file.")],
+    source: Annotated[str, typer.Argument(help="A stored best or run (best:EXPERIMENT/LABEL, "
+                                               "run:EXPERIMENT/LABEL/RUN), a `hebbx evolve` "
+                                               "run folder or generations.parquet, or a "
+                                               ".json/.npy genome file.")],
     controller: Annotated[str | None, typer.Option(
         help="Controller kind; read from the run's metadata when omitted.")] = None,
     arena: Annotated[str, typer.Option()] = "circular",
@@ -61,6 +63,10 @@ def simulate(
     reps: Annotated[int, typer.Option(min=1)] = 3,
     trial_s: Annotated[float, typer.Option()] = 600.0,
     seed: Annotated[int, typer.Option()] = 0,
+    profile: Annotated[str, typer.Option("--profile", "-p",
+                                         help="Store profile for best:/run: sources.")]
+    = "default",
+    results: Annotated[Path, typer.Option(help="The results store.")] = Path("results"),
 ) -> None:
     """Retest a controller: fitness of `reps` fresh trials in an arena."""
     import numpy as np
@@ -69,7 +75,7 @@ def simulate(
     from hebbx.tasks.swarm import controller_from, trial_fitness, world_from
 
     try:
-        genome, ctrl_spec = load_genome(source, controller)
+        genome, ctrl_spec = load_genome(source, controller, profile, results)
         ctrl = controller_from(ctrl_spec)
         world = world_from({"arena": arena, "trial_s": trial_s})
     except (ValueError, FileNotFoundError, KeyError) as exc:
@@ -89,11 +95,13 @@ def bench(
     threads: Annotated[int | None, typer.Option(help="Numba threads (default: all).")] = None,
     json_out: Annotated[Path | None, typer.Option("--json", help="Also write figures here.")]
     = None,
+    generation: Annotated[bool, typer.Option(help="Also time one full paper generation.")]
+    = True,
 ) -> None:
     """Measure simulator speed: robot-steps/s for the evolution batch (90 worlds x 20 robots,
     Hebbian, noise and faults on), one world of 20, 100 and 1000 robots, and one generation."""
     from hebbx.bench import run_bench
 
-    figures = run_bench(steps=steps, threads=threads, echo=typer.echo)
+    figures = run_bench(steps=steps, threads=threads, echo=typer.echo, generation=generation)
     if json_out is not None:
         json_out.write_text(json.dumps(figures, indent=2))

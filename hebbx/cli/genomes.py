@@ -11,9 +11,14 @@ import pyarrow.parquet as pq
 from hebbx.cli.evolve_run import CONFIG_KEY
 
 
-def load_genome(source: str, controller: str | None) -> tuple[np.ndarray, dict]:
+def load_genome(source: str, controller: str | None, profile: str = "default",
+                results: Path = Path("results")) -> tuple[np.ndarray, dict]:
     """(genome, controller spec). A generations table gives its best genome over all
-    generations; its metadata names the controller."""
+    generations; its metadata names the controller. A store reference
+    ("best:evolution/hebbian", "run:evolution/hebbian/3") is resolved in `results` under
+    `profile`, exactly as retest specs resolve it."""
+    if source.startswith(("best:", "run:")):
+        return _from_store(source, profile, results)
     path = Path(source)
     if path.is_dir():
         path = path / "generations.parquet"
@@ -38,3 +43,14 @@ def load_genome(source: str, controller: str | None) -> tuple[np.ndarray, dict]:
     if spec is None:
         raise ValueError("the source does not name its controller: pass --controller")
     return genome, spec
+
+
+def _from_store(reference: str, profile: str, results: Path) -> tuple[np.ndarray, dict]:
+    from hebbx.spec import _Problem, parse_reference, resolve_reference
+    from hebbx.store import Store
+
+    try:
+        spec, genome, _ = resolve_reference(parse_reference(reference), profile, Store(results))
+    except _Problem as problem:
+        raise ValueError(problem.message) from None
+    return np.asarray(genome, dtype=np.float64), spec
