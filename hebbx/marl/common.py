@@ -127,19 +127,6 @@ def init_seed(seed_sequence: np.random.SeedSequence) -> int:
     return int(seed_sequence.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
 
 
-def child_sequence(seed_sequence: np.random.SeedSequence, index: int) -> np.random.SeedSequence:
-    """The ``index``-th child of ``seed_sequence``, without mutating its spawn counter.
-
-    ``SeedSequence.spawn`` advances the parent, so calling it on a resumed run would give other
-    children; this gives the same child every time.
-    """
-    return np.random.SeedSequence(
-        entropy=seed_sequence.entropy,
-        spawn_key=(*seed_sequence.spawn_key, index),
-        pool_size=seed_sequence.pool_size,
-    )
-
-
 @dataclass
 class ReplayBuffer:
     """A numpy ring buffer of joint transitions (all agents of one parallel step together)."""

@@ -19,7 +19,18 @@ mean of those sums over ``possible_agents``.
 
 Seeding: every ``reset`` receives an explicit integer seed, drawn by the caller from a numpy
 Generator (``draw_reset_seed``); PettingZoo's SISL environments reseed their ``np_random``
-from it, which makes an episode a pure function of (seed, policy).
+from it, which makes a multiwalker (Box2D) episode a pure function of (seed, policy).
+
+waterworld is not quite: pymunk's Chipmunk keys its cache of contacts by the shapes' memory
+addresses (``CP_HASH_PAIR((cpHashValue)a, (cpHashValue)b)`` in cpSpaceStep.c) and fires the
+"separate" callbacks, which waterworld's food/poison counters and respawns depend on, in that
+hash order. So an episode can depend on where the allocator put the shapes: measured here,
+one genome and seed replayed 4 times in a row on one env instance (30 steps, 5 pursuers)
+gave returns 8.84, 8.84, 6.46, 8.84. Most episodes replay exactly (a fresh process replaying
+the same calls gives the same numbers); those with simultaneous contacts on food may not.
+Waterworld results are therefore reproducible in distribution, not always bit for bit, and a
+resumed waterworld run may differ from an uninterrupted one. hebbx cannot fix this without
+changing the environment.
 """
 
 from __future__ import annotations

@@ -6,7 +6,8 @@ with all agents. After timestep t (counted from 1) the learner updates once on a
 ``t > learning_delay`` and the buffer holds a batch. Exploration noise is added to the actor
 outputs and the sum clipped to [-1, 1]; OU noise restarts at 0 with every episode. Each
 transition stores every agent's row (zeros for agents already done) and ``done`` = the env's
-termination flag (1 for agents already done); truncations bootstrap.
+termination flag (1 for agents already done); truncations bootstrap. ``max_episode_steps``
+(optional) also ends a training episode after that many steps, as a truncation.
 
 Evaluation, at timestep 0, every ``eval_every_steps`` and at the end of the budget: the mean of
 ``run_episode`` returns (per agent summed rewards, mean over agents: the metric of the evolved
@@ -14,10 +15,10 @@ controllers) of the noise-free actors over ``eval_episodes`` episodes. The evalu
 drawn once per run and reused at every evaluation, so the curve compares policies on the same
 episodes. Evaluation runs on its own env instance and consumes no training randomness.
 
-Randomness: from the caller's SeedSequence, child 0 seeds the network initialisation (a
-forked torch RNG; the global torch RNG is never touched and training draws nothing from
-torch), child 1 a numpy Generator for reset seeds, exploration noise, batch sampling and
-MATD3's target smoothing, child 2 the evaluation seeds.
+Randomness: from the caller's SeedSequence (children by ``hebbx.seeding.child``), child 0
+seeds the network initialisation (a forked torch RNG; the global torch RNG is never touched
+and training draws nothing from torch), child 1 a numpy Generator for reset seeds,
+exploration noise, batch sampling and MATD3's target smoothing, child 2 the evaluation seeds.
 
 Checkpoints (``checkpoint_path``): at the first episode end at least
 ``checkpoint_every_steps`` after the previous one, written with ``torch.save`` to a temporary
@@ -43,7 +44,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from hebbx.marl.common import ActionNoise, MARLConfig, ReplayBuffer, child_sequence
+from hebbx.marl.common import ActionNoise, MARLConfig, ReplayBuffer
 from hebbx.marl.envs import (
     action_dict,
     draw_reset_seed,
@@ -55,6 +56,7 @@ from hebbx.marl.envs import (
 )
 from hebbx.marl.maddpg import MADDPG
 from hebbx.marl.matd3 import MATD3
+from hebbx.seeding import child
 
 CHECKPOINT_FORMAT = 1
 RECORD_COLUMNS = (
@@ -102,6 +104,7 @@ def train(
     device: str | torch.device = "cpu",
     keep_buffer: bool = True,
     eval_max_steps: int | None = None,
+    max_episode_steps: int | None = None,
 ) -> dict[str, np.ndarray]:
     """Train for ``budget_steps`` timesteps; return the evaluation records as numpy columns.
 
@@ -111,7 +114,11 @@ def train(
     finished since the previous record, NaN if none), ``train_episodes``, ``n_updates``,
     ``wall_time`` (seconds since the run began, summed over resumed sessions).
     ``progress(step, budget_steps)`` is called after every evaluation.
+    ``max_episode_steps`` caps training episodes (the cap is a truncation: no ``done``);
+    ``eval_max_steps`` caps evaluation episodes.
     """
+    if max_episode_steps is not None and max_episode_steps < 1:
+        raise ValueError(f"train: max_episode_steps must be >= 1, got {max_episode_steps}")
     if budget_steps < 0 or eval_every_steps < 1 or eval_episodes < 1:
         raise ValueError(
             "train: need budget_steps >= 0, eval_every_steps >= 1 and eval_episodes >= 1"
@@ -124,12 +131,12 @@ def train(
             raise ValueError(
                 f"train: actions must lie in [-1, 1], got [{spec.act_low}, {spec.act_high}]"
             )
-        run = _Run(cfg, spec, seed_sequence, device, keep_buffer)
+        run = _Run(cfg, spec, seed_sequence, device, keep_buffer, max_episode_steps)
         ckpt = Path(checkpoint_path) if checkpoint_path is not None else None
         every = checkpoint_every_steps if checkpoint_every_steps is not None else eval_every_steps
         if ckpt is not None and ckpt.exists():
             run.load(ckpt)
-        eval_seeds = np.random.default_rng(child_sequence(seed_sequence, 2)).integers(
+        eval_seeds = np.random.default_rng(child(seed_sequence, 2)).integers(
             0, 2**31 - 1, size=eval_episodes
         )
         run.loop(
@@ -159,13 +166,15 @@ class _Run:
         seed_sequence: np.random.SeedSequence,
         device: str | torch.device,
         keep_buffer: bool,
+        max_episode_steps: int | None = None,
     ) -> None:
         self.cfg, self.spec, self.keep_buffer = cfg, spec, keep_buffer
+        self.max_episode_steps = max_episode_steps
         self.learner = make_learner(
-            cfg, spec.n_agents, spec.obs_dim, spec.act_dim, child_sequence(seed_sequence, 0), device
+            cfg, spec.n_agents, spec.obs_dim, spec.act_dim, child(seed_sequence, 0), device
         )
         self.buffer = ReplayBuffer(cfg.buffer_size, spec.n_agents, spec.obs_dim, spec.act_dim)
-        self.rng = np.random.default_rng(child_sequence(seed_sequence, 1))
+        self.rng = np.random.default_rng(child(seed_sequence, 1))
         self.noise = ActionNoise(cfg, spec.n_agents, spec.act_dim)
         self.fingerprint = {
             "cfg": cfg.to_dict(),
@@ -174,6 +183,7 @@ class _Run:
             "agents": list(spec.agents),
             "obs_dim": spec.obs_dim,
             "act_dim": spec.act_dim,
+            "max_episode_steps": max_episode_steps,
         }
         self.step = 0
         self.episodes = 0
@@ -200,6 +210,8 @@ class _Run:
         started, wall_before = time.perf_counter(), self.wall_time
         obs: dict[str, Any] | None = None  # None: an episode must start
         episode_return = np.zeros(spec.n_agents)
+        episode_steps = 0
+        cap = self.max_episode_steps
         while True:
             if (self.step % eval_every == 0 or self.step >= budget) and (
                 self.step != self.last_eval_step
@@ -215,6 +227,7 @@ class _Run:
                 obs, _ = env.reset(seed=draw_reset_seed(self.rng))
                 self.noise.reset()
                 episode_return = np.zeros(spec.n_agents)
+                episode_steps = 0
             live = list(env.agents)
             alive = np.array([a in live for a in agents])
             stacked = stack_obs(obs, agents, spec.obs_dim, live=live)
@@ -232,6 +245,7 @@ class _Run:
             )
             episode_return += reward
             self.step += 1
+            episode_steps += 1
             if (
                 self.step % cfg.learn_step == 0
                 and self.step > cfg.learning_delay
@@ -239,7 +253,7 @@ class _Run:
             ):
                 self.learner.update(self.buffer.sample(cfg.batch_size, self.rng), self.rng)
             obs = next_obs
-            if not env.agents:
+            if not env.agents or (cap is not None and episode_steps >= cap):
                 obs = None
                 self.pending_returns.append(float(episode_return.mean()))
                 self.episodes += 1
