@@ -59,3 +59,45 @@ def test_paper_figures_from_a_small_store(tmp_path: Path):
     # what is not stored is said, not silently dropped
     assert "skipped architecture grid" in res.output
     assert "skipped MARL curves" in res.output
+
+
+SCALABILITY = """
+[experiment]
+name = "scalability"
+kind = "retest"
+seed = 3
+[settings]
+repetitions = 3
+world = {arena = "circular", trial_s = 10.0}
+[matrix]
+controller = ["best:evolution/hebbian"]
+swarm_size = [10]
+"""
+
+
+def test_report_sets_stored_numbers_beside_the_papers(tmp_path: Path):
+    import numpy as np
+
+    from hebbx.store import Store
+
+    runner = CliRunner()
+    results = tmp_path / "results"
+    for name, text in (("evolution", EVOLUTION), ("scalability", SCALABILITY)):
+        spec = tmp_path / f"{name}.toml"
+        spec.write_text(text)
+        res = runner.invoke(app, ["run", str(spec), "--results", str(results), "-j", "0"])
+        assert res.exit_code == 0, res.output
+    readme = tmp_path / "README.md"
+    readme.write_text("intro\n<!-- paper-vs-hebbx:start -->\nold\n<!-- paper-vs-hebbx:end -->\n"
+                      "rest\n")
+    res = runner.invoke(app, ["report", "--profile", "default", "--results", str(results),
+                              "--readme", str(readme)])
+    assert res.exit_code == 0, res.output
+    text = readme.read_text()
+    assert text.startswith("intro\n") and text.endswith("rest\n") and "old" not in text
+    fitness = Store(results).read_table("scalability", "default", "trials")
+    fitness = fitness.column("fitness").to_numpy()
+    ours = f"{fitness.mean():.2f} ± {np.std(fitness, ddof=1):.3f} (N=3)"
+    hebbian_row = next(line for line in text.splitlines() if line.startswith("| Hebbian |"))
+    assert f"0.77 ± 0.020 \\| {ours}" in hebbian_row  # paper's 10-robot cell beside ours
+    assert "not run" in hebbian_row  # the 50/100/20 cells were not retested here

@@ -7,6 +7,7 @@ from typing import Annotated
 
 import typer
 
+from hebbx.cli import app
 from hebbx.cli.figure_commands import figures_app
 
 
@@ -29,3 +30,30 @@ def paper(
     out_dir = out if out is not None else results / "figures" / profile
     for path in paper_figures(Store(results), profile, out_dir, trial_s, echo=typer.echo):
         typer.echo(f"wrote {path}")
+
+
+@app.command(epilog="Example: hebbx report --profile paper --readme README.md")
+def report(
+    profile: Annotated[str, typer.Option("--profile", "-p", help="Store profile to read.")]
+    = "paper",
+    results: Annotated[Path, typer.Option(help="The results store.")] = Path("results"),
+    values: Annotated[Path | None, typer.Option(
+        help="The paper's numbers (default: hebbx/paper_values.toml).")] = None,
+    readme: Annotated[Path | None, typer.Option(
+        help="Rewrite this file's paper-vs-hebbx section (else print it).")] = None,
+) -> None:
+    """The paper's swarm tables beside hebbx's numbers from the store, for the README."""
+    from hebbx.report import PAPER_VALUES, paper_vs_hebbx, update_readme
+    from hebbx.store import Store
+
+    values = values or PAPER_VALUES
+    try:
+        text = paper_vs_hebbx(Store(results), profile, values)
+        if readme is None:
+            typer.echo(text)
+        else:
+            update_readme(readme, text)
+            typer.echo(f"updated {readme}")
+    except (OSError, ValueError) as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(2) from None
