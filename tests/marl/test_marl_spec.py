@@ -1,0 +1,64 @@
+"""experiments/marl.toml: the paper's matrix, canonical job configs, the ci profile into a store."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("pettingzoo")
+pytest.importorskip("torch")
+
+from hebbx.runner import RunOptions, run_plan  # noqa: E402
+from hebbx.spec import build_plan, load_spec  # noqa: E402
+from hebbx.store import Store  # noqa: E402
+
+SPEC = Path(__file__).resolve().parents[2] / "experiments" / "marl.toml"
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return load_spec(SPEC)
+
+
+def test_the_papers_matrix(spec):
+    plan = build_plan(spec, "default")
+    assert len(plan.jobs) == 2 * 4 * 30
+    points = {(j.labels["env"], j.labels["method"]) for j in plan.jobs}
+    assert points == {(e, m) for e in ("multiwalker", "waterworld")
+                      for m in ("hebbian", "baseline", "maddpg", "matd3")}
+    for job in plan.jobs:
+        c = job.config
+        assert c["budget_steps"] == 5_400_000 and c["episode_steps"] is None
+        method = c["method"]
+        # only the method's own settings stay in its config (and so in its job id)
+        own = "evolved" if method in ("hebbian", "baseline") else method
+        assert {"evolved", "maddpg", "matd3"} & set(c) == {own}
+        if own == "evolved":
+            assert (c["evolved"]["population"], c["evolved"]["sigma0"]) == (30, 1.0)
+        else:
+            assert c[own]["actor_hidden"] == [400, 300] and c[own]["learn_step"] == 100
+    assert len({j.id for j in plan.jobs}) == len(plan.jobs)
+
+
+def test_ci_profile_is_tiny(spec):
+    plan = build_plan(spec, "ci")
+    assert len(plan.jobs) == 2 * 4 * 2
+    assert all(j.config["budget_steps"] <= 1000 for j in plan.jobs)
+
+
+def test_ci_jobs_run_into_the_store(spec, tmp_path):
+    """One run of every method on multiwalker, through the runner, into a store."""
+    plan = build_plan(spec, "ci")
+    picked = tuple(j for j in plan.jobs
+                   if j.labels["env"] == "multiwalker" and j.labels["run"] == "0")
+    summary = run_plan(dataclasses.replace(plan, jobs=picked), Store(tmp_path),
+                       RunOptions(workers=0))
+    assert summary.completed == 4 and summary.ok
+    final = Store(tmp_path).read_table("marl", "ci", "final")
+    assert sorted(final.column("method").to_pylist()) == ["baseline", "hebbian", "maddpg",
+                                                          "matd3"]
+    assert set(final.column("step").to_pylist()) >= {400}
+    curve = Store(tmp_path).read_table("marl", "ci", "curve")
+    assert {"run", "method", "env", "step", "episode_return"} <= set(curve.column_names)
