@@ -8,9 +8,12 @@ back; workers only compute. So the store needs no shared filesystem on a cluster
 of the runner loses only the jobs in flight (their locks die with it, their checkpoints stay),
 and two runners on one store never run the same job.
 
-Threads: with several workers on one machine each worker runs numba (and BLAS) with
-``cores // workers`` threads (``threads_per_worker`` overrides), set before the task imports
-numba (NUMBA_NUM_THREADS, OMP_NUM_THREADS, ...) or with ``numba.set_num_threads``.
+Threads: each worker runs numba with ``cores // workers`` threads (``threads_per_worker``
+overrides), set before the task imports numba (NUMBA_NUM_THREADS) or with
+``numba.set_num_threads``; the simulator's results do not depend on it. BLAS (OpenBLAS under
+numpy and scipy) runs single-threaded inside every job, on every backend: a multi-threaded
+BLAS sums in another order, which changes CMA-ES eigendecompositions in the last bits, and a
+run's numbers would then depend on how many workers shared the machine.
 """
 
 from __future__ import annotations
@@ -46,8 +49,9 @@ from hebbx.progress import ProgressSink
 from hebbx.spec import Job, Plan, import_plugins
 from hebbx.store import SCHEMA_VERSION, JobLock, Store
 
-THREAD_VARS = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
-               "MKL_NUM_THREADS")
+BLAS_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+_BLAS_SETTERS = ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads",
+                 "openblas_set_num_threads64_", "openblas_set_num_threads")
 Backend = Literal["process", "dask"]
 
 
@@ -139,12 +143,54 @@ def _send(channel: Any, message: dict) -> None:
 def _limit_threads(n: int) -> None:
     if n <= 0:
         return
-    for var in THREAD_VARS:
-        os.environ[var] = str(n)
+    os.environ["NUMBA_NUM_THREADS"] = str(n)
     if "numba" in sys.modules:  # already imported: the variable is read too late
         import numba
 
         numba.set_num_threads(max(1, min(n, numba.config.NUMBA_NUM_THREADS)))
+
+
+def _loaded_openblas() -> list[str]:
+    try:
+        with open("/proc/self/maps", encoding="utf-8") as fh:
+            paths = {line.split()[-1] for line in fh if "openblas" in line.lower()}
+    except OSError:  # not Linux: only the environment variables apply
+        return []
+    return sorted(p for p in paths if p.startswith("/"))
+
+
+def pin_blas(n: int) -> Callable[[], None]:
+    """Run BLAS with ``n`` threads from now on; returns a function restoring the old count."""
+    import ctypes
+
+    saved_env = {var: os.environ.get(var) for var in BLAS_VARS}
+    for var in BLAS_VARS:  # libraries loaded later read these
+        os.environ[var] = str(n)
+    undo = []
+    for path in _loaded_openblas():  # libraries already loaded must be told
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in _BLAS_SETTERS:
+            setter = getattr(lib, name, None)
+            getter = getattr(lib, name.replace("set_num", "get_num"), None)
+            if setter is not None and getter is not None:
+                before = getter()
+                setter(n)
+                undo.append((setter, before))
+                break
+
+    def restore() -> None:
+        for setter, before in undo:
+            setter(before)
+        for var, value in saved_env.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
+
+    return restore
 
 
 def _watch(stop: Any, parent: int) -> None:
@@ -180,6 +226,7 @@ def execute_job(payload: JobPayload) -> JobOutcome:
     host, pid = socket.gethostname(), os.getpid()
     job = payload.job_id
     _send(payload.channel, {"job": job, "event": "start", "host": host, "pid": pid})
+    restore_blas = pin_blas(1)
     try:
         _limit_threads(payload.threads)
         import_plugins(payload.plugins)
@@ -194,6 +241,8 @@ def execute_job(payload: JobPayload) -> JobOutcome:
     except Exception:
         return JobOutcome(job, "failed", {}, traceback.format_exc(), start, time.time(),
                           host, pid)
+    finally:
+        restore_blas()
 
 
 # ----------------------------------------------------------------------------- executors

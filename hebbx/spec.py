@@ -70,6 +70,10 @@ def _short(value: Any) -> str:
     return text if len(text) <= 40 else text[:37] + "..."
 
 
+_BOUNDS = {"greater_than_equal": (">=", "ge"), "greater_than": (">", "gt"),
+           "less_than_equal": ("<=", "le"), "less_than": ("<", "lt")}
+
+
 def _from_pydantic(exc: ValidationError, prefix: tuple[str | int, ...] = ()) -> _Problem:
     err = exc.errors()[0]
     kind, msg = err["type"], err["msg"]
@@ -77,7 +81,13 @@ def _from_pydantic(exc: ValidationError, prefix: tuple[str | int, ...] = ()) -> 
         msg = "unknown key"
     elif kind == "missing":
         msg = "required key is missing"
+    elif kind in _BOUNDS:
+        op, name = _BOUNDS[kind]
+        msg = f"must be {op} {err['ctx'][name]} (got {_short(err['input'])})"
+    elif kind == "string_pattern_mismatch":
+        msg = f"must be a plain name of letters, digits, _ and - (got {_short(err['input'])})"
     else:
+        msg = msg.removeprefix("Value error, ")
         msg = msg[:1].lower() + msg[1:]
         if "input" in err and not kind.startswith("value_error"):
             msg += f" (got {_short(err['input'])})"
@@ -178,8 +188,9 @@ class ConfigSchema:
 
     validate: Callable[[dict], dict]  # raises _Problem; returns the canonical config
     shorthands: Mapping[str, Callable[[str], dict]] = field(default_factory=dict)
-    cost: Callable[[dict], float] | None = None  # robot-steps, for `hebbx plan`
+    cost: Callable[[dict], float] | None = None  # for `hebbx plan`; None: 1 per job
     references: bool = False  # may its controller be "best:..." / "run:..."?
+    cost_unit: str = "cost units"
 
 
 @dataclass(frozen=True)
@@ -399,11 +410,11 @@ _SHORTHANDS = {"controller": _controller_shorthand, "world": lambda text: {"aren
 CONFIG_SCHEMAS["evolve"] = ConfigSchema(
     _validate_evolve, _SHORTHANDS,
     cost=lambda c: float(c["population"] * c["generations"] * c["repeats"] * c["swarm_size"]
-                         * _n_steps(c["world"])))
+                         * _n_steps(c["world"])), cost_unit="robot-steps")
 CONFIG_SCHEMAS["retest"] = ConfigSchema(
     _validate_retest, _SHORTHANDS,
     cost=lambda c: float(c["repetitions"] * c["swarm_size"] * _n_steps(c["world"])),
-    references=True)
+    references=True, cost_unit="robot-steps")
 
 
 def _validate_plain(config: dict) -> dict:
@@ -591,6 +602,11 @@ class Plan:
     def cost(self, job: Job) -> float:
         fn = schema_for(job.kind).cost
         return fn(job.config) if fn is not None else 1.0
+
+    @property
+    def cost_unit(self) -> str:
+        schema = schema_for(self.spec.kind)
+        return schema.cost_unit if schema.cost is not None else "jobs"
 
 
 def canonical_json(obj: Any) -> str:

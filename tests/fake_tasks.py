@@ -5,7 +5,7 @@ after every step (the random generator's state included) and resumes from the ch
 so an interrupted job ends with the numbers of an uninterrupted one. It appends to the file
 named by $HEBBX_FAKE_LOG one line when it starts or resumes and one when it finishes, which
 is how the tests see how often a job really ran. It raises when the file named by its
-`fail_if_exists` setting exists.
+`fail_if_exists` setting exists (``{tag}`` in the name is replaced by the job's tag).
 
 ``normal``: `n` samples of N(means[method] + shift[condition], 1) as a "trials" table.
 """
@@ -52,7 +52,7 @@ def fake(config: dict, seed: np.random.SeedSequence, ctx: JobContext) -> dict[st
             os.replace(tmp, state_file)
         ctx.report({"step": step, "steps": config.get("steps", 3)})
     fail = config.get("fail_if_exists")
-    if fail and Path(fail).exists():
+    if fail and Path(fail.format(tag=tag)).exists():
         raise RuntimeError(f"fake failure in {tag}")
     _log(f"done {tag}")
     rows = config.get("rows", 2)

@@ -42,27 +42,64 @@ def _spec_files(paths: Sequence[Path]) -> list[Path]:
     return files
 
 
-def _load_specs(paths: Sequence[Path], profile: str) -> list:
+def _load_specs(paths: Sequence[Path], profile: str, follow: bool = False) -> list:
+    """Load and check every spec; with ``follow``, add the specs their references name
+    (found beside the referencing spec) and order them so that referenced ones come first."""
     from hebbx.spec import SpecError, load_spec, references
 
-    specs = []
+    def checked(path: Path):
+        spec = load_spec(path)
+        if profile not in spec.profile_names:
+            raise spec.error("profile", f"unknown profile {profile!r} (have: "
+                                        f"{', '.join(spec.profile_names)})")
+        return spec
+
     try:
-        for path in _spec_files(paths):
-            spec = load_spec(path)
-            if profile not in spec.profile_names:
-                raise spec.error("profile", f"unknown profile {profile!r} (have: "
-                                            f"{', '.join(spec.profile_names)})")
-            specs.append(spec)
+        specs = [checked(path) for path in _spec_files(paths)]
         seen: dict[str, Path] = {}
         for spec in specs:
             if spec.name in seen:
                 raise spec.error("experiment.name", f"{spec.name!r} is also the name of "
                                                     f"{seen[spec.name]}")
             seen[spec.name] = spec.path
-        return _ordered(specs, {s.name: references(s, profile) for s in specs})
+        deps = {s.name: references(s, profile) for s in specs}
+        todo = list(specs)
+        while follow and todo:
+            spec = todo.pop()
+            for name in sorted(deps[spec.name] - seen.keys()):
+                found = _find_spec(spec.path.parent, name)
+                if found is None:
+                    continue  # resolved from the store, or reported when the plan is built
+                extra = checked(found)
+                seen[name] = extra.path
+                deps[name] = references(extra, profile)
+                specs.append(extra)
+                todo.append(extra)
+        return _ordered(specs, deps)
     except SpecError as exc:
         _fail(str(exc))
     raise AssertionError("unreachable")
+
+
+def _find_spec(directory: Path, experiment: str) -> Path | None:
+    """The spec in ``directory`` naming ``experiment`` (<experiment>.toml if it does)."""
+    import tomllib
+
+    from hebbx.spec import SpecError
+
+    found = []
+    for path in sorted(directory.glob("*.toml")):
+        try:
+            name = tomllib.loads(path.read_text()).get("experiment", {}).get("name")
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, AttributeError):
+            continue
+        if name == experiment:
+            found.append(path)
+    preferred = [p for p in found if p.stem == experiment]
+    if len(found) > 1 and not preferred:
+        raise SpecError(found[1], "experiment.name", f"{experiment!r} is also the name of "
+                                                     f"{found[0]}")
+    return (preferred or found or [None])[0]
 
 
 def _ordered(specs: list, deps: dict[str, set[str]]) -> list:
@@ -109,8 +146,9 @@ def plan(
 ) -> None:
     """Show the jobs of each spec, which are stored already, and what the rest will cost.
 
-    Nothing is written. Cost is in robot-steps (robots x control steps x trials); the time
-    estimate uses the wall time per robot-step of this experiment's stored jobs."""
+    Nothing is written. Cost is in robot-steps for evolve and retest (robots x control
+    steps x trials); the time estimate uses the wall time per unit of cost of this
+    experiment's jobs stored so far (any profile)."""
     from rich.console import Console
     from rich.table import Table
 
@@ -121,7 +159,7 @@ def plan(
     store = Store(results)
     console = Console()
     n_workers = workers or cores()
-    for spec in _load_specs(specs, profile):
+    for spec in _load_specs(specs, profile, follow=True):
         try:
             the_plan = build_plan(spec, profile, store, strict=False)
         except SpecError as exc:
@@ -160,7 +198,8 @@ def plan(
         for message in unresolved:
             console.print(f"waiting: {message}")
         summary = ", ".join(f"{n} {k}" for k, n in counts.items() if n)
-        line = f"{len(the_plan.jobs)} jobs: {summary}; to run: {pending_cost:.3g} robot-steps"
+        line = (f"{len(the_plan.jobs)} jobs: {summary}; to run: {pending_cost:.3g} "
+                f"{the_plan.cost_unit}")
         if rate is not None and pending_cost:
             parallel = min(n_workers, max(1, len(the_plan.jobs) - counts["stored"]))
             line += (f", about {_human(rate * pending_cost / parallel)} on {parallel} "
@@ -209,8 +248,9 @@ def _config_cost(record: dict) -> float | None:
                     "\n\nOn a dask cluster: hebbx run SPEC --backend dask --scheduler "
                     "tcp://host:8786")
 def run(
-    specs: Annotated[list[Path], typer.Argument(help="Spec files (or directories of them); "
-                                                     "referenced experiments run first.")],
+    specs: Annotated[list[Path], typer.Argument(help="Spec files (or directories of them). "
+                                                     "The specs of referenced experiments "
+                                                     "(found beside them) run first.")],
     profile: ProfileOpt = "default",
     results: ResultsOpt = Path("results"),
     workers: Annotated[int | None, typer.Option(
@@ -242,7 +282,7 @@ def run(
         _fail(f"--backend: unknown backend {backend!r} (use process or dask)")
     if scheduler and backend != "dask":
         _fail("--scheduler: needs --backend dask")
-    loaded = _load_specs(specs, profile)
+    loaded = _load_specs(specs, profile, follow=True)
     store = Store(results)
     options = RunOptions(workers=workers, backend=backend, scheduler=scheduler,  # type: ignore[arg-type]
                          fail_fast=fail_fast, restart=restart,

@@ -1,0 +1,162 @@
+"""The parquet store: atomic commits, readers, corrupt files, locks."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.dataset as ds
+import pyarrow.parquet as pq
+from typer.testing import CliRunner
+
+from hebbx.cli import app
+from hebbx.store import METADATA_SCHEMA, Store
+
+
+def _manifest(ids: list[str]) -> dict:
+    return {"experiment": "exp", "profile": "ci", "kind": "fake",
+            "axes": [{"name": "run", "labels": [str(i) for i in range(len(ids))],
+                      "replicate": True}],
+            "analysis": [],
+            "jobs": [{"id": j, "index": i, "position": [i], "point": {"run": str(i)},
+                      "config": {}} for i, j in enumerate(ids)]}
+
+
+def _filled(tmp_path: Path, n: int = 3) -> tuple[Store, list[str]]:
+    store = Store(tmp_path / "results")
+    ids = [f"job{i:02d}" for i in range(n)]
+    store.write_plan("exp", "ci", _manifest(ids))
+    for i, job in enumerate(ids):
+        table = pa.table({"x": pa.array([i, i + 10], pa.int64()),
+                          "genome": pa.array([[float(i), 0.5], [1.0, 2.0]],
+                                             pa.list_(pa.float64()))})
+        store.commit("exp", "ci", job, {"samples": table},
+                     {"kind": "fake", "wall_s": 0.1}, {"run": str(i)})
+    return store, ids
+
+
+def test_commit_writes_one_file_per_job_per_table_and_a_metadata_row(tmp_path):
+    store, ids = _filled(tmp_path)
+    base = tmp_path / "results" / "exp" / "ci"
+    assert sorted(p.name for p in (base / "samples").iterdir()) == [f"{j}.parquet" for j in ids]
+    assert sorted(p.name for p in (base / "metadata").iterdir()) == [f"{j}.parquet" for j in ids]
+    assert not list(base.rglob(".*"))  # no temporary files left behind
+    meta = pq.read_table(base / "metadata" / "job01.parquet")
+    assert meta.schema.equals(METADATA_SCHEMA)
+    row = meta.to_pylist()[0]
+    assert row["status"] == "ok" and row["tables"] == ["samples"]
+    assert json.loads(row["rows"]) == {"samples": 2}
+
+
+def test_plain_pyarrow_reads_the_store_without_hebbx(tmp_path):
+    _filled(tmp_path)
+    table = ds.dataset(tmp_path / "results" / "exp" / "ci" / "samples",
+                       format="parquet").to_table()
+    assert table.num_rows == 6
+    assert table.schema.field("genome").type == pa.list_(pa.float64())
+    rows = sorted(zip(table["job_id"].to_pylist(), table["run"].to_pylist(),
+                      table["x"].to_pylist(), strict=True))
+    assert rows == sorted((f"job{i:02d}", str(i), x) for i in range(3) for x in (i, i + 10))
+
+
+def test_read_table_returns_committed_jobs_only(tmp_path):
+    store, ids = _filled(tmp_path)
+    # a table file whose metadata never got written (a crash between the two writes)
+    orphan = pa.table({"x": pa.array([99], pa.int64()),
+                       "genome": pa.array([[9.0]], pa.list_(pa.float64()))})
+    path = store.table_path("exp", "ci", "samples", "orphan")
+    pq.write_table(orphan.add_column(0, "job_id", pa.array(["orphan"])), path)
+    table = store.read_table("exp", "ci", "samples")
+    assert sorted(set(table["job_id"].to_pylist())) == ids
+    assert 99 not in table["x"].to_pylist()
+    assert store.read_table("exp", "ci", "samples", job_ids=["job01"])["x"].to_pylist() \
+        == [1, 11]
+
+
+def test_failed_job_is_recorded_but_not_completed(tmp_path):
+    store, ids = _filled(tmp_path)
+    store.record_failure("exp", "ci", "job99", {"kind": "fake", "error": "Traceback ...boom"})
+    records = store.records("exp", "ci")
+    assert records["job99"]["status"] == "failed"
+    assert records["job99"]["error"].endswith("boom")
+    assert set(store.completed("exp", "ci")) == set(ids)
+
+
+def test_truncated_table_file_is_reported_and_skipped(tmp_path):
+    store, ids = _filled(tmp_path)
+    bad = store.table_path("exp", "ci", "samples", "job01")
+    bad.write_bytes(bad.read_bytes()[:40])
+    table = store.read_table("exp", "ci", "samples")
+    assert sorted(set(table["job_id"].to_pylist())) == ["job00", "job02"]
+    assert any(str(bad) in p and "unreadable" in p for p in store.problems)
+    # the export command says so on stderr and still writes the good rows
+    result = CliRunner().invoke(app, ["export", "exp", "-p", "ci", "--results",
+                                      str(tmp_path / "results"), "--out", str(tmp_path / "x")])
+    assert result.exit_code == 0
+    assert f"warning: {bad}: unreadable" in result.output
+    csv_lines = (tmp_path / "x" / "samples.csv").read_text().strip().splitlines()
+    assert len(csv_lines) == 1 + 4
+
+
+def test_run_time_check_moves_a_corrupt_file_aside_so_the_job_reruns(tmp_path):
+    store, ids = _filled(tmp_path)
+    bad = store.table_path("exp", "ci", "samples", "job02")
+    bad.write_bytes(b"not parquet at all")
+    assert set(store.completed("exp", "ci", quarantine=True)) == {"job00", "job01"}
+    assert not bad.exists()
+    moved = tmp_path / "results" / "exp" / "ci" / "corrupt" / "samples" / "job02.parquet"
+    assert moved.read_bytes() == b"not parquet at all"
+
+
+def test_truncated_metadata_file_is_reported_and_the_job_counts_as_missing(tmp_path):
+    store, ids = _filled(tmp_path)
+    meta = tmp_path / "results" / "exp" / "ci" / "metadata" / "job00.parquet"
+    meta.write_bytes(meta.read_bytes()[:-30])
+    assert set(store.completed("exp", "ci")) == {"job01", "job02"}
+    assert any(str(meta) in p for p in store.problems)
+    assert store.read_table("exp", "ci", "samples").num_rows == 4
+
+
+LOCK_HOLDER = """
+import sys, time
+from hebbx.store import Store
+lock = Store(sys.argv[1]).try_lock("exp", "ci", "job00")
+print("held" if lock else "busy", flush=True)
+time.sleep(60)
+"""
+
+
+def test_a_job_lock_excludes_other_processes_until_the_holder_dies(tmp_path):
+    store = Store(tmp_path / "results")
+    holder = subprocess.Popen([sys.executable, "-c", LOCK_HOLDER, str(store.root)],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        assert store.try_lock("exp", "ci", "job00") is None
+        assert store.running("exp", "ci") == {"job00"}
+        other = store.try_lock("exp", "ci", "job01")
+        assert other is not None
+        other.release()
+    finally:
+        holder.kill()
+        holder.wait()
+    for _ in range(50):  # the kernel drops a dead process's flock
+        lock = store.try_lock("exp", "ci", "job00")
+        if lock is not None:
+            break
+        time.sleep(0.05)
+    assert lock is not None
+    assert store.running("exp", "ci") == {"job00"}  # we hold it now
+    lock.release()
+    assert store.running("exp", "ci") == set()
+
+
+def test_experiments_lists_only_planned_folders(tmp_path):
+    store, _ = _filled(tmp_path)
+    (tmp_path / "results" / "tables" / "ci").mkdir(parents=True)
+    (tmp_path / "results" / "stray" / "ci").mkdir(parents=True)
+    assert store.experiments() == [("exp", "ci")]
