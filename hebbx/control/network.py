@@ -9,52 +9,10 @@ same index.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from hebbx._fastmath import fast_tanh
 from hebbx._jit import jit
-
-_LN2_HI = 6.93147180369123816490e-01
-_LN2_LO = 1.90821492927058770002e-10
-_INV_LN2 = 1.44269504088896338700e00
-# 2^-k factors for the binary decomposition of the exponent (k = 32, 16, ..., 1)
-_POW2 = ((32.0, 2.0 ** -32), (16.0, 2.0 ** -16), (8.0, 2.0 ** -8), (4.0, 2.0 ** -4),
-         (2.0, 2.0 ** -2), (1.0, 2.0 ** -1))
-
-
-@jit(inline="always")
-def fast_tanh(v):
-    """tanh(v) = (1 - e) / (1 + e), e = exp(-2|v|), with exp written as branch-free
-    arithmetic (Cody-Waite range reduction, degree-13 Taylor polynomial, power of two by
-    binary decomposition) so that LLVM vectorises the loops calling it; libm's tanh is a
-    scalar call and was the simulator's hottest line. Within 3e-16 of numpy's tanh."""
-    a = min(abs(v), 20.0)  # tanh(20) is 1.0 in float64
-    x = -2.0 * a
-    nf = np.floor(x * _INV_LN2 + 0.5)
-    r = (x - nf * _LN2_HI) - nf * _LN2_LO
-    p = 1.0 / 6227020800.0
-    p = p * r + 1.0 / 479001600.0
-    p = p * r + 1.0 / 39916800.0
-    p = p * r + 1.0 / 3628800.0
-    p = p * r + 1.0 / 362880.0
-    p = p * r + 1.0 / 40320.0
-    p = p * r + 1.0 / 5040.0
-    p = p * r + 1.0 / 720.0
-    p = p * r + 1.0 / 120.0
-    p = p * r + 1.0 / 24.0
-    p = p * r + 1.0 / 6.0
-    p = p * r + 0.5
-    p = p * r + 1.0
-    p = p * r + 1.0
-    m = -nf
-    scale = 1.0
-    for bit, factor in _POW2:
-        c = np.float64(m >= bit)
-        scale = scale * (1.0 + c * (factor - 1.0))
-        m = m - c * bit
-    e = p * scale
-    return math.copysign((1.0 - e) / (1.0 + e), v)
 
 
 @jit()

@@ -23,6 +23,7 @@ import math
 import numpy as np
 from numba import prange
 
+from hebbx._fastmath import fast_sincos
 from hebbx._jit import jit
 from hebbx.control.network import forward_update
 from hebbx.sim.maps import CIRCULAR, light_at
@@ -266,8 +267,8 @@ def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng,
                 lcy = fp[F_CY]
             # --- 1. sense ---
             for i in range(n):
-                cos_h[i] = math.cos(h[i])
-                sin_h[i] = math.sin(h[i])
+                sin_h[i], cos_h[i] = fast_sincos(h[i])
+            for i in range(n):
                 for q in range(4):
                     best_d2[i, q] = np.inf
                     best_j[i, q] = -1
