@@ -5,7 +5,8 @@ Modules (import them directly; this package imports nothing heavy on its own):
 - ``envs``: ``make_env``, ``env_metadata``, ``run_episode``, observation stacking and seeding.
 - ``evolved``: Hebbian / Baseline controllers on these envs (``EvolvedPolicy``,
   ``play_episode``) and the parallel ``PopulationEvaluator`` for CMA-ES.
-- ``common``: ``MARLConfig`` (AgileRL tutorial hyper-parameters), networks, replay buffer, noise.
+- ``config``: ``MARLConfig`` (AgileRL tutorial hyper-parameters; no torch needed).
+- ``common``: networks, replay buffer, exploration noise (re-exports ``MARLConfig``).
 - ``maddpg`` / ``matd3``: the two learners (Lowe et al. 2017; Ackermann et al. 2019).
 - ``train``: ``train(...)``, evaluation on the same metric as ``run_episode``, checkpoints.
 - ``toy``: a tiny two-agent cooperative continuous task for tests.

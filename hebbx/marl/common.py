@@ -1,9 +1,7 @@
-"""Shared parts of MADDPG and MATD3: configuration, networks, replay buffer, exploration noise.
+"""Shared parts of MADDPG and MATD3: networks, replay buffer, exploration noise.
 
-Sources for ``MARLConfig`` (checked 2025-06-24, the paper's "default settings as of
-24-06-2025"; AgileRL commit 03307c7, ``tutorials/PettingZoo/agilerl_maddpg.py`` and
-``agilerl_matd3.py``, whose ``INIT_HP`` blocks are identical except ``POLICY_FREQ``):
-every value below says where it comes from. Network sizes come from the paper, not AgileRL:
+``MARLConfig`` (the hyper-parameters, with their sources) lives in ``hebbx.marl.config`` and
+is re-exported here. Network sizes come from the paper, not AgileRL:
 the paper's Table "Parameters of simulated environment" gives MADDPG 891,915 / 4,135,515 and
 MATD3 1,380,918 / 7,180,250 parameters (multiwalker / waterworld). Per agent, an actor
 obs->400->300->act and critic(s) (all obs + all actions)->400->300->1, with biases, give
@@ -15,77 +13,17 @@ for MATD3 on waterworld is 7,180,520 with two digits swapped. Target networks ar
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
-from typing import Any, Literal
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import torch
 from torch import nn
 
-Algorithm = Literal["maddpg", "matd3"]
-NoiseKind = Literal["ou", "gaussian"]
+from hebbx.marl.config import Algorithm, MARLConfig, NoiseKind
 
-
-@dataclass(frozen=True)
-class MARLConfig:
-    """Hyper-parameters of MADDPG / MATD3 training (defaults: AgileRL PettingZoo tutorials)."""
-
-    algorithm: Algorithm = "maddpg"
-    # Paper Table (parameter counts), see module docstring. AgileRL tutorials: [32] (MATD3) or a
-    # CNN (MADDPG on Atari); AgileRL class default: MLP encoder [16, 16] + head [64].
-    actor_hidden: tuple[int, ...] = (400, 300)
-    critic_hidden: tuple[int, ...] = (400, 300)
-    batch_size: int = 32  # tutorials BATCH_SIZE (configs/training/multi_agent/*.yaml: 64)
-    lr_actor: float = 1e-3  # tutorials LR_ACTOR (yaml: 1e-4)
-    lr_critic: float = 1e-3  # tutorials LR_CRITIC (yaml: 1e-3; class default 1e-2)
-    gamma: float = 0.95  # tutorials GAMMA (yaml and class default agree)
-    tau: float = 0.01  # tutorials TAU (yaml: 1e-3; class default 1e-2)
-    buffer_size: int = 100_000  # tutorials MEMORY_SIZE (yaml agrees)
-    # tutorials LEARN_STEP: one gradient update per 100 environment steps (yaml: 16).
-    learn_step: int = 100
-    # Steps before the first update: MATD3 tutorial 0 (and the trainer's default); the MADDPG
-    # tutorial uses 500. Updates also wait until the buffer holds one batch.
-    learning_delay: int = 0
-    noise: NoiseKind = "ou"  # tutorials O_U_NOISE=True (matd3.yaml: False, i.e. Gaussian)
-    expl_noise: float = 0.1  # tutorials EXPL_NOISE: OU scale, or the Gaussian std
-    mean_noise: float = 0.0  # tutorials MEAN_NOISE
-    theta: float = 0.15  # tutorials THETA (OU mean reversion)
-    dt: float = 0.01  # tutorials DT (OU time step)
-    policy_freq: int = 2  # MATD3 tutorial POLICY_FREQ (TD3's d = 2); MADDPG ignores it
-    # Target policy smoothing, MATD3 only. Ackermann et al. 2019 / Fujimoto et al. 2018 (TD3):
-    # sigma = 0.2, clip c = 0.5 (action range 1). AgileRL's MATD3 (2025-06) omits smoothing;
-    # set target_noise = 0 to reproduce that.
-    target_noise: float = 0.2
-    target_noise_clip: float = 0.5
-
-    def __post_init__(self) -> None:
-        checks = {
-            "algorithm": self.algorithm in ("maddpg", "matd3"),
-            "noise": self.noise in ("ou", "gaussian"),
-            "batch_size": self.batch_size >= 1,
-            "buffer_size": self.buffer_size >= self.batch_size,
-            "learn_step": self.learn_step >= 1,
-            "learning_delay": self.learning_delay >= 0,
-            "policy_freq": self.policy_freq >= 1,
-            "lr_actor": self.lr_actor > 0,
-            "lr_critic": self.lr_critic > 0,
-            "gamma": 0 <= self.gamma <= 1,
-            "tau": 0 < self.tau <= 1,
-            "expl_noise": self.expl_noise >= 0,
-            "target_noise": self.target_noise >= 0,
-            "target_noise_clip": self.target_noise_clip >= 0,
-            "actor_hidden": all(h >= 1 for h in self.actor_hidden),
-            "critic_hidden": all(h >= 1 for h in self.critic_hidden),
-        }
-        bad = [k for k, ok in checks.items() if not ok]
-        if bad:
-            raise ValueError(f"MARLConfig: invalid value for {bad[0]!r}: {getattr(self, bad[0])!r}")
-
-    def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["actor_hidden"] = list(self.actor_hidden)
-        d["critic_hidden"] = list(self.critic_hidden)
-        return d
+__all__ = ["Algorithm", "MARLConfig", "NoiseKind", "ReplayBuffer", "ActionNoise", "mlp",
+           "make_actor", "make_critic", "critic_input", "soft_update", "init_seed"]
 
 
 def mlp(sizes: Sequence[int], output_tanh: bool) -> nn.Sequential:

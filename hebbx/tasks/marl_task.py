@@ -116,7 +116,7 @@ _TRAINER: dict[str, tuple[str, Any]] = {
 
 
 def _rl_fields() -> dict[str, tuple[str, Any]]:
-    from hebbx.marl.common import MARLConfig
+    from hebbx.marl.config import MARLConfig
 
     kinds = {int: "int", float: "float", str: "str", bool: "bool", tuple: "ints"}
     out = {}
@@ -217,7 +217,7 @@ def validate_config(config: dict) -> dict:
 
 
 def _marl_config(method: str, table: dict):
-    from hebbx.marl.common import MARLConfig
+    from hebbx.marl.config import MARLConfig
 
     kw = {k: v for k, v in table.items() if k not in _TRAINER}
     for key in ("actor_hidden", "critic_hidden"):
