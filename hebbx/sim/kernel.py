@@ -66,17 +66,38 @@ def quadrant(fx, fy):
 
 
 @jit(inline="always")
+def _offer(i, j, dx, dy, d2, cos_h, sin_h, best_d2, best_j):
+    """Neighbour j at offset (dx, dy) from robot i: keep it if nearest in its quadrant."""
+    fx = dx * cos_h[i] + dy * sin_h[i]
+    fy = -dx * sin_h[i] + dy * cos_h[i]
+    q = quadrant(fx, fy)
+    if d2 < best_d2[i, q]:
+        best_d2[i, q] = d2
+        best_j[i, q] = j
+
+
+@jit(inline="always")
 def _consider(i, j, pos, cos_h, sin_h, range2, best_d2, best_j):
     dx = pos[j, 0] - pos[i, 0]
     dy = pos[j, 1] - pos[i, 1]
     d2 = dx * dx + dy * dy
     if d2 <= range2:
-        fx = dx * cos_h[i] + dy * sin_h[i]
-        fy = -dx * sin_h[i] + dy * cos_h[i]
-        q = quadrant(fx, fy)
-        if d2 < best_d2[i, q]:
-            best_d2[i, q] = d2
-            best_j[i, q] = j
+        _offer(i, j, dx, dy, d2, cos_h, sin_h, best_d2, best_j)
+
+
+@jit()
+def _neighbours_pairs(pos, n, cos_h, sin_h, range2, best_d2, best_j):
+    """All pairs, each distance computed once and offered to both robots. Every robot still
+    meets its candidates in increasing index order, so ties resolve as in the grid search
+    (fl(b - a) = -fl(a - b), so both see the same offsets)."""
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx = pos[j, 0] - pos[i, 0]
+            dy = pos[j, 1] - pos[i, 1]
+            d2 = dx * dx + dy * dy
+            if d2 <= range2:
+                _offer(i, j, dx, dy, d2, cos_h, sin_h, best_d2, best_j)
+                _offer(j, i, -dx, -dy, d2, cos_h, sin_h, best_d2, best_j)
 
 
 @jit()
@@ -278,10 +299,7 @@ def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng,
                 _neighbours_grid(p, n, cos_h, sin_h, range2, best_d2, best_j, cell_start,
                                  cell_items, cell_of, grid_dims, origin)
             else:
-                for i in range(n):
-                    for j in range(n):
-                        if j != i:
-                            _consider(i, j, p, cos_h, sin_h, range2, best_d2, best_j)
+                _neighbours_pairs(p, n, cos_h, sin_h, range2, best_d2, best_j)
             mean_light = 0.0
             for i in range(n):
                 true_light = light_at(kind, p[i, 0], p[i, 1], arena, lcx, lcy, fp[F_RADIUS])
