@@ -15,6 +15,7 @@ from typing import Any, TextIO
 
 from rich.console import Console, Group
 from rich.live import Live
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
@@ -140,13 +141,13 @@ class RichProgress(ProgressSink, _Counts):
 
     def _render(self) -> Group:
         self.bar.update(self.task, completed=self.n_finished,
-                        description=f"{self.title}  [green]{self.ok} ok[/] "
+                        description=f"{escape(self.title)}  [green]{self.ok} ok[/] "
                                     f"[red]{self.failed} failed[/] {len(self.running)} running")
         table = Table(box=None, show_header=False, padding=(0, 1))
         now = time.monotonic()
         for job_id, start in list(self.running.items())[:20]:
-            table.add_row(self.names.get(job_id, job_id), _duration(now - start),
-                          self.last.get(job_id, ""))
+            table.add_row(escape(self.names.get(job_id, job_id)), _duration(now - start),
+                          escape(self.last.get(job_id, "")))
         if len(self.running) > 20:
             table.add_row(f"... {len(self.running) - 20} more", "", "")
         return Group(self.bar, table)
@@ -159,7 +160,8 @@ class RichProgress(ProgressSink, _Counts):
         self.title, self.total, self.already, self.to_run = title, total, already, to_run
         self.t0 = time.monotonic()
         self.bar.update(self.task, total=max(to_run, 1))
-        self.console.print(f"{title}: {total} jobs, {already} already stored, {to_run} to run")
+        self.console.print(f"{title}: {total} jobs, {already} already stored, {to_run} to run",
+                           markup=False)
         self.live = Live(self._render(), console=self.console, refresh_per_second=4,
                          transient=True)
         self.live.start()
@@ -181,11 +183,11 @@ class RichProgress(ProgressSink, _Counts):
         self.last.pop(job_id, None)
         setattr(self, status, getattr(self, status) + 1)
         if status == "failed":
-            self.console.print(f"[red]failed[/] {name}: {error}")
+            self.console.print(f"[red]failed[/] {escape(name)}: {escape(error or '')}")
         self._refresh()
 
     def note(self, text: str) -> None:
-        self.console.print(text)
+        self.console.print(text, markup=False)
 
     def end(self) -> None:
         if self.live is not None:
@@ -193,7 +195,7 @@ class RichProgress(ProgressSink, _Counts):
             self.live = None
         self.console.print(f"{self.title}: {self.ok} ok, {self.failed} failed, "
                            f"{self.skipped} skipped, {self.to_run - self.n_finished} left "
-                           f"({_duration(time.monotonic() - self.t0)})")
+                           f"({_duration(time.monotonic() - self.t0)})", markup=False)
 
 
 def make_progress(quiet: bool = False, stream: TextIO | None = None) -> ProgressSink:

@@ -25,6 +25,7 @@ import multiprocessing
 import os
 import platform
 import queue
+import signal
 import socket
 import subprocess
 import sys
@@ -203,9 +204,10 @@ def _watch(stop: Any, parent: int) -> None:
 
 def _init_worker(message_queue: Any, stop: Any, parent: int, threads: int) -> None:
     global _worker_queue
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    # Ctrl-C is the parent's to handle. The worker was started with SIGINT blocked (see
+    # _Pool.submit), so a Ctrl-C during its start-up is still pending: ignore, then unblock.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     _worker_queue = message_queue
     _limit_threads(threads)
     threading.Thread(target=_watch, args=(stop, parent), daemon=True).start()
@@ -309,6 +311,17 @@ class _Pool:
         self.threads = 1
         self.window = max(1, sum(self.client.nthreads().values()))
         self.executor = self.client.get_executor(pure=False)
+
+    def submit(self, payload: JobPayload) -> Future:
+        if self._stop is None:
+            return self.executor.submit(execute_job, payload)
+        # A process pool may start a worker inside submit(); it inherits this signal mask,
+        # so a Ctrl-C during its start-up cannot interrupt it half-imported.
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            return self.executor.submit(execute_job, payload)
+        finally:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
     def messages(self) -> list[dict]:
         out = []
@@ -512,7 +525,7 @@ class _Run:
                         continue
                     self.progress.submitted(job.id, job.describe())
                     try:
-                        fut = pool.executor.submit(execute_job, self.payload(job, pool))
+                        fut = pool.submit(self.payload(job, pool))
                     except BaseException:
                         lock.release()
                         todo.appendleft(job)

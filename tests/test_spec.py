@@ -207,7 +207,10 @@ swarm_size = [10, 20]
 
 def fake_evolution(tmp_path: Path, finished: bool = True):
     """A stored 'evolution' whose genomes we choose: run 1 of hebbian holds the best one."""
-    spec = load_spec(write(tmp_path, EVOLVE.replace("deep", "unused"), "evolution.toml"))
+    # its spec lives elsewhere, so `hebbx run` of a retest cannot find and run it
+    (tmp_path / "elsewhere").mkdir(exist_ok=True)
+    spec = load_spec(write(tmp_path / "elsewhere", EVOLVE.replace("deep", "unused"),
+                           "evolution.toml"))
     plan = build_plan(spec)
     store = Store(tmp_path / "results")
     store.write_plan("evolution", "default", plan.manifest())

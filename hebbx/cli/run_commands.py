@@ -265,7 +265,7 @@ def run(
     restart: Annotated[bool, typer.Option("--restart", help="Discard the checkpoints of the "
                                                            "jobs that run.")] = False,
     threads_per_worker: Annotated[int | None, typer.Option(
-        min=1, help="numba/BLAS threads per worker (default: cores // workers).")] = None,
+        min=1, help="numba threads per worker (default: cores // workers).")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress output.")] = False,
 ) -> None:
     """Run every job of the specs that is not stored yet, and store the results.
@@ -288,21 +288,25 @@ def run(
                          fail_fast=fail_fast, restart=restart,
                          threads_per_worker=threads_per_worker)
     summaries = []
-    with _sigterm_as_interrupt():
-        for spec in loaded:
-            try:
-                the_plan = build_plan(spec, profile, store)
-            except SpecError as exc:
-                _report(summaries)
-                _fail(str(exc))
-            try:
-                summary = run_plan(the_plan, store, options, make_progress(quiet))
-            except TaskUnavailable as exc:
-                _report(summaries)
-                _fail(f"{spec.path}: experiment.kind: {exc}")
-            summaries.append(summary)
-            if summary.interrupted or (fail_fast and summary.failed):
-                break
+    try:
+        with _sigterm_as_interrupt():
+            for spec in loaded:
+                try:
+                    the_plan = build_plan(spec, profile, store)
+                except SpecError as exc:
+                    _report(summaries)
+                    _fail(str(exc))
+                try:
+                    summary = run_plan(the_plan, store, options, make_progress(quiet))
+                except TaskUnavailable as exc:
+                    _report(summaries)
+                    _fail(f"{spec.path}: experiment.kind: {exc}")
+                summaries.append(summary)
+                if summary.interrupted or (fail_fast and summary.failed):
+                    break
+    except KeyboardInterrupt:  # between jobs (while planning): nothing is half-done
+        _report(summaries)
+        _fail("interrupted; rerun to resume", 130)
     _report(summaries)
     if any(s.interrupted for s in summaries):
         raise typer.Exit(130)
