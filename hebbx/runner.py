@@ -481,6 +481,7 @@ class _Run:
     def run(self) -> RunSummary:
         resolve_task_in_parent(self.plan)
         self.store.write_plan(self.exp, self.profile, self.plan.manifest())
+        self._refresh_index()  # first: the checks below then read one cache, not every file
         done = self.store.completed(self.exp, self.profile, quarantine=True)
         self.attempts = {j: r["attempt"] or 0
                          for j, r in self.store.records(self.exp, self.profile).items()}
@@ -488,7 +489,7 @@ class _Run:
         self.summary.already = len(self.plan.jobs) - len(todo)
         self.progress.begin(f"{self.exp}[{self.profile}]", len(self.plan.jobs),
                             self.summary.already, len(todo))
-        for problem in self.store.problems:
+        for problem in dict.fromkeys(self.store.problems):
             self.progress.note(f"warning: {problem}")
         if not todo:
             self.progress.end()
@@ -572,8 +573,15 @@ class _Run:
             finally:
                 for _job, lock in in_flight.values():
                     lock.release()
+                self._refresh_index()
                 self.progress.end()
         return self.summary
+
+    def _refresh_index(self) -> None:
+        try:
+            self.store.refresh_index(self.exp, self.profile)
+        except OSError as exc:  # a cache: readers fall back to the per-job files
+            self.progress.note(f"warning: could not write the metadata index: {exc}")
 
     def forward(self, pool: _Pool) -> None:
         for msg in pool.messages():

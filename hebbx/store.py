@@ -5,6 +5,7 @@ Layout (see docs/store.md)::
     results/<experiment>/<profile>/
         plan.json                   the latest plan run here (jobs, labels, configs, analysis)
         metadata/<job_id>.parquet   one row per job; written last, it commits the job
+        metadata-index.parquet      a cache of those rows (see Store.metadata)
         <table>/<job_id>.parquet    the job's records, e.g. generations/, trials/
         checkpoints/<job_id>/       private to a running job; removed once it is committed
         locks/<job_id>.lock         flock()ed by the runner that holds the job
@@ -41,6 +42,7 @@ RESERVED_DIRS = frozenset({METADATA, "checkpoints", "locks", "corrupt"})
 # Top-level names under results/ that are not experiments.
 RESERVED_EXPERIMENTS = frozenset({"tables", "exports", "adhoc"})  # adhoc: `hebbx evolve`
 PLAN_FILE = "plan.json"
+INDEX_FILE = "metadata-index.parquet"  # a cache of the metadata rows, beside metadata/
 
 METADATA_SCHEMA = pa.schema([
     ("job_id", pa.string()),
@@ -80,6 +82,10 @@ METADATA_SCHEMA = pa.schema([
     ("wall_s", pa.float64()),
     ("error", pa.string()),  # traceback of a failed job
 ])
+
+
+INDEX_SCHEMA = pa.schema([*METADATA_SCHEMA, pa.field("_mtime_ns", pa.int64()),
+                          pa.field("_size", pa.int64()), pa.field("_inode", pa.int64())])
 
 
 class StoreError(ValueError):
@@ -197,7 +203,8 @@ class Store:
             return [p for j in job_ids if (p := directory / f"{j}.parquet").is_file()]
         if not directory.is_dir():
             return []
-        return sorted(p for p in directory.glob("*.parquet") if not p.name.startswith("."))
+        return sorted(p for p in directory.glob("*.parquet")
+                      if not p.name.startswith((".", "_")))
 
     def _read_files(self, files: list[Path], schema: pa.Schema | None = None) -> pa.Table | None:
         """Read many parquet files as one dataset; isolate unreadable ones if that fails."""
@@ -218,11 +225,64 @@ class Store:
             return None
         return pa.concat_tables(good, promote_options="default")
 
+    def _metadata_stats(self, experiment: str, profile: str
+                        ) -> dict[str, tuple[int, int, int]]:
+        directory = self.exp_dir(experiment, profile) / METADATA
+        try:
+            entries = list(os.scandir(directory))
+        except FileNotFoundError:
+            return {}
+        out = {}
+        for entry in entries:
+            name = entry.name
+            if name.endswith(".parquet") and not name.startswith((".", "_")):
+                st = entry.stat()
+                out[name[:-len(".parquet")]] = (st.st_mtime_ns, st.st_size, st.st_ino)
+        return out
+
+    def _read_index(self, experiment: str, profile: str) -> pa.Table | None:
+        path = self.exp_dir(experiment, profile) / INDEX_FILE
+        try:
+            return pq.read_table(path, schema=INDEX_SCHEMA)
+        except (OSError, pa.ArrowException):  # missing or damaged: it is only a cache
+            return None
+
     def metadata(self, experiment: str, profile: str) -> pa.Table:
-        """Every readable metadata row of an experiment/profile (failed jobs included)."""
-        files = self._files(self.exp_dir(experiment, profile) / METADATA)
-        table = self._read_files(files, METADATA_SCHEMA)
-        return table if table is not None else METADATA_SCHEMA.empty_table()
+        """Every readable metadata row of an experiment/profile (failed jobs included).
+
+        The per-job files are the truth; metadata-index.parquet caches their rows with each
+        file's (mtime, size, inode), and only files that changed since are opened."""
+        stats = self._metadata_stats(experiment, profile)
+        index = self._read_index(experiment, profile)
+        parts, stale = [], dict(stats)
+        if index is not None and index.num_rows:
+            keys = zip(index["job_id"].to_pylist(), index["_mtime_ns"].to_pylist(),
+                       index["_size"].to_pylist(), index["_inode"].to_pylist(), strict=True)
+            fresh = [stats.get(job) == (mtime, size, inode) for job, mtime, size, inode in keys]
+            kept = index.filter(pa.array(fresh)).select(METADATA_SCHEMA.names)
+            for job in kept["job_id"].to_pylist():
+                stale.pop(job, None)
+            parts.append(kept)
+        directory = self.exp_dir(experiment, profile) / METADATA
+        read = self._read_files([directory / f"{j}.parquet" for j in sorted(stale)],
+                                METADATA_SCHEMA)
+        if read is not None:
+            parts.append(read)
+        if not parts:
+            return METADATA_SCHEMA.empty_table()
+        return pa.concat_tables(parts).sort_by("job_id")
+
+    def refresh_index(self, experiment: str, profile: str) -> None:
+        """Rewrite the metadata cache (the runner does, before and after a run)."""
+        stats = self._metadata_stats(experiment, profile)  # before reading: see metadata()
+        table = self.metadata(experiment, profile)
+        jobs = table["job_id"].to_pylist()
+        known = [j in stats for j in jobs]
+        table = table.filter(pa.array(known, pa.bool_())) if table.num_rows else table
+        jobs = table["job_id"].to_pylist()
+        for i, name in enumerate(("_mtime_ns", "_size", "_inode")):
+            table = table.append_column(name, pa.array([stats[j][i] for j in jobs], pa.int64()))
+        write_parquet_atomic(self.exp_dir(experiment, profile) / INDEX_FILE, table)
 
     def records(self, experiment: str, profile: str) -> dict[str, dict[str, Any]]:
         """job_id -> metadata row as a dict."""
@@ -234,7 +294,7 @@ class Store:
         for table in record["tables"] or []:
             path = self.table_path(experiment, profile, table, record["job_id"])
             try:
-                pq.read_metadata(path)
+                _check_parquet_ends(path)
             except (OSError, pa.ArrowException) as exc:
                 ok = False
                 if isinstance(exc, FileNotFoundError):
@@ -277,7 +337,7 @@ class Store:
     def _quarantine_bad_metadata(self, experiment: str, profile: str) -> None:
         for path in self._files(self.exp_dir(experiment, profile) / METADATA):
             try:
-                pq.read_metadata(path)
+                _check_parquet_ends(path)
             except (OSError, pa.ArrowException) as exc:
                 self._report(path, exc)
                 self.quarantine(experiment, profile, path)
@@ -385,6 +445,20 @@ class Store:
         wanted = committed.keys() if job_ids is None else [j for j in job_ids if j in committed]
         directory = self.exp_dir(experiment, profile) / table
         return self._read_files(self._files(directory, sorted(wanted)))
+
+
+def _check_parquet_ends(path: Path) -> None:
+    """A cheap test that catches truncated and foreign files: parquet starts and ends with
+    b"PAR1". (Damage inside a file is found, and reported, when it is read.)"""
+    with open(path, "rb") as fh:
+        head = fh.read(4)
+        fh.seek(0, os.SEEK_END)
+        if fh.tell() < 12:
+            raise pa.ArrowInvalid("file too short to be parquet")
+        fh.seek(-4, os.SEEK_END)
+        tail = fh.read(4)
+    if head != b"PAR1" or tail != b"PAR1":
+        raise pa.ArrowInvalid("not a complete parquet file (no PAR1 magic bytes)")
 
 
 def _with_labels(table: pa.Table, job_id: str, labels: Mapping[str, str]) -> pa.Table:

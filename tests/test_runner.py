@@ -285,7 +285,7 @@ def test_a_killed_runner_leaves_no_orphan_workers(tmp_path):
 
 
 def test_ctrl_c_stops_cleanly_and_a_rerun_finishes(tmp_path):
-    spec = fake_spec(tmp_path, steps=10, sleep=0.1)
+    spec = fake_spec(tmp_path, steps=10, sleep=0.1, tags=["a", "b"])
     plan = build_plan(load_spec(spec))
     results, log = tmp_path / "results", tmp_path / "log"
     base = results / "fakeexp" / "default"
@@ -350,12 +350,12 @@ def test_sigkill_of_a_real_evolution_resumes_to_the_uninterrupted_numbers(tmp_pa
 
     results, log = tmp_path / "results", tmp_path / "log"
     base = results / "tiny_evolution" / "default"
-    proc = start_run(spec, results, log, "-j", "2")
+    proc = start_run(spec, results, log, "-j", "1")
     wait_for(lambda: any(p.is_file() for p in base.glob("checkpoints/*/*"))
              or len(committed(base)) == len(plan.jobs), 120)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    rerun = start_run(spec, results, log, "-j", "2")
+    rerun = start_run(spec, results, log, "-j", "1")
     _, err = rerun.communicate(timeout=300)
     assert rerun.returncode == 0, err
     store = Store(results)

@@ -160,3 +160,23 @@ def test_experiments_lists_only_planned_folders(tmp_path):
     (tmp_path / "results" / "tables" / "ci").mkdir(parents=True)
     (tmp_path / "results" / "stray" / "ci").mkdir(parents=True)
     assert store.experiments() == [("exp", "ci")]
+
+
+def test_the_metadata_index_is_only_a_cache(tmp_path):
+    store, ids = _filled(tmp_path)
+    store.record_failure("exp", "ci", "job03", {"kind": "fake", "error": "boom"})
+    store.refresh_index("exp", "ci")
+    index = tmp_path / "results" / "exp" / "ci" / "metadata-index.parquet"
+    assert pq.read_table(index).num_rows == 4
+    # a job rewritten after the index was made: its file wins
+    store.commit("exp", "ci", "job03", {"samples": pa.table({"x": pa.array([7])})},
+                 {"kind": "fake"}, {"run": "3"})
+    assert store.records("exp", "ci")["job03"]["status"] == "ok"
+    # a job gone from metadata/ is gone, whatever the index says
+    (tmp_path / "results" / "exp" / "ci" / "metadata" / "job00.parquet").unlink()
+    assert sorted(store.records("exp", "ci")) == ["job01", "job02", "job03"]
+    # a damaged index is ignored
+    index.write_bytes(b"garbage")
+    assert sorted(store.completed("exp", "ci")) == ["job01", "job02", "job03"]
+    # no reader of the metadata folder sees the index
+    assert ds.dataset(tmp_path / "results" / "exp" / "ci" / "metadata").count_rows() == 3
