@@ -525,6 +525,10 @@ def test_stats_use_the_stored_samples_and_match_scipy(tmp_path):
     assert "Bee" in md and "\\begin{tabular}" in tex
     by_spec = runner.invoke(app, ["stats", str(spec), "--results", str(store.root)])
     assert by_spec.exit_code == 0 and by_spec.output == shown.output
+    details = runner.invoke(app, ["stats", "normals", "--details", "--results",
+                                  str(store.root)], env={"COLUMNS": "160"})
+    assert details.exit_code == 0, details.output
+    assert "Welch p" in details.output and " 98 " in details.output  # the pooled df
 
 
 # ----------------------------------------------------------------------------- references

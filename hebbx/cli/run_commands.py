@@ -596,8 +596,76 @@ def _analyses(targets: Sequence[str], profile: str, store, only: str | None = No
         _fail(f"{store.root}: no {what} in {', '.join(targets) or 'profile ' + repr(profile)}")
 
 
+def _fmt_p(p: float) -> str:
+    return "nan" if p != p else (f"{p:.0e}" if p < 1e-3 else f"{p:.3f}")
+
+
+def tests_tables(result) -> list:
+    """Every test behind a table, one rich table per set of tests."""
+    from rich import box
+    from rich.table import Table
+
+    from hebbx.stats import FamilyResult
+
+    adj = {"bonferroni": "bonf", "holm": "holm"}[result.correction]
+    groups = []
+    if isinstance(result, FamilyResult):
+        groups += [("reference vs others", result.reference_tests),
+                   ("best vs others", result.best_tests)]
+        if result.aggregate is not None:
+            groups += [("aggregate: reference vs others", result.aggregate.reference_tests),
+                       ("aggregate: best vs others", result.aggregate.best_tests)]
+    else:
+        groups.append(("each cell vs the best of its scope", tuple(result.tests.values())))
+    out = []
+    for name, tests in groups:
+        if not tests:
+            continue
+        table = Table(title=f"{result.name}: {name} (Student t, Welch beside; p adjusted "
+                            f"({result.correction}) over m = {tests[0].m}; g = Hedges)",
+                      title_justify="left", box=box.SIMPLE, pad_edge=False)
+        for col in ("cond", "a vs b", "t", "df", "p", f"p {adj}", "Welch p", f"W {adj}", "g"):
+            table.add_column(col, justify="left" if col in ("cond", "a vs b") else "right",
+                             min_width={"cond": 6, "a vs b": 12}.get(col, 4))
+        for t in tests:
+            c = t.comparison
+            table.add_row(t.condition, f"{t.a} vs {t.b}",
+                          f"{c.student.statistic:.2f}", f"{c.student.df:.0f}",
+                          _fmt_p(c.student.pvalue), _fmt_p(t.adjusted(result.correction)),
+                          _fmt_p(c.welch.pvalue),
+                          _fmt_p(t.adjusted(result.correction, welch=True)),
+                          f"{c.hedges_g:.2f}")
+        out.append(table)
+    return out
+
+
+def summary_table(result):
+    """n, mean, std and the confidence interval of every cell."""
+    from rich import box
+    from rich.table import Table
+
+    from hebbx.stats import FamilyResult
+
+    table = Table(title=f"{result.name}: cells (CI from the t distribution)",
+                  title_justify="left", box=box.SIMPLE, pad_edge=False)
+    for col in ("method", "condition", "n", "mean", "std", "CI low", "CI high"):
+        table.add_column(col, justify="left" if col in ("method", "condition") else "right")
+    if isinstance(result, FamilyResult):
+        cells = [(m, c, result.summaries[c][m]) for c in result.conditions
+                 for m in result.methods]
+        if result.aggregate is not None:
+            agg = result.aggregate
+            cells += [(m, c, agg.summaries[c][m]) for c in agg.conditions for m in agg.methods]
+    else:
+        cells = [(r, c, result.summaries[(r, c)]) for r in result.rows for c in result.cols]
+    for m, c, s in cells:
+        table.add_row(m, c, str(s.n), f"{s.mean:.4g}", f"{s.std:.4g}", f"{s.ci_low:.4g}",
+                      f"{s.ci_high:.4g}")
+    return table
+
+
 @app.command(epilog="Example: hebbx stats experiments/scalability.toml --profile ci   |   "
-                    "hebbx stats scalability -p ci")
+                    "hebbx stats scalability -p ci --details")
 def stats(
     target: Annotated[str, typer.Argument(help="A spec file, or the name of a stored "
                                                "experiment.")],
@@ -605,6 +673,10 @@ def stats(
     results: ResultsOpt = Path("results"),
     analysis: Annotated[str | None, typer.Option(help="Only the analysis with this name.")
                         ] = None,
+    details: Annotated[bool, typer.Option("--details", help="Also every cell's n, mean, std "
+                                                           "and CI, and every test: Student "
+                                                           "and Welch, corrected p, Hedges "
+                                                           "g.")] = False,
 ) -> None:
     """Print an experiment's analysis tables in the terminal.
 
@@ -623,8 +695,12 @@ def stats(
         except AnalysisError as exc:
             _fail(str(exc))
         console.print(to_rich(result, fmt))
+        if details:
+            console.print(summary_table(result))
+            for table in tests_tables(result):
+                console.print(table)
         for note in notes:
-            console.print(f"note: {note}")
+            console.print(f"note: {note}", markup=False)
     _warn(store)
 
 
