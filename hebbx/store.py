@@ -433,16 +433,28 @@ class Store:
         return sorted(p.name for p in base.iterdir()
                       if p.is_dir() and p.name not in RESERVED_DIRS and not p.name.startswith("."))
 
-    def read_table(self, experiment: str, profile: str, table: str,
-                   job_ids: Iterable[str] | None = None) -> pa.Table | None:
-        """The rows of ``table`` from committed ok jobs (or only ``job_ids`` among them).
+    def planned_ids(self, experiment: str, profile: str) -> set[str] | None:
+        plan = self.read_plan(experiment, profile)
+        return None if plan is None else {j["id"] for j in plan["jobs"]}
 
-        Unreadable files are reported in ``problems`` and skipped. None when no rows."""
+    def read_table(self, experiment: str, profile: str, table: str,
+                   job_ids: Iterable[str] | None = None,
+                   all_jobs: bool = False) -> pa.Table | None:
+        """The rows of ``table`` from committed ok jobs of the current plan.
+
+        ``job_ids``: only these among them. ``all_jobs``: also jobs of earlier versions of the
+        spec that are still stored (their ids are no longer planned). Unreadable files are
+        reported in ``problems`` and skipped. None when there are no rows."""
+        planned = None if all_jobs else self.planned_ids(experiment, profile)
         if table == METADATA:
             meta = self.metadata(experiment, profile)
+            if planned is not None:
+                meta = meta.filter(pa.array([j in planned for j in meta["job_id"].to_pylist()],
+                                            pa.bool_()))
             return meta if meta.num_rows else None
         committed = self.completed(experiment, profile, verify=False)
-        wanted = committed.keys() if job_ids is None else [j for j in job_ids if j in committed]
+        wanted = [j for j in (committed if job_ids is None else job_ids)
+                  if j in committed and (planned is None or j in planned)]
         directory = self.exp_dir(experiment, profile) / table
         return self._read_files(self._files(directory, sorted(wanted)))
 

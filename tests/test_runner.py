@@ -427,14 +427,13 @@ def test_plan_and_ls_count_stored_and_pending_jobs(tmp_path):
     result = runner.invoke(app, ["plan", str(spec), "--results", str(store.root)])
     assert result.exit_code == 0, result.output
     assert "4 jobs: 2 stored, 2 pending" in result.output
-    assert not list(store.root.glob("fakeexp/default/metadata/*")) == []  # plan wrote nothing
-    assert len(list(store.root.glob("fakeexp/default/metadata/*"))) == 2
+    assert len(list(store.root.glob("fakeexp/default/metadata/*"))) == 2  # plan wrote nothing
     run_plan(plan, store, RunOptions(workers=0))
-    listing = runner.invoke(app, ["ls", "--results", str(store.root)])
+    listing = runner.invoke(app, ["ls", "--results", str(store.root)], env={"COLUMNS": "200"})
     assert listing.exit_code == 0
-    row = next(ln for ln in listing.output.splitlines() if "fakeexp" in ln)
-    assert row.split("│")[1:-1] and [c.strip() for c in row.split("│")[1:-1]] == [
-        "fakeexp", "default", "fake", "4", "4", "0", "0", "0"]
+    row = next(ln for ln in listing.output.splitlines() if ln.startswith("│ fakeexp "))
+    assert [c.strip() for c in row.split("│")[1:-1]] == [
+        "fakeexp", "default", "fake", "4", "4", "0", "0", "0", "0"]
 
 
 # ----------------------------------------------------------------------------- stats

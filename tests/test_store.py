@@ -180,3 +180,19 @@ def test_the_metadata_index_is_only_a_cache(tmp_path):
     assert sorted(store.completed("exp", "ci")) == ["job01", "job02", "job03"]
     # no reader of the metadata folder sees the index
     assert ds.dataset(tmp_path / "results" / "exp" / "ci" / "metadata").count_rows() == 3
+
+
+def test_jobs_of_an_earlier_spec_version_stay_out_unless_asked_for(tmp_path):
+    store, ids = _filled(tmp_path)
+    old = pa.table({"x": pa.array([-1], pa.int64()),
+                    "genome": pa.array([[0.0]], pa.list_(pa.float64()))})
+    store.commit("exp", "ci", "oldjob", {"samples": old}, {"kind": "fake"}, {"run": "0"})
+    current = store.read_table("exp", "ci", "samples")
+    assert sorted(set(current["job_id"].to_pylist())) == ids
+    everything = store.read_table("exp", "ci", "samples", all_jobs=True)
+    assert sorted(set(everything["job_id"].to_pylist())) == sorted([*ids, "oldjob"])
+    assert store.read_table("exp", "ci", "metadata").num_rows == 3
+    listing = CliRunner().invoke(app, ["ls", "--results", str(tmp_path / "results")],
+                                 env={"COLUMNS": "200"})
+    row = next(ln for ln in listing.output.splitlines() if ln.startswith("│ exp "))
+    assert [c.strip() for c in row.split("│")[1:-1]][-1] == "1"  # stored, not planned

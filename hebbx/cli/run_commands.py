@@ -352,13 +352,15 @@ def ls(
     if experiment is None:
         table = Table(title=f"experiments in {results}")
         for col in ("experiment", "profile", "kind", "jobs", "stored", "failed", "running",
-                    "pending"):
+                    "pending", "unplanned"):
             table.add_column(col)
         for exp, prof in pairs:
             counts = _counts(store, exp, prof)
             table.add_row(exp, prof, counts["kind"], *(str(counts[k]) for k in
-                          ("jobs", "stored", "failed", "running", "pending")))
+                          ("jobs", "stored", "failed", "running", "pending", "unplanned")))
         console.print(table)
+        console.print("unplanned: stored jobs of an earlier version of the spec, left out of "
+                      "stats and exports")
     for exp, prof in pairs if experiment is not None else []:
         manifest = store.read_plan(exp, prof) or {"jobs": [], "axes": []}
         records = store.records(exp, prof)
@@ -396,7 +398,8 @@ def _counts(store, exp: str, prof: str) -> dict[str, Any]:
     run_now = sum(i in running for i in ids)
     return {"kind": manifest.get("kind", "?"), "jobs": len(ids), "stored": stored,
             "failed": failed, "running": run_now,
-            "pending": len(ids) - stored - failed - run_now}
+            "pending": len(ids) - stored - failed - run_now,
+            "unplanned": len(set(done) - set(ids))}
 
 
 def _warn(store) -> None:
