@@ -51,6 +51,9 @@ def run_evolve(controller: str, options: dict, generations: int, population: int
     if target.exists():
         typer.echo(f"{target} exists: already done (delete it to rerun)")
         return target
+    from hebbx.runner import pin_blas
+
+    pin_blas(1)  # pycma's eigendecompositions vary with the BLAS thread count; as `hebbx run`
     started = time.perf_counter()
     with _progress(generations) as report:
         ctx = JobContext(checkpoint_dir=run_dir / "checkpoint", report=report)

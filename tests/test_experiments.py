@@ -1,0 +1,63 @@
+"""Every spec in experiments/ parses and plans, in the paper, ci and quick profiles, with the
+paper's design (job counts from the paper's text, not from the specs)."""
+
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from hebbx.cli import app
+from hebbx.spec import build_plan, load_spec
+
+EXPERIMENTS = Path(__file__).parents[1] / "experiments"
+SPECS = sorted(EXPERIMENTS.glob("*.toml"))
+
+# (jobs in the paper profile): methods x conditions (x runs) as the paper describes them
+PAPER_JOBS = {
+    "evolution": 4 * 10,  # Hebbian, Baseline, Baseline-A, Recurrent x 10 runs
+    "evolution_single": 10,  # Hebbian-1 x 10 runs
+    "architecture": (3 * 3 - 1) * 10,  # depth 1/2/3 x width 3/9/36 without 3 x 36, 10 runs
+    "scalability": 5 * 4,  # 5 methods x swarm sizes 10, 20, 50, 100
+    "flexibility": 5 * 4,  # 5 methods x linear, bi-modal, Rosenbrock, circular
+    "ratios": 5 * 5,  # ratios 4:0..0:4 x r_dist 0..1
+    "dynamics": 2,  # static, dynamic
+    "reality_gap": 5,
+    "marl": 2 * 4 * 30,  # 2 envs x 4 methods x 30 runs
+}
+
+
+def test_every_paper_experiment_has_a_spec():
+    assert {load_spec(p).name for p in SPECS} == set(PAPER_JOBS)
+
+
+@pytest.mark.parametrize("path", SPECS, ids=lambda p: p.stem)
+@pytest.mark.parametrize("profile", ["paper", "ci"])
+def test_spec_plans_with_the_papers_design(path, profile):
+    spec = load_spec(path)
+    plan = build_plan(spec, profile, strict=False)
+    if profile == "paper":
+        assert len(plan.jobs) == PAPER_JOBS[spec.name]
+    else:
+        assert 0 < len(plan.jobs) <= PAPER_JOBS[spec.name]
+    for job in plan.jobs:
+        if job.id:  # jobs with references resolve only against a store
+            assert job.config
+
+
+@pytest.mark.parametrize("path", [p for p in SPECS if p.stem != "marl"], ids=lambda p: p.stem)
+def test_quick_profile_keeps_the_paper_budget(path):
+    spec = load_spec(path)
+    paper = build_plan(spec, "paper", strict=False).jobs
+    quick = build_plan(spec, "quick", strict=False).jobs
+    by_point = {j.point: j.config for j in paper}
+    for job in quick:
+        if job.id:
+            assert job.config == by_point[job.point]
+
+
+def test_plan_command_on_the_whole_folder(tmp_path):
+    res = CliRunner().invoke(app, ["plan", str(EXPERIMENTS), "--profile", "ci",
+                                   "--results", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    for name in PAPER_JOBS:
+        assert name in res.output
