@@ -26,7 +26,9 @@ Tables (one schema for all methods, so one figure and one table compare them):
   evolved methods, whose evaluated policy is that generation's best genome (its agents start
   from fresh random weights in every evaluation episode). ``train_return``: mean return of
   the training episodes since the previous row (RL) or of that generation's population;
-  ``train_best``: that generation's best fitness (evolved only).
+  ``train_best``: that generation's best fitness (evolved only). ``wall_s``: seconds so far,
+  summed over resumed sessions (evolved: the generations' fitness evaluations; MADDPG/MATD3:
+  the trainer's wall time, evaluations included).
 - ``final``: one row, the last curve row plus what a results table needs: ``budget_steps``,
   ``best_fitness`` (evolved: best training fitness of the run), ``genome`` (evolved: the last
   evaluated genome), ``optimizer``, ``n_params``, and the env's ``env_version``,
