@@ -228,7 +228,8 @@ def _marl_config(method: str, table: dict):
 
 
 def _register_schema() -> None:
-    """Let specs of kind "marl" canonicalise through ``validate_config`` (job ids)."""
+    """Let specs of kind "marl" canonicalise through ``validate_config`` (job ids), the way
+    docs/spec-format.md says a plugin registers a config schema."""
     try:
         from hebbx import spec
     except ImportError:  # the spec layer is optional for running the task directly
@@ -247,7 +248,10 @@ def _register_schema() -> None:
             key = tuple(head.split(".")) if sep and head else ()
             raise problem(key, rest if sep else str(exc)) from None
 
-    registry["marl"] = schema_cls(validate, cost=lambda c: float(c["budget_steps"]))
+    options: dict[str, Any] = {"cost": lambda c: float(c["budget_steps"])}
+    if "cost_unit" in {f.name for f in dataclasses.fields(schema_cls)}:
+        options["cost_unit"] = "env steps"
+    registry["marl"] = schema_cls(validate, **options)
 
 
 # ----------------------------------------------------------------------------- task
