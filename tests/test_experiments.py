@@ -46,6 +46,7 @@ def test_spec_plans_with_the_papers_design(path, profile):
 
 @pytest.mark.parametrize("path", [p for p in SPECS if p.stem != "marl"], ids=lambda p: p.stem)
 def test_quick_profile_keeps_the_paper_budget(path):
+    """Swarm specs: quick = the paper's settings with fewer evolution runs."""
     spec = load_spec(path)
     paper = build_plan(spec, "paper", strict=False).jobs
     quick = build_plan(spec, "quick", strict=False).jobs
@@ -55,8 +56,9 @@ def test_quick_profile_keeps_the_paper_budget(path):
             assert job.config == by_point[job.point]
 
 
-def test_plan_command_on_the_whole_folder(tmp_path):
-    res = CliRunner().invoke(app, ["plan", str(EXPERIMENTS), "--profile", "ci",
+@pytest.mark.parametrize("profile", ["ci", "quick", "paper"])
+def test_plan_command_on_the_whole_folder(tmp_path, profile):
+    res = CliRunner().invoke(app, ["plan", str(EXPERIMENTS), "--profile", profile,
                                    "--results", str(tmp_path)])
     assert res.exit_code == 0, res.output
     for name in PAPER_JOBS:

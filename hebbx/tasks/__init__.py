@@ -42,7 +42,7 @@ def register(kind: str) -> Callable[[Task], Task]:
 
 def get_task(kind: str) -> Task:
     # Import the task modules lazily so `hebbx --help` stays fast.
-    from hebbx.tasks import evolve_task, retest_task  # noqa: F401
+    from hebbx.tasks import evolve_task, marl_task, retest_task  # noqa: F401
 
     if kind not in TASKS:
         raise ValueError(f"kind: unknown task kind {kind!r} (known: {sorted(TASKS)})")
