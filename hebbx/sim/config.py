@@ -55,7 +55,7 @@ class WorldConfig:
     spawn_min_separation: float = 0.2
 
     # Neighbour search switches from all-pairs to a cell grid above this swarm size.
-    grid_threshold: int = 64
+    grid_threshold: int = 150  # measured crossover on 2 cores: all-pairs wins below
 
     def __post_init__(self) -> None:
         problems = []

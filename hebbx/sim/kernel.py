@@ -86,21 +86,6 @@ def _consider(i, j, pos, cos_h, sin_h, range2, best_d2, best_j):
 
 
 @jit()
-def _neighbours_pairs(pos, n, cos_h, sin_h, range2, best_d2, best_j):
-    """All pairs, each distance computed once and offered to both robots. Every robot still
-    meets its candidates in increasing index order, so ties resolve as in the grid search
-    (fl(b - a) = -fl(a - b), so both see the same offsets)."""
-    for i in range(n):
-        for j in range(i + 1, n):
-            dx = pos[j, 0] - pos[i, 0]
-            dy = pos[j, 1] - pos[i, 1]
-            d2 = dx * dx + dy * dy
-            if d2 <= range2:
-                _offer(i, j, dx, dy, d2, cos_h, sin_h, best_d2, best_j)
-                _offer(j, i, -dx, -dy, d2, cos_h, sin_h, best_d2, best_j)
-
-
-@jit()
 def _build_grid(pos, n, cell_min, cell_start, cell_items, cell_of, grid_dims, origin):
     """Counting-sort robots into square cells of side >= cell_min over their bounding box.
     The cell count is kept <= 4 n, so memory stays O(n) however far robots spread."""
@@ -299,7 +284,10 @@ def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng,
                 _neighbours_grid(p, n, cos_h, sin_h, range2, best_d2, best_j, cell_start,
                                  cell_items, cell_of, grid_dims, origin)
             else:
-                _neighbours_pairs(p, n, cos_h, sin_h, range2, best_d2, best_j)
+                for i in range(n):
+                    for j in range(n):
+                        if j != i:
+                            _consider(i, j, p, cos_h, sin_h, range2, best_d2, best_j)
             mean_light = 0.0
             for i in range(n):
                 true_light = light_at(kind, p[i, 0], p[i, 1], arena, lcx, lcy, fp[F_RADIUS])
