@@ -10,7 +10,6 @@ exactly the numbers an uninterrupted one gives.
 from __future__ import annotations
 
 import math
-import os
 import pickle
 import time
 from collections.abc import Callable
@@ -20,6 +19,7 @@ from pathlib import Path
 import cma
 import numpy as np
 
+from hebbx.atomic import atomic_write
 from hebbx.seeding import child
 
 # evaluate(genomes (pop, G), seed) -> (fitness (pop,), evaluations spent, e.g. env steps)
@@ -91,12 +91,7 @@ def _new_strategy(genome_size: int, bounds, cfg: CMAConfig, seed: np.random.Seed
 
 
 def _save(path: Path, payload: dict) -> None:
-    tmp = path.with_suffix(".tmp")
-    with open(tmp, "wb") as fh:
-        pickle.dump(payload, fh, protocol=pickle.HIGHEST_PROTOCOL)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    atomic_write(path, lambda fh: pickle.dump(payload, fh, protocol=pickle.HIGHEST_PROTOCOL))
 
 
 def run_cmaes(evaluate: Evaluate, genome_size: int, bounds: tuple[float, float] | None,

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +20,7 @@ from pathlib import Path
 from rich.table import Table
 from rich.text import Text
 
+from hebbx.atomic import atomic_write_text
 from hebbx.stats import FamilyResult, GridResult, Summary
 
 TableResult = FamilyResult | GridResult
@@ -264,17 +264,8 @@ def to_latex(result: TableResult, fmt: TableFormat | None = None) -> str:
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    # Readers never see a half-written table: write beside it, then rename over it.
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    # Readers never see a half-written table.
+    atomic_write_text(path, text)
 
 
 def write_tables(result: TableResult, out_dir: str | os.PathLike[str], stem: str,

@@ -3,30 +3,18 @@
 from __future__ import annotations
 
 import json
-import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.parquet as pq
 import typer
 
+from hebbx.store import write_parquet_atomic
 from hebbx.tasks import JobContext
 from hebbx.tasks.evolve_task import evolve_task
 
 CONFIG_KEY = b"hebbx.config"
-
-
-def write_table_atomic(table: pa.Table, path: Path) -> None:
-    """Temp file, fsync, rename: a reader never sees a half-written file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    pq.write_table(table, tmp)
-    with open(tmp, "rb") as fh:
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 def run_evolve(controller: str, options: dict, generations: int, population: int,
@@ -60,7 +48,7 @@ def run_evolve(controller: str, options: dict, generations: int, population: int
         tables = evolve_task(config, np.random.SeedSequence(seed), ctx)
     table = tables["generations"]
     meta = {CONFIG_KEY: json.dumps(config, sort_keys=True).encode()}
-    write_table_atomic(table.replace_schema_metadata(meta), target)
+    write_parquet_atomic(target, table.replace_schema_metadata(meta))
     best = table.column("best_so_far").to_pylist()[-1]
     typer.echo(f"{controller}: best fitness {best:.4f} after {generations} generations "
                f"({time.perf_counter() - started:.1f} s) -> {target}")

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -44,6 +43,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from hebbx.atomic import atomic_write
 from hebbx.marl.common import ActionNoise, MARLConfig, ReplayBuffer
 from hebbx.marl.envs import (
     action_dict,
@@ -304,17 +304,7 @@ class _Run:
             "pending_returns": self.pending_returns,
             "wall_time": self.wall_time,
         }
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                torch.save(state, f)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        atomic_write(path, lambda fh: torch.save(state, fh))
 
     def load(self, path: Path) -> None:
         try:

@@ -58,9 +58,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import os
 import re
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -68,6 +66,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
+from hebbx.atomic import atomic_write_text
 from hebbx.evolve import CMAConfig, Generation, run_cmaes
 from hebbx.seeding import child
 from hebbx.tasks import JobContext, register
@@ -392,14 +391,8 @@ def _load_evals(ckpt_dir: Path | None) -> tuple[dict[int, float], int]:
 def _save_evals(ckpt_dir: Path | None, evals: dict[int, float], covered: int) -> None:
     if ckpt_dir is None:
         return
-    ckpt_dir.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=EVALS_FILE + ".", suffix=".tmp", dir=ckpt_dir)
-    with os.fdopen(fd, "w") as fh:
-        json.dump({"evals": {str(k): v for k, v in sorted(evals.items())}, "covered": covered},
-                  fh)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, ckpt_dir / EVALS_FILE)
+    payload = {"evals": {str(k): v for k, v in sorted(evals.items())}, "covered": covered}
+    atomic_write_text(ckpt_dir / EVALS_FILE, json.dumps(payload))
 
 
 # ----- MADDPG / MATD3 --------------------------------------------------------------------
