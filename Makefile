@@ -22,8 +22,11 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/pip install --quiet -e '.[marl,dist,dev]'
 	touch $@ $(CORE_STAMP)
 
+# The main job on its small profile: evolve every method, retest the best at 10-100 robots
+# (local worker processes, parquet in results/), then print the Scalability table.
 demo: $(CORE_STAMP)
-	$(BIN)/hebbx evolve --controller hebbian --generations 5 --population 12 --swarm-size 20 --seed 0
+	$(BIN)/hebbx run experiments/scalability.toml --profile ci
+	$(BIN)/hebbx stats experiments/scalability.toml --profile ci
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
