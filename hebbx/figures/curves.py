@@ -114,9 +114,11 @@ def plot_learning_curves(table, out_dir: str | Path = DEFAULT_OUT,
                          name: str = "learning_curves", value: str = "best",
                          method_col: str = "method", run_col: str = "run",
                          methods: Sequence[str] | None = None,
-                         title: str | None = None) -> list[Path]:
+                         title: str | None = None,
+                         ylim: tuple[float, float] | None = None) -> list[Path]:
     """Fitness over generations per method: mean over runs (line) with 95% CI (band), max
-    over runs per generation (dots). Table columns: method, run, generation, `value`."""
+    over runs per generation (dots). Table columns: method, run, generation, `value`.
+    `ylim` bounds the axis (swarm fitness lives in [0, 1]; with few runs the t band is wide)."""
     curves = _ordered(generation_curves(table, value, method_col, run_col), methods)
     fig = new_figure(5.0, 3.6)
     ax = fig.add_subplot()
@@ -128,6 +130,8 @@ def plot_learning_curves(table, out_dir: str | Path = DEFAULT_OUT,
     ax.set_title(title or f"Learning curves (mean, 95% CI, N_runs = {n_runs}; dots: best)",
                  fontsize=9)
     ax.legend(fontsize=8, loc="lower right")
+    if ylim is not None:
+        ax.set_ylim(*ylim)
     return save(fig, out_dir, name)
 
 

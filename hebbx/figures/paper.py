@@ -67,7 +67,8 @@ def _evolution_curves(store, profile, out):
     table = pa.concat_tables(parts)
     present = set(table.column("controller").to_pylist())
     return plot_learning_curves(table, out, "learning_curves", method_col="controller",
-                                methods=[m for m in METHOD_ORDER if m in present])
+                                methods=[m for m in METHOD_ORDER if m in present],
+                                ylim=(0.0, 1.0))
 
 
 def _architecture(store, profile, out):
