@@ -20,7 +20,8 @@ app.add_typer(figures_app, name="figures")
 OUT_HELP = "Folder for the PNG and PDF files."
 DEFAULT_FIG_DIR = Path("results/figures")
 SourceArg = Annotated[str, typer.Argument(
-    help="Run folder or generations.parquet (best genome), or a .json/.npy genome file.")]
+    help="A stored best or run (best:EXPERIMENT/LABEL, run:EXPERIMENT/LABEL/RUN), a run "
+         "folder or generations.parquet (best genome), or a .json/.npy genome file.")]
 ControllerOpt = Annotated[str | None, typer.Option(
     help="Controller kind; read from the run's metadata when omitted.")]
 
@@ -30,12 +31,18 @@ def _fail(message: str) -> None:
     raise typer.Exit(2)
 
 
-def _load(source: str, controller: str | None):
+ProfileOpt = Annotated[str, typer.Option("--profile", "-p",
+                                          help="Store profile for best:/run: sources.")]
+ResultsOpt = Annotated[Path, typer.Option(help="The results store for best:/run: sources.")]
+
+
+def _load(source: str, controller: str | None, profile: str = "default",
+          results: Path = Path("results")):
     from hebbx.cli.genomes import load_genome
     from hebbx.tasks.swarm import controller_from
 
     try:
-        genome, spec = load_genome(source, controller)
+        genome, spec = load_genome(source, controller, profile, results)
         return genome, controller_from(spec)
     except (ValueError, FileNotFoundError, KeyError, TypeError) as exc:
         _fail(f"{source}: {exc}")
@@ -79,6 +86,8 @@ def trajectories(
         help="Arena preset (repeat for several): circular, linear, bimodal, rosenbrock, "
              "dynamic, reality_gap.")] = None,
     controller: ControllerOpt = None,
+    profile: ProfileOpt = "default",
+    results: ResultsOpt = Path("results"),
     swarm_size: Annotated[int, typer.Option(min=1)] = 20,
     seed: Annotated[int, typer.Option()] = 0,
     trial_s: Annotated[float, typer.Option(help="Trial length in seconds.")] = 600.0,
@@ -99,7 +108,7 @@ def trajectories(
     arenas = arena or ["circular"]
     rows = []
     for source in sources:
-        genome, ctrl = _load(source, controller)
+        genome, ctrl = _load(source, controller, profile, results)
         row = []
         for a in arenas:
             cfg = _world(a, trial_s, switch_s if a == "dynamic" else None)
@@ -116,6 +125,8 @@ def trajectories(
 def dynamics(
     source: SourceArg,
     controller: ControllerOpt = None,
+    profile: ProfileOpt = "default",
+    results: ResultsOpt = Path("results"),
     swarm_size: Annotated[int, typer.Option(min=1)] = 20,
     seed: Annotated[int, typer.Option(help="One seed for both trials: identical until the "
                                            "switch.")] = 0,
@@ -135,7 +146,7 @@ def dynamics(
     from hebbx.figures import plot_weight_dynamics, trial_from_records
     from hebbx.tasks.swarm import record_trial
 
-    genome, ctrl = _load(source, controller)
+    genome, ctrl = _load(source, controller, profile, results)
     if not ctrl.plastic:
         _fail(f"{source}: weight dynamics need a plastic (Hebbian) controller, "
               f"got {ctrl.kind!r}")
@@ -204,6 +215,8 @@ def replay(
     source: SourceArg,
     arena: Annotated[str, typer.Option(help="Arena preset.")] = "circular",
     controller: ControllerOpt = None,
+    profile: ProfileOpt = "default",
+    results: ResultsOpt = Path("results"),
     swarm_size: Annotated[int, typer.Option(min=1)] = 20,
     seed: Annotated[int, typer.Option()] = 0,
     trial_s: Annotated[float, typer.Option(help="Trial length in seconds.")] = 600.0,
@@ -218,7 +231,7 @@ def replay(
     from hebbx.figures.common import method_label
     from hebbx.tasks.swarm import record_trial
 
-    genome, ctrl = _load(source, controller)
+    genome, ctrl = _load(source, controller, profile, results)
     cfg = _world(arena, trial_s, switch_s if arena == "dynamic" else None)
     state, rec = record_trial(ctrl, genome, cfg, seed, swarm_size, every)
     title = (f"{method_label(ctrl.kind)}, {arena}, {swarm_size} robots, seed {seed}\n"
