@@ -86,7 +86,7 @@ def _consider(i, j, pos, cos_h, sin_h, range2, best_d2, best_j):
 
 
 @jit()
-def _build_grid(pos, n, cell_min, cell_start, cell_items, cell_of, grid_dims, origin):
+def _build_grid(pos, n, cell_min, cell_start, cell_items, cell_of, grid_dims):
     """Counting-sort robots into square cells of side >= cell_min over their bounding box.
     The cell count is kept <= 4 n, so memory stays O(n) however far robots spread."""
     xmin = pos[0, 0]
@@ -123,14 +123,11 @@ def _build_grid(pos, n, cell_min, cell_start, cell_items, cell_of, grid_dims, or
         fill[c] += 1
     grid_dims[0] = nx
     grid_dims[1] = ny
-    origin[0] = xmin
-    origin[1] = ymin
-    origin[2] = cs
 
 
 @jit()
 def _neighbours_grid(pos, n, cos_h, sin_h, range2, best_d2, best_j, cell_start, cell_items,
-                     cell_of, grid_dims, origin):
+                     cell_of, grid_dims):
     nx = grid_dims[0]
     ny = grid_dims[1]
     for i in range(n):
@@ -171,11 +168,11 @@ def _push_apart(pos, i, j, min_d, min_d2):
 
 @jit()
 def _resolve_collisions(pos, n, min_d, iterations, use_grid, cell_start, cell_items, cell_of,
-                        grid_dims, origin):
+                        grid_dims):
     """Gauss-Seidel sweeps of pairwise push-apart until no pair overlaps (or `iterations`)."""
     min_d2 = min_d * min_d
     if use_grid:
-        _build_grid(pos, n, max(min_d, 0.5), cell_start, cell_items, cell_of, grid_dims, origin)
+        _build_grid(pos, n, max(min_d, 0.5), cell_start, cell_items, cell_of, grid_dims)
     for _ in range(iterations):
         moved = False
         if use_grid:
@@ -256,7 +253,6 @@ def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng,
         cell_items = np.empty(n, dtype=np.int64)
         cell_of = np.empty(n, dtype=np.int64)
         grid_dims = np.empty(2, dtype=np.int64)
-        origin = np.empty(3)
         p = pos[w]
         h = heading[w]
         s = rng[w]
@@ -279,10 +275,9 @@ def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng,
                     best_d2[i, q] = np.inf
                     best_j[i, q] = -1
             if use_grid:
-                _build_grid(p, n, fp[F_RANGE], cell_start, cell_items, cell_of, grid_dims,
-                            origin)
+                _build_grid(p, n, fp[F_RANGE], cell_start, cell_items, cell_of, grid_dims)
                 _neighbours_grid(p, n, cos_h, sin_h, range2, best_d2, best_j, cell_start,
-                                 cell_items, cell_of, grid_dims, origin)
+                                 cell_items, cell_of, grid_dims)
             else:
                 for i in range(n):
                     for j in range(n):
@@ -360,4 +355,4 @@ def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng,
                 h[i] = wrap_angle(h[i] + omega * dt)
             if ip[I_COLLISIONS] != 0:
                 _resolve_collisions(p, n, min_d, ip[I_COLL_ITERS], use_grid, cell_start,
-                                    cell_items, cell_of, grid_dims, origin)
+                                    cell_items, cell_of, grid_dims)
