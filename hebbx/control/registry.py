@@ -38,7 +38,10 @@ class Controller:
     # (0 = off: fixed 50/50 sub-groups, as in evolution).
     switch_interval_s: float = 0.0
     switch_thresholds: tuple[float, ...] = (127.0, 178.0, 229.0)
-    switch_probs: tuple[float, ...] = (0.25, 0.50, 0.75, 1.0)  # P(network 0) per light band
+    switch_probs: tuple[float, ...] = (0.25, 0.50, 0.75, 1.0)  # P("green") per light band
+    # Which weight set is "green" (used near the light): arbitrary per evolution run, so read
+    # it off the ratio table (the set that wins at r_dist 0).
+    green_set: int = 0
 
     def __post_init__(self) -> None:
         if len(self.sizes) < 2 or min(self.sizes) < 1:
@@ -49,6 +52,8 @@ class Controller:
             raise ValueError("groups: plastic controllers have one rule set")
         if len(self.switch_probs) != len(self.switch_thresholds) + 1:
             raise ValueError("switch_probs: need one probability per light band")
+        if self.green_set not in (0, 1):
+            raise ValueError(f"green_set: must be 0 or 1, got {self.green_set}")
         if not 0.0 <= self.group_split <= 1.0:
             raise ValueError(f"group_split: must be in [0, 1], got {self.group_split}")
 

@@ -35,7 +35,7 @@ from hebbx.sim.rng import normal, uniform
  F_FAULT_P, F_MU, N_FP) = range(21)
 # int parameters
 (I_MAP, I_SWITCH_STEP, I_COLLISIONS, I_COLL_ITERS, I_NOISE, I_NOISE_EMPTY, I_GRID_THRESHOLD,
- I_PLASTIC, I_RECURRENT, I_SWITCH_INTERVAL, I_RECORD_EVERY, N_IP) = range(12)
+ I_PLASTIC, I_RECURRENT, I_SWITCH_INTERVAL, I_RECORD_EVERY, I_GREEN, N_IP) = range(13)
 
 N_SENSORS = 9
 _TWO_PI = 2.0 * math.pi
@@ -231,6 +231,7 @@ def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng,
     plastic = ip[I_PLASTIC] != 0
     recurrent = ip[I_RECURRENT] != 0
     switch_interval = ip[I_SWITCH_INTERVAL]
+    green = ip[I_GREEN]
     record_every = ip[I_RECORD_EVERY]
     recording = rec_pos.shape[1] > 0
     use_grid = n > ip[I_GRID_THRESHOLD]
@@ -319,7 +320,7 @@ def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng,
                     for t_idx in range(switch_thresholds.size):
                         if reading > switch_thresholds[t_idx]:
                             band += 1
-                    g = 0 if uniform(s) < switch_probs[band] else 1
+                    g = green if uniform(s) < switch_probs[band] else 1 - green
                     group[w, i] = g
                     for q in range(n_params):
                         wts[q, i] = weight_sets[w, g, q]

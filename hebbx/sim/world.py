@@ -156,6 +156,7 @@ def _kernel_params(cfg: WorldConfig, controller: Controller, record_every: int):
     if controller.switch_interval_s > 0:
         switch_steps = max(switch_steps, 1)
     ip[K.I_SWITCH_INTERVAL], ip[K.I_RECORD_EVERY] = switch_steps, record_every
+    ip[K.I_GREEN] = controller.green_set
     return fp, ip
 
 

@@ -160,3 +160,15 @@ def test_baseline_a_switch_follows_the_light_bands():
         assert abs(share - p_first) <= 5 * sd
         # the robot runs the weights of the network it drew
         np.testing.assert_array_equal(out.weights[:, 0, 0], out.group[:, 0].astype(float))
+
+
+def test_baseline_a_green_set_picks_the_near_light_network():
+    genome = np.concatenate([np.zeros(180), np.ones(180)])
+    cfg = WorldConfig(noise=False, fault_prob=0.0, v_bias=0.0, collisions=False)
+    for green in (0, 1):
+        ctrl = make_controller("baseline_a", switch_interval_s=0.1, green_set=green)
+        state = reset(cfg, ctrl, np.tile(genome, (50, 1)), 1,
+                      np.random.SeedSequence(9).spawn(50))
+        state.pos[:] = (15.0, 15.0)  # light 255: P(green) = 1
+        out, _ = rollout(cfg, ctrl, state, 1)
+        assert np.all(out.group == green)
