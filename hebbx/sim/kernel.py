@@ -176,6 +176,8 @@ def _resolve_collisions(pos, n, min_d, iterations, use_grid, cell_start, cell_it
     for _ in range(iterations):
         moved = False
         if use_grid:
+            # The 3 x 3 cell walk of _neighbours_grid, written out again: a shared candidate
+            # list cost 20% at 300-1000 robots.
             nx = grid_dims[0]
             ny = grid_dims[1]
             for i in range(n):
