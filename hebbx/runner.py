@@ -51,8 +51,6 @@ from hebbx.spec import Job, Plan, import_plugins
 from hebbx.store import SCHEMA_VERSION, JobLock, Store
 
 BLAS_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-_BLAS_SETTERS = ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads",
-                 "openblas_set_num_threads64_", "openblas_set_num_threads")
 Backend = Literal["process", "dask"]
 
 
@@ -151,40 +149,22 @@ def _limit_threads(n: int) -> None:
         numba.set_num_threads(max(1, min(n, numba.config.NUMBA_NUM_THREADS)))
 
 
-def _loaded_openblas() -> list[str]:
-    try:
-        with open("/proc/self/maps", encoding="utf-8") as fh:
-            paths = {line.split()[-1] for line in fh if "openblas" in line.lower()}
-    except OSError:  # not Linux: only the environment variables apply
-        return []
-    return sorted(p for p in paths if p.startswith("/"))
-
-
 def pin_blas(n: int) -> Callable[[], None]:
-    """Run BLAS with ``n`` threads from now on; returns a function restoring the old count."""
-    import ctypes
+    """Run BLAS with ``n`` threads from now on; returns a function restoring the old count.
+
+    pycma's eigendecompositions differ in the last bits with the BLAS thread count, which
+    changes an evolution from some generation on; pinning makes numbers independent of the
+    worker count. threadpoolctl reaches the libraries already loaded (OpenBLAS, MKL, BLIS);
+    the environment variables cover those loaded later."""
+    from threadpoolctl import threadpool_limits
 
     saved_env = {var: os.environ.get(var) for var in BLAS_VARS}
-    for var in BLAS_VARS:  # libraries loaded later read these
+    for var in BLAS_VARS:
         os.environ[var] = str(n)
-    undo = []
-    for path in _loaded_openblas():  # libraries already loaded must be told
-        try:
-            lib = ctypes.CDLL(path)
-        except OSError:
-            continue
-        for name in _BLAS_SETTERS:
-            setter = getattr(lib, name, None)
-            getter = getattr(lib, name.replace("set_num", "get_num"), None)
-            if setter is not None and getter is not None:
-                before = getter()
-                setter(n)
-                undo.append((setter, before))
-                break
+    limits = threadpool_limits(limits=n, user_api="blas")
 
     def restore() -> None:
-        for setter, before in undo:
-            setter(before)
+        limits.restore_original_limits()
         for var, value in saved_env.items():
             if value is None:
                 os.environ.pop(var, None)
