@@ -138,7 +138,8 @@ def plot_learning_curves(table, out_dir: str | Path = DEFAULT_OUT,
 def plot_architecture_grid(table, out_dir: str | Path = DEFAULT_OUT,
                            name: str = "architecture_grid", value: str = "best",
                            depth_col: str = "depth", width_col: str = "width",
-                           run_col: str = "run") -> list[Path]:
+                           run_col: str = "run",
+                           ylim: tuple[float, float] | None = None) -> list[Path]:
     """One panel per depth (hidden layers), a curve per width (paper Appendix "Neural
     architecture design"). Table columns: depth, width, run, generation, `value`."""
     depths = column(table, depth_col)
@@ -163,6 +164,8 @@ def plot_architecture_grid(table, out_dir: str | Path = DEFAULT_OUT,
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.legend(fontsize=8, loc="lower right")
     axes[0].set_ylabel("fitness")
+    if ylim is not None:
+        axes[0].set_ylim(*ylim)  # shared by every panel
     return save(fig, out_dir, name)
 
 

@@ -82,7 +82,7 @@ def _architecture(store, profile, out):
              "run": np.array(gens.column("run").to_pylist()),
              "generation": gens.column("generation").to_numpy(),
              "best": gens.column("best").to_numpy()}
-    return plot_architecture_grid(table, out, "architecture_grid")
+    return plot_architecture_grid(table, out, "architecture_grid", ylim=(0.0, 1.0))
 
 
 def _record(controller, genome, arena: str, trial_s: float | None, seed: int, every_s: float,
