@@ -38,14 +38,20 @@ controller = ["best:evolution/baseline", "best:evolution/hebbian"]
 """
 
 
-def test_paper_figures_from_a_small_store(tmp_path: Path):
-    runner = CliRunner()
+def _store(tmp_path: Path, specs: dict[str, str]) -> Path:
+    """Run the given specs (name -> TOML) in process into tmp_path/results."""
     results = tmp_path / "results"
-    for name, text in (("evolution", EVOLUTION), ("reality_gap", REALITY)):
+    for name, text in specs.items():
         spec = tmp_path / f"{name}.toml"
         spec.write_text(text)
-        res = runner.invoke(app, ["run", str(spec), "--results", str(results), "-j", "0"])
+        res = CliRunner().invoke(app, ["run", str(spec), "--results", str(results), "-j", "0"])
         assert res.exit_code == 0, res.output
+    return results
+
+
+def test_paper_figures_from_a_small_store(tmp_path: Path):
+    runner = CliRunner()
+    results = _store(tmp_path, {"evolution": EVOLUTION, "reality_gap": REALITY})
     out = tmp_path / "figs"
     res = runner.invoke(app, ["figures", "paper", "--results", str(results), "--out", str(out),
                               "--trial-s", "10"])
@@ -81,12 +87,7 @@ def test_report_sets_stored_numbers_beside_the_papers(tmp_path: Path):
     from hebbx.store import Store
 
     runner = CliRunner()
-    results = tmp_path / "results"
-    for name, text in (("evolution", EVOLUTION), ("scalability", SCALABILITY)):
-        spec = tmp_path / f"{name}.toml"
-        spec.write_text(text)
-        res = runner.invoke(app, ["run", str(spec), "--results", str(results), "-j", "0"])
-        assert res.exit_code == 0, res.output
+    results = _store(tmp_path, {"evolution": EVOLUTION, "scalability": SCALABILITY})
     readme = tmp_path / "README.md"
     readme.write_text("intro\n<!-- paper-vs-hebbx:start -->\nold\n<!-- paper-vs-hebbx:end -->\n"
                       "rest\n")
