@@ -297,7 +297,7 @@ def _check_controller(value: Any, allow_ref: bool) -> dict:
                 from None
         raise _Problem((), f"{kind}: {exc}") from None
     except ValueError as exc:
-        key, msg = _message_key(str(exc), list(fields) + ["depth", "width", "hidden"])
+        key, msg = _message_key(str(exc), list(fields) + ["depth", "width", "hidden", "preset"])
         raise _Problem(key, msg) from None
     return {"kind": kind, **options}
 
@@ -311,30 +311,37 @@ def _controller_genome_size(controller: dict) -> int:
 
 def _check_world(value: Any) -> dict:
     from hebbx.sim import ARENAS, WorldConfig, preset
+    from hebbx.sim.config import WORLD_PRESETS
 
     if not isinstance(value, dict):
         raise _Problem((), "must be an arena name or a table with `arena`")
     arena = value.get("arena", "circular")
     if not isinstance(arena, str) or arena not in ARENAS:
         raise _Problem(("arena",), f"unknown arena {_short(arena)} (known: {', '.join(ARENAS)})")
+    world_preset = value.get("preset", "paper-text")
+    if not isinstance(world_preset, str) or world_preset not in WORLD_PRESETS:
+        raise _Problem(("preset",), f"unknown preset {_short(world_preset)} "
+                                    f"(known: {', '.join(WORLD_PRESETS)})")
     fields = {f.name: str(f.type) for f in dataclasses.fields(WorldConfig)}
-    overrides = {k: v for k, v in value.items() if k != "arena"}
+    overrides = {k: v for k, v in value.items() if k not in ("arena", "preset")}
     for name in overrides:
         if name not in fields:
             raise _Problem((name,), "not a WorldConfig field (see hebbx.sim.WorldConfig)")
     overrides = _typed_options(overrides, fields)
     try:
-        preset(arena, **overrides)
+        preset(arena, world_preset, **overrides)
     except (TypeError, ValueError) as exc:
         key, msg = _message_key(str(exc).split("; ")[0], list(fields))
         raise _Problem(key, msg) from None
-    return {"arena": arena, **overrides}
+    named = {"arena": arena} if "preset" not in value else {"arena": arena,
+                                                            "preset": world_preset}
+    return {**named, **overrides}
 
 
 def _n_steps(world: dict) -> int:
-    from hebbx.sim import preset
+    from hebbx.tasks.swarm import world_from
 
-    return preset(world["arena"], **{k: v for k, v in world.items() if k != "arena"}).n_steps
+    return world_from(world).n_steps
 
 
 def _nested(key: str, check: Callable[[Any], dict], value: Any) -> dict:

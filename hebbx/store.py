@@ -36,7 +36,11 @@ import pyarrow.parquet as pq
 
 from hebbx.atomic import atomic_write
 
-SCHEMA_VERSION = 1
+# Part of every job id. 2: the authors' world (issue 8): bi-modal and Rosenbrock maps and
+# their starts, the moved light at the corner, faulty readings exact, Baseline-A's switch.
+# Jobs of a version-1 store keep their files; they no longer match any plan (`hebbx ls`
+# counts them as unplanned) and the new plan's jobs run beside them.
+SCHEMA_VERSION = 2
 METADATA = "metadata"
 RESERVED_DIRS = frozenset({METADATA, "checkpoints", "locks", "corrupt"})
 # Top-level names under results/ that are not experiments.

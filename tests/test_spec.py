@@ -200,7 +200,7 @@ repetitions = 60
 
 [matrix]
 controller = ["best:evolution/hebbian", "run:evolution/baseline/1",
-              {ref = "best:evolution/baseline", label = "switching", weight_init = "normal_shared"}]
+              {ref = "best:evolution/baseline", label = "switching", weight_init = "normal"}]
 swarm_size = [10, 20]
 """
 
@@ -253,7 +253,7 @@ def test_references_resolve_to_the_best_and_to_a_given_run(tmp_path):
                     in chosen.items() if c == "baseline" for g in range(4)]
     switching = by_label["switching"].config
     assert switching["genome"] == max(all_baseline)[1]
-    assert switching["controller"] == {"kind": "baseline", "weight_init": "normal_shared"}
+    assert switching["controller"] == {"kind": "baseline", "weight_init": "normal"}
     # the genome is part of the identity
     assert len({j.id for j in plan.jobs}) == len(plan.jobs)
 

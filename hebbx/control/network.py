@@ -11,15 +11,42 @@ from __future__ import annotations
 
 import numpy as np
 
+import math
+
 from hebbx._fastmath import fast_tanh
 from hebbx._jit import jit
 
+# Activation of a layer (codes travel to the kernel as an int array, one per layer).
+TANH, SOFTPLUS, SIGMOID, SIGMOID_SIGNED = 0, 1, 2, 3
+ACTIVATIONS = {"tanh": TANH, "softplus": SOFTPLUS, "sigmoid": SIGMOID,
+               "sigmoid_signed": SIGMOID_SIGNED}
+
+
+@jit(inline="always")
+def _sigmoid(v):
+    return 1.0 / (1.0 + math.exp(-v))
+
+
+@jit(inline="always")
+def activate(code, row, v):
+    """The authors' reservoir uses softplus hidden units and sigmoid outputs whose second
+    output is stretched to (-1, 1) (2 s - 1): SIGMOID_SIGNED keeps row 0 in (0, 1)."""
+    if code == SOFTPLUS:
+        return max(v, 0.0) + math.log1p(math.exp(-abs(v)))  # log(1 + e^v), no overflow
+    if code == SIGMOID:
+        return _sigmoid(v)
+    if code == SIGMOID_SIGNED:
+        sv = _sigmoid(v)
+        return sv if row == 0 else 2.0 * sv - 1.0
+    return fast_tanh(v)
+
 
 @jit()
-def forward_update(x, w, rules, sizes, plastic, mu, act, acc, out):
+def forward_update(x, w, rules, sizes, acts, plastic, mu, act, acc, out):
     """Forward x (n_in, B) through weights w (P, B); then, if plastic, the ABCD update in place:
     dW[o, k] = mu * (A post_o pre_k + B pre_k + C post_o + D) with pre = the layer's input and
-    post = its output. Each layer is updated right after its own forward, which equals
+    post = its output. acts holds each layer's activation code (TANH for every layer of the
+    paper's networks). Each layer is updated right after its own forward, which equals
     updating after the whole pass since no layer's forward reads another's weights; the
     action therefore uses the weights from before the update. Writes outputs to out
     (n_out, B). Scratch: act (n_layers + 1, max width, B) keeps every layer's activations
@@ -42,8 +69,13 @@ def forward_update(x, w, rules, sizes, plastic, mu, act, acc, out):
             for k in range(n_in):
                 for b in range(n_members):
                     acc[b] += w[row + k, b] * act[layer, k, b]
-            for b in range(n_members):
-                act[layer + 1, o, b] = fast_tanh(acc[b])
+            code = acts[layer]
+            if code == TANH:  # the hot path, kept a plain loop so it vectorises
+                for b in range(n_members):
+                    act[layer + 1, o, b] = fast_tanh(acc[b])
+            else:
+                for b in range(n_members):
+                    act[layer + 1, o, b] = activate(code, o, acc[b])
         if plastic:
             for o in range(n_out):
                 row = off + o * n_in
@@ -69,13 +101,17 @@ def scratch(sizes, n_members: int):
     return np.zeros((len(sizes), width, n_members)), np.zeros(n_members)
 
 
-def batch_forward_update(x, weights, rules, sizes, plastic: bool, mu: float = 0.1):
+def batch_forward_update(x, weights, rules, sizes, plastic: bool, mu: float = 0.1, acts=None):
     """Outputs (B, n_out) for inputs x (B, n_in) and member weights (P, B), updated in place
-    when plastic (rules: flat [A|B|C|D] shared by all members, or empty)."""
+    when plastic (rules: flat [A|B|C|D] shared by all members, or empty). acts: one
+    activation code per layer (default tanh everywhere)."""
     sizes = np.asarray(sizes, dtype=np.int64)
+    if acts is None:
+        acts = np.full(sizes.size - 1, TANH, dtype=np.int64)
+    acts = np.asarray(acts, dtype=np.int64)
     xt = np.ascontiguousarray(np.asarray(x, dtype=np.float64).T)
     act, acc = scratch(sizes, xt.shape[1])
     out = np.empty((int(sizes[-1]), xt.shape[1]))
     rules = np.ascontiguousarray(rules, dtype=np.float64)
-    forward_update(xt, weights, rules, sizes, bool(plastic), float(mu), act, acc, out)
+    forward_update(xt, weights, rules, sizes, acts, bool(plastic), float(mu), act, acc, out)
     return out.T.copy()

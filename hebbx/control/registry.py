@@ -13,14 +13,24 @@ are [A | B | C | D], each with that layout.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
+from hebbx.control.network import ACTIVATIONS
+
 N_SENSORS = 9
 N_OUTPUTS = 2
-WEIGHT_INITS = ("uniform", "normal_shared")
+WEIGHT_INITS = ("uniform", "normal")
+WEIGHT_SHARES = ("robot", "trial", "genome")
+# Initial Hebbian weights as the paper's text says (U[-1, 1], every robot its own) or as the
+# authors' code does (N(0, 0.1), one draw per genome shared by all robots and repeats).
+CONTROLLER_PRESETS: dict[str, dict] = {
+    "paper-text": {},
+    "authors-code": {"weight_init": "normal", "weight_share": "genome"},
+}
 
 
 @dataclass(frozen=True)
@@ -33,10 +43,19 @@ class Controller:
     group_split: float = 0.5  # fraction of robots running weight set 0 (ratio retests)
     mu: float = 0.1  # Hebbian learning rate
     rule_bound: float = 5.0  # ABCD rules live in [-bound, bound]
-    weight_init: str = "uniform"  # per robot U[-1, 1] (paper); normal_shared: N(0, 0.1), shared
-    # Baseline-A deployment: re-draw the network every switch_interval_s from the light reading
-    # (0 = off: fixed 50/50 sub-groups, as in evolution).
-    switch_interval_s: float = 0.0
+    weight_init: str = "uniform"  # plastic weights start U[-1, 1] (paper) or N(0, 0.1)
+    # Who shares one draw of initial weights: every robot its own (paper), all robots of a
+    # trial, or all robots of every trial of one genome (authors' code).
+    weight_share: str = "robot"
+    # Per-layer activations (None: tanh everywhere, the paper's networks).
+    activations: tuple[str, ...] | None = None
+    # Leading layers that are a fixed random reservoir, drawn U[-1, 1] once per evolution run
+    # and stored with the genome; only the later layers are evolved (authors' Baseline).
+    reservoir_layers: int = 0
+    # Baseline-A deployment: each robot re-draws its network from its light reading every
+    # switch_interval_s (0: every control step, as the authors' simulation; None: off, fixed
+    # 50/50 sub-groups as in evolution).
+    switch_interval_s: float | None = None
     switch_thresholds: tuple[float, ...] = (127.0, 178.0, 229.0)
     switch_probs: tuple[float, ...] = (0.25, 0.50, 0.75, 1.0)  # P("green") per light band
     # Which weight set is "green" (used near the light): arbitrary per evolution run, so read
@@ -46,8 +65,32 @@ class Controller:
     def __post_init__(self) -> None:
         if len(self.sizes) < 2 or min(self.sizes) < 1:
             raise ValueError(f"sizes: need >= 2 positive layer sizes, got {self.sizes}")
+        if self.weight_init == "normal_shared":
+            raise ValueError("weight_init: 'normal_shared' is now weight_init = 'normal' with "
+                             "weight_share = 'trial' (or 'genome', the authors' code)")
         if self.weight_init not in WEIGHT_INITS:
             raise ValueError(f"weight_init: unknown {self.weight_init!r} (known {WEIGHT_INITS})")
+        if self.weight_share not in WEIGHT_SHARES:
+            raise ValueError(f"weight_share: unknown {self.weight_share!r} "
+                             f"(known {WEIGHT_SHARES})")
+        n_layers = len(self.sizes) - 1
+        if self.activations is not None:
+            if len(self.activations) != n_layers:
+                raise ValueError(f"activations: need one per layer ({n_layers}), "
+                                 f"got {len(self.activations)}")
+            for name in self.activations:
+                if name not in ACTIVATIONS:
+                    raise ValueError(f"activations: unknown {name!r} (known {sorted(ACTIVATIONS)})")
+        if not 0 <= self.reservoir_layers < n_layers:
+            raise ValueError(f"reservoir_layers: must be in [0, {n_layers - 1}], "
+                             f"got {self.reservoir_layers}")
+        if self.plastic and self.reservoir_layers:
+            raise ValueError("reservoir_layers: plastic controllers evolve rules, not weights")
+        if self.switch_interval_s is not None and not (
+                self.switch_interval_s >= 0 and math.isfinite(self.switch_interval_s)):
+            raise ValueError(f"switch_interval_s: must be >= 0, got {self.switch_interval_s}")
+        if any(not 0.0 <= p <= 1.0 for p in self.switch_probs):
+            raise ValueError(f"switch_probs: must be in [0, 1], got {self.switch_probs}")
         if self.plastic and self.groups != 1:
             raise ValueError("groups: plastic controllers have one rule set")
         if len(self.switch_probs) != len(self.switch_thresholds) + 1:
@@ -64,6 +107,33 @@ class Controller:
     @property
     def genome_size(self) -> int:
         return 4 * self.n_weights if self.plastic else self.groups * self.n_weights
+
+    @property
+    def switching(self) -> bool:
+        return self.switch_interval_s is not None
+
+    @property
+    def activation_codes(self) -> tuple[int, ...]:
+        names = self.activations or ("tanh",) * (len(self.sizes) - 1)
+        return tuple(ACTIVATIONS[name] for name in names)
+
+    @property
+    def evolved_index(self) -> np.ndarray:
+        """Positions of the genome that evolution changes (all but a reservoir's)."""
+        fixed = sum(a * b for a, b in zip(self.sizes[:self.reservoir_layers],
+                                           self.sizes[1:self.reservoir_layers + 1],
+                                           strict=True))
+        per_set = np.arange(fixed, self.n_weights)
+        if self.plastic:
+            return np.arange(self.genome_size)
+        return np.concatenate([per_set + g * self.n_weights for g in range(self.groups)])
+
+    def reservoir_genome(self, rng: np.random.Generator) -> np.ndarray:
+        """A genome whose reservoir weights are drawn U[-1, 1] (each group its own, as the
+        authors' two networks) and whose evolved positions are 0."""
+        genome = rng.uniform(-1.0, 1.0, self.genome_size)
+        genome[self.evolved_index] = 0.0
+        return genome
 
     @property
     def bounds(self) -> tuple[float, float] | None:
@@ -84,8 +154,10 @@ class Controller:
             off += rows * cols
         return mats
 
-    def init_robots(self, genome: np.ndarray, n_robots: int, rng: np.random.Generator):
-        """Per-robot starting state for one trial of one genome.
+    def init_robots(self, genome: np.ndarray, n_robots: int, rng: np.random.Generator,
+                    genome_rng: np.random.Generator | None = None):
+        """Per-robot starting state for one trial of one genome. genome_rng draws what all
+        trials of the genome share (weight_share = "genome"); without it, the trial's rng.
 
         Returns (weights (N, P), rules (4P,) or (0,), weight_sets (G, P) or (0, P),
         group (N,) int8)."""
@@ -96,10 +168,13 @@ class Controller:
         p = self.n_weights
         group = np.zeros(n_robots, dtype=np.int8)
         if self.plastic:
+            source = genome_rng if self.weight_share == "genome" and genome_rng else rng
+            shape = (n_robots, p) if self.weight_share == "robot" else (p,)
             if self.weight_init == "uniform":
-                weights = rng.uniform(-1.0, 1.0, size=(n_robots, p))
+                draw = source.uniform(-1.0, 1.0, size=shape)
             else:
-                weights = np.broadcast_to(rng.normal(0.0, 0.1, size=p), (n_robots, p)).copy()
+                draw = source.normal(0.0, 0.1, size=shape)
+            weights = np.broadcast_to(draw, (n_robots, p)).copy()
             return weights, genome.copy(), np.zeros((0, p)), group
         sets = genome.reshape(self.groups, p)
         if self.groups > 1:
@@ -108,7 +183,7 @@ class Controller:
             group = np.ones(n_robots, dtype=np.int8)
             group[rng.permutation(n_robots)[:n_first]] = 0
         weights = sets[group].copy()
-        weight_sets = sets.copy() if self.switch_interval_s > 0 else np.zeros((0, p))
+        weight_sets = sets.copy() if self.switching else np.zeros((0, p))
         return weights, np.zeros(0), weight_sets, group
 
 
@@ -122,6 +197,19 @@ def _baseline(sizes=(N_SENSORS, 9, 9, N_OUTPUTS), **opts) -> Controller:
 
 def _baseline_a(sizes=(N_SENSORS, 9, 9, N_OUTPUTS), **opts) -> Controller:
     return Controller("baseline_a", tuple(sizes), groups=2, **opts)
+
+
+def _baseline_reservoir(**opts) -> Controller:
+    # authors' Baseline (Controllers.NumpyNetwork, reservoir=True): 9 -> 9 softplus hidden
+    # (fixed random) -> 2 sigmoid outputs, the second stretched to (-1, 1); 18 evolved weights
+    return Controller("baseline_reservoir", (N_SENSORS, 9, N_OUTPUTS),
+                      activations=("softplus", "sigmoid_signed"), reservoir_layers=1, **opts)
+
+
+def _baseline_a_reservoir(**opts) -> Controller:
+    return Controller("baseline_a_reservoir", (N_SENSORS, 9, N_OUTPUTS),
+                      activations=("softplus", "sigmoid_signed"), reservoir_layers=1, groups=2,
+                      **opts)
 
 
 def _recurrent(hidden=(9, 9), **opts) -> Controller:
@@ -139,13 +227,18 @@ KINDS: dict[str, Callable[..., Controller]] = {
     "hebbian": _hebbian,
     "baseline": _baseline,
     "baseline_a": _baseline_a,
+    "baseline_reservoir": _baseline_reservoir,
+    "baseline_a_reservoir": _baseline_a_reservoir,
     "recurrent": _recurrent,
     "mlp": _mlp,
 }
 
 
-def make_controller(kind: str, **options) -> Controller:
-    """Build a controller kind by name, e.g. make_controller("mlp", depth=3, width=36)."""
+def make_controller(kind: str, preset: str = "paper-text", **options) -> Controller:
+    """Build a controller kind by name, e.g. make_controller("mlp", depth=3, width=36);
+    `preset` ("paper-text" or "authors-code") sets the initial-weight reading first."""
     if kind not in KINDS:
         raise ValueError(f"controller: unknown kind {kind!r} (known: {sorted(KINDS)})")
-    return KINDS[kind](**options)
+    if preset not in CONTROLLER_PRESETS:
+        raise ValueError(f"preset: unknown preset {preset!r} (known: {sorted(CONTROLLER_PRESETS)})")
+    return KINDS[kind](**{**CONTROLLER_PRESETS[preset], **options})

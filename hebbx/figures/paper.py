@@ -45,7 +45,7 @@ def best_controller(store, profile: str, label: str):
     except _Problem:
         return None
     if label == "baseline_a":
-        spec = {**spec, "switch_interval_s": 5.0}  # deployed with the switch
+        spec = {**spec, "switch_interval_s": 0.0}  # deployed: re-drawn every control step
     return controller_from(spec), np.asarray(genome, dtype=np.float64)
 
 

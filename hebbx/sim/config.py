@@ -9,8 +9,9 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-LIGHT_MAPS = ("circular", "linear", "bimodal", "rosenbrock")
-SPAWN_MODES = ("circle", "edge")
+LIGHT_MAPS = ("circular", "linear", "bimodal", "rosenbrock", "bimodal_gauss", "rosenbrock_log")
+SPAWN_MODES = ("circle", "edge", "uniform")
+OFFMAP_MODES = ("zero", "wrap")
 
 
 @dataclass(frozen=True)
@@ -20,9 +21,12 @@ class WorldConfig:
     light_map: str = "circular"
     light_centre: tuple[float, float] | None = None  # None: the arena centre
     light_radius: float = 15.0  # circular map: light reaches 0 at this distance
-    # Dynamic switch: at switch_time_s the source moves; the circular map re-centres there.
+    offmap: str = "zero"  # light off the map: 0; "wrap": the authors' index wrap (see maps)
+    # Dynamic switch: at switch_time_s the source moves: from then on the light is the circular
+    # map around switch_centre with switch_radius (authors: the corner, 30 m; text: (3, 3)).
     switch_time_s: float | None = None
-    switch_centre: tuple[float, float] = (3.0, 3.0)
+    switch_centre: tuple[float, float] = (0.0, 0.0)
+    switch_radius: float = 30.0
 
     # --- time ---
     dt: float = 0.1  # control period (10 Hz); hardware branch used 20 Hz
@@ -47,9 +51,15 @@ class WorldConfig:
     distance_noise_std: float = 0.0046  # m
     noise_on_empty: bool = False  # the paper's default reading is exact; option
     fault_prob: float = 0.20  # a quadrant reads 'no neighbour'; the reference used 26/1339
+    # Authors' hardware model: each reading rounded to 8 bits of its range (distance over
+    # sensor_range, heading over 2 pi, light over 255), after the noise.
+    quantise: bool = False
 
     # --- spawn (METHOD 4) ---
-    spawn_mode: str = "circle"  # circle: a point on spawn_radius; edge: x = arena - 3, y ~ U
+    # Where the 3 x 3 m start box is centred (authors' `random_start`): circle: a uniform point
+    # on the circle of spawn_radius (x r_dist) around the centre; edge: x = L - 3,
+    # y ~ U[3, L - 3]; uniform: (x, y) ~ U[3, L - 3]^2. Every robot starts inside the arena.
+    spawn_mode: str = "circle"
     spawn_radius: float = 12.0
     spawn_box: float = 3.0
     spawn_min_separation: float = 0.2
@@ -62,7 +72,13 @@ class WorldConfig:
         if self.light_map not in LIGHT_MAPS:
             problems.append(f"light_map: unknown map {self.light_map!r} (known: {LIGHT_MAPS})")
         if self.spawn_mode not in SPAWN_MODES:
-            problems.append(f"spawn_mode: unknown mode {self.spawn_mode!r}")
+            problems.append(f"spawn_mode: unknown mode {self.spawn_mode!r} (known: {SPAWN_MODES})")
+        if self.offmap not in OFFMAP_MODES:
+            problems.append(f"offmap: unknown mode {self.offmap!r} (known: {OFFMAP_MODES})")
+        if not self.switch_radius > 0:
+            problems.append(f"switch_radius: must be > 0, got {self.switch_radius}")
+        if self.spawn_box > self.arena_size:
+            problems.append(f"spawn_box: {self.spawn_box} m does not fit the arena")
         for name in ("arena_size", "dt", "trial_s", "robot_radius", "sensor_range", "track"):
             if not getattr(self, name) > 0:
                 problems.append(f"{name}: must be > 0, got {getattr(self, name)}")
@@ -94,29 +110,52 @@ class WorldConfig:
         return dataclasses.replace(self, **changes)
 
 
-def preset(name: str, **overrides) -> WorldConfig:
-    """Named worlds of the paper. `overrides` replace any field afterwards."""
-    presets: dict[str, dict] = {
-        "circular": {},
-        "linear": {"light_map": "linear", "spawn_mode": "edge"},
-        "bimodal": {"light_map": "bimodal"},
-        "rosenbrock": {"light_map": "rosenbrock"},
-        "dynamic": {"switch_time_s": 300.0},
-        # Simulated counterpart of the real-robot test: 8 x 8 m, source at the centre,
-        # robots starting about 3.5 m away (in a box small enough for 10 robots).
-        "reality_gap": {
-            "arena_size": 8.0,
-            "light_radius": 4.0,
-            "spawn_radius": 3.5,
-            "spawn_box": 1.5,
-        },
-    }
-    if name not in presets:
-        raise ValueError(f"arena: unknown arena {name!r} (known: {sorted(presets)})")
-    return WorldConfig(**{**presets[name], **overrides})
+# Arenas: the map and its start rule (authors' `random_start`).
+ARENA_PRESETS: dict[str, dict] = {
+    "circular": {},
+    "linear": {"light_map": "linear", "spawn_mode": "edge"},
+    "bimodal": {"light_map": "bimodal", "spawn_mode": "edge"},
+    "rosenbrock": {"light_map": "rosenbrock", "spawn_mode": "uniform"},
+    # The moved light (authors' `circle_corner_30x30`) from 300 s on.
+    "dynamic": {"switch_time_s": 300.0},
+    # Simulated counterpart of the real-robot test: 8 x 8 m, source at the centre, robots
+    # starting about 3.5 m away, every one inside the arena (a box small enough for 10).
+    "reality_gap": {
+        "arena_size": 8.0,
+        "light_radius": 4.0,
+        "spawn_radius": 3.5,
+        "spawn_box": 1.5,
+    },
+}
+
+# Sensor and world readings: the paper's text (the defaults) or the authors' public code
+# (CrazyThymio `utils/Sensors.py`, EC_swarm `Hebbian`); the table is in the README. The code's
+# 20 Hz control (CrazyThymio) is the separate option dt = 0.05; its initial weights are the
+# controller's `preset = "authors-code"`.
+WORLD_PRESETS: dict[str, dict] = {
+    "paper-text": {},
+    "authors-code": {
+        "fault_prob": 26 / 1339,
+        "noise_on_empty": True,
+        "empty_distance": 2.0,
+        "quantise": True,
+        "offmap": "wrap",
+    },
+}
 
 
-ARENAS = ("circular", "linear", "bimodal", "rosenbrock", "dynamic", "reality_gap")
+def preset(name: str, world_preset: str = "paper-text", **overrides) -> WorldConfig:
+    """A named arena of the paper read under a named preset; `overrides` replace any field
+    afterwards."""
+    if name not in ARENA_PRESETS:
+        raise ValueError(f"arena: unknown arena {name!r} (known: {sorted(ARENA_PRESETS)})")
+    if world_preset not in WORLD_PRESETS:
+        raise ValueError(f"preset: unknown preset {world_preset!r} "
+                         f"(known: {sorted(WORLD_PRESETS)})")
+    return WorldConfig(**{**WORLD_PRESETS[world_preset], **ARENA_PRESETS[name], **overrides})
+
+
+ARENAS = tuple(ARENA_PRESETS)
 
 
 def config_dict(cfg: WorldConfig) -> dict:

@@ -32,10 +32,11 @@ from hebbx.sim.rng import normal, uniform
 # float parameters
 (F_ARENA, F_CX, F_CY, F_RADIUS, F_SW_CX, F_SW_CY, F_DT, F_ROBOT_R, F_HALF_TRACK, F_WHEEL_MAX,
  F_V_GAIN, F_V_BIAS, F_OMEGA_GAIN, F_RANGE, F_EMPTY_D, F_LIGHT_STD, F_HEAD_STD, F_DIST_STD,
- F_FAULT_P, F_MU, N_FP) = range(21)
+ F_FAULT_P, F_MU, F_SW_RADIUS, N_FP) = range(22)
 # int parameters
 (I_MAP, I_SWITCH_STEP, I_COLLISIONS, I_COLL_ITERS, I_NOISE, I_NOISE_EMPTY, I_GRID_THRESHOLD,
- I_PLASTIC, I_RECURRENT, I_SWITCH_INTERVAL, I_RECORD_EVERY, I_GREEN, N_IP) = range(13)
+ I_PLASTIC, I_RECURRENT, I_SWITCH_INTERVAL, I_RECORD_EVERY, I_GREEN, I_OFFMAP, I_QUANTISE,
+ N_IP) = range(15)
 
 N_SENSORS = 9
 _TWO_PI = 2.0 * math.pi
@@ -205,16 +206,22 @@ def _noisy(value, std, s):
     return value + std * normal(s)
 
 
+@jit(inline="always")
+def _quantised(value, full_range):
+    """Rounded to 8 bits of its range, as the authors' hardware model does."""
+    return np.round(value / full_range * 255.0) / 255.0 * full_range
+
+
 @jit(parallel=True)
 def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng,
-              fitness_sum, t0, n_steps, fp, ip, sizes, switch_thresholds, switch_probs,
+              fitness_sum, t0, n_steps, fp, ip, sizes, acts, switch_thresholds, switch_probs,
               rec_pos, rec_heading, rec_light, rec_weights, rec_inputs):
     """Advance all worlds n_steps from step index t0, in place.
 
     Shapes: pos (W, N, 2), heading (W, N), prev_out (W, 2, N), weights (W, P, N) (robot
     innermost, see hebbx.control.network), rules (W, 4 * P) or (W, 0), weight_sets (W, G, P)
-    (G = 0 unless switching), group (W, N), rng (W, 4) uint64, fitness_sum
-    (W,); records (W, R, N, ...) with R = 0 when off, else one row per `record_every`
+    (G = 0 unless switching), acts (n_layers,) activation codes, group (W, N), rng (W, 4)
+    uint64, fitness_sum (W,); records (W, R, N, ...) with R = 0 when off, else one row per `record_every`
     steps (weights and network inputs as at the start of the step, before its update).
     """
     n_worlds = pos.shape[0]
@@ -230,6 +237,9 @@ def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng,
     noise = ip[I_NOISE] != 0
     noise_empty = ip[I_NOISE_EMPTY] != 0
     fault_p = fp[F_FAULT_P]
+    offmap = ip[I_OFFMAP]
+    quantise = ip[I_QUANTISE] != 0
+    sensor_range = fp[F_RANGE]
     plastic = ip[I_PLASTIC] != 0
     recurrent = ip[I_RECURRENT] != 0
     switch_interval = ip[I_SWITCH_INTERVAL]
@@ -266,10 +276,12 @@ def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng,
                 kind = CIRCULAR
                 lcx = fp[F_SW_CX]
                 lcy = fp[F_SW_CY]
+                lradius = fp[F_SW_RADIUS]
             else:
                 kind = ip[I_MAP]
                 lcx = fp[F_CX]
                 lcy = fp[F_CY]
+                lradius = fp[F_RADIUS]
             # --- 1. sense ---
             for i in range(n):
                 sin_h[i], cos_h[i] = fast_sincos(h[i])
@@ -288,17 +300,23 @@ def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng,
                             _consider(i, j, p, cos_h, sin_h, range2, best_d2, best_j)
             mean_light = 0.0
             for i in range(n):
-                true_light = light_at(kind, p[i, 0], p[i, 1], arena, lcx, lcy, fp[F_RADIUS])
+                true_light = light_at(kind, p[i, 0], p[i, 1], arena, lcx, lcy, lradius,
+                                      offmap)
                 light_now[i] = true_light
                 mean_light += true_light
                 reading = true_light
                 if noise:
                     reading = _noisy(reading, fp[F_LIGHT_STD], s)
+                if quantise:
+                    reading = _quantised(reading, 255.0)
                 for q in range(4):
                     j = best_j[i, q]
-                    if fault_p > 0.0 and uniform(s) < fault_p:
-                        j = -1
-                    if j >= 0:
+                    # a faulty reading is exactly 'empty' (authors: set after noise and rounding)
+                    faulted = fault_p > 0.0 and uniform(s) < fault_p
+                    if faulted:
+                        d = empty_d
+                        rel = 0.0
+                    elif j >= 0:
                         d = math.sqrt(best_d2[i, q])
                         rel = wrap_angle(h[j] - h[i])
                         if noise:
@@ -310,6 +328,9 @@ def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng,
                         if noise and noise_empty:
                             d = _noisy(d, fp[F_DIST_STD], s)
                             rel = wrap_angle(_noisy(rel, fp[F_HEAD_STD], s))
+                    if quantise and not faulted:
+                        d = _quantised(d, sensor_range)
+                        rel = _quantised(rel, _TWO_PI)
                     inputs[q, i] = d - 1.0
                     inputs[4 + q, i] = rel / math.pi
                 inputs[8, i] = reading / 127.5 - 1.0
@@ -343,7 +364,7 @@ def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng,
                         for q in range(n_params):
                             rec_weights[w, r, i, q] = wts[q, i]
             # --- 3. act (and learn) for all robots at once, 4. move ---
-            forward_update(inputs, wts, rls, sizes, plastic, fp[F_MU], act, acc, out)
+            forward_update(inputs, wts, rls, sizes, acts, plastic, fp[F_MU], act, acc, out)
             for i in range(n):
                 prev_out[w, 0, i] = out[0, i]
                 prev_out[w, 1, i] = out[1, i]

@@ -1,19 +1,31 @@
-"""The light maps of the paper as closed-form formulas (values 0..255, 0 outside the arena).
+"""The light maps of the paper as closed-form formulas (values 0..255).
 
 `light_at` is the one definition, compiled for the simulator's kernel; `light_grid` evaluates
-it on a grid for plots. Map formulas (arena side L, centre c = (cx, cy)):
+it on a grid for plots. The authors' maps are MATLAB arrays (fudavd/EC_swarm,
+`utils/Gradient Maps/*.mat`, 750 x 750 for 30 x 30 m); they carry no licence, so hebbx
+implements formulas fitted to them. Arena side L, centre c = (cx, cy), p = (x, y):
 
-- circular:   255 * max(0, 1 - r / R), r = |p - c|, R = light_radius (15 m).
-- linear:     255 * (1 - x / L): brightest along x = 0.
-- bimodal:    two Gaussian peaks of 255 at (cx, cy - L/4) and (cx, cy + L/4) (15, 7.5) and
-              (15, 22.5); light = 255 * max(g1, g2), g = exp(-d^2 / (2 s^2)), with s chosen so
-              that the midpoint (15, 15) reads 150: s^2 = (L/4)^2 / (2 ln(255/150)).
-- rosenbrock: the arena mapped onto u in [-2, 2] (x), v in [-1, 3] (y) - the classic window -
-              f = (1 - u)^2 + 100 (v - u^2)^2, light = 255 * (1 - log(1 + f) / log(1 + f_max)),
-              f_max = f(-2, -1) = 2509: a bright curved valley (the 'banana') with its global
-              maximum at u = v = 1 (22.5, 15), darker shoulders and corners. The authors' map
-              file is not public; this is our written-down reading of "derived from the
-              Rosenbrock function, rescaled to 0..255".
+- circular:        255 max(0, 1 - |p - c| / R), R = light_radius (15 m): `circle_30x30`,
+                   exact. The moved light of the dynamic world is this map around the
+                   switch centre with the switch radius (authors: `circle_corner_30x30`,
+                   exactly (0, 0) and 30 m: 75 at the arena centre).
+- linear:          255 (1 - x / L): `linear_30x30`, exact; brightest along x = 0.
+- bimodal:         255 (g(p) - g(0, 0)) / (g(c1) - g(0, 0)), g(p) = exp(-|p - c1| / s) +
+                   exp(-|p - c2| / s), peaks c1, c2 = (cx, cy -+ L/4), s = 7.52 m (for L = 30,
+                   scaled with L): fitted to `bimodal_30x30`, RMS error 0.10 on 0..255.
+- rosenbrock:      255 f(u, v) / f(-2, -1), u = -2 + 4x/L, v = -1 + 4y/L,
+                   f = (1 - u)^2 + 100 (v - u^2)^2: maxima 2509 and 2501 at the corners
+                   u = -+2, v = -1, a dark curved valley through the centre. A reconstruction
+                   of `banana_30x30` ("a shallow centre with a local maximum and two distant
+                   maxima"): the array itself could not be retrieved.
+- bimodal_gauss:   hebbx's first reading (two Gaussians of 255, midpoint 150), an option.
+- rosenbrock_log:  hebbx's first reading (255 (1 - log(1 + f) / log(1 + f_max)), a bright
+                   banana valley), an option.
+
+Off the map (x or y outside [0, L]) the light is 0 (`offmap = "zero"`, the default); with
+`offmap = "wrap"` it reads as the authors' code does: an index outside the array becomes
+index 0, so the out-of-range coordinate is read as 0 (on the linear map: the brightest
+column).
 """
 
 from __future__ import annotations
@@ -24,17 +36,42 @@ import numpy as np
 
 from hebbx._jit import jit
 
-CIRCULAR, LINEAR, BIMODAL, ROSENBROCK = 0, 1, 2, 3
-MAP_CODES = {"circular": CIRCULAR, "linear": LINEAR, "bimodal": BIMODAL, "rosenbrock": ROSENBROCK}
+CIRCULAR, LINEAR, BIMODAL, ROSENBROCK, BIMODAL_GAUSS, ROSENBROCK_LOG = range(6)
+MAP_CODES = {"circular": CIRCULAR, "linear": LINEAR, "bimodal": BIMODAL,
+             "rosenbrock": ROSENBROCK, "bimodal_gauss": BIMODAL_GAUSS,
+             "rosenbrock_log": ROSENBROCK_LOG}
+OFFMAP_CODES = {"zero": 0, "wrap": 1}
 
-_BIMODAL_MID_LEVEL = 150.0
-_ROSEN_FMAX = 9.0 + 100.0 * 25.0
+_BIMODAL_SCALE = 7.52 / 30.0  # decay length per metre of arena side (fitted at L = 30)
+_BIMODAL_GAUSS_MID = 150.0
+_ROSEN_FMAX = 9.0 + 100.0 * 25.0  # f(-2, -1) = 2509
 
 
 @jit(inline="always")
-def light_at(kind: int, x: float, y: float, arena: float, cx: float, cy: float, radius: float):
-    if x < 0.0 or y < 0.0 or x > arena or y > arena:
-        return 0.0
+def _bimodal_g(x, y, cx, cy, offset, s):
+    d1 = math.sqrt((x - cx) ** 2 + (y - (cy - offset)) ** 2)
+    d2 = math.sqrt((x - cx) ** 2 + (y - (cy + offset)) ** 2)
+    return math.exp(-d1 / s) + math.exp(-d2 / s)
+
+
+@jit(inline="always")
+def _rosen(x, y, arena):
+    u = -2.0 + 4.0 * x / arena
+    v = -1.0 + 4.0 * y / arena
+    return (1.0 - u) ** 2 + 100.0 * (v - u * u) ** 2
+
+
+@jit(inline="always")
+def light_at(kind: int, x: float, y: float, arena: float, cx: float, cy: float, radius: float,
+             offmap: int = 0):
+    if x < 0.0 or x > arena:
+        if offmap == 0:
+            return 0.0
+        x = 0.0
+    if y < 0.0 or y > arena:
+        if offmap == 0:
+            return 0.0
+        y = 0.0
     if kind == CIRCULAR:
         r = math.sqrt((x - cx) ** 2 + (y - cy) ** 2)
         return 255.0 * max(0.0, 1.0 - r / radius)
@@ -42,38 +79,45 @@ def light_at(kind: int, x: float, y: float, arena: float, cx: float, cy: float, 
         return 255.0 * (1.0 - x / arena)
     if kind == BIMODAL:
         offset = arena / 4.0
-        two_s2 = offset * offset / math.log(255.0 / _BIMODAL_MID_LEVEL)
+        s = _BIMODAL_SCALE * arena
+        g0 = _bimodal_g(0.0, 0.0, cx, cy, offset, s)
+        peak = _bimodal_g(cx, cy - offset, cx, cy, offset, s)
+        return 255.0 * (_bimodal_g(x, y, cx, cy, offset, s) - g0) / (peak - g0)
+    if kind == ROSENBROCK:
+        return 255.0 * _rosen(x, y, arena) / _ROSEN_FMAX
+    if kind == BIMODAL_GAUSS:
+        offset = arena / 4.0
+        two_s2 = offset * offset / math.log(255.0 / _BIMODAL_GAUSS_MID)
         d1 = (x - cx) ** 2 + (y - (cy - offset)) ** 2
         d2 = (x - cx) ** 2 + (y - (cy + offset)) ** 2
         return 255.0 * math.exp(-min(d1, d2) / two_s2)
-    # Rosenbrock
-    u = -2.0 + 4.0 * x / arena
-    v = -1.0 + 4.0 * y / arena
-    f = (1.0 - u) ** 2 + 100.0 * (v - u * u) ** 2
-    return 255.0 * (1.0 - math.log1p(f) / math.log1p(_ROSEN_FMAX))
+    # ROSENBROCK_LOG
+    return 255.0 * (1.0 - math.log1p(_rosen(x, y, arena)) / math.log1p(_ROSEN_FMAX))
 
 
 @jit()
-def _light_many(kind, xs, ys, arena, cx, cy, radius, out):
+def _light_many(kind, xs, ys, arena, cx, cy, radius, offmap, out):
     for k in range(xs.size):
-        out[k] = light_at(kind, xs[k], ys[k], arena, cx, cy, radius)
+        out[k] = light_at(kind, xs[k], ys[k], arena, cx, cy, radius, offmap)
 
 
 def light(cfg, x, y, t_step: int = 0) -> np.ndarray:
     """Light at points (any broadcastable shapes) for a WorldConfig at control step `t_step`."""
     xs, ys = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
-    kind, cx, cy = map_params(cfg, t_step)
+    kind, cx, cy, radius = map_params(cfg, t_step)
     out = np.empty(xs.size)
-    _light_many(kind, xs.ravel(), ys.ravel(), cfg.arena_size, cx, cy, cfg.light_radius, out)
+    _light_many(kind, xs.ravel(), ys.ravel(), cfg.arena_size, cx, cy, radius,
+                OFFMAP_CODES[cfg.offmap], out)
     return out.reshape(xs.shape)
 
 
-def map_params(cfg, t_step: int) -> tuple[int, float, float]:
-    """(map code, centre x, centre y) in force at control step t_step (after a switch)."""
+def map_params(cfg, t_step: int) -> tuple[int, float, float, float]:
+    """(map code, centre x, centre y, radius) in force at control step t_step."""
     if cfg.switch_step >= 0 and t_step >= cfg.switch_step:
-        return CIRCULAR, float(cfg.switch_centre[0]), float(cfg.switch_centre[1])
+        return (CIRCULAR, float(cfg.switch_centre[0]), float(cfg.switch_centre[1]),
+                float(cfg.switch_radius))
     cx, cy = cfg.centre
-    return MAP_CODES[cfg.light_map], float(cx), float(cy)
+    return MAP_CODES[cfg.light_map], float(cx), float(cy), float(cfg.light_radius)
 
 
 def light_grid(cfg, resolution: float = 0.1, t_step: int = 0):

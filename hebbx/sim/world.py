@@ -13,10 +13,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from hebbx.control.registry import Controller
-from hebbx.seeding import children
+from hebbx.seeding import child, children
 from hebbx.sim import kernel as K
 from hebbx.sim.config import WorldConfig
-from hebbx.sim.maps import MAP_CODES
+from hebbx.sim.maps import MAP_CODES, OFFMAP_CODES
 from hebbx.sim.rng import seed_states
 
 _SPAWN_BATCH = 64  # candidate positions drawn at once per robot
@@ -57,27 +57,37 @@ class SwarmState:
 def spawn(cfg: WorldConfig, n_robots: int, rng: np.random.Generator):
     """Start positions (N, 2) and headings (N,) of one world (METHOD section 4).
 
-    The box centre is a uniform point on the spawn circle (or, for spawn_mode "edge", at
-    x = L - 3 with y ~ U[3, L - 3]). Robots are placed one by one, uniform in the box, at least
+    The 3 x 3 m box is centred by the arena's start rule (the authors' `random_start`):
+    "circle", a uniform point on the spawn circle around the light centre; "edge",
+    x = L - L/10, y ~ U[L/10, L - L/10]; "uniform", both ~ U[L/10, L - L/10] (L/10 = 3 m at
+    L = 30). A box reaching outside the arena is shifted inside it, so every robot starts in
+    the arena. Robots are placed one by one, uniform in the box, at least
     spawn_min_separation from every robot already placed; if a robot finds no room within
     _SPAWN_ROUNDS batches the box grows by 10%, so the sampler terminates for any swarm size.
     """
     if n_robots < 1:
         raise ValueError(f"swarm_size: must be >= 1, got {n_robots}")
     cx, cy = cfg.centre
+    arena = cfg.arena_size
+    margin = arena / 10.0
     if cfg.spawn_mode == "circle":
         angle = rng.uniform(-np.pi, np.pi)
         bx, by = cx + cfg.spawn_radius * np.cos(angle), cy + cfg.spawn_radius * np.sin(angle)
+    elif cfg.spawn_mode == "edge":
+        bx, by = arena - margin, rng.uniform(margin, arena - margin)
     else:
-        margin = 3.0
-        bx, by = cfg.arena_size - margin, rng.uniform(margin, cfg.arena_size - margin)
+        bx, by = rng.uniform(margin, arena - margin), rng.uniform(margin, arena - margin)
     half = cfg.spawn_box / 2
     sep2 = cfg.spawn_min_separation ** 2
     pos = np.empty((n_robots, 2))
     placed = 0
     failures = 0
     while placed < n_robots:
-        cand = rng.uniform(-half, half, size=(_SPAWN_BATCH, 2)) + (bx, by)
+        # inside the arena by a robot radius; a box wider than the arena is centred on it
+        inner = min(half, arena / 2 - cfg.robot_radius)
+        lo, hi = inner + cfg.robot_radius, arena - inner - cfg.robot_radius
+        sx, sy = min(max(bx, lo), hi), min(max(by, lo), hi)
+        cand = rng.uniform(-inner, inner, size=(_SPAWN_BATCH, 2)) + (sx, sy)
         if placed:
             d2 = ((cand[:, None, :] - pos[None, :placed, :]) ** 2).sum(-1)
             ok = np.flatnonzero((d2 >= sep2).all(axis=1))
@@ -97,8 +107,13 @@ def spawn(cfg: WorldConfig, n_robots: int, rng: np.random.Generator):
 
 
 def reset(cfg: WorldConfig, controller: Controller, genomes: np.ndarray, n_robots: int,
-          seeds: list[np.random.SeedSequence]) -> SwarmState:
-    """One world per row of `genomes` (W, G), each seeded by its own SeedSequence."""
+          seeds: list[np.random.SeedSequence], genome_of: np.ndarray | None = None
+          ) -> SwarmState:
+    """One world per row of `genomes` (W, G), each seeded by its own SeedSequence.
+
+    genome_of[w] names the first world of w's genome: worlds of one genome share what
+    weight_share = "genome" draws (seeded by that first world). Default: every world is its
+    own genome."""
     genomes = np.atleast_2d(np.asarray(genomes, dtype=np.float64))
     if len(seeds) != genomes.shape[0]:
         raise ValueError(f"reset: {genomes.shape[0]} genomes but {len(seeds)} seeds")
@@ -108,15 +123,18 @@ def reset(cfg: WorldConfig, controller: Controller, genomes: np.ndarray, n_robot
     heading = np.empty((n_worlds, n_robots))
     weights = np.empty((n_worlds, p, n_robots))
     rules = np.zeros((n_worlds, 4 * p if controller.plastic else 0))
-    n_sets = controller.groups if controller.switch_interval_s > 0 else 0
+    n_sets = controller.groups if controller.switching else 0
     weight_sets = np.zeros((n_worlds, n_sets, p))
     group = np.zeros((n_worlds, n_robots), dtype=np.int8)
+    if genome_of is None:
+        genome_of = np.arange(n_worlds)
     kernel_streams = []
     for w, ss in enumerate(seeds):
         spawn_ss, weight_ss, kernel_ss = children(ss, 3)
         pos[w], heading[w] = spawn(cfg, n_robots, np.random.default_rng(spawn_ss))
+        genome_rng = np.random.default_rng(child(seeds[int(genome_of[w])], 3))
         robot_weights, rules[w], weight_sets[w], group[w] = controller.init_robots(
-            genomes[w], n_robots, np.random.default_rng(weight_ss))
+            genomes[w], n_robots, np.random.default_rng(weight_ss), genome_rng)
         weights[w] = robot_weights.T
         kernel_streams.append(kernel_ss)
     return SwarmState(
@@ -146,15 +164,17 @@ def _kernel_params(cfg: WorldConfig, controller: Controller, record_every: int):
     fp[K.F_LIGHT_STD], fp[K.F_HEAD_STD], fp[K.F_DIST_STD] = (
         cfg.light_noise_std, cfg.heading_noise_std, cfg.distance_noise_std)
     fp[K.F_FAULT_P], fp[K.F_MU] = cfg.fault_prob, controller.mu
+    fp[K.F_SW_RADIUS] = cfg.switch_radius
     ip = np.zeros(K.N_IP, dtype=np.int64)
     ip[K.I_MAP], ip[K.I_SWITCH_STEP] = MAP_CODES[cfg.light_map], cfg.switch_step
     ip[K.I_COLLISIONS], ip[K.I_COLL_ITERS] = int(cfg.collisions), cfg.collision_iterations
     ip[K.I_NOISE], ip[K.I_NOISE_EMPTY] = int(cfg.noise), int(cfg.noise_on_empty)
     ip[K.I_GRID_THRESHOLD] = cfg.grid_threshold
     ip[K.I_PLASTIC], ip[K.I_RECURRENT] = int(controller.plastic), int(controller.recurrent)
-    switch_steps = int(round(controller.switch_interval_s / cfg.dt))
-    if controller.switch_interval_s > 0:
-        switch_steps = max(switch_steps, 1)
+    ip[K.I_OFFMAP], ip[K.I_QUANTISE] = OFFMAP_CODES[cfg.offmap], int(cfg.quantise)
+    switch_steps = 0  # off
+    if controller.switching:  # re-draw every this many control steps, at least every step
+        switch_steps = max(int(round(controller.switch_interval_s / cfg.dt)), 1)
     ip[K.I_SWITCH_INTERVAL], ip[K.I_RECORD_EVERY] = switch_steps, record_every
     ip[K.I_GREEN] = controller.green_set
     return fp, ip
@@ -185,6 +205,7 @@ def rollout(cfg: WorldConfig, controller: Controller, state: SwarmState,
     K.run_steps(state.pos, state.heading, state.prev_out, state.weights, state.rules,
                 state.weight_sets, state.group, state.rng, state.fitness_sum,
                 state.t, n_steps, fp, ip, np.asarray(controller.sizes, dtype=np.int64),
+                np.asarray(controller.activation_codes, dtype=np.int64),
                 np.asarray(controller.switch_thresholds, dtype=np.float64),
                 np.asarray(controller.switch_probs, dtype=np.float64),
                 rec_pos, rec_heading, rec_light, rec_weights, rec_inputs)

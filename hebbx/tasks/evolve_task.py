@@ -6,6 +6,7 @@ import numpy as np
 import pyarrow as pa
 
 from hebbx.evolve import CMAConfig, run_cmaes
+from hebbx.seeding import child
 from hebbx.tasks import JobContext, register
 from hebbx.tasks.swarm import controller_from, evaluate, world_from
 
@@ -33,14 +34,30 @@ def evolve_task(config: dict, seed: np.random.SeedSequence, ctx: JobContext,
     repeats = int(config.get("repeats", 3))
     cma_cfg = cma_config(config)
 
+    # A reservoir's fixed weights are drawn once per run (from the run's seed) and stored in
+    # every genome; CMA-ES sees only the evolved positions.
+    evolved = controller.evolved_index
+    base = None
+    if evolved.size < controller.genome_size:
+        base = controller.reservoir_genome(np.random.default_rng(child(seed, 3)))
+
+    def full(genomes):
+        if base is None:
+            return np.asarray(genomes)
+        out = np.tile(base, (len(genomes), 1))
+        out[:, evolved] = genomes
+        return out
+
     def fitness(genomes, gen_seed):
-        return evaluate(controller, genomes, world, gen_seed, swarm_size, repeats), len(genomes)
+        return (evaluate(controller, full(genomes), world, gen_seed, swarm_size, repeats),
+                len(genomes))
 
     def report(rec):
         ctx.report({"generation": rec.generation + 1, "generations": cma_cfg.generations,
                     "best": rec.best_so_far})
 
-    records = run_cmaes(fitness, controller.genome_size, controller.bounds, cma_cfg, seed,
+    records = run_cmaes(fitness, evolved.size, controller.bounds, cma_cfg, seed,
                         ctx.checkpoint_dir, report, stop_after=stop_after)
     columns = {name: [getattr(r, name) for r in records] for name in GENERATION_SCHEMA.names}
+    columns["best_genome"] = [full([g])[0].tolist() for g in columns["best_genome"]]
     return {"generations": pa.table(columns, schema=GENERATION_SCHEMA)}

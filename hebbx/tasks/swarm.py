@@ -19,7 +19,8 @@ def trial_fitness(controller: Controller, genomes: np.ndarray, cfg: WorldConfig,
         raise ValueError(f"repeats: must be >= 1, got {repeats}")
     worlds = np.repeat(genomes, repeats, axis=0)
     seeds = children(as_seed_sequence(seed), worlds.shape[0])
-    state = reset(cfg, controller, worlds, swarm_size, seeds)
+    genome_of = np.repeat(np.arange(genomes.shape[0]) * repeats, repeats)
+    state = reset(cfg, controller, worlds, swarm_size, seeds, genome_of)
     state, _ = rollout(cfg, controller, state, in_place=True)
     return state.fitness().reshape(genomes.shape[0], repeats)
 
@@ -42,17 +43,19 @@ def controller_from(spec: dict) -> Controller:
     """{"kind": "mlp", "depth": 3, ...} -> Controller."""
     spec = dict(spec)
     kind = spec.pop("kind")
-    for key in ("sizes", "hidden", "switch_thresholds", "switch_probs"):
+    for key in ("sizes", "hidden", "switch_thresholds", "switch_probs", "activations"):
         if key in spec and spec[key] is not None:
             spec[key] = tuple(spec[key])
     return make_controller(kind, **spec)
 
 
 def world_from(spec: dict) -> WorldConfig:
-    """{"arena": "linear", "noise": false, ...} -> WorldConfig (arena preset + overrides)."""
+    """{"arena": "linear", "preset": "authors-code", "noise": false, ...} -> WorldConfig (the
+    arena under a preset, then overrides)."""
     spec = dict(spec)
     arena = spec.pop("arena", "circular")
+    world_preset = spec.pop("preset", "paper-text")
     for key in ("light_centre", "switch_centre"):
         if key in spec and spec[key] is not None:
             spec[key] = tuple(spec[key])
-    return preset(arena, **spec)
+    return preset(arena, world_preset, **spec)

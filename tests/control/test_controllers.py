@@ -95,9 +95,73 @@ def test_hebbian_initial_weights_uniform_and_independent_per_robot():
     assert weights.min() >= -1 and weights.max() <= 1
     assert abs(weights.mean()) < 0.01 and abs(weights.var() - 1 / 3) < 0.01
     assert not np.allclose(weights[0], weights[1])
-    shared = ctrl.replace(weight_init="normal_shared")
+    shared = ctrl.replace(weight_init="normal", weight_share="trial")
     w2, *_ = shared.init_robots(np.zeros(ctrl.genome_size), 5, np.random.default_rng(0))
     assert np.all(w2 == w2[0]) and abs(w2.std() - 0.1) < 0.03
+    with pytest.raises(ValueError, match="weight_share"):
+        ctrl.replace(weight_init="normal_shared")
+
+
+def test_genome_shared_initial_weights_are_one_draw_for_every_robot_and_repeat():
+    from hebbx.tasks.swarm import trial_fitness
+
+    ctrl = make_controller("hebbian", preset="authors-code")
+    genomes = np.random.default_rng(0).uniform(-1, 1, (3, ctrl.genome_size))
+    cfg = WorldConfig(trial_s=0.1)
+    seen = {}
+
+    def spy(cfg_, controller, worlds, n, seeds, genome_of=None):
+        state = reset(cfg_, controller, worlds, n, seeds, genome_of)
+        seen["weights"] = state.weights.copy()
+        return state
+
+    import hebbx.tasks.swarm as swarm
+    original = swarm.reset
+    swarm.reset = spy
+    try:
+        trial_fitness(ctrl, genomes, cfg, 1, swarm_size=4, repeats=3)
+    finally:
+        swarm.reset = original
+    w = seen["weights"]  # (9 worlds, P, 4 robots)
+    for g in range(3):
+        block = w[3 * g:3 * g + 3]
+        assert np.all(block == block[0, :, :1])  # every robot of every repeat: one draw
+        assert abs(block[0, :, 0].std() - 0.1) < 0.03
+    assert not np.allclose(w[0], w[3])  # another genome, another draw
+    # the per-robot default differs robot by robot and repeat by repeat
+    per_robot = make_controller("hebbian")
+    state = reset(cfg, per_robot, genomes[[0, 0]], 4, np.random.SeedSequence(1).spawn(2),
+                  np.array([0, 0]))
+    assert not np.allclose(state.weights[0], state.weights[1])
+    assert not np.allclose(state.weights[0, :, 0], state.weights[0, :, 1])
+
+
+def test_reservoir_baseline_is_the_authors_numpy_network():
+    """Controllers.NumpyNetwork(reservoir=True): softplus(W_h x) -> sigmoid(W_o h), the
+    second output 2 s - 1; only W_o (18 weights) is evolved."""
+    from hebbx.control import batch_forward_update
+
+    ctrl = make_controller("baseline_reservoir")
+    assert ctrl.genome_size == 81 + 18
+    np.testing.assert_array_equal(ctrl.evolved_index, np.arange(81, 99))
+    rng = np.random.default_rng(2)
+    genome = ctrl.reservoir_genome(rng)
+    assert np.all(genome[81:] == 0) and np.all(np.abs(genome[:81]) <= 1)
+    genome[81:] = rng.normal(size=18)
+    x = rng.uniform(-1, 1, (7, 9))
+    w_h, w_o = genome[:81].reshape(9, 9), genome[81:].reshape(2, 9)
+    hidden = np.log(1 + np.exp(x @ w_h.T))
+    out = 1 / (1 + np.exp(-(hidden @ w_o.T)))
+    out[:, 1] = out[:, 1] * 2 - 1
+    weights = np.tile(genome[:, None], (1, 7))
+    got = batch_forward_update(x, weights, np.zeros(0), ctrl.sizes, False,
+                               acts=ctrl.activation_codes)
+    np.testing.assert_allclose(got, out, rtol=1e-12, atol=1e-14)
+    pair = make_controller("baseline_a_reservoir")
+    np.testing.assert_array_equal(pair.evolved_index,
+                                  np.concatenate([np.arange(81, 99), np.arange(180, 198)]))
+    two = pair.reservoir_genome(np.random.default_rng(0))
+    assert not np.allclose(two[:81], two[99:180])  # each network its own reservoir
 
 
 def test_baseline_a_assigns_sub_groups_50_50():
@@ -160,6 +224,22 @@ def test_baseline_a_switch_follows_the_light_bands():
         assert abs(share - p_first) <= 5 * sd
         # the robot runs the weights of the network it drew
         np.testing.assert_array_equal(out.weights[:, 0, 0], out.group[:, 0].astype(float))
+
+
+def test_baseline_a_redraws_every_control_step_by_default_interval_0():
+    genome = np.concatenate([np.zeros(180), np.ones(180)])
+    cfg = WorldConfig(noise=False, fault_prob=0.0, v_bias=0.0, collisions=False)
+    for interval, draws in ((0.0, 10), (0.5, 2), (None, 0)):
+        ctrl = make_controller("baseline_a", switch_interval_s=interval)
+        state = reset(cfg, ctrl, genome[None], 400, [np.random.SeedSequence(3)])
+        state.pos[:] = (15.0 + 15.0 * (1 - 150 / 255), 15.0)  # P(green) = 0.5
+        state.heading[:] = 0.0
+        changed = 0
+        for _ in range(10):
+            before = state.group.copy()
+            state, _ = rollout(cfg, ctrl, state, 1)
+            changed += int(np.any(state.group != before))
+        assert changed == draws
 
 
 def test_baseline_a_green_set_picks_the_near_light_network():

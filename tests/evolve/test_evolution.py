@@ -109,3 +109,23 @@ def test_short_evolution_improves():
     medians = [r.median for r in records]
     assert np.mean(medians[-3:]) > np.mean(medians[:3]) + 0.01
     assert records[-1].best_so_far == max(r.best for r in records)
+
+
+def test_reservoir_evolution_keeps_its_random_hidden_weights_and_stores_them(tmp_path):
+    config = {"controller": {"kind": "baseline_a_reservoir"},
+              "world": {"arena": "circular", "trial_s": 5}, "swarm_size": 4, "repeats": 1,
+              "population": 6, "generations": 3}
+    seed = np.random.SeedSequence(11)
+    table = evolve_task(config, seed, JobContext())["generations"]
+    genomes = np.array(table.column("best_genome").to_pylist())
+    ctrl = make_controller("baseline_a_reservoir")
+    assert genomes.shape == (3, ctrl.genome_size)
+    fixed = np.setdiff1d(np.arange(ctrl.genome_size), ctrl.evolved_index)
+    assert fixed.size == 2 * 81
+    # one reservoir per run, the same in every generation's stored genome
+    assert np.all(genomes[:, fixed] == genomes[0, fixed])
+    assert np.all(np.abs(genomes[:, fixed]) <= 1) and genomes[0, fixed].std() > 0.3
+    assert not np.allclose(genomes[0, ctrl.evolved_index], genomes[1, ctrl.evolved_index])
+    other = evolve_task(config, np.random.SeedSequence(12), JobContext())["generations"]
+    assert not np.allclose(np.array(other.column("best_genome")[0].as_py())[fixed],
+                           genomes[0, fixed])  # another run, another reservoir

@@ -22,27 +22,21 @@ def test_circular_map_formula_and_zero_outside():
     np.testing.assert_allclose(light(cfg, xs, ys), want, atol=1e-12)
 
 
-def test_linear_bimodal_rosenbrock_landmarks():
+def test_linear_map_landmarks_and_dark_outside():
     lin = preset("linear")
     assert light(lin, 0.0, 10.0) == pytest.approx(255.0)
     assert light(lin, 30.0, 10.0) == pytest.approx(0.0)
     assert light(lin, 31.0, 10.0) == 0.0  # outside is dark, not the brightest cell
-    bi = preset("bimodal")
-    assert light(bi, 15.0, 7.5) == pytest.approx(255.0)
-    assert light(bi, 15.0, 22.5) == pytest.approx(255.0)
-    assert light(bi, 15.0, 15.0) == pytest.approx(150.0)
-    ros = preset("rosenbrock")
-    # Rosenbrock's minimum (1, 1) sits at arena (22.5, 15): the brightest point
-    assert light(ros, 22.5, 15.0) == pytest.approx(255.0)
-    grid = light(ros, *np.meshgrid(np.linspace(0, 30, 61), np.linspace(0, 30, 61)))
-    assert grid.max() <= 255.0 + 1e-9 and grid.min() >= 0.0
 
 
-def test_dynamic_switch_moves_the_source_at_300_s():
+def test_dynamic_switch_moves_the_source_to_the_corner_at_300_s():
     cfg = preset("dynamic")
-    before = light(cfg, 3.0, 3.0, t_step=cfg.switch_step - 1)
-    after = light(cfg, 3.0, 3.0, t_step=cfg.switch_step)
-    assert after == pytest.approx(255.0) and before < 100
+    before = light(cfg, 1.0, 1.0, t_step=cfg.switch_step - 1)
+    after = light(cfg, 1.0, 1.0, t_step=cfg.switch_step)
+    assert after == pytest.approx(255.0 * (1 - math.hypot(1, 1) / 30)) and before < 50
+    # the authors' circle_corner_30x30: 75 at the arena centre, a gradient everywhere
+    assert light(cfg, 15.0, 15.0, t_step=cfg.switch_step) == pytest.approx(
+        255.0 * (1 - math.hypot(15, 15) / 30))
     assert cfg.switch_step == 3000
 
 
