@@ -38,7 +38,8 @@ bench: $(CORE_STAMP)
 # PROFILE=ci (default) is the small budget CI runs; PROFILE=paper is the paper's budget.
 PAPER_SPECS := experiments/evolution.toml experiments/evolution_single.toml \
 	experiments/architecture.toml experiments/scalability.toml experiments/flexibility.toml \
-	experiments/reality_gap.toml experiments/ratios.toml experiments/dynamics.toml \
+	experiments/reality_gap.toml experiments/ratios.toml experiments/ratios_reservoir.toml \
+	experiments/dynamics.toml \
 	experiments/marl.toml
 paper-tables: $(STAMP)
 	$(BIN)/hebbx run $(PAPER_SPECS) --profile $(PROFILE)

@@ -20,7 +20,9 @@ from hebbx.stats import describe
 PAPER_VALUES = Path(__file__).with_name("paper_values.toml")
 START = "<!-- paper-vs-hebbx:start -->"
 END = "<!-- paper-vs-hebbx:end -->"
-LABELS = {"baseline": "Baseline", "baseline_a": "Baseline-A", "hebbian_1": "Hebbian-1",
+LABELS = {"baseline": "Baseline", "baseline_a": "Baseline-A",
+          "baseline_reservoir": "Baseline (reservoir)",
+          "baseline_a_reservoir": "Baseline-A (reservoir)", "hebbian_1": "Hebbian-1",
           "recurrent": "Recurrent", "hebbian": "Hebbian"}
 
 

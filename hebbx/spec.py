@@ -33,6 +33,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from hebbx import switching
 from hebbx.store import RESERVED_EXPERIMENTS, SCHEMA_VERSION, Store
 
 REPLICATE_AXIS = "run"  # the one axis that only changes the seed, never the config
@@ -271,6 +272,18 @@ def _check_controller(value: Any, allow_ref: bool) -> dict:
 
     if not isinstance(value, dict):
         raise _Problem((), "must be a controller kind name or a table with `kind`")
+    table_ref = value.get("switch_probs")
+    if isinstance(table_ref, str):  # 'from:ratios', resolved against the store at plan time
+        if not allow_ref:
+            raise _Problem(("switch_probs",), "a switch table reference is only allowed in "
+                                              "retest specs")
+        try:
+            switching.parse(table_ref)
+        except switching.SwitchTableError as exc:
+            raise _Problem(("switch_probs",), str(exc)) from None
+        checked = _check_controller({k: v for k, v in value.items() if k != "switch_probs"},
+                                    allow_ref)
+        return {**checked, "switch_probs": table_ref}
     if "ref" in value:
         if not allow_ref:
             raise _Problem(("ref",), "controller references are only allowed in retest specs")
@@ -305,8 +318,9 @@ def _check_controller(value: Any, allow_ref: bool) -> dict:
 def _controller_genome_size(controller: dict) -> int:
     from hebbx.control import make_controller
 
-    return make_controller(controller["kind"],
-                           **{k: v for k, v in controller.items() if k != "kind"}).genome_size
+    options = {k: v for k, v in controller.items() if k != "kind"
+               and not (k == "switch_probs" and isinstance(v, str))}  # a table, not yet read
+    return make_controller(controller["kind"], **options).genome_size
 
 
 def _check_world(value: Any) -> dict:
@@ -879,7 +893,30 @@ def references(spec: Spec, profile: str) -> set[str]:
         ref = draft.config.get("controller", {})
         if isinstance(ref, dict) and "ref" in ref:
             found.add(parse_reference(ref["ref"]).experiment)
+        if isinstance(ref, dict) and isinstance(ref.get("switch_probs"), str):
+            found.add(switching.parse(ref["switch_probs"]))
     return found
+
+
+def _resolve_switch_table(config: dict, profile: str, store: Store | None,
+                          schema: ConfigSchema) -> tuple[dict, dict | None]:
+    """A controller's `switch_probs = "from:EXP"` -> the probabilities and green set derived
+    from that ratio experiment's stored trials (hebbx.switching)."""
+    ctrl = config.get("controller")
+    if not (isinstance(ctrl, dict) and isinstance(ctrl.get("switch_probs"), str)):
+        return config, None
+    from hebbx.control.registry import Controller
+
+    if store is None:
+        raise _Problem(("controller", "switch_probs"), "a switch table needs a store")
+    thresholds = tuple(ctrl.get("switch_thresholds", Controller.switch_thresholds))
+    try:
+        probs, green, record = switching.from_store(store, switching.parse(ctrl["switch_probs"]),
+                                                    profile, thresholds)
+    except switching.SwitchTableError as exc:
+        raise _Problem(("controller", "switch_probs"), str(exc)) from None
+    config = dict(config, controller=dict(ctrl, switch_probs=list(probs), green_set=green))
+    return schema.validate(config), record
 
 
 def build_plan(spec: Spec, profile: str = DEFAULT_PROFILE, store: Store | None = None,
@@ -917,6 +954,17 @@ def build_plan(spec: Spec, profile: str = DEFAULT_PROFILE, store: Store | None =
                                 config, spec.seed, d.position, "", {"unresolved": p.message}))
                 continue
             sources = {"controller": record}
+        try:
+            config, table_record = _resolve_switch_table(config, profile, store, schema)
+        except _Problem as p:
+            key = _origin(p.key, d, expanded.axes, profile, expanded.overrides)
+            if strict:
+                raise spec.error(key, p.message) from None
+            jobs.append(Job(spec.name, profile, spec.kind, d.index, d.position, d.point,
+                            config, spec.seed, d.position, "", {"unresolved": p.message}))
+            continue
+        if table_record is not None:
+            sources = {**sources, "switch_probs": table_record}
         entropy, spawn_key = spec.seed, d.position
         jobs.append(Job(spec.name, profile, spec.kind, d.index, d.position, d.point, config,
                         entropy, spawn_key, job_id(spec.kind, config, entropy, spawn_key),

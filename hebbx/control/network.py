@@ -9,9 +9,9 @@ same index.
 
 from __future__ import annotations
 
-import numpy as np
-
 import math
+
+import numpy as np
 
 from hebbx._fastmath import fast_tanh
 from hebbx._jit import jit

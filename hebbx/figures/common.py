@@ -17,6 +17,8 @@ _METHOD_STYLE = {
     "hebbian": ("Hebbian", "#1f77b4"),
     "baseline": ("Baseline", "#ff7f0e"),
     "baseline_a": ("Baseline-A", "#8c564b"),
+    "baseline_reservoir": ("Baseline (reservoir)", "#ffbb78"),
+    "baseline_a_reservoir": ("Baseline-A (reservoir)", "#c49c94"),
     "recurrent": ("Recurrent", "#9467bd"),
     "hebbian_1": ("Hebbian-1", "#17becf"),
     "maddpg": ("MADDPG", "#e6b400"),
