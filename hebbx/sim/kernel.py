@@ -222,7 +222,8 @@ def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng,
     innermost, see hebbx.control.network), rules (W, 4 * P) or (W, 0), weight_sets (W, G, P)
     (G = 0 unless switching), acts (n_layers,) activation codes, group (W, N), rng (W, 4)
     uint64, fitness_sum (W,); records (W, R, N, ...) with R = 0 when off, else one row per
-    `record_every` steps (weights and network inputs as at the start of the step, before its update).
+    `record_every` steps (weights and network inputs as at the start of the step, before its
+    update).
     """
     n_worlds = pos.shape[0]
     n = pos.shape[1]
