@@ -37,6 +37,9 @@ from hebbx import switching
 from hebbx.store import RESERVED_EXPERIMENTS, SCHEMA_VERSION, Store
 
 REPLICATE_AXIS = "run"  # the one axis that only changes the seed, never the config
+# The axis whose values each set several config paths at once (a study's arms): each value
+# is a table {label = ..., "dotted.path" = value, ...}.
+VARIANT_AXIS = "variant"
 DEFAULT_PROFILE = "default"  # the spec as written; other profiles are declared tables
 PLUGINS_ENV = "HEBBX_TASK_PLUGINS"  # comma-separated modules that register extra tasks
 NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_-]*$"
@@ -549,8 +552,18 @@ class Axis:
         return self.name == REPLICATE_AXIS
 
     @property
+    def variant(self) -> bool:
+        return self.name == VARIANT_AXIS
+
+    @property
     def path(self) -> tuple[str, ...]:
         return tuple(self.name.split("."))
+
+    def settings_of(self, value: Any) -> list[tuple[tuple[str, ...], Any]]:
+        """(config path, value) pairs that one value of this axis sets."""
+        if self.variant:
+            return [(tuple(k.split(".")), v) for k, v in value.items()]
+        return [(self.path, value)]
 
 
 @dataclass(frozen=True)
@@ -706,6 +719,8 @@ def _axis(name: str, raw: Any, origin: str, schema: ConfigSchema) -> Axis:
         if len(set(raw)) != len(raw):
             raise _Problem(key, "has repeated run numbers")
         return Axis(name, tuple(raw), tuple(str(r) for r in raw), origin)
+    if name == VARIANT_AXIS:
+        return _variant_axis(raw, key, origin)
     if not all(_SEGMENT.match(seg) for seg in name.split(".")):
         raise _Problem(key, "an axis is a dotted settings path like swarm_size or world.arena")
     if not isinstance(raw, list) or not raw:
@@ -738,6 +753,28 @@ def _axis(name: str, raw: Any, origin: str, schema: ConfigSchema) -> Axis:
         values.append(value)
         labels.append(label)
     return Axis(name, tuple(values), tuple(labels), origin)
+
+
+def _variant_axis(raw: Any, key: tuple, origin: str) -> Axis:
+    if not isinstance(raw, list) or not raw:
+        raise _Problem(key, "must be a non-empty list of tables {label = ..., "
+                            "\"dotted.path\" = value, ...}")
+    values, labels = [], []
+    for i, value in enumerate(raw):
+        if not isinstance(value, dict):
+            raise _Problem((*key, i), "a variant is a table {label = ..., \"path\" = value}")
+        label = value.get("label")
+        if not isinstance(label, str) or not label or "/" in label:
+            raise _Problem((*key, i, "label"), "must be a non-empty string without '/'")
+        if label in labels:
+            raise _Problem((*key, i), f"label {label!r} appears twice on this axis")
+        settings = {k: v for k, v in value.items() if k != "label"}
+        for path in settings:
+            if not all(_SEGMENT.match(seg) for seg in path.split(".")):
+                raise _Problem((*key, i, path), "a variant key is a dotted settings path")
+        values.append(settings)
+        labels.append(label)
+    return Axis(VARIANT_AXIS, tuple(values), tuple(labels), origin)
 
 
 def parse_ref_label(value: Any) -> str | None:
@@ -783,10 +820,11 @@ def _origin(key: tuple, draft: _Draft, axes: Sequence[Axis], profile: str,
     for axis, pos, value in zip(axes, draft.position, draft.values, strict=True):
         if axis.replicate:
             continue
-        p = axis.path
-        inside = key[len(p):]
-        if key[:len(p)] == p and (not inside or _has_path(value, inside)):
-            return format_key((*axis.origin.split("."), axis.name, pos, *inside))
+        for p, v in axis.settings_of(value):
+            inside = key[len(p):]
+            if key[:len(p)] == p and (not inside or _has_path(v, inside)):
+                where = (axis.name, pos, ".".join(p)) if axis.variant else (axis.name, pos)
+                return format_key((*axis.origin.split("."), *where, *inside))
     for n in range(len(key), 0, -1):
         if _has_path(overrides, key[:n]):
             return format_key(("profiles", profile, *key))
@@ -832,7 +870,8 @@ def _expand(spec: Spec, profile: str) -> _Expanded:
         try:
             for axis, value in zip(axes, values, strict=True):
                 if not axis.replicate:
-                    _set_path(config, axis.path, value)
+                    for path, v in axis.settings_of(value):
+                        _set_path(config, path, v)
             config = schema.validate(config)
         except _Problem as p:
             raise spec.error(_origin(p.key, draft, axes, profile, overrides), p.message) \

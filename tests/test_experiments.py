@@ -14,15 +14,24 @@ SPECS = sorted(EXPERIMENTS.glob("*.toml"))
 
 # (jobs in the paper profile): methods x conditions (x runs) as the paper describes them
 PAPER_JOBS = {
-    "evolution": 4 * 10,  # Hebbian, Baseline, Baseline-A, Recurrent x 10 runs
+    # Hebbian, Baseline, Baseline-A (the text's 180-weight networks and the authors' code's
+    # reservoir networks), Recurrent x 10 runs
+    "evolution": 6 * 10,
     "evolution_single": 10,  # Hebbian-1 x 10 runs
     "architecture": (3 * 3 - 1) * 10,  # depth 1/2/3 x width 3/9/36 without 3 x 36, 10 runs
-    "scalability": 5 * 4,  # 5 methods x swarm sizes 10, 20, 50, 100
-    "flexibility": 5 * 4,  # 5 methods x linear, bi-modal, Rosenbrock, circular
+    # 7 methods (the paper's 5 and the two reservoir ones) x swarm sizes 10, 20, 50, 100 x
+    # sighted and blind
+    "scalability": 7 * 4 * 2,
+    "flexibility": 7 * 4,  # 7 methods x linear, bi-modal, Rosenbrock, circular
     "ratios": 5 * 5,  # ratios 4:0..0:4 x r_dist 0..1
+    "ratios_reservoir": 5 * 5,  # the same for the reservoir pair
     "dynamics": 2,  # static, dynamic
-    "reality_gap": 5,
+    "reality_gap": 7,
     "marl": 2 * 4 * 30,  # 2 envs x 4 methods x 30 runs
+    # issue 10's study (not the paper's): 5 readings x 3 runs; each run's best retested at
+    # 10 / 20 / 50 / 100 robots, sighted and blind
+    "reproduction": 5 * 3,
+    "reproduction_retest": 5 * 3 * 4 * 2,
 }
 
 

@@ -279,3 +279,42 @@ def test_unknown_reference_label_is_an_error(tmp_path):
     path = write(tmp_path, RETEST.replace("best:evolution/hebbian", "best:evolution/hebian"))
     with pytest.raises(SpecError, match="no job matches"):
         build_plan(load_spec(path), store=store)
+
+
+VARIANTS = """
+[experiment]
+name = "study"
+kind = "evolve"
+seed = 9
+[settings]
+controller = "hebbian"
+world = {arena = "circular", trial_s = 30.0}
+[matrix]
+run = 2
+[[matrix.variant]]
+label = "text"
+[[matrix.variant]]
+label = "code"
+"world.preset" = "authors-code"
+"world.dt" = 0.05
+"controller.preset" = "authors-code"
+"""
+
+
+def test_a_variant_sets_several_paths_and_labels_its_jobs(tmp_path):
+    plan = build_plan(load_spec(write(tmp_path, VARIANTS)))
+    jobs = {(dict(j.point)["variant"], dict(j.point)["run"]): j for j in plan.jobs}
+    assert set(jobs) == {(v, r) for v in ("text", "code") for r in ("0", "1")}
+    text, code = jobs["text", "0"].config, jobs["code", "0"].config
+    assert text["world"] == {"arena": "circular", "trial_s": 30.0}
+    assert text["controller"] == {"kind": "hebbian"}
+    assert code["world"] == {"arena": "circular", "trial_s": 30.0, "preset": "authors-code",
+                             "dt": 0.05}
+    assert code["controller"] == {"kind": "hebbian", "preset": "authors-code"}
+    # the same config written as plain settings gives the same config: the axis is a route
+    plain = VARIANTS.replace('world = {arena = "circular", trial_s = 30.0}',
+                             'world = {arena = "circular", trial_s = 30.0, '
+                             'preset = "authors-code", dt = 0.05}').replace(
+        'controller = "hebbian"', 'controller = {kind = "hebbian", preset = "authors-code"}')
+    other = build_plan(load_spec(write(tmp_path, plain, "plain.toml")))
+    assert all(j.config == code for j in other.jobs)

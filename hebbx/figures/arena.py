@@ -40,17 +40,43 @@ def draw_light_map(ax, cfg: WorldConfig, t_step: int = 0, resolution: float | No
     return image
 
 
+def draw_start_region(ax, cfg: WorldConfig, colour: str = "#7fdbff") -> None:
+    """Outline where robots can start under the arena's start rule (the union of the 3 x 3 m
+    boxes the rule can place; hebbx.sim.world.spawn)."""
+    half, arena = cfg.spawn_box / 2, cfg.arena_size
+    margin = arena / 10
+    style = {"color": colour, "lw": 1.0, "ls": "--"}
+    if cfg.spawn_mode == "circle":
+        cx, cy = cfg.centre
+        t = np.linspace(0, 2 * np.pi, 200)
+        for r in (cfg.spawn_radius - half, cfg.spawn_radius + half * np.sqrt(2)):
+            if r > 0:
+                ax.plot(cx + r * np.cos(t), cy + r * np.sin(t), **style)
+        return
+    x0, x1 = ((arena - margin - half, arena - margin + half) if cfg.spawn_mode == "edge"
+              else (margin - half, arena - margin + half))
+    y0, y1 = margin - half, arena - margin + half
+    ax.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], **style)
+
+
 def plot_light_maps(out_dir: str | Path = DEFAULT_OUT, name: str = "light_maps",
-                    arenas: Sequence[str] = ("circular", "linear", "bimodal", "rosenbrock"),
+                    arenas: Sequence[str] = ("circular", "linear", "bimodal", "rosenbrock",
+                                             "dynamic"),
                     ) -> list[Path]:
-    """The light maps side by side with one shared colour bar."""
+    """The light maps side by side with one shared colour bar, each with its start region
+    (dashed); "dynamic" shows the moved light (after the switch)."""
     fig = new_figure(3.0 * len(arenas) + 0.8, 3.2)
     axes = fig.subplots(1, len(arenas), squeeze=False)[0]
     image = None
     for ax, arena in zip(axes, arenas, strict=True):
         cfg = preset(arena)
-        image = draw_light_map(ax, cfg)
-        ax.set_title(MAP_TITLES.get(cfg.light_map, arena), fontsize=10)
+        moved = cfg.switch_step >= 0
+        image = draw_light_map(ax, cfg, cfg.switch_step if moved else 0)
+        if not moved:
+            draw_start_region(ax, cfg)
+        title = (f"Moved light (after {cfg.switch_time_s:g} s)" if moved
+                 else MAP_TITLES.get(cfg.light_map, arena))
+        ax.set_title(title, fontsize=10)
     fig.colorbar(image, ax=list(axes), label="light (0..255)", shrink=0.85)
     return save(fig, out_dir, name)
 
