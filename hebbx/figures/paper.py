@@ -22,11 +22,14 @@ from hebbx.figures.common import method_label
 from hebbx.figures.curves import plot_architecture_grid, plot_learning_curves, plot_marl_curves
 from hebbx.figures.dynamics import plot_weight_dynamics, trial_from_records
 
-METHOD_ORDER = ["baseline", "baseline_a", "hebbian_1", "recurrent", "hebbian"]
+METHOD_ORDER = ["baseline", "baseline_a", "baseline_reservoir", "baseline_a_reservoir",
+                "hebbian_1", "recurrent", "hebbian"]
 # method label -> the reference of its best controller
 BEST = {
     "baseline": "best:evolution/baseline",
     "baseline_a": "best:evolution/baseline_a",
+    "baseline_reservoir": "best:evolution/baseline_reservoir",
+    "baseline_a_reservoir": "best:evolution/baseline_a_reservoir",
     "hebbian_1": "best:evolution_single/hebbian",
     "recurrent": "best:evolution/recurrent",
     "hebbian": "best:evolution/hebbian",
@@ -44,9 +47,26 @@ def best_controller(store, profile: str, label: str):
         spec, genome, _ = resolve_reference(parse_reference(BEST[label]), profile, store)
     except _Problem:
         return None
-    if label == "baseline_a":
-        spec = {**spec, "switch_interval_s": 0.0}  # deployed: re-drawn every control step
+    if label in RATIO_TABLE:  # deployed as the specs deploy it (scalability.toml)
+        spec = {**spec, "switch_interval_s": 0.0, **_derived_switch(store, profile, label)}
     return controller_from(spec), np.asarray(genome, dtype=np.float64)
+
+
+RATIO_TABLE = {"baseline_a": "ratios", "baseline_a_reservoir": "ratios_reservoir"}
+
+
+def _derived_switch(store, profile: str, label: str) -> dict:
+    """The pair's switch probabilities from its stored ratio table; the paper's table when
+    that experiment has not been run."""
+    from hebbx import switching
+    from hebbx.control.registry import Controller
+
+    try:
+        probs, green, _ = switching.from_store(store, RATIO_TABLE[label], profile,
+                                               Controller.switch_thresholds)
+    except switching.SwitchTableError:
+        return {}
+    return {"switch_probs": list(probs), "green_set": green}
 
 
 def _table(store, experiment: str, profile: str, name: str) -> pa.Table | None:
