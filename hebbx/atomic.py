@@ -2,7 +2,8 @@
 
 Write to a temporary name beside the target (starting with "." so pyarrow.dataset, pandas and
 DuckDB globs skip it), flush and fsync, rename over the target, fsync the directory. Used by
-the store, checkpoints and tables alike.
+the store, checkpoints and tables alike. The file gets the mode a plain ``open()`` would give
+(0o666 less the umask), not mkstemp's private 0o600, so a group-shared store stays readable.
 """
 
 from __future__ import annotations
@@ -24,12 +25,28 @@ def fsync_dir(directory: Path) -> None:
             os.close(fd)
 
 
+def current_umask() -> int:
+    """The process umask, read without changing it (os.umask can only set it, which races
+    with other threads creating files)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write(path: str | os.PathLike[str], write: Callable[[BinaryIO], object]) -> None:
     """Call write(binary file handle) into a temp file, then move it onto `path`."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~current_umask())
         with os.fdopen(fd, "wb") as fh:
             write(fh)
             fh.flush()

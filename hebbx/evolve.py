@@ -9,7 +9,9 @@ exactly the numbers an uninterrupted one gives.
 
 from __future__ import annotations
 
+import hashlib
 import math
+import os
 import pickle
 import time
 from collections.abc import Callable
@@ -90,25 +92,64 @@ def _new_strategy(genome_size: int, bounds, cfg: CMAConfig, seed: np.random.Seed
     return cma.CMAEvolutionStrategy(x0, cfg.sigma0, opts)
 
 
+CHECKPOINT_MAGIC = b"HEBBXCK1"  # then the SHA-256 of the pickle, then the pickle
+
+
 def _save(path: Path, payload: dict) -> None:
-    atomic_write(path, lambda fh: pickle.dump(payload, fh, protocol=pickle.HIGHEST_PROTOCOL))
+    data = pickle.dumps(payload, protocol=pickle.HIGHEST_PROTOCOL)
+    blob = CHECKPOINT_MAGIC + hashlib.sha256(data).digest() + data
+    atomic_write(path, lambda fh: fh.write(blob))
+
+
+def _load(path: Path) -> dict:
+    """The saved state; raises on any damage. The digest catches bit flips that would
+    still unpickle (to wrong numbers); a plain pickle from before the digest still loads."""
+    blob = path.read_bytes()
+    if blob.startswith(CHECKPOINT_MAGIC):
+        digest, data = blob[8:40], blob[40:]
+        if hashlib.sha256(data).digest() != digest:
+            raise ValueError("checksum mismatch")
+    else:
+        data = blob
+    saved = pickle.loads(data)
+    if not isinstance(saved, dict) or not isinstance(saved.get("records"), list) \
+            or "es" not in saved:
+        raise ValueError("not an evolution checkpoint")
+    return saved
+
+
+def _set_aside(path: Path) -> Path:
+    n, target = 1, path.with_name(path.name + ".corrupt")
+    while target.exists():
+        target, n = path.with_name(f"{path.name}.corrupt.{n}"), n + 1
+    os.replace(path, target)
+    return target
 
 
 def run_cmaes(evaluate: Evaluate, genome_size: int, bounds: tuple[float, float] | None,
               cfg: CMAConfig, seed: np.random.SeedSequence,
               checkpoint_dir: Path | None = None,
               on_generation: Callable[[Generation], None] | None = None,
-              stop_after: int | None = None) -> list[Generation]:
+              stop_after: int | None = None,
+              note: Callable[[str], None] | None = None) -> list[Generation]:
     """Maximise fitness with CMA-ES (pycma minimises -F). Returns one record per generation.
 
     With checkpoint_dir, state is saved after every generation and an existing checkpoint is
-    resumed. `stop_after` ends the call after that many generations of this call (to test
+    resumed; a damaged one is moved aside (``note`` says so) and the run starts afresh.
+    `stop_after` ends the call after that many generations of this call (to test
     interruption); a later call resumes.
     """
     ckpt = Path(checkpoint_dir) / CHECKPOINT_NAME if checkpoint_dir is not None else None
+    saved = None
     if ckpt is not None and ckpt.exists():
-        with open(ckpt, "rb") as fh:
-            saved = pickle.load(fh)
+        try:
+            saved = _load(ckpt)
+        except Exception as exc:  # any damage: unpickling can fail in many ways
+            target = _set_aside(ckpt)
+            (note or (lambda _text: None))(
+                f"checkpoint {ckpt} is corrupt ({type(exc).__name__}: {exc}); moved aside "
+                f"to {target.name}; restarting from generation 0")
+    if saved is not None:
         es, records = saved["es"], saved["records"]
         best_so_far, evaluations = saved["best_so_far"], saved["evaluations"]
     else:

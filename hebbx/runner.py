@@ -18,7 +18,9 @@ run's numbers would then depend on how many workers shared the machine.
 
 from __future__ import annotations
 
+import contextlib
 import copy
+import errno
 import importlib.metadata
 import json
 import multiprocessing
@@ -174,15 +176,17 @@ def pin_blas(n: int) -> Callable[[], None]:
     return restore
 
 
-def _watch(stop: Any, parent: int) -> None:
-    # Exit as soon as the runner asks, or dies (SIGKILL leaves no one to ask).
-    while not stop.wait(0.2):
+def _watch(parent: int) -> None:
+    # Exit as soon as the runner dies (SIGKILL leaves no one to ask). Stopping a worker is
+    # the parent's job: it kills the process. (A shared Event here once hung the parent for
+    # good: a worker killed while its watch thread held the Event's lock never let it go.)
+    while True:
+        time.sleep(0.2)
         if os.getppid() != parent:
             os._exit(1)
-    os._exit(1)
 
 
-def _init_worker(message_queue: Any, stop: Any, parent: int, threads: int) -> None:
+def _init_worker(message_queue: Any, parent: int, threads: int) -> None:
     global _worker_queue
     # Ctrl-C is the parent's to handle. The worker was started with SIGINT blocked (see
     # _Pool.submit), so a Ctrl-C during its start-up is still pending: ignore, then unblock.
@@ -190,7 +194,7 @@ def _init_worker(message_queue: Any, stop: Any, parent: int, threads: int) -> No
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     _worker_queue = message_queue
     _limit_threads(threads)
-    threading.Thread(target=_watch, args=(stop, parent), daemon=True).start()
+    threading.Thread(target=_watch, args=(parent,), daemon=True).start()
 
 
 def _check_tables(result: Any) -> dict[str, pa.Table]:
@@ -216,7 +220,9 @@ def execute_job(payload: JobPayload) -> JobOutcome:
         checkpoints = Path(payload.checkpoint_dir)
         checkpoints.mkdir(parents=True, exist_ok=True)
         ctx = JobContext(checkpoint_dir=checkpoints, report=lambda data: _send(
-            payload.channel, {"job": job, "event": "report", "data": dict(data)}))
+            payload.channel, {"job": job, "event": "report", "data": dict(data)}),
+            note=lambda text: _send(payload.channel, {"job": job, "event": "note",
+                                                      "text": str(text)}))
         seed = np.random.SeedSequence(payload.entropy, spawn_key=payload.spawn_key)
         tables = _check_tables(task(copy.deepcopy(payload.config), seed, ctx))
         return JobOutcome(job, "ok", tables, None, start, time.time(), host, pid)
@@ -243,6 +249,25 @@ class InlineExecutor(Executor):
         return future
 
 
+class PoolUnavailable(RuntimeError):
+    """The backend could not be started (e.g. the dask scheduler is unreachable)."""
+
+
+def describe_exit(code: int | None) -> str:
+    """Why a worker process ended, from its exit code (negative: killed by that signal)."""
+    if code is None:
+        return "worker lost"
+    if code >= 0:
+        return f"worker exited with code {code}"
+    try:
+        sig = signal.Signals(-code)
+    except ValueError:
+        return f"worker killed by signal {-code}"
+    hint = {signal.SIGKILL: " (out of memory?)", signal.SIGSEGV: " (segmentation fault)",
+            signal.SIGBUS: " (bus error)", signal.SIGABRT: " (aborted)"}.get(sig, "")
+    return f"worker killed by {sig.name}{hint}"
+
+
 class _Pool:
     """An executor plus its message channel, for one backend."""
 
@@ -251,10 +276,11 @@ class _Pool:
         self.backend, self.scheduler = backend, scheduler
         self.client: Any = None
         self.cluster: Any = None
-        self._stop: Any = None
         self.channel: Any = None
         self._inbox: queue.Queue = queue.Queue()
         self._mp_queue: Any = None
+        self._procs: dict[int, Any] = {}  # pid -> multiprocessing.Process, every one started
+        self.local = False  # a process pool: workers can be killed and their exits read
         if backend == "dask":
             self._start_dask(workers)
         elif workers == 0:
@@ -263,6 +289,7 @@ class _Pool:
             self.channel, self.threads, self.window = local, 0, 1
             self.executor: Executor = InlineExecutor()
         else:
+            self.local = True
             self.n = max(1, min(workers, jobs))
             self.threads = threads or max(1, cores() // self.n)
             self.window = self.n
@@ -270,21 +297,28 @@ class _Pool:
 
     def _start_processes(self) -> None:
         ctx = multiprocessing.get_context("spawn")
-        self._mp_queue, self._stop = ctx.Queue(), ctx.Event()
+        self._mp_queue = ctx.Queue()
+        self._procs = {}
         self.executor = ProcessPoolExecutor(
             max_workers=self.n, mp_context=ctx, initializer=_init_worker,
-            initargs=(self._mp_queue, self._stop, os.getpid(), self.threads))
+            initargs=(self._mp_queue, os.getpid(), self.threads))
 
     def _start_dask(self, workers: int) -> None:
         from distributed import Client, LocalCluster
 
-        if self.scheduler:
-            self.client = Client(self.scheduler)
-        else:
-            self.cluster = LocalCluster(n_workers=workers or cores(), threads_per_worker=1,
-                                        processes=True, host="127.0.0.1",
-                                        dashboard_address=None)
-            self.client = Client(self.cluster)
+        try:
+            if self.scheduler:
+                # the connect timeout is dask's (distributed.comm.timeouts.connect)
+                self.client = Client(self.scheduler)
+            else:
+                self.cluster = LocalCluster(n_workers=workers or cores(), threads_per_worker=1,
+                                            processes=True, host="127.0.0.1",
+                                            dashboard_address=None)
+                self.client = Client(self.cluster)
+        except (OSError, TimeoutError, ValueError) as exc:
+            where = self.scheduler or "a local dask cluster"
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+            raise PoolUnavailable(f"--scheduler: cannot reach {where} ({first})") from None
         topic = f"hebbx-progress-{uuid.uuid4().hex}"
         self.client.subscribe_topic(topic, lambda event: self._inbox.put(event[1]))
         self.channel = DaskChannel(topic)
@@ -293,7 +327,7 @@ class _Pool:
         self.executor = self.client.get_executor(pure=False)
 
     def submit(self, payload: JobPayload) -> Future:
-        if self._stop is None:
+        if not self.local:
             return self.executor.submit(execute_job, payload)
         # A process pool may start a worker inside submit(); it inherits this signal mask,
         # so a Ctrl-C during its start-up cannot interrupt it half-imported.
@@ -302,6 +336,9 @@ class _Pool:
             return self.executor.submit(execute_job, payload)
         finally:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+            # ProcessPoolExecutor keeps its workers in a private dict; keep our own view so
+            # their exit codes can still be read once the pool has broken.
+            self._procs.update(getattr(self.executor, "_processes", None) or {})
 
     def messages(self) -> list[dict]:
         out = []
@@ -313,17 +350,53 @@ class _Pool:
                     break
         return out
 
+    def exit_codes(self) -> dict[int, int | None]:
+        """pid -> exit code of every worker of this pool (None: still running)."""
+        return {pid: p.exitcode for pid, p in self._procs.items()}
+
+    def kill(self, pid: int) -> None:
+        if pid in self._procs:
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
+
+    def _kill_all(self) -> None:
+        for pid, proc in self._procs.items():
+            if proc.exitcode is None:
+                with contextlib.suppress(OSError):
+                    os.kill(pid, signal.SIGKILL)
+
+    def _shutdown(self, timeout: float = 10.0) -> None:
+        # shutdown() joins the executor's manager thread; run it aside with a deadline so
+        # that no state of a dead worker can keep the runner from exiting.
+        done = threading.Event()
+
+        def target() -> None:
+            try:
+                self.executor.shutdown(wait=True, cancel_futures=True)
+            finally:
+                done.set()
+
+        threading.Thread(target=target, daemon=True).start()
+        if not done.wait(timeout):
+            self._kill_all()
+            done.wait(timeout)
+
+    def settle(self) -> None:
+        """After the pool broke: wait (bounded) for its workers to end, so exit codes hold."""
+        if self.local:
+            self._shutdown()
+
     def restart(self) -> None:
         """After a worker died, the process pool is broken for good; start a fresh one."""
-        if self.backend == "process" and self._stop is not None:
+        if self.local:
             self.close(stop=True)
             self._start_processes()
 
     def close(self, stop: bool) -> None:
-        if self._stop is not None:
+        if self.local:
             if stop:
-                self._stop.set()  # workers exit now; their jobs stay pending
-            self.executor.shutdown(wait=True, cancel_futures=True)
+                self._kill_all()  # workers exit now; their jobs stay pending
+            self._shutdown()
         elif self.client is not None:
             self.executor.shutdown(wait=not stop)
             self.client.close()
@@ -345,6 +418,44 @@ class RunOptions:
     restart: bool = False  # discard the checkpoints of the jobs that run
     threads_per_worker: int | None = None
     poll_s: float = 0.1
+    timeout_s: float | None = None  # per job; None: the spec's experiment.timeout_s, if any
+    lock_stale_s: float = 120.0  # take over a job lock whose holder gave no sign this long
+    verify: bool = False  # read every page of every stored table before deciding what runs
+
+
+class StoreUnwritable(RuntimeError):
+    """The store cannot be written (read-only, disk full, no permission): the run stops."""
+
+
+WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EPERM,
+                          errno.EDQUOT, errno.EFBIG})
+MAX_LOSSES = 3  # a job lost this often with a pool broken by others fails anyway
+HEARTBEAT_S = 1.0  # how often a runner touches the locks it holds (see Store.try_lock)
+
+
+class _Heartbeat:
+    """Touches every held job lock each HEARTBEAT_S from a thread, so that a runner that is
+    stopped (SIGSTOP, a frozen host) stops touching them and another may take them over."""
+
+    def __init__(self) -> None:
+        self._locks: dict[int, JobLock] = {}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._beat, daemon=True)
+        self._thread.start()
+
+    def add(self, lock: JobLock) -> None:
+        self._locks[id(lock)] = lock
+
+    def remove(self, lock: JobLock) -> None:
+        self._locks.pop(id(lock), None)
+
+    def _beat(self) -> None:
+        while not self._stop.wait(HEARTBEAT_S):
+            for lock in list(self._locks.values()):
+                lock.touch()
+
+    def stop(self) -> None:
+        self._stop.set()
 
 
 @dataclass
@@ -416,6 +527,8 @@ class _Run:
         self.base = provenance()
         self.base["backend"] = options.backend if options.workers != 0 else "inline"
         self.attempts: dict[str, int] = {}
+        self.job_pid: dict[str, int] = {}  # job id -> the local worker process running it
+        self.names = {j.id: j.describe() for j in plan.jobs}
 
     def meta(self, job: Job, outcome: JobOutcome) -> dict[str, Any]:
         spec = self.plan.spec
@@ -443,6 +556,12 @@ class _Run:
             try:
                 self.store.commit(self.exp, self.profile, job.id, outcome.tables, meta,
                                   job.labels)
+            except OSError as exc:
+                if exc.errno in WRITE_ERRNOS:  # the store's fault, not the job's: stop
+                    raise StoreUnwritable(f"{exc.filename or self.store.root}: cannot write "
+                                          f"({exc.strerror})") from None
+                outcome.status, outcome.error = "failed", traceback.format_exc()
+                meta = self.meta(job, outcome)
             except Exception:
                 outcome.status, outcome.error = "failed", traceback.format_exc()
                 meta = self.meta(job, outcome)
@@ -451,7 +570,8 @@ class _Run:
                 self.summary.completed += 1
                 self.progress.finished(job.id, job.describe(), "ok", meta["wall_s"])
                 return True
-        self.store.record_failure(self.exp, self.profile, job.id, meta)
+        self._writing(lambda: self.store.record_failure(self.exp, self.profile, job.id, meta),
+                      self.store.root)
         self.summary.failed += 1
         self.summary.failures.append((job.describe(), _last_line(outcome.error)))
         self.progress.finished(job.id, job.describe(), "failed", meta["wall_s"],
@@ -460,27 +580,54 @@ class _Run:
 
     def run(self) -> RunSummary:
         resolve_task_in_parent(self.plan)
-        self.store.write_plan(self.exp, self.profile, self.plan.manifest())
-        self._refresh_index()  # first: the checks below then read one cache, not every file
-        done = self.store.completed(self.exp, self.profile, quarantine=True)
-        self.attempts = {j: r["attempt"] or 0
-                         for j, r in self.store.records(self.exp, self.profile).items()}
-        todo = deque(j for j in self.plan.jobs if j.id not in done)
-        self.summary.already = len(self.plan.jobs) - len(todo)
-        self.progress.begin(f"{self.exp}[{self.profile}]", len(self.plan.jobs),
-                            self.summary.already, len(todo))
-        for problem in dict.fromkeys(self.store.problems):
-            self.progress.note(f"warning: {problem}")
-        if not todo:
+        exp, prof = self.exp, self.profile
+        # Read before writing anything: a complete store (even a read-only one) needs no
+        # write, and a backend that cannot start must leave the store as it was.
+        done = self.store.completed(exp, prof, deep=self.options.verify)
+        pending = [j for j in self.plan.jobs if j.id not in done]
+        if not pending:
+            self.summary.already = len(self.plan.jobs)
+            self.progress.begin(f"{exp}[{prof}]", len(self.plan.jobs), self.summary.already, 0)
+            self._write_plan_if_changed()
+            for problem in dict.fromkeys(self.store.problems):
+                self.progress.note(f"warning: {problem}")
             self.progress.end()
             return self.summary
         opts = self.options
         workers = cores() if opts.workers is None else opts.workers
         pool = _Pool(opts.backend, workers, opts.threads_per_worker or 0, opts.scheduler,
-                     len(todo))
+                     len(pending))
+        try:
+            self._writing(lambda: self.store.write_plan(exp, prof, self.plan.manifest()),
+                          self.store.exp_dir(exp, prof))
+            self._refresh_index()  # first: the checks below then read one cache
+            done = self.store.completed(exp, prof, quarantine=True, deep=self.options.verify)
+        except BaseException:
+            pool.close(stop=True)
+            raise
+        self.attempts = {j: r["attempt"] or 0 for j, r in self.store.records(exp, prof).items()}
+        todo = deque(j for j in self.plan.jobs if j.id not in done)
+        self.summary.already = len(self.plan.jobs) - len(todo)
+        self.progress.begin(f"{exp}[{prof}]", len(self.plan.jobs), self.summary.already,
+                            len(todo))
+        for problem in dict.fromkeys(self.store.problems):
+            self.progress.note(f"warning: {problem}")
+        if not todo:
+            pool.close(stop=False)
+            self.progress.end()
+            return self.summary
+        return self._loop(pool, todo)
+
+    def _loop(self, pool: _Pool, todo: deque[Job]) -> RunSummary:
+        opts = self.options
+        timeout = opts.timeout_s if opts.timeout_s is not None else self.plan.spec.timeout_s
         in_flight: dict[Future, tuple[Job, JobLock]] = {}
         waiting: list[Job] = []  # locked by another runner
         noted: set[str] = set()
+        started: dict[str, float] = {}  # job id -> monotonic time it was submitted
+        timed_out: dict[str, str] = {}  # job id -> why it was stopped
+        losses: dict[str, int] = {}  # job id -> times its worker died of another's fault
+        heartbeat = _Heartbeat()
         stopping = False
         try:
             last_retry = 0.0
@@ -491,7 +638,8 @@ class _Run:
                     last_retry = time.monotonic()
                 while todo and len(in_flight) < pool.window:
                     job = todo.popleft()
-                    lock = self.store.try_lock(self.exp, self.profile, job.id)
+                    lock = self.store.try_lock(self.exp, self.profile, job.id,
+                                               stale_s=opts.lock_stale_s)
                     if lock is None:
                         if job.id not in noted:
                             noted.add(job.id)
@@ -499,19 +647,25 @@ class _Run:
                                                "waiting for it")
                         waiting.append(job)
                         continue
+                    if lock.took_over:
+                        self.progress.note(f"{job.describe()}: its lock was held by "
+                                           f"{lock.took_over}; taking it over")
                     if self.store.is_completed(self.exp, self.profile, job.id):
                         lock.release()  # another runner finished it meanwhile
                         self.summary.elsewhere += 1
                         self.progress.finished(job.id, job.describe(), "skipped", None)
                         continue
                     self.progress.submitted(job.id, job.describe())
+                    heartbeat.add(lock)
                     try:
                         fut = pool.submit(self.payload(job, pool))
                     except BaseException:
+                        heartbeat.remove(lock)
                         lock.release()
                         todo.appendleft(job)
                         raise
                     in_flight[fut] = (job, lock)
+                    started[job.id] = time.monotonic()
                 if not in_flight:
                     if waiting:
                         time.sleep(opts.poll_s)
@@ -519,28 +673,49 @@ class _Run:
                 finished, _ = wait(list(in_flight), timeout=opts.poll_s,
                                    return_when=FIRST_COMPLETED)
                 self.forward(pool)
-                broken = False
+                if timeout is not None:
+                    self._enforce_timeout(pool, in_flight, started, timed_out, timeout)
+                broken: list[tuple[Job, JobLock]] = []
                 for fut in finished:
                     job, lock = in_flight.pop(fut)
                     try:
                         outcome = fut.result()
-                    except Exception as exc:  # the worker itself died, or the result
-                        broken |= isinstance(exc, BrokenProcessPool)
-                        now = time.time()
-                        outcome = JobOutcome(job.id, "failed", {}, (
+                    except BrokenProcessPool:
+                        broken.append((job, lock))
+                        continue
+                    except BaseException as exc:  # a dask worker died, or the job was cancelled
+                        if isinstance(exc, KeyboardInterrupt):
+                            raise
+                        cause = timed_out.get(job.id) or (
                             f"worker lost ({type(exc).__name__}: {exc}); killed by a signal "
-                            "or out of memory?"), now, now, "", -1)
+                            "or out of memory?")
+                        now = time.time()
+                        outcome = JobOutcome(job.id, "failed", {}, cause, now, now, "", -1)
                     try:
                         if not self.record(job, outcome) and opts.fail_fast:
                             stopping = True
                     finally:
+                        heartbeat.remove(lock)
                         lock.release()
-                if broken and not stopping and (todo or waiting):
-                    for fut, (job, lock) in list(in_flight.items()):
-                        in_flight.pop(fut)
-                        lock.release()
-                        todo.appendleft(job)
-                    pool.restart()
+                if broken:
+                    # Every job still in this pool is lost with it: find whose worker died.
+                    broken += in_flight.values()
+                    in_flight.clear()
+                    pool.settle()
+                    self.forward(pool)
+                    for job, outcome in self._blame(pool, broken, timed_out, losses):
+                        lock = next(lk for j, lk in broken if j is job)
+                        try:
+                            if outcome is None:
+                                todo.appendleft(job)  # innocent: it runs again
+                            elif not self.record(job, outcome) and opts.fail_fast:
+                                stopping = True
+                        finally:
+                            heartbeat.remove(lock)
+                            lock.release()
+                    self.job_pid.clear()
+                    if not stopping and (todo or waiting):
+                        pool.restart()
         except KeyboardInterrupt:
             stopping = True
             self.summary.interrupted = True
@@ -551,11 +726,89 @@ class _Run:
             try:
                 pool.close(stop=bool(in_flight) or stopping)
             finally:
+                heartbeat.stop()
                 for _job, lock in in_flight.values():
                     lock.release()
                 self._refresh_index()
                 self.progress.end()
         return self.summary
+
+    def _enforce_timeout(self, pool: _Pool, in_flight: dict[Future, tuple[Job, JobLock]],
+                         started: dict[str, float], timed_out: dict[str, str],
+                         timeout: float) -> None:
+        now = time.monotonic()
+        for fut, (job, _lock) in in_flight.items():
+            if job.id in timed_out or now - started.get(job.id, now) <= timeout:
+                continue
+            pid = self.job_pid.get(job.id)
+            if pool.local and pid is None:
+                continue  # its start message is on the way; kill it once we know where
+            timed_out[job.id] = f"timed out after {timeout:g} s (timeout_s); stopped"
+            if pool.local:
+                pool.kill(pid)  # the pool breaks; _blame then names the timeout as the cause
+            else:
+                fut.cancel()  # dask: the job is dropped (a running task cannot be killed)
+                if not fut.done():
+                    fut.set_exception(TimeoutError(timed_out[job.id]))  # type: ignore[union-attr]
+
+    def _blame(self, pool: _Pool, broken: list[tuple[Job, JobLock]],
+               timed_out: dict[str, str], losses: dict[str, int]
+               ) -> list[tuple[Job, JobOutcome | None]]:
+        """Which lost job's worker died, and of what: (job, failed outcome) for it, (job,
+        None) for the innocent ones, which the executor killed with the pool."""
+        # The executor stops the surviving workers with SIGTERM; any other end is a death.
+        dead = {pid: code for pid, code in pool.exit_codes().items()
+                if code is not None and code != -signal.SIGTERM}
+        out: list[tuple[Job, JobOutcome | None]] = []
+        suspects = []
+        now = time.time()
+
+        def failed(job: Job, cause: str, pid: int) -> JobOutcome:
+            return JobOutcome(job.id, "failed", {}, cause, now, now, "", pid)
+
+        blamed = set()
+        for job, _lock in broken:
+            pid = self.job_pid.get(job.id, -1)
+            if job.id in timed_out:
+                out.append((job, failed(job, timed_out[job.id], pid)))
+                blamed.add(pid)
+            elif pid in dead:
+                out.append((job, failed(job, describe_exit(dead[pid]), pid)))
+                blamed.add(pid)
+            else:
+                suspects.append(job)
+        unexplained = [pid for pid in dead if pid not in blamed]
+        unknown = [j for j in suspects if j.id not in self.job_pid]
+        if unexplained and len(unknown) == 1:  # died before its start message got out
+            out.append((unknown[0], failed(unknown[0], describe_exit(dead[unexplained[0]]),
+                                           unexplained[0])))
+            suspects.remove(unknown[0])
+        for job in suspects:
+            losses[job.id] = losses.get(job.id, 0) + 1
+            if losses[job.id] >= MAX_LOSSES:
+                out.append((job, failed(job, f"worker lost {losses[job.id]} times (pool "
+                                             "broken; killed by a signal?)", -1)))
+            else:
+                out.append((job, None))
+        return out
+
+    def _writing(self, write: Callable[[], object], where: Path) -> None:
+        try:
+            write()
+        except OSError as exc:
+            if exc.errno in WRITE_ERRNOS:
+                raise StoreUnwritable(f"{exc.filename or where}: cannot write "
+                                      f"({exc.strerror})") from None
+            raise
+
+    def _write_plan_if_changed(self) -> None:
+        manifest = json.loads(json.dumps(self.plan.manifest()))
+        if self.store.read_plan(self.exp, self.profile) == manifest:
+            return
+        try:
+            self.store.write_plan(self.exp, self.profile, manifest)
+        except OSError as exc:  # e.g. a read-only store: every job is stored, nothing to do
+            self.progress.note(f"warning: could not update plan.json: {exc.strerror}")
 
     def _refresh_index(self) -> None:
         try:
@@ -567,7 +820,11 @@ class _Run:
         for msg in pool.messages():
             job = msg.get("job")
             if msg.get("event") == "start":
+                if msg.get("host") == self.base["host"] and isinstance(msg.get("pid"), int):
+                    self.job_pid[job] = msg["pid"]
                 self.progress.started(job)
+            elif msg.get("event") == "note":
+                self.progress.note(f"{self.names.get(job, job)}: {msg.get('text')}")
             elif msg.get("event") == "report":
                 self.progress.reported(job, msg.get("data", {}))
 

@@ -111,6 +111,7 @@ class ExperimentModel(_Strict):
     seed: int = Field(ge=0)
     description: str = ""
     plugins: list[str] = []
+    timeout_s: float | None = Field(default=None, gt=0, allow_inf_nan=False)  # per job
 
     @field_validator("name")
     @classmethod
@@ -579,6 +580,7 @@ class Spec:
     profiles: dict[str, dict]
     analyses: tuple[AnalysisModel, ...]
     spec_hash: str
+    timeout_s: float | None = None  # per job; not part of any job id
 
     @property
     def profile_names(self) -> tuple[str, ...]:
@@ -888,7 +890,7 @@ def load_spec(path: str | os.PathLike[str]) -> Spec:
     except OSError as exc:
         raise SpecError(path, "file", exc.strerror or str(exc)) from None
     try:
-        raw = tomllib.loads(data.decode("utf-8"))
+        raw = tomllib.loads(data.decode("utf-8-sig"))  # a BOM (Windows editors) is fine
     except UnicodeDecodeError:
         raise SpecError(path, "file", "not UTF-8 text") from None
     except tomllib.TOMLDecodeError as exc:
@@ -919,7 +921,7 @@ def load_spec(path: str | os.PathLike[str]) -> Spec:
     spec = Spec(path=path, name=exp.name, kind=exp.kind, seed=exp.seed,
                 description=exp.description, plugins=plugins, settings=model.settings,
                 matrix=model.matrix, profiles=model.profiles, analyses=tuple(model.analysis),
-                spec_hash=hashlib.sha256(data).hexdigest())
+                spec_hash=hashlib.sha256(data).hexdigest(), timeout_s=exp.timeout_s)
     for profile in spec.profile_names:
         _expand(spec, profile)
     return spec

@@ -25,6 +25,8 @@ import json
 import os
 import shutil
 import socket
+import tempfile
+import time
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,7 +36,7 @@ import pyarrow as pa
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
-from hebbx.atomic import atomic_write
+from hebbx.atomic import atomic_write, current_umask
 
 # Part of every job id. 2: the authors' world (issue 8): bi-modal and Rosenbrock maps and
 # their starts, the moved light at the corner, faulty readings exact, Baseline-A's switch.
@@ -97,7 +99,19 @@ class StoreError(ValueError):
 
 
 def write_parquet_atomic(path: Path, table: pa.Table) -> None:
-    atomic_write(path, lambda fh: pq.write_table(table, fh))
+    # Page checksums (CRC32 of every data page) let readers notice bit flips inside a file;
+    # the footer alone is not enough (see docs/store.md, "Damaged files").
+    atomic_write(path, lambda fh: pq.write_table(table, fh, write_page_checksum=True))
+
+
+def read_parquet(path: str | os.PathLike[str], schema: pa.Schema | None = None) -> pa.Table:
+    """One parquet file, every page's checksum verified (files without checksums read as
+    before)."""
+    return pq.read_table(path, schema=schema, page_checksum_verification=True)
+
+
+_VERIFIED = ds.ParquetFileFormat(default_fragment_scan_options=ds.ParquetFragmentScanOptions(
+    page_checksum_verification=True))
 
 
 def write_json_atomic(path: Path, obj: Any) -> None:
@@ -105,12 +119,21 @@ def write_json_atomic(path: Path, obj: Any) -> None:
     atomic_write(path, lambda fh: fh.write(data))
 
 
-@dataclass
+@dataclass(eq=False)
 class JobLock:
-    """An exclusive flock on locks/<job_id>.lock; the kernel drops it if the holder dies."""
+    """An exclusive flock on locks/<job_id>.lock; the kernel drops it if the holder dies.
+    The holder touches the file (``touch``) to show it is alive; see Store.try_lock."""
 
     path: Path
     fd: int
+    took_over: str | None = None  # whose stale lock this replaced, if it did
+
+    def touch(self) -> None:
+        if self.fd >= 0:
+            try:
+                os.utime(self.fd)
+            except OSError:  # a heartbeat is best effort
+                pass
 
     def release(self) -> None:
         if self.fd >= 0:
@@ -190,14 +213,14 @@ class Store:
         if not files:
             return None
         try:
-            return ds.dataset([str(f) for f in files], format="parquet",
+            return ds.dataset([str(f) for f in files], format=_VERIFIED,
                               schema=schema).to_table()
         except (OSError, pa.ArrowException):
             pass
         good: list[pa.Table] = []
         for f in files:
             try:
-                good.append(pq.read_table(f, schema=schema))
+                good.append(read_parquet(f, schema=schema))
             except (OSError, pa.ArrowException) as exc:
                 self._report(f, exc)
         if not good:
@@ -222,7 +245,7 @@ class Store:
     def _read_index(self, experiment: str, profile: str) -> pa.Table | None:
         path = self.exp_dir(experiment, profile) / INDEX_FILE
         try:
-            return pq.read_table(path, schema=INDEX_SCHEMA)
+            return read_parquet(path, schema=INDEX_SCHEMA)
         except (OSError, pa.ArrowException):  # missing or damaged: it is only a cache
             return None
 
@@ -268,12 +291,15 @@ class Store:
         return {row["job_id"]: row for row in self.metadata(experiment, profile).to_pylist()}
 
     def _tables_readable(self, experiment: str, profile: str, record: Mapping[str, Any],
-                         quarantine: bool) -> bool:
+                         quarantine: bool, deep: bool = False) -> bool:
         ok = True
         for table in record["tables"] or []:
             path = self.table_path(experiment, profile, table, record["job_id"])
             try:
-                _check_parquet_ends(path)
+                if deep:
+                    read_parquet(path)  # every page: checksums and decoding
+                else:
+                    _check_parquet_ends(path)
             except (OSError, pa.ArrowException) as exc:
                 ok = False
                 if isinstance(exc, FileNotFoundError):
@@ -285,10 +311,12 @@ class Store:
         return ok
 
     def completed(self, experiment: str, profile: str, *, verify: bool = True,
-                  quarantine: bool = False) -> dict[str, dict[str, Any]]:
+                  quarantine: bool = False, deep: bool = False) -> dict[str, dict[str, Any]]:
         """Jobs stored with status ok (and, with ``verify``, readable table footers).
 
         ``quarantine`` moves unreadable files aside so the job reruns (used by `hebbx run`).
+        ``deep`` reads every page of every table file (checksums included) instead of only
+        checking that each file is whole (`hebbx run --verify`).
         """
         if quarantine:
             self._quarantine_bad_metadata(experiment, profile)
@@ -296,7 +324,8 @@ class Store:
         for job_id, rec in self.records(experiment, profile).items():
             if rec["status"] != "ok":
                 continue
-            if verify and not self._tables_readable(experiment, profile, rec, quarantine):
+            if verify and not self._tables_readable(experiment, profile, rec, quarantine,
+                                                    deep):
                 continue
             out[job_id] = rec
         return out
@@ -304,7 +333,7 @@ class Store:
     def is_completed(self, experiment: str, profile: str, job_id: str) -> bool:
         path = self.exp_dir(experiment, profile) / METADATA / f"{job_id}.parquet"
         try:
-            rows = pq.read_table(path, schema=METADATA_SCHEMA).to_pylist()
+            rows = read_parquet(path, schema=METADATA_SCHEMA).to_pylist()
         except FileNotFoundError:
             return False
         except (OSError, pa.ArrowException) as exc:
@@ -370,23 +399,54 @@ class Store:
 
     # ------------------------------------------------------------------ locks
 
-    def try_lock(self, experiment: str, profile: str, job_id: str) -> JobLock | None:
-        """Take the job's lock without waiting; None when another process holds it."""
+    def try_lock(self, experiment: str, profile: str, job_id: str,
+                 stale_s: float | None = None) -> JobLock | None:
+        """Take the job's lock without waiting; None when another process holds it.
+
+        With ``stale_s``, a lock whose file has not been touched for that long (its holder
+        is stopped, frozen, or died on a host whose locks outlive it) is taken over."""
         path = self.exp_dir(experiment, profile) / "locks" / f"{job_id}.lock"
         path.parent.mkdir(parents=True, exist_ok=True)
         # Lock files are never unlinked: removing one while another process opens it would
-        # let two processes lock different inodes under the same name.
-        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as exc:
-            os.close(fd)
-            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
-                return None
-            raise
-        os.ftruncate(fd, 0)
-        os.write(fd, f"{os.getpid()} {socket.gethostname()}\n".encode())
+        # let two processes lock different inodes under the same name. A take-over renames
+        # a new, locked file over it, so a lock counts only if its inode is still the name's.
+        while True:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as exc:
+                os.close(fd)
+                if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                    raise
+                return None if stale_s is None else self._take_over(path, stale_s)
+            if _names(fd, path):
+                break
+            os.close(fd)  # taken over meanwhile: try the new file
+        _stamp(fd)
         return JobLock(path, fd)
+
+    def _take_over(self, path: Path, stale_s: float) -> JobLock | None:
+        # One take-over at a time per folder, so two runners cannot both replace one lock.
+        mutex = os.open(path.parent / ".takeover", os.O_RDWR | os.O_CREAT | os.O_CLOEXEC,
+                        0o666)
+        try:
+            fcntl.flock(mutex, fcntl.LOCK_EX)
+            try:
+                age = time.time() - path.stat().st_mtime
+                holder = path.read_text(errors="replace").strip() or "an unknown process"
+            except FileNotFoundError:
+                return None
+            if age <= stale_s:
+                return None
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # a new file: no one else has it
+            os.fchmod(fd, 0o666 & ~current_umask())
+            _stamp(fd)
+            os.replace(tmp, path)
+            return JobLock(path, fd, took_over=f"pid/host {holder} (no sign of life for "
+                                               f"{age:.0f} s)")
+        finally:
+            os.close(mutex)
 
     def running(self, experiment: str, profile: str) -> set[str]:
         """Job ids whose lock some process holds right now."""
@@ -436,6 +496,18 @@ class Store:
                   if j in committed and (planned is None or j in planned)]
         directory = self.exp_dir(experiment, profile) / table
         return self._read_files(self._files(directory, sorted(wanted)))
+
+
+def _names(fd: int, path: Path) -> bool:
+    try:
+        return os.fstat(fd).st_ino == os.stat(path).st_ino
+    except FileNotFoundError:
+        return False
+
+
+def _stamp(fd: int) -> None:
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{os.getpid()} {socket.gethostname()}\n".encode(), 0)
 
 
 def _check_parquet_ends(path: Path) -> None:

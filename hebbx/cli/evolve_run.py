@@ -44,7 +44,8 @@ def run_evolve(controller: str, options: dict, generations: int, population: int
     pin_blas(1)  # pycma's eigendecompositions vary with the BLAS thread count; as `hebbx run`
     started = time.perf_counter()
     with _progress(generations) as report:
-        ctx = JobContext(checkpoint_dir=run_dir / "checkpoint", report=report)
+        ctx = JobContext(checkpoint_dir=run_dir / "checkpoint", report=report,
+                         note=lambda text: typer.echo(f"warning: {text}", err=True))
         tables = evolve_task(config, np.random.SeedSequence(seed), ctx)
     table = tables["generations"]
     meta = {CONFIG_KEY: json.dumps(config, sort_keys=True).encode()}

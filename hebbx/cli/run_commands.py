@@ -29,6 +29,16 @@ def _fail(message: str, code: int = 2) -> None:
     raise typer.Exit(code)
 
 
+def _check_results_dir(results: Path) -> None:
+    if results.exists() and not results.is_dir():
+        _fail(f"--results: {results} is not a directory")
+
+
+def _check_out_dir(out: Path | None, option: str = "--out") -> None:
+    if out is not None and out.exists() and not out.is_dir():
+        _fail(f"{option}: {out} exists and is not a directory")
+
+
 def _spec_files(paths: Sequence[Path]) -> list[Path]:
     files: list[Path] = []
     for path in paths:
@@ -267,6 +277,16 @@ def run(
     threads_per_worker: Annotated[int | None, typer.Option(
         min=1, help="numba threads per worker (default: cores // workers).")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress output.")] = False,
+    timeout: Annotated[float | None, typer.Option(
+        "--timeout", help="Stop a job that runs longer than this many seconds and record it "
+                          "as failed (default: the spec's experiment.timeout_s, or none).")
+    ] = None,
+    stale_lock_s: Annotated[float, typer.Option(
+        help="Take over a job lock whose holder (a stopped or frozen runner) has shown no "
+             "sign of life for this many seconds.")] = 120.0,
+    verify: Annotated[bool, typer.Option(
+        "--verify", help="Read every stored table page (checksums) first; damaged files are "
+                         "moved aside and their jobs rerun.")] = False,
 ) -> None:
     """Run every job of the specs that is not stored yet, and store the results.
 
@@ -274,7 +294,13 @@ def run(
     resumes from its checkpoint. Jobs that fail are recorded with their traceback (see
     `hebbx ls EXPERIMENT --errors`) and make the exit code 1."""
     from hebbx.progress import make_progress
-    from hebbx.runner import RunOptions, TaskUnavailable, run_plan
+    from hebbx.runner import (
+        PoolUnavailable,
+        RunOptions,
+        StoreUnwritable,
+        TaskUnavailable,
+        run_plan,
+    )
     from hebbx.spec import SpecError, build_plan
     from hebbx.store import Store
 
@@ -282,11 +308,18 @@ def run(
         _fail(f"--backend: unknown backend {backend!r} (use process or dask)")
     if scheduler and backend != "dask":
         _fail("--scheduler: needs --backend dask")
+    if timeout is not None and not 0 < timeout < float("inf"):
+        _fail(f"--timeout: must be a positive number of seconds, not {timeout}")
+    if not 3 <= stale_lock_s < float("inf"):
+        _fail(f"--stale-lock-s: must be at least 3 s (locks are touched every second), "
+              f"not {stale_lock_s}")
+    _check_results_dir(results)
     loaded = _load_specs(specs, profile, follow=True)
     store = Store(results)
     options = RunOptions(workers=workers, backend=backend, scheduler=scheduler,  # type: ignore[arg-type]
                          fail_fast=fail_fast, restart=restart,
-                         threads_per_worker=threads_per_worker)
+                         threads_per_worker=threads_per_worker, timeout_s=timeout,
+                         lock_stale_s=stale_lock_s, verify=verify)
     summaries = []
     try:
         with _sigterm_as_interrupt():
@@ -301,6 +334,9 @@ def run(
                 except TaskUnavailable as exc:
                     _report(summaries)
                     _fail(f"{spec.path}: experiment.kind: {exc}")
+                except (StoreUnwritable, PoolUnavailable) as exc:
+                    _report(summaries)
+                    _fail(str(exc), 1)
                 summaries.append(summary)
                 if summary.interrupted or (fail_fast and summary.failed):
                     break

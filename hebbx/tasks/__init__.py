@@ -17,7 +17,7 @@ import numpy as np
 import pyarrow as pa
 
 
-def _ignore(_message: dict) -> None:
+def _ignore(_message: object) -> None:
     return None
 
 
@@ -25,6 +25,7 @@ def _ignore(_message: dict) -> None:
 class JobContext:
     checkpoint_dir: Path | None = None  # private to the job; None: no checkpoints
     report: Callable[[dict], None] = field(default=_ignore)  # progress, e.g. {"generation": 3}
+    note: Callable[[str], None] = field(default=_ignore)  # a line for the user (a warning)
 
 
 Task = Callable[[dict, np.random.SeedSequence, JobContext], dict[str, pa.Table]]

@@ -57,7 +57,7 @@ def evolve_task(config: dict, seed: np.random.SeedSequence, ctx: JobContext,
                     "best": rec.best_so_far})
 
     records = run_cmaes(fitness, evolved.size, controller.bounds, cma_cfg, seed,
-                        ctx.checkpoint_dir, report, stop_after=stop_after)
+                        ctx.checkpoint_dir, report, stop_after=stop_after, note=ctx.note)
     columns = {name: [getattr(r, name) for r in records] for name in GENERATION_SCHEMA.names}
     columns["best_genome"] = [full([g])[0].tolist() for g in columns["best_genome"]]
     return {"generations": pa.table(columns, schema=GENERATION_SCHEMA)}

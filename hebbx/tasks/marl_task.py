@@ -350,7 +350,7 @@ def _run_evolved(cfg: dict, seed: np.random.SeedSequence, ctx: JobContext):
             ctx.report(message)
 
         records = run_cmaes(fitness, controller.genome_size, controller.bounds, cma, seed,
-                            ckpt_dir, on_generation)
+                            ckpt_dir, on_generation, note=ctx.note)
         rows = []
         wall = np.cumsum([r.wall_s for r in records])
         previous = 0
