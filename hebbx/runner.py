@@ -430,6 +430,7 @@ class StoreUnwritable(RuntimeError):
 WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EPERM,
                           errno.EDQUOT, errno.EFBIG})
 MAX_LOSSES = 3  # a job lost this often with a pool broken by others fails anyway
+MAX_RESTARTS = 10  # pools broken within a minute before the runner gives up
 HEARTBEAT_S = 1.0  # how often a runner touches the locks it holds (see Store.try_lock)
 
 
@@ -513,6 +514,14 @@ def _stamp(t: float) -> datetime:
     return datetime.fromtimestamp(t, tz=UTC)
 
 
+def _where(exc: OSError, default: Path) -> Path:
+    """The file an OSError names, or its folder when it is an atomic write's temp file."""
+    if not exc.filename:
+        return default
+    path = Path(exc.filename)
+    return path.parent if path.name.startswith(".") else path
+
+
 def _last_line(text: str | None) -> str:
     lines = [ln for ln in (text or "").strip().splitlines() if ln.strip()]
     return lines[-1].strip() if lines else "unknown error"
@@ -528,6 +537,7 @@ class _Run:
         self.base["backend"] = options.backend if options.workers != 0 else "inline"
         self.attempts: dict[str, int] = {}
         self.job_pid: dict[str, int] = {}  # job id -> the local worker process running it
+        self.restarts: list[float] = []  # when the process pool was last rebuilt
         self.names = {j.id: j.describe() for j in plan.jobs}
 
     def meta(self, job: Job, outcome: JobOutcome) -> dict[str, Any]:
@@ -558,7 +568,7 @@ class _Run:
                                   job.labels)
             except OSError as exc:
                 if exc.errno in WRITE_ERRNOS:  # the store's fault, not the job's: stop
-                    raise StoreUnwritable(f"{exc.filename or self.store.root}: cannot write "
+                    raise StoreUnwritable(f"{_where(exc, self.store.root)}: cannot write "
                                           f"({exc.strerror})") from None
                 outcome.status, outcome.error = "failed", traceback.format_exc()
                 meta = self.meta(job, outcome)
@@ -628,7 +638,7 @@ class _Run:
         timed_out: dict[str, str] = {}  # job id -> why it was stopped
         losses: dict[str, int] = {}  # job id -> times its worker died of another's fault
         heartbeat = _Heartbeat()
-        stopping = False
+        stopping = submit_broken = False
         try:
             last_retry = 0.0
             while (todo or in_flight or waiting) and not stopping:
@@ -659,13 +669,21 @@ class _Run:
                     heartbeat.add(lock)
                     try:
                         fut = pool.submit(self.payload(job, pool))
-                    except BaseException:
+                    except BaseException as exc:
                         heartbeat.remove(lock)
                         lock.release()
                         todo.appendleft(job)
-                        raise
+                        if not isinstance(exc, BrokenProcessPool):
+                            raise
+                        submit_broken = True  # a worker died since the last look
+                        break
                     in_flight[fut] = (job, lock)
                     started[job.id] = time.monotonic()
+                if submit_broken and not in_flight:
+                    submit_broken = False
+                    pool.settle()
+                    self._restart(pool)
+                    continue
                 if not in_flight:
                     if waiting:
                         time.sleep(opts.poll_s)
@@ -697,8 +715,9 @@ class _Run:
                     finally:
                         heartbeat.remove(lock)
                         lock.release()
-                if broken:
+                if broken or submit_broken:
                     # Every job still in this pool is lost with it: find whose worker died.
+                    submit_broken = False
                     broken += in_flight.values()
                     in_flight.clear()
                     pool.settle()
@@ -715,7 +734,7 @@ class _Run:
                             lock.release()
                     self.job_pid.clear()
                     if not stopping and (todo or waiting):
-                        pool.restart()
+                        self._restart(pool)
         except KeyboardInterrupt:
             stopping = True
             self.summary.interrupted = True
@@ -732,6 +751,16 @@ class _Run:
                 self._refresh_index()
                 self.progress.end()
         return self.summary
+
+    def _restart(self, pool: _Pool) -> None:
+        now = time.monotonic()
+        self.restarts = [t for t in self.restarts if now - t < 60] + [now]
+        if len(self.restarts) > MAX_RESTARTS:  # e.g. workers that die while starting up
+            codes = sorted({describe_exit(c) for c in pool.exit_codes().values()
+                            if c is not None})
+            raise PoolUnavailable(f"worker processes: {MAX_RESTARTS} pools broken within a "
+                                  f"minute ({'; '.join(codes) or 'worker lost'})")
+        pool.restart()
 
     def _enforce_timeout(self, pool: _Pool, in_flight: dict[Future, tuple[Job, JobLock]],
                          started: dict[str, float], timed_out: dict[str, str],
@@ -797,7 +826,7 @@ class _Run:
             write()
         except OSError as exc:
             if exc.errno in WRITE_ERRNOS:
-                raise StoreUnwritable(f"{exc.filename or where}: cannot write "
+                raise StoreUnwritable(f"{_where(exc, where)}: cannot write "
                                       f"({exc.strerror})") from None
             raise
 

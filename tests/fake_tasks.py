@@ -5,15 +5,20 @@ after every step (the random generator's state included) and resumes from the ch
 so an interrupted job ends with the numbers of an uninterrupted one. It appends to the file
 named by $HEBBX_FAKE_LOG one line when it starts or resumes and one when it finishes, which
 is how the tests see how often a job really ran. It raises when the file named by its
-`fail_if_exists` setting exists (``{tag}`` in the name is replaced by the job's tag).
+`fail_if_exists` setting exists (``{tag}`` in the name is replaced by the job's tag). When
+the file named by `die_if_exists` exists, the worker process itself ends after the first
+step, the way `die` says: "sigkill" (what the OOM killer sends), "exit" (os._exit(3)),
+"segv" (a real segmentation fault) or "hang" (sleeps for ever).
 
 ``normal``: `n` samples of N(means[method] + shift[condition], 1) as a "trials" table.
 """
 
 from __future__ import annotations
 
+import faulthandler
 import json
 import os
+import signal
 import time
 from pathlib import Path
 
@@ -51,6 +56,9 @@ def fake(config: dict, seed: np.random.SeedSequence, ctx: JobContext) -> dict[st
                                        "rng": rng.bit_generator.state}))
             os.replace(tmp, state_file)
         ctx.report({"step": step, "steps": config.get("steps", 3)})
+        die = config.get("die_if_exists")
+        if die and Path(die.format(tag=tag)).exists():
+            _die(config.get("die", "sigkill"))
     fail = config.get("fail_if_exists")
     if fail and Path(fail.format(tag=tag)).exists():
         raise RuntimeError(f"fake failure in {tag}")
@@ -61,6 +69,22 @@ def fake(config: dict, seed: np.random.SeedSequence, ctx: JobContext) -> dict[st
         "value": pa.array(values, pa.float64()),
         "genome": pa.array([[v, -v] for v in values], pa.list_(pa.float64())),
     })}
+
+
+def _die(how: str) -> None:
+    _log(f"die {how}")
+    if how == "sigkill":
+        os.kill(os.getpid(), signal.SIGKILL)
+    elif how == "exit":
+        os._exit(3)
+    elif how == "segv":
+        import ctypes
+
+        faulthandler.disable()  # no traceback dump: just the crash
+        ctypes.string_at(0)  # reads address 0: SIGSEGV
+    elif how == "hang":
+        while True:
+            time.sleep(3600)
 
 
 @register("normal")
