@@ -347,13 +347,24 @@ def _check_world(value: Any) -> dict:
             raise _Problem((name,), "not a WorldConfig field (see hebbx.sim.WorldConfig)")
     overrides = _typed_options(overrides, fields)
     try:
-        preset(arena, world_preset, **overrides)
+        world = preset(arena, world_preset, **overrides)
     except (TypeError, ValueError) as exc:
         key, msg = _message_key(str(exc).split("; ")[0], list(fields))
         raise _Problem(key, msg) from None
+    if (problem := world_problem(world)) is not None:
+        raise _Problem(("trial_s",), problem)
     named = {"arena": arena} if "preset" not in value else {"arena": arena,
                                                             "preset": world_preset}
     return {**named, **overrides}
+
+
+def world_problem(world: Any) -> str | None:
+    """Why a WorldConfig cannot make a trial (infinite, or shorter than one step), or None."""
+    if not math.isfinite(world.trial_s) or not math.isfinite(world.dt):
+        return f"must be a finite number of seconds, got {world.trial_s}"
+    if world.n_steps < 1:
+        return f"{world.trial_s} s is shorter than one control step ({world.dt} s)"
+    return None
 
 
 def _n_steps(world: dict) -> int:

@@ -39,8 +39,13 @@ def evolve(
     RESULTS/adhoc/evolve/<controller>-<arena>-s<seed>/generations.parquet and resumes from
     its checkpoint if interrupted.
     """
+    from hebbx.cli import checks
     from hebbx.cli.evolve_run import run_evolve
 
+    checks.seed(seed)
+    checks.swarm_size(swarm_size)
+    checks.seconds(trial_s, "--trial-s")
+    checks.out_dir(out)
     options = {"depth": depth, "width": width} if controller == "mlp" else {}
     try:
         run_evolve(controller, options, generations, population, swarm_size, repeats, arena,
@@ -71,15 +76,14 @@ def simulate(
     """Retest a controller: fitness of `reps` fresh trials in an arena."""
     import numpy as np
 
-    from hebbx.cli.genomes import load_genome
-    from hebbx.tasks.swarm import controller_from, trial_fitness, world_from
+    from hebbx.cli import checks
+    from hebbx.tasks.swarm import trial_fitness
 
-    try:
-        genome, ctrl_spec = load_genome(source, controller, profile, results)
-        ctrl = controller_from(ctrl_spec)
-        world = world_from({"arena": arena, "trial_s": trial_s})
-    except (ValueError, FileNotFoundError, KeyError) as exc:
-        _fail(f"{source}: {exc}")
+    checks.seed(seed)
+    checks.swarm_size(swarm_size)
+    checks.seconds(trial_s, "--trial-s")
+    world = checks.world({"arena": arena, "trial_s": trial_s})
+    genome, ctrl = checks.load(source, controller, profile, results)
     started = time.perf_counter()
     fit = trial_fitness(ctrl, genome[None, :], world, seed, swarm_size, reps)[0]
     typer.echo(f"{ctrl.kind} in {arena}, {swarm_size} robots, {reps} trials "

@@ -38,26 +38,20 @@ ResultsOpt = Annotated[Path, typer.Option(help="The results store for best:/run:
 
 def _load(source: str, controller: str | None, profile: str = "default",
           results: Path = Path("results")):
-    from hebbx.cli.genomes import load_genome
-    from hebbx.tasks.swarm import controller_from
+    from hebbx.cli import checks
 
-    try:
-        genome, spec = load_genome(source, controller, profile, results)
-        return genome, controller_from(spec)
-    except (ValueError, FileNotFoundError, KeyError, TypeError) as exc:
-        _fail(f"{source}: {exc}")
+    return checks.load(source, controller, profile, results)
 
 
 def _world(arena: str, trial_s: float, switch_s: float | None):
-    from hebbx.tasks.swarm import world_from
+    from hebbx.cli import checks
 
+    checks.seconds(trial_s, "--trial-s")
+    checks.seconds(switch_s, "--switch-s")
     spec: dict = {"arena": arena, "trial_s": trial_s}
     if switch_s is not None:
         spec["switch_time_s"] = switch_s
-    try:
-        return world_from(spec)
-    except ValueError as exc:
-        _fail(str(exc))
+    return checks.world(spec)
 
 
 def _steps_per(seconds: float, dt: float) -> int:
@@ -231,8 +225,13 @@ def replay(
     from hebbx.figures.common import method_label
     from hebbx.tasks.swarm import record_trial
 
-    genome, ctrl = _load(source, controller, profile, results)
+    from hebbx.cli import checks
+
+    checks.seed(seed)
+    checks.swarm_size(swarm_size)
+    checks.out_file(out)
     cfg = _world(arena, trial_s, switch_s if arena == "dynamic" else None)
+    genome, ctrl = _load(source, controller, profile, results)
     state, rec = record_trial(ctrl, genome, cfg, seed, swarm_size, every)
     title = (f"{method_label(ctrl.kind)}, {arena}, {swarm_size} robots, seed {seed}\n"
              f"fitness {state.fitness()[0]:.3f}")

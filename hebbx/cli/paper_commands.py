@@ -24,6 +24,11 @@ def paper(
 ) -> None:
     """Learning curves, architecture grid, trajectories of the best controllers, weight
     dynamics, light maps, reality-gap bars and MARL curves, from the stored experiments."""
+    from hebbx.cli import checks
+
+    checks.seconds(trial_s, "--trial-s")
+    checks.out_dir(out)
+    checks.stored_profile(results, profile)  # else only figures of nothing get drawn
     from hebbx.figures.paper import paper_figures
     from hebbx.store import Store
 
@@ -43,6 +48,9 @@ def report(
         help="Rewrite this file's paper-vs-hebbx section (else print it).")] = None,
 ) -> None:
     """The paper's swarm tables beside hebbx's numbers from the store, for the README."""
+    from hebbx.cli import checks
+
+    checks.stored_profile(results, profile)  # else a table of dashes would be written
     from hebbx.report import PAPER_VALUES, paper_vs_hebbx, update_readme
     from hebbx.store import Store
 

@@ -166,6 +166,9 @@ def plan(
     from hebbx.spec import SpecError, build_plan
     from hebbx.store import Store
 
+    if workers is not None and workers < 1:
+        _fail(f"--workers: must be at least 1, not {workers}")
+    _check_results_dir(results)
     store = Store(results)
     console = Console()
     n_workers = workers or cores()
@@ -378,6 +381,7 @@ def ls(
 
     from hebbx.store import Store
 
+    _check_results_dir(results)
     store = Store(results)
     console = Console()
     pairs = [(e, p) for e, p in store.experiments()
@@ -470,10 +474,17 @@ def export(
 
     if format not in ("csv", "parquet"):
         _fail(f"--format: unknown format {format!r} (use csv or parquet)")
+    _check_results_dir(results)
+    _check_out_dir(out)
     store = Store(results)
     if store.read_plan(experiment, profile) is None:
         _fail(f"{results}: {experiment}: no such experiment in profile {profile!r}")
-    names = table or [*store.table_names(experiment, profile), "metadata"]
+    have = [*store.table_names(experiment, profile), "metadata"]
+    for name in table or []:
+        if name not in have:  # also keeps names like ../../x from leaving the store
+            _fail(f"--table: {experiment}[{profile}] has no table {name!r} "
+                  f"(have: {', '.join(have)})")
+    names = table or have
     target = out or results / "exports" / experiment / profile
     target.mkdir(parents=True, exist_ok=True)
     for name in names:
@@ -726,6 +737,7 @@ def stats(
     from hebbx.store import Store
     from hebbx.tables import to_rich
 
+    _check_results_dir(results)
     store = Store(results)
     console = Console()
     for manifest, spec_analysis in _analyses([target], profile, store, analysis):
@@ -760,6 +772,8 @@ def tables(
     from hebbx.store import Store
     from hebbx.tables import write_tables
 
+    _check_results_dir(results)
+    _check_out_dir(out)
     store = Store(results)
     target_dir = out or results / "tables" / profile
     failed = False

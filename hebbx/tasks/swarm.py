@@ -58,4 +58,9 @@ def world_from(spec: dict) -> WorldConfig:
     for key in ("light_centre", "switch_centre"):
         if key in spec and spec[key] is not None:
             spec[key] = tuple(spec[key])
-    return preset(arena, world_preset, **spec)
+    from hebbx.spec import world_problem
+
+    world = preset(arena, world_preset, **spec)
+    if (problem := world_problem(world)) is not None:
+        raise ValueError(f"trial_s: {problem}")
+    return world
