@@ -221,11 +221,10 @@ def replay(
     out: Annotated[Path, typer.Option(help="GIF file to write.")] = Path("trial.gif"),
 ) -> None:
     """An animated GIF of one trial: robots with heading ticks over the light map."""
+    from hebbx.cli import checks
     from hebbx.figures import animate_trial
     from hebbx.figures.common import method_label
     from hebbx.tasks.swarm import record_trial
-
-    from hebbx.cli import checks
 
     checks.seed(seed)
     checks.swarm_size(swarm_size)
