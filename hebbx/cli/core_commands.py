@@ -64,6 +64,8 @@ def simulate(
     controller: Annotated[str | None, typer.Option(
         help="Controller kind; read from the run's metadata when omitted.")] = None,
     arena: Annotated[str, typer.Option()] = "circular",
+    preset: Annotated[str, typer.Option(help="How the world is read: paper-text or "
+                                             "authors-code.")] = "paper-text",
     swarm_size: Annotated[int, typer.Option(min=1)] = 20,
     reps: Annotated[int, typer.Option(min=1)] = 3,
     trial_s: Annotated[float, typer.Option()] = 600.0,
@@ -82,11 +84,11 @@ def simulate(
     checks.seed(seed)
     checks.swarm_size(swarm_size)
     checks.seconds(trial_s, "--trial-s")
-    world = checks.world({"arena": arena, "trial_s": trial_s})
+    world = checks.world({"arena": arena, "preset": preset, "trial_s": trial_s})
     genome, ctrl = checks.load(source, controller, profile, results)
     started = time.perf_counter()
     fit = trial_fitness(ctrl, genome[None, :], world, seed, swarm_size, reps)[0]
-    typer.echo(f"{ctrl.kind} in {arena}, {swarm_size} robots, {reps} trials "
+    typer.echo(f"{ctrl.kind} in {arena} ({preset}), {swarm_size} robots, {reps} trials "
                f"({time.perf_counter() - started:.1f} s)")
     typer.echo("fitness: " + " ".join(f"{f:.4f}" for f in fit))
     typer.echo(f"mean {np.mean(fit):.4f}  std {np.std(fit, ddof=1) if reps > 1 else 0:.4f}"
