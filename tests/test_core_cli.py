@@ -33,7 +33,7 @@ def test_evolve_writes_generations_and_simulate_retests_them(tmp_path):
     sim = runner.invoke(app, ["simulate", str(path.parent), "--arena", "linear",
                               "--swarm-size", "6", "--reps", "2", "--trial-s", "10"])
     assert sim.exit_code == 0, sim.output
-    assert "hebbian in linear, 6 robots, 2 trials" in sim.output
+    assert "hebbian in linear (paper-text), 6 robots, 2 trials" in sim.output
 
 
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path):
