@@ -11,7 +11,15 @@ test is reported beside Student's because the groups' variances differ a lot in 
 Conventions:
 - condition and method labels are normalised to ``str`` (swarm size 10 becomes "10");
 - a hypothesis is rejected when the adjusted p-value is <= alpha (the paper writes p <= .../m);
-- p-values are two-sided.
+- p-values are two-sided unless ``alternative`` says "greater" (H1: mean a > mean b) or
+  "less"; confidence intervals are always two-sided at ``confidence``;
+- mean-difference CIs: Student's pooled-variance interval and Welch's interval (the duals of
+  the two tests); Hedges' g CI: the noncentral-t interval for delta (Steiger & Fouladi 1997:
+  the noncentrality parameters whose noncentral t puts the observed Student t at the
+  (1 + confidence) / 2 and (1 - confidence) / 2 quantiles, times sqrt(1/na + 1/nb)), its limits
+  multiplied by Hedges' J like the point estimate (as R's effectsize does); where that
+  inversion fails numerically, the normal approximation of Hedges & Olkin (1985),
+  g +- z sqrt((na + nb) / (na nb) + g^2 / (2 (na + nb))), with a note.
 """
 
 from __future__ import annotations
@@ -23,10 +31,15 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Literal, TypeVar
 
 import numpy as np
+import scipy.optimize
 import scipy.stats
 
 Correction = Literal["bonferroni", "holm"]
 GridScope = Literal["grid", "row", "column"]
+Alternative = Literal["two-sided", "greater", "less"]
+TestKind = Literal["student", "welch"]
+FamilyRule = Literal["tests", "paper"]
+ALTERNATIVES = ("two-sided", "greater", "less")
 AGGREGATE = "aggregate"
 
 
@@ -86,16 +99,22 @@ def describe(values: Iterable[float] | np.ndarray, confidence: float = 0.95) -> 
 
 @dataclass(frozen=True)
 class TTest:
-    """One t-test: statistic, degrees of freedom, two-sided p-value."""
+    """One t-test: statistic, degrees of freedom, p-value (of the Comparison's alternative),
+    and the two-sided confidence interval of the mean difference a - b that goes with it."""
 
     statistic: float
     df: float
     pvalue: float
+    ci_low: float = math.nan
+    ci_high: float = math.nan
 
 
 @dataclass(frozen=True)
 class Comparison:
-    """a versus b. mean_diff, statistics and effect sizes are signed as a - b."""
+    """a versus b. mean_diff, statistics and effect sizes are signed as a - b.
+
+    ``g_ci_low`` / ``g_ci_high``: the CI of Hedges' g at ``confidence`` (method in
+    ``g_ci_method``: "noncentral t" or "normal approximation"; see the module docstring)."""
 
     n_a: int
     n_b: int
@@ -107,6 +126,11 @@ class Comparison:
     cohen_d: float
     hedges_g: float
     note: str = ""
+    alternative: Alternative = "two-sided"
+    confidence: float = 0.95
+    g_ci_low: float = math.nan
+    g_ci_high: float = math.nan
+    g_ci_method: str = ""
 
 
 def _hedges_correction(df: float) -> float:
@@ -115,24 +139,93 @@ def _hedges_correction(df: float) -> float:
     return math.exp(math.lgamma(df / 2.0) - math.lgamma((df - 1.0) / 2.0)) / math.sqrt(df / 2.0)
 
 
-def compare(a: Iterable[float] | np.ndarray, b: Iterable[float] | np.ndarray) -> Comparison:
-    """Student's pooled-variance t-test (df = na + nb - 2) and Welch's test beside it,
-    Cohen's d (pooled sd), Hedges' g, mean difference.
+def _check_alternative(alternative: str) -> None:
+    if alternative not in ALTERNATIVES:
+        raise ValueError(f"unknown alternative '{alternative}' (use {', '.join(ALTERNATIVES)})")
 
+
+def _infinite_p(diff: float, alternative: str) -> float:
+    """p of an infinite statistic signed like diff (both groups constant, different)."""
+    if alternative == "greater":
+        return 0.0 if diff > 0 else 1.0
+    if alternative == "less":
+        return 0.0 if diff < 0 else 1.0
+    return 0.0
+
+
+def _g_interval_normal(g: float, na: int, nb: int, confidence: float) -> tuple[float, float]:
+    # Hedges & Olkin (1985), eq. 5.15: var(g) ~ (na + nb) / (na nb) + g^2 / (2 (na + nb)).
+    z = float(scipy.stats.norm.ppf(0.5 + confidence / 2.0))
+    se = math.sqrt((na + nb) / (na * nb) + g * g / (2.0 * (na + nb)))
+    return g - z * se, g + z * se
+
+
+def _ncp_for(t_obs: float, df: float, prob: float) -> float:
+    """The noncentrality lambda with P(T <= t_obs | df, lambda) = prob (decreasing in lambda)."""
+    def f(ncp: float) -> float:
+        return float(scipy.stats.nct.cdf(t_obs, df, ncp)) - prob
+
+    step = 2.0 + abs(t_obs) * 0.5
+    lo, hi = t_obs - step, t_obs + step
+    for _ in range(60):
+        if f(lo) > 0 > f(hi):
+            return float(scipy.optimize.brentq(f, lo, hi, xtol=1e-12, rtol=1e-12))
+        step *= 2.0
+        if not f(lo) > 0:
+            lo -= step
+        if not f(hi) < 0:
+            hi += step
+    raise ArithmeticError("no bracket for the noncentrality parameter")
+
+
+def hedges_g_interval(t_student: float, na: int, nb: int, confidence: float = 0.95
+                      ) -> tuple[float, float, str]:
+    """Two-sided CI of Hedges' g from Student's t (df = na + nb - 2): the noncentral-t
+    interval for delta (limits lambda * sqrt(1/na + 1/nb)) times J(df); the normal
+    approximation of Hedges & Olkin where the noncentral t cannot be inverted.
+    -> (low, high, method)."""
+    df = float(na + nb - 2)
+    scale = math.sqrt(1.0 / na + 1.0 / nb)
+    j = _hedges_correction(df)
+    tail = (1.0 - confidence) / 2.0
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            lam_low = _ncp_for(t_student, df, 1.0 - tail)
+            lam_high = _ncp_for(t_student, df, tail)
+        if not (math.isfinite(lam_low) and math.isfinite(lam_high)):
+            raise ArithmeticError("non-finite noncentrality")
+        return j * lam_low * scale, j * lam_high * scale, "noncentral t"
+    except (ArithmeticError, ValueError, RuntimeError):
+        low, high = _g_interval_normal(j * t_student * scale, na, nb, confidence)
+        return low, high, "normal approximation"
+
+
+def compare(a: Iterable[float] | np.ndarray, b: Iterable[float] | np.ndarray,
+            alternative: Alternative = "two-sided", confidence: float = 0.95) -> Comparison:
+    """Student's pooled-variance t-test (df = na + nb - 2) and Welch's test beside it,
+    Cohen's d (pooled sd), Hedges' g, mean difference, and their confidence intervals.
+
+    ``alternative``: "two-sided" (default), "greater" (H1: mean a > mean b) or "less", as
+    in scipy.stats.ttest_ind; it sets the p-values only, the intervals are two-sided.
     Degenerate cases give nan (never a crash) and say why in ``note``: a group with n < 2,
     or two constant groups with the same value. Two constant groups with different values
-    give an infinite statistic and p = 0.
+    give an infinite statistic and p = 0 (or 1 against the one-sided alternative).
     """
+    _check_alternative(alternative)
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
     x = _as_sample(a, "sample a")
     y = _as_sample(b, "sample b")
     na, nb = int(x.size), int(y.size)
     ma, mb = float(np.mean(x)), float(np.mean(y))
     diff = ma - mb
     nan = math.nan
+    extra = dict(alternative=alternative, confidence=confidence)
     if na < 2 or nb < 2:
         undefined = TTest(nan, nan, nan)
         return Comparison(na, nb, ma, mb, diff, undefined, undefined, nan, nan,
-                          note="n < 2 in a group: t-tests and effect sizes undefined")
+                          note="n < 2 in a group: t-tests and effect sizes undefined", **extra)
     va, vb = float(np.var(x, ddof=1)), float(np.var(y, ddof=1))
     df_student = float(na + nb - 2)
     constant = np.ptp(x) == 0.0 and np.ptp(y) == 0.0
@@ -141,28 +234,38 @@ def compare(a: Iterable[float] | np.ndarray, b: Iterable[float] | np.ndarray) ->
         # comparing the values themselves (their means can differ by round-off).
         diff = float(x[0] - y[0])
         if diff == 0.0:
-            t = TTest(nan, df_student, nan)
-            return Comparison(na, nb, ma, mb, diff, t, TTest(nan, nan, nan), nan, nan,
-                              note="both groups constant and identical: no test possible")
+            t = TTest(nan, df_student, nan, diff, diff)
+            return Comparison(na, nb, ma, mb, diff, t, TTest(nan, nan, nan, diff, diff), nan,
+                              nan, note="both groups constant and identical: no test possible",
+                              **extra)
         stat = math.copysign(math.inf, diff)
-        return Comparison(na, nb, ma, mb, diff, TTest(stat, df_student, 0.0),
-                          TTest(stat, nan, 0.0), stat, stat,
-                          note="zero variance in both groups: statistic infinite")
+        p = _infinite_p(diff, alternative)
+        return Comparison(na, nb, ma, mb, diff, TTest(stat, df_student, p, diff, diff),
+                          TTest(stat, nan, p, diff, diff), stat, stat,
+                          note="zero variance in both groups: statistic infinite", **extra)
     with warnings.catch_warnings():
         # Near-constant data triggers a precision warning; the numbers are still what we report.
         warnings.simplefilter("ignore", RuntimeWarning)
-        student = scipy.stats.ttest_ind(x, y, equal_var=True)
-        welch = scipy.stats.ttest_ind(x, y, equal_var=False)
+        student = scipy.stats.ttest_ind(x, y, equal_var=True, alternative=alternative)
+        welch = scipy.stats.ttest_ind(x, y, equal_var=False, alternative=alternative)
     sa, sb = va / na, vb / nb
     df_welch = (sa + sb) ** 2 / (sa**2 / (na - 1) + sb**2 / (nb - 1))
     pooled_sd = math.sqrt(((na - 1) * va + (nb - 1) * vb) / df_student)
+    q = 0.5 + confidence / 2.0
+    half_s = float(scipy.stats.t.ppf(q, df_student)) * pooled_sd * math.sqrt(1 / na + 1 / nb)
+    half_w = float(scipy.stats.t.ppf(q, df_welch)) * math.sqrt(sa + sb)
     d = diff / pooled_sd
     g = d * _hedges_correction(df_student)
+    t_two_sided = diff / (pooled_sd * math.sqrt(1 / na + 1 / nb))
+    g_low, g_high, g_method = hedges_g_interval(t_two_sided, na, nb, confidence)
     return Comparison(
         na, nb, ma, mb, diff,
-        TTest(float(student.statistic), df_student, float(student.pvalue)),
-        TTest(float(welch.statistic), float(df_welch), float(welch.pvalue)),
-        float(d), float(g),
+        TTest(float(student.statistic), df_student, float(student.pvalue),
+              diff - half_s, diff + half_s),
+        TTest(float(welch.statistic), float(df_welch), float(welch.pvalue),
+              diff - half_w, diff + half_w),
+        float(d), float(g), g_ci_low=float(g_low), g_ci_high=float(g_high),
+        g_ci_method=g_method, **extra,
     )
 
 
@@ -282,7 +385,9 @@ def _ordered(requested: Sequence[Any] | None, seen: Iterable[str], what: str) ->
 class PairTest:
     """One corrected comparison ``a`` vs ``b`` in ``condition`` (a is the reference or the
     best method). p-values are Student's (the paper's test) adjusted over ``family`` of
-    size ``m``; Welch's raw and adjusted p are kept beside them."""
+    size ``m``; Welch's raw and adjusted p are kept beside them. ``alone``: the test was
+    adjusted by itself with m (the paper's rule for pooled tests, ``family_rule="paper"``),
+    not together with the other tests of its family."""
 
     condition: str
     a: str
@@ -294,6 +399,7 @@ class PairTest:
     p_holm: float
     p_welch_bonferroni: float
     p_welch_holm: float
+    alone: bool = False
 
     def adjusted(self, correction: Correction = "bonferroni", welch: bool = False) -> float:
         if correction == "bonferroni":
@@ -319,6 +425,12 @@ class FamilyResult:
     method per condition; ``best_tests``: the best method vs each other method per condition;
     each set is corrected over its own family (default: all its tests in the table).
     ``aggregate`` (optional) is a one-condition FamilyResult over the pooled conditions.
+    ``test_kind``: whose p-values decide significance (the marker), "student" or "welch".
+    ``alternative``: that of the reference tests; the best-vs-others tests are one-sided
+    towards "better" whenever it is not "two-sided".
+    ``best_tied[condition]``: every method whose mean equals the best's (the best first).
+    ``family_rule``: "tests" (m = the tests of a family, or the declared size) or "paper"
+    (each aggregate test adjusted alone with m = the number of pooled conditions).
     """
 
     name: str
@@ -335,6 +447,14 @@ class FamilyResult:
     aggregate: FamilyResult | None = None
     pooled_conditions: tuple[str, ...] = ()
     notes: tuple[str, ...] = field(default=())
+    test_kind: TestKind = "student"
+    alternative: Alternative = "two-sided"
+    best_tied: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    family_rule: FamilyRule = "tests"
+
+    @property
+    def welch(self) -> bool:
+        return self.test_kind == "welch"
 
     def test(self, condition: str, a: str, b: str) -> PairTest:
         """The stored test of a vs b in condition (reference or best tests)."""
@@ -349,13 +469,14 @@ class FamilyResult:
         if top is None or top == str(other):
             return False
         return self.test(condition, top, other).a_significantly_better(
-            self.alpha, self.correction, self.higher_is_better)
+            self.alpha, self.correction, self.higher_is_better, self.welch)
 
     def best_is_significant(self, condition: str) -> bool:
         """Best significantly better than every other method (after correction)."""
         tests = [t for t in self.best_tests if t.condition == str(condition)]
         return bool(tests) and all(
-            t.a_significantly_better(self.alpha, self.correction, self.higher_is_better)
+            t.a_significantly_better(self.alpha, self.correction, self.higher_is_better,
+                                     self.welch)
             for t in tests)
 
     def family_sizes(self) -> dict[str, int]:
@@ -366,18 +487,36 @@ class FamilyResult:
         return sizes
 
 
-def _pick_best(candidates: Iterable[tuple[Key, Summary]], higher_is_better: bool) -> Key | None:
+def _tied_best(candidates: Iterable[tuple[Key, Summary]], higher_is_better: bool
+               ) -> tuple[Key, ...]:
+    """Every candidate with the best finite mean, in the caller's order; the first is 'the'
+    best (the one max/min would pick)."""
     finite = [(k, s.mean) for k, s in candidates if math.isfinite(s.mean)]
     if not finite:
-        return None
-    # ties keep the caller's order (first wins), as max/min do.
-    chooser = max if higher_is_better else min
-    return chooser(finite, key=lambda kv: kv[1])[0]
+        return ()
+    top = (max if higher_is_better else min)(m for _k, m in finite)
+    return tuple(k for k, m in finite if m == top)
+
+
+def _pick_best(candidates: Iterable[tuple[Key, Summary]], higher_is_better: bool) -> Key | None:
+    tied = _tied_best(candidates, higher_is_better)
+    return tied[0] if tied else None
+
+
+def best_alternative(alternative: Alternative, higher_is_better: bool) -> Alternative:
+    """The alternative of the best-vs-others tests: one-sided towards better when one-sided
+    tests are asked for, else two-sided."""
+    _check_alternative(alternative)
+    if alternative == "two-sided":
+        return "two-sided"
+    return "greater" if higher_is_better else "less"
 
 
 def _correct(raw: list[tuple[str, str, str, Comparison]], family_of: Mapping[str, str],
-             family_size: int | Mapping[str, int] | None) -> tuple[PairTest, ...]:
-    """Adjust (condition, a, b, comparison) tuples family by family; keep input order."""
+             family_size: int | Mapping[str, int] | None, alone: bool = False
+             ) -> tuple[PairTest, ...]:
+    """Adjust (condition, a, b, comparison) tuples family by family; keep input order.
+    ``alone``: each test is adjusted by itself with its family's m, min(1, m p)."""
     by_family: dict[str, list[int]] = {}
     for i, (cond, _a, _b, _c) in enumerate(raw):
         by_family.setdefault(family_of[cond], []).append(i)
@@ -389,16 +528,25 @@ def _correct(raw: list[tuple[str, str, str, Comparison]], family_of: Mapping[str
             m = int(family_size.get(fam, len(idx)))
         else:
             m = int(family_size)
-        if m < len(idx):
+        if m < len(idx) and not alone:
             raise ValueError(f"family '{fam}': declared size m={m} but it holds {len(idx)} tests")
         ps = np.array([raw[i][3].student.pvalue for i in idx])
         pw = np.array([raw[i][3].welch.pvalue for i in idx])
-        pb, ph, wb, wh = bonferroni(ps, m), holm(ps, m), bonferroni(pw, m), holm(pw, m)
+        if alone:
+            pb = ph = np.minimum(1.0, ps * m)
+            wb = wh = np.minimum(1.0, pw * m)
+        else:
+            pb, ph, wb, wh = bonferroni(ps, m), holm(ps, m), bonferroni(pw, m), holm(pw, m)
         for j, i in enumerate(idx):
             cond, a, b, comp = raw[i]
             out[i] = PairTest(cond, a, b, comp, fam, m, float(pb[j]), float(ph[j]),
-                              float(wb[j]), float(wh[j]))
+                              float(wb[j]), float(wh[j]), alone)
     return tuple(t for t in out if t is not None)
+
+
+def _check_test(test: str) -> None:
+    if test not in ("student", "welch"):
+        raise ValueError(f"unknown test '{test}' (use student or welch)")
 
 
 def analyse_grouped(grouped: Mapping[str, Mapping[str, np.ndarray]], *,
@@ -411,11 +559,15 @@ def analyse_grouped(grouped: Mapping[str, Mapping[str, np.ndarray]], *,
                     best_family_size: int | Mapping[str, int] | None = None,
                     higher_is_better: bool = True, alpha: float = 0.05,
                     correction: Correction = "bonferroni", confidence: float = 0.95,
-                    name: str = "") -> FamilyResult:
+                    alternative: Alternative = "two-sided", test: TestKind = "student",
+                    alone: bool = False, name: str = "") -> FamilyResult:
     """The family analysis on {condition: {method: values}} (no aggregate column).
 
     ``family_size`` declares m for the reference tests, ``best_family_size`` for the
     best-vs-others tests behind the table's marker; each defaults to its number of tests.
+    ``alternative`` is that of the reference tests (a = the reference); the best tests are
+    one-sided towards better when it is not two-sided. ``test``: whose p decides the marker.
+    ``alone``: each test is adjusted by itself with the declared m (the paper's rule).
     """
     if not grouped:
         raise ValueError("no data: nothing to analyse")
@@ -426,6 +578,8 @@ def analyse_grouped(grouped: Mapping[str, Mapping[str, np.ndarray]], *,
         raise ValueError(f"alpha must be in (0, 1), got {alpha}")
     if correction not in ("bonferroni", "holm"):
         raise ValueError(f"unknown correction '{correction}' (use bonferroni or holm)")
+    _check_test(test)
+    best_alt = best_alternative(alternative, higher_is_better)
     conds = _ordered(conditions, grouped.keys(), "conditions")
     seen_methods = (m for c in conds for m in grouped[c])
     meths = _ordered(methods, seen_methods, "methods")
@@ -447,12 +601,16 @@ def analyse_grouped(grouped: Mapping[str, Mapping[str, np.ndarray]], *,
         if unknown:
             raise ValueError(f"families name unknown conditions: {', '.join(unknown)}")
         family_of.update({str(c): str(f) for c, f in families.items()})
+    if alone and (family_size is None or best_family_size is None):
+        raise ValueError("alone: declare family_size and best_family_size (the m of each test)")
 
     summaries = {c: {m: describe(grouped[c][m], confidence) for m in meths} for c in conds}
-    best = {c: _pick_best(summaries[c].items(), higher_is_better) for c in conds}
+    tied = {c: _tied_best(summaries[c].items(), higher_is_better) for c in conds}
+    best = {c: (t[0] if t else None) for c, t in tied.items()}
     ref_raw = [] if ref is None else [
-        (c, ref, o, compare(grouped[c][ref], grouped[c][o])) for c in conds for o in targets]
-    best_raw = [(c, top, o, compare(grouped[c][top], grouped[c][o]))
+        (c, ref, o, compare(grouped[c][ref], grouped[c][o], alternative, confidence))
+        for c in conds for o in targets]
+    best_raw = [(c, top, o, compare(grouped[c][top], grouped[c][o], best_alt, confidence))
                 for c in conds if (top := best[c]) is not None for o in meths if o != top]
     notes = sorted({f"{c}/{m}: {s.note}" for c in conds for m, s in summaries[c].items()
                     if s.note}
@@ -462,9 +620,10 @@ def analyse_grouped(grouped: Mapping[str, Mapping[str, np.ndarray]], *,
         name=name, methods=meths, conditions=conds, reference=ref, alpha=alpha,
         higher_is_better=higher_is_better, correction=correction, summaries=summaries,
         best=best,
-        reference_tests=_correct(ref_raw, family_of, family_size),
-        best_tests=_correct(best_raw, family_of, best_family_size),
-        notes=tuple(notes),
+        reference_tests=_correct(ref_raw, family_of, family_size, alone),
+        best_tests=_correct(best_raw, family_of, best_family_size, alone),
+        notes=tuple(notes), test_kind=test, alternative=alternative, best_tied=tied,
+        family_rule="paper" if alone else "tests",
     )
 
 
@@ -485,21 +644,32 @@ def aggregate(data: Any, *, conditions: Sequence[Any] | None = None,
               method_col: str = "method", condition_col: str = "condition",
               value_col: str = "value", label: str = AGGREGATE,
               family_size: int | None = None, best_family_size: int | None = None,
-              **options: Any) -> FamilyResult:
+              family_rule: FamilyRule = "tests", **options: Any) -> FamilyResult:
     """Pool the given conditions (default: all) per method and test as one condition.
 
     3 conditions x 60 vs 3 x 60 gives Student df = 358; 6 x 60 vs 6 x 60 gives df = 718.
     The family is the aggregate tests alone (m = their number) unless ``family_size``
     (reference tests) / ``best_family_size`` (best-vs-others tests) say otherwise.
+    ``family_rule="paper"``: each aggregate test is adjusted by itself with m = the number
+    of pooled conditions (the paper's "p <= 0.01/alpha where alpha = 3, df = 358" for 3
+    pooled conditions, alpha = 6, df = 718 for 6); it excludes the two sizes.
     ``options`` go to ``analyse_grouped`` (reference, methods, others, alpha, ...).
     """
     grouped = group_values(data, group_col=condition_col, member_col=method_col,
                            value_col=value_col)
     conds = tuple(grouped) if conditions is None else tuple(str(c) for c in conditions)
     pooled = pool(grouped, conds, options.get("methods"))
+    if family_rule not in ("tests", "paper"):
+        raise ValueError(f"unknown family_rule '{family_rule}' (use tests or paper)")
+    alone = family_rule == "paper"
+    if alone:
+        if family_size is not None or best_family_size is not None:
+            raise ValueError("family_rule 'paper' sets m to the number of pooled conditions; "
+                             "do not also declare the aggregate family sizes")
+        family_size = best_family_size = len(conds)
     result = analyse_grouped({label: pooled}, family_size=family_size,
                              best_family_size=best_family_size,
-                             families={label: AGGREGATE}, **options)
+                             families={label: AGGREGATE}, alone=alone, **options)
     return replace(result, pooled_conditions=conds)
 
 
@@ -515,8 +685,10 @@ def analyse_family(data: Any, *, reference: str | None = None,
                    aggregate_conditions: Sequence[Any] | Literal["all"] | None = None,
                    aggregate_family_size: int | None = None,
                    aggregate_best_family_size: int | None = None,
+                   family_rule: FamilyRule = "tests",
                    higher_is_better: bool = True, alpha: float = 0.05,
                    correction: Correction = "bonferroni", confidence: float = 0.95,
+                   alternative: Alternative = "two-sided", test: TestKind = "student",
                    name: str = "") -> FamilyResult:
     """Per-condition summaries and corrected tests for one paper-style table.
 
@@ -530,13 +702,23 @@ def analyse_family(data: Any, *, reference: str | None = None,
     behind the table's bold marker (default: conditions x (methods - 1)).
     aggregate_conditions: pool these conditions ("all" = every condition) per method into an
     aggregate column with its own family (``aggregate_family_size`` for the reference tests,
-    e.g. 6 for the paper's alpha/6; ``aggregate_best_family_size`` for the marker).
+    e.g. 6 for the paper's alpha/6; ``aggregate_best_family_size`` for the marker), or,
+    with ``family_rule="paper"``, each aggregate test adjusted alone with m = the number of
+    pooled conditions (the paper's alpha/3 per aggregate, alpha/6 for 6 pooled conditions).
+    alternative: "two-sided", "greater" or "less" for the reference tests (reference vs
+    other); the best-vs-others tests are then one-sided towards better.
+    test: "student" (default, the paper's) or "welch" decides the marker.
     """
     grouped = group_values(data, group_col=condition_col, member_col=method_col,
                            value_col=value_col)
+    if family_rule not in ("tests", "paper"):
+        raise ValueError(f"unknown family_rule '{family_rule}' (use tests or paper)")
+    if family_rule == "paper" and aggregate_conditions is None:
+        raise ValueError("family_rule 'paper' sets the m of the aggregate tests: give "
+                         "aggregate_conditions")
     common = dict(reference=reference, methods=methods, others=others,
                   higher_is_better=higher_is_better, alpha=alpha, correction=correction,
-                  confidence=confidence, name=name)
+                  confidence=confidence, alternative=alternative, test=test, name=name)
     result = analyse_grouped(grouped, conditions=conditions, families=families,
                              family_size=family_size, best_family_size=best_family_size,
                              **common)
@@ -546,8 +728,10 @@ def analyse_family(data: Any, *, reference: str | None = None,
         str(c) for c in aggregate_conditions)
     agg = aggregate({c: grouped[c] for c in _ordered(pooled_conds, grouped, "conditions")},
                     family_size=aggregate_family_size,
-                    best_family_size=aggregate_best_family_size, **common)
-    return replace(result, aggregate=agg, notes=result.notes + agg.notes)
+                    best_family_size=aggregate_best_family_size, family_rule=family_rule,
+                    **common)
+    return replace(result, aggregate=agg, notes=result.notes + agg.notes,
+                   family_rule=family_rule)
 
 
 # ----------------------------------------------------------------------------- 2-D grids
@@ -557,7 +741,10 @@ def analyse_family(data: Any, *, reference: str | None = None,
 class GridResult:
     """rows x cols of Summaries; every cell compared with the best cell of its scope
     (whole grid, its row or its column), corrected over all those comparisons in the grid.
-    ``marked`` = best cells plus cells not significantly worse than their best."""
+    ``best``: the best cell of each scope and every cell tied with it (equal mean);
+    ``marked`` = best cells plus cells not significantly worse than their best.
+    ``test_kind``: whose p decides "not significantly worse"; ``alternative`` not two-sided:
+    the tests are one-sided (the best better than the cell)."""
 
     name: str
     rows: tuple[str, ...]
@@ -572,6 +759,12 @@ class GridResult:
     marked: frozenset[tuple[str, str]]
     m: int
     notes: tuple[str, ...] = ()
+    test_kind: TestKind = "student"
+    alternative: Alternative = "two-sided"
+
+    @property
+    def welch(self) -> bool:
+        return self.test_kind == "welch"
 
 
 def analyse_grid(data: Any, *, row_col: str = "row", col_col: str = "col",
@@ -579,14 +772,19 @@ def analyse_grid(data: Any, *, row_col: str = "row", col_col: str = "col",
                  cols: Sequence[Any] | None = None, scope: GridScope = "grid",
                  higher_is_better: bool = True, alpha: float = 0.05,
                  correction: Correction = "bonferroni", family_size: int | None = None,
-                 confidence: float = 0.95, name: str = "") -> GridResult:
+                 confidence: float = 0.95, alternative: Alternative = "two-sided",
+                 test: TestKind = "student", name: str = "") -> GridResult:
     """Grid of samples (long form, {row: {col: values}} or {(row, col): values}) ->
-    best cell(s) and the cells not significantly worse (two-sided Student test vs best,
-    adjusted over every comparison in the grid; m = family_size or their number)."""
+    best cell(s) and the cells not significantly worse (Student test vs best, or Welch's
+    with ``test="welch"``; two-sided, or one-sided towards better when ``alternative`` is
+    not two-sided; adjusted over every comparison in the grid; m = family_size or their
+    number)."""
     if scope not in ("grid", "row", "column"):
         raise ValueError(f"unknown scope '{scope}' (use grid, row or column)")
     if correction not in ("bonferroni", "holm"):
         raise ValueError(f"unknown correction '{correction}' (use bonferroni or holm)")
+    _check_test(test)
+    best_alt = best_alternative(alternative, higher_is_better)
     if isinstance(data, Mapping) and data and all(isinstance(k, tuple) for k in data):
         nested: dict[str, dict[str, Any]] = {}
         for (r, c), v in data.items():
@@ -608,24 +806,28 @@ def analyse_grid(data: Any, *, row_col: str = "row", col_col: str = "col",
     for cell in cells:
         scopes.setdefault(scope_key(cell), []).append(cell)
     best_of: dict[str, tuple[str, str]] = {}
+    tied: set[tuple[str, str]] = set()
     for key, members in scopes.items():
-        pick = _pick_best(((cell, summaries[cell]) for cell in members), higher_is_better)
-        if pick is not None:
-            best_of[key] = pick
+        picks = _tied_best(((cell, summaries[cell]) for cell in members), higher_is_better)
+        if picks:
+            best_of[key] = picks[0]
+            tied.update(picks)
     compared = [cell for cell in cells if best_of.get(scope_key(cell)) not in (None, cell)]
     raw = []
     for cell in compared:
         top = best_of[scope_key(cell)]
-        comp = compare(grouped[top[0]][top[1]], grouped[cell[0]][cell[1]])
+        comp = compare(grouped[top[0]][top[1]], grouped[cell[0]][cell[1]], best_alt,
+                       confidence)
         raw.append((f"{cell[0]}|{cell[1]}", f"{top[0]}|{top[1]}", f"{cell[0]}|{cell[1]}", comp))
     corrected = _correct(raw, {t[0]: "grid" for t in raw}, family_size)
     tests = dict(zip(compared, corrected, strict=True))
-    best = frozenset(best_of.values())
+    best = frozenset(tied)
     not_worse = {cell for cell, t in tests.items()
-                 if not t.a_significantly_better(alpha, correction, higher_is_better)}
+                 if not t.a_significantly_better(alpha, correction, higher_is_better,
+                                                 test == "welch")}
     m = corrected[0].m if corrected else 0
     notes = tuple(sorted({f"{r}/{c}: {s.note}" for (r, c), s in summaries.items() if s.note}
                          | {f"{t.b} vs best {t.a}: {t.comparison.note}"
                             for t in corrected if t.comparison.note}))
     return GridResult(name, rr, cc, scope, alpha, higher_is_better, correction, summaries,
-                      best, tests, frozenset(best | not_worse), m, notes)
+                      best, tests, frozenset(best | not_worse), m, notes, test, alternative)
