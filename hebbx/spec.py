@@ -121,6 +121,17 @@ class ExperimentModel(_Strict):
         return name
 
 
+class PoolSourceModel(_Strict):
+    """One experiment's part of a pooled (cross-experiment) analysis: its conditions become
+    columns labelled "EXPERIMENT/LABEL", pooled per method into the aggregate column."""
+
+    experiment: str | None = Field(None, pattern=NAME_PATTERN)  # None: this experiment
+    method: str | None = None  # default: the analysis' `method`
+    condition: str | None = None  # an axis or column; None: one condition "all"
+    conditions: list[str] | None = None  # the condition labels to take (default: all)
+    where: dict[str, list[str]] = {}
+
+
 class AnalysisModel(_Strict):
     """One table of the experiment: which stored metric, grouped by which matrix axes."""
 
@@ -129,7 +140,13 @@ class AnalysisModel(_Strict):
     table: str  # the store table holding the metric, e.g. "trials", "generations"
     value: str  # its column, e.g. "fitness", "best_so_far"
     per_job: Literal["all", "last", "max", "min", "mean", "median"] = "all"
+    # "row": every row per_job leaves is a sample; "run": one sample per job (per_job's
+    # reduction, the mean for "all"), methods grouped by their label without the run
+    # suffix of a `run:` reference ("text.0", "text.1" -> "text")
+    unit: Literal["row", "run"] = "row"
     where: dict[str, list[str]] = {}  # keep jobs whose axis label is one of these
+    # several experiments' conditions pooled into one table (the paper's df = 718 test)
+    pool: list[PoolSourceModel] | None = None
     # family tables: methods as rows, conditions as columns
     method: str | None = None  # a matrix axis (or a column of the table)
     condition: str | None = None  # a matrix axis or a column; None: one column
@@ -143,6 +160,8 @@ class AnalysisModel(_Strict):
     aggregate: Literal["all"] | list[str] | None = None
     aggregate_family_size: int | None = Field(None, ge=1)
     aggregate_best_family_size: int | None = Field(None, ge=1)
+    # "paper": each aggregate test adjusted alone with m = the pooled conditions
+    family_rule: Literal["tests", "paper"] = "tests"
     # grid tables: two axes, best cell and the cells not significantly worse
     row: str | None = None
     col: str | None = None
@@ -154,6 +173,8 @@ class AnalysisModel(_Strict):
     alpha: float = Field(0.05, gt=0, lt=1)
     correction: Literal["bonferroni", "holm"] = "bonferroni"
     confidence: float = Field(0.95, gt=0, lt=1)
+    alternative: Literal["two-sided", "greater", "less"] = "two-sided"
+    test: Literal["student", "welch"] = "student"  # whose p decides the marks
     # rendering
     title: str | None = None
     decimals: int = Field(3, ge=0, le=10)
@@ -168,6 +189,26 @@ class AnalysisModel(_Strict):
             raise ValueError("a family table needs `method` (the axis whose labels are rows)")
         if self.type == "grid" and (self.row is None or self.col is None):
             raise ValueError("a grid table needs `row` and `col`")
+        if self.unit == "run" and self.type != "family":
+            raise ValueError("unit = 'run' is for family tables")
+        if self.pool is not None:
+            if self.type != "family":
+                raise ValueError("pool is for family tables")
+            if not self.pool:
+                raise ValueError("pool: give at least one {experiment = ..., condition = ...}")
+            if self.condition is not None or self.where:
+                raise ValueError("with pool, give `condition` and `where` in each pool entry")
+            if self.aggregate is None:
+                self.aggregate = "all"
+        if self.family_rule == "paper":
+            if self.aggregate is None:
+                raise ValueError("family_rule = 'paper' sets m of the aggregate tests: add "
+                                 "`aggregate`")
+            if (self.aggregate_family_size is not None
+                    or self.aggregate_best_family_size is not None):
+                raise ValueError("family_rule = 'paper' sets m to the number of pooled "
+                                 "conditions: drop aggregate_family_size / "
+                                 "aggregate_best_family_size")
         return self
 
 

@@ -7,6 +7,11 @@ footnote stating test, correction, family size m and alpha.
 
 Grid tables (GridResult, e.g. Baseline-A ratios x r_dist): the best cell in bold, ``†`` on
 cells not significantly worse than the best.
+
+Bold marks every cell whose mean, as printed, equals the best's (ties are all bold).
+Details (``detail_sections``; ``to_markdown_details`` / ``to_latex_details``): every cell's
+n, mean, std and CI, and every test behind the marks with both tests' p, the corrected p,
+each family's m, the mean difference with its Student and Welch CIs, Hedges' g and its CI.
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ from rich.table import Table
 from rich.text import Text
 
 from hebbx.atomic import atomic_write_text
-from hebbx.stats import FamilyResult, GridResult, Summary
+from hebbx.stats import FamilyResult, GridResult, PairTest, Summary, best_alternative
 
 TableResult = FamilyResult | GridResult
 NOT_WORSE_MARK = "†"
@@ -39,6 +44,7 @@ class TableFormat:
     aggregate_label: str = "Aggregate"
     show_std: bool = True
     marker: str = "*"
+    unit: str = "samples"  # what one sample is, for "over N=... <unit> per cell": trials, runs
 
 
 @dataclass(frozen=True)
@@ -67,9 +73,12 @@ def _family_layout(result: FamilyResult, fmt: TableFormat) -> _Layout:
     for method in result.methods:
         cells = []
         for res, cond, _label in cols:
-            is_best = res.best[cond] == method
+            top = res.best[cond]
+            is_best = top == method
+            bold = is_best or (top is not None and _shown_equal(
+                res.summaries[cond][method], res.summaries[cond][top], fmt))
             mark = fmt.marker if is_best and res.best_is_significant(cond) else ""
-            cells.append(_Cell(res.summaries[cond][method], is_best, mark))
+            cells.append(_Cell(res.summaries[cond][method], bold, mark))
         rows.append((fmt.method_labels.get(method, method), tuple(cells)))
     corner = result.name if fmt.corner is None else fmt.corner
     return _Layout(corner, tuple(label for _r, _c, label in cols), tuple(rows))
@@ -81,13 +90,25 @@ def _grid_layout(result: GridResult, fmt: TableFormat) -> _Layout:
         cells = []
         for c in result.cols:
             cell = (r, c)
-            is_best = cell in result.best
+            # a cell printed like a best cell of its own scope is bold too
+            is_best = cell in result.best or any(
+                _same_scope(result, b, cell)
+                and _shown_equal(result.summaries[cell], result.summaries[b], fmt)
+                for b in result.best)
             mark = NOT_WORSE_MARK if cell in result.marked and not is_best else ""
             cells.append(_Cell(result.summaries[cell], is_best, mark))
         rows.append((fmt.method_labels.get(r, r), tuple(cells)))
     corner = result.name if fmt.corner is None else fmt.corner
     return _Layout(corner, tuple(fmt.condition_labels.get(c, c) for c in result.cols),
                    tuple(rows))
+
+
+def _shown_equal(a: Summary, b: Summary, fmt: TableFormat) -> bool:
+    return _num(a.mean, fmt.decimals) == _num(b.mean, fmt.decimals) and not math.isnan(a.mean)
+
+
+def _same_scope(result: GridResult, a: tuple[str, str], b: tuple[str, str]) -> bool:
+    return {"grid": True, "row": a[0] == b[0], "column": a[1] == b[1]}[result.scope]
 
 
 def _layout(result: TableResult, fmt: TableFormat) -> _Layout:
@@ -110,24 +131,50 @@ def _correction_name(correction: str) -> str:
     return {"bonferroni": "Bonferroni", "holm": "Holm"}[correction]
 
 
+def _test_name(welch: bool) -> str:
+    return "Welch's" if welch else "Student's pooled-variance"
+
+
+def _side(alternative: str, a: str = "a", b: str = "b") -> str:
+    if alternative == "two-sided":
+        return "two-sided"
+    return f"one-sided, {a} {'>' if alternative == 'greater' else '<'} {b}"
+
+
+def _best_side(result: TableResult) -> str:
+    return _side(best_alternative(result.alternative, result.higher_is_better),
+                 "best", "other")
+
+
+def family_text(tests: Sequence[PairTest]) -> str:
+    """Each family's m: 'm=4 (table)', 'm=2 (a), m=2 (b)', 'm=3 for each test (alone)'."""
+    sizes: dict[str, tuple[int, bool]] = {}
+    for t in tests:
+        sizes.setdefault(t.family, (t.m, t.alone))
+    return ", ".join(f"m={m} {'for each test ' if alone else ''}({name})"
+                     for name, (m, alone) in sizes.items()) or "m=0"
+
+
 def _family_note(result: FamilyResult, fmt: TableFormat, pm: str, alpha: str) -> str:
     cells = [s for c in result.conditions for s in result.summaries[c].values()]
     direction = "highest" if result.higher_is_better else "lowest"
-    sizes = {t.family: t.m for t in result.best_tests}
-    families = ", ".join(f"m={m} ({name})" for name, m in sizes.items()) or "m=0"
     parts = [
-        f"{f'Mean {pm} STD' if fmt.show_std else 'Mean'} over {_n_text(cells)} runs per cell.",
+        f"{f'Mean {pm} STD' if fmt.show_std else 'Mean'} over {_n_text(cells)} {fmt.unit} "
+        "per cell.",
         f"Bold: {direction} mean per column.",
         f"{fmt.marker}: best significantly better than every other method "
-        f"(two-sided Student's pooled-variance t-test, {_correction_name(result.correction)}-"
-        f"corrected, {families}, {alpha}={result.alpha:g}).",
+        f"({_best_side(result)} {_test_name(result.welch)} t-test, "
+        f"{_correction_name(result.correction)}-corrected, {family_text(result.best_tests)}, "
+        f"{alpha}={result.alpha:g}).",
     ]
     agg = result.aggregate
     if fmt.show_aggregate and agg is not None:
-        agg_m = {t.m for t in agg.best_tests}
         pooled = ", ".join(fmt.condition_labels.get(c, c) for c in agg.pooled_conditions)
-        parts.append(f"{fmt.aggregate_label}: conditions {pooled} pooled per method, "
-                     f"m={max(agg_m) if agg_m else 0}.")
+        agg_cells = [s for c in agg.conditions for s in agg.summaries[c].values()]
+        rule = (" (the paper's rule: m = the number of pooled conditions, each test alone)"
+                if agg.family_rule == "paper" else "")
+        parts.append(f"{fmt.aggregate_label}: conditions {pooled} pooled per method "
+                     f"({_n_text(agg_cells)}), {family_text(agg.best_tests)}{rule}.")
     return " ".join(parts)
 
 
@@ -135,10 +182,11 @@ def _grid_note(result: GridResult, fmt: TableFormat, pm: str, alpha: str) -> str
     where = {"grid": "of the grid", "row": "of each row", "column": "of each column"}
     direction = "highest" if result.higher_is_better else "lowest"
     stat = f"Mean {pm} STD" if fmt.show_std else "Mean"
-    return (f"{stat} over {_n_text(list(result.summaries.values()))} runs per cell. "
+    return (f"{stat} over {_n_text(list(result.summaries.values()))} {fmt.unit} per cell. "
             f"Bold: {direction} mean {where[result.scope]}. "
-            f"{NOT_WORSE_MARK}: not significantly worse than that best cell (two-sided "
-            f"Student's pooled-variance t-test, {_correction_name(result.correction)}-corrected, "
+            f"{NOT_WORSE_MARK}: not significantly worse than that best cell "
+            f"({_best_side(result)} {_test_name(result.welch)} t-test, "
+            f"{_correction_name(result.correction)}-corrected, "
             f"m={result.m}, {alpha}={result.alpha:g}).")
 
 
@@ -153,6 +201,116 @@ def _note(result: TableResult, fmt: TableFormat, pm: str, alpha: str) -> str:
 
 def _num(x: float, decimals: int) -> str:
     return "n/a" if math.isnan(x) else f"{x:.{decimals}f}"
+
+
+# ----------------------------------------------------------------------------- details
+
+
+@dataclass(frozen=True)
+class DetailSection:
+    """One table of the details: a title, a header and rows of text."""
+
+    title: str
+    header: tuple[str, ...]
+    rows: tuple[tuple[str, ...], ...]
+
+
+def _g4(x: float) -> str:
+    return "nan" if math.isnan(x) else f"{x:.4g}"
+
+
+def _p(p: float) -> str:
+    return "nan" if p != p else (f"{p:.1e}" if p < 1e-3 else f"{p:.3f}")
+
+
+def _ci(low: float, high: float) -> str:
+    return f"[{_g4(low)}, {_g4(high)}]"
+
+
+def test_groups(result: TableResult) -> list[tuple[str, tuple[PairTest, ...]]]:
+    """(name, tests) of every set of tests behind a table, in print order."""
+    if isinstance(result, FamilyResult):
+        groups = [("reference vs others", result.reference_tests),
+                  ("best vs others", result.best_tests)]
+        if result.aggregate is not None:
+            groups += [("aggregate: reference vs others", result.aggregate.reference_tests),
+                       ("aggregate: best vs others", result.aggregate.best_tests)]
+        return [(name, tests) for name, tests in groups if tests]
+    tests = tuple(result.tests.values())
+    return [("each cell vs the best of its scope", tests)] if tests else []
+
+
+def _cells(result: TableResult) -> list[tuple[str, str, Summary]]:
+    if isinstance(result, FamilyResult):
+        cells = [(m, c, result.summaries[c][m]) for c in result.conditions
+                 for m in result.methods]
+        if result.aggregate is not None:
+            agg = result.aggregate
+            cells += [(m, c, agg.summaries[c][m]) for c in agg.conditions for m in agg.methods]
+        return cells
+    return [(r, c, result.summaries[(r, c)]) for r in result.rows for c in result.cols]
+
+
+def detail_sections(result: TableResult, fmt: TableFormat | None = None
+                    ) -> list[DetailSection]:
+    """The cells (n, mean, std, t CI) and every set of tests, each titled with its test,
+    its alternative and the m of each of its families."""
+    fmt = fmt or TableFormat()
+    first = "method" if isinstance(result, FamilyResult) else "row"
+    second = "condition" if isinstance(result, FamilyResult) else "col"
+    confidence = next((s.confidence for _a, _b, s in _cells(result)), 0.95)
+    level = f"{confidence * 100:g}%"
+    sections = [DetailSection(
+        f"{result.name}: cells (n = {fmt.unit}; {level} CI from the t distribution)",
+        (first, second, f"n ({fmt.unit})", "mean", "std", "CI low", "CI high"),
+        tuple((a, b, str(s.n), _g4(s.mean), _g4(s.std), _g4(s.ci_low), _g4(s.ci_high))
+              for a, b, s in _cells(result)))]
+    adj = {"bonferroni": "bonf", "holm": "holm"}[result.correction]
+    for name, tests in test_groups(result):
+        comp = tests[0].comparison
+        title = (f"{result.name}: {name} ({_side(comp.alternative)} t-tests, Student and "
+                 f"Welch; p adjusted ({result.correction}) over {family_text(tests)}; "
+                 f"significance from {_test_name(result.welch)} p; {level} CIs: a - b "
+                 f"(Student, Welch), Hedges' g ({comp.g_ci_method or 'noncentral t'}))")
+        rows = []
+        for t in tests:
+            c = t.comparison
+            rows.append((t.condition, f"{t.a} vs {t.b}", _g4(c.mean_diff),
+                         _ci(c.student.ci_low, c.student.ci_high),
+                         f"{c.student.statistic:.3g}", f"{c.student.df:.0f}",
+                         _p(c.student.pvalue), _p(t.adjusted(result.correction)),
+                         _ci(c.welch.ci_low, c.welch.ci_high), f"{c.welch.df:.1f}",
+                         _p(c.welch.pvalue), _p(t.adjusted(result.correction, welch=True)),
+                         f"{c.hedges_g:.3g}", _ci(c.g_ci_low, c.g_ci_high)))
+        sections.append(DetailSection(title, (
+            "cond", "a vs b", "a - b", "CI Student", "t", "df", "p", f"p {adj}",
+            "CI Welch", "Welch df", "Welch p", f"W {adj}", "g", "g CI"), tuple(rows)))
+    return sections
+
+
+def to_markdown_details(result: TableResult, fmt: TableFormat | None = None) -> str:
+    """The details (cells and every test) as Markdown tables, each under its title."""
+    out = []
+    for sec in detail_sections(result, fmt):
+        out += [f"**{_md_escape(sec.title)}**", "",
+                "| " + " | ".join(_md_escape(h) for h in sec.header) + " |",
+                "|" + "|".join(":---" if i < 2 else "---:" for i in range(len(sec.header)))
+                + "|"]
+        out += ["| " + " | ".join(_md_escape(v) for v in row) + " |" for row in sec.rows]
+        out.append("")
+    return "\n".join(out)
+
+
+def to_latex_details(result: TableResult, fmt: TableFormat | None = None) -> str:
+    """The details as plain ``tabular``s, each after its title."""
+    out = []
+    for sec in detail_sections(result, fmt):
+        out += [r"\par{\footnotesize " + latex_escape(sec.title) + "}",
+                r"\begin{tabular}{ll" + "r" * (len(sec.header) - 2) + "}", r"\hline",
+                " & ".join(latex_escape(h) for h in sec.header) + r" \\", r"\hline"]
+        out += [" & ".join(latex_escape(v) for v in row) + r" \\" for row in sec.rows]
+        out += [r"\hline", r"\end{tabular}", ""]
+    return "\n".join(out)
 
 
 def _value_parts(cell: _Cell, fmt: TableFormat) -> tuple[str, str | None]:
@@ -221,7 +379,7 @@ def to_markdown(result: TableResult, fmt: TableFormat | None = None) -> str:
 _LATEX_SPECIAL = {
     "\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
     "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}",
-    "±": r"$\pm$", "†": r"$^{\dagger}$",
+    "±": r"$\pm$", "†": r"$^{\dagger}$", "<": r"$<$", ">": r"$>$",
 }
 
 
@@ -271,11 +429,40 @@ def _write_atomic(path: Path, text: str) -> None:
 def write_tables(result: TableResult, out_dir: str | os.PathLike[str], stem: str,
                  fmt: TableFormat | None = None) -> tuple[Path, Path]:
     """Write ``<stem>.md`` and ``<stem>.tex`` into out_dir (created), each atomically."""
-    if not stem or os.sep in stem or (os.altsep and os.altsep in stem):
-        raise ValueError(f"stem must be a plain file name, got '{stem}'")
+    _check_stem(stem)
     directory = Path(out_dir)
     directory.mkdir(parents=True, exist_ok=True)
     md, tex = directory / f"{stem}.md", directory / f"{stem}.tex"
     _write_atomic(md, to_markdown(result, fmt))
     _write_atomic(tex, to_latex(result, fmt))
     return md, tex
+
+
+def _check_stem(stem: str) -> None:
+    if not stem or os.sep in stem or (os.altsep and os.altsep in stem):
+        raise ValueError(f"stem must be a plain file name, got '{stem}'")
+
+
+def write_details(result: TableResult, out_dir: str | os.PathLike[str], stem: str,
+                  fmt: TableFormat | None = None) -> tuple[Path, Path]:
+    """Write ``<stem>.details.md`` and ``<stem>.details.tex`` (cells and every test)."""
+    _check_stem(stem)
+    directory = Path(out_dir)
+    directory.mkdir(parents=True, exist_ok=True)
+    md, tex = directory / f"{stem}.details.md", directory / f"{stem}.details.tex"
+    _write_atomic(md, to_markdown_details(result, fmt))
+    _write_atomic(tex, to_latex_details(result, fmt))
+    return md, tex
+
+
+def remove_tables(out_dir: str | os.PathLike[str], stem: str) -> list[Path]:
+    """Delete the files ``write_tables`` / ``write_details`` wrote for ``stem`` (a table
+    that can no longer be computed must not be left behind stale); -> those removed."""
+    _check_stem(stem)
+    removed = []
+    for suffix in (".md", ".tex", ".details.md", ".details.tex"):
+        path = Path(out_dir) / f"{stem}{suffix}"
+        if path.is_file():
+            path.unlink()
+            removed.append(path)
+    return removed

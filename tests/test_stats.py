@@ -382,3 +382,194 @@ def test_grid_row_scope_has_one_best_per_row():
     assert res.best == frozenset({("0.0", "0:4"), ("0.5", "4:0")})
     assert res.marked == res.best
     assert res.m == 2
+
+
+# ----------------------------------------------------------------------------- one-sided, CIs
+
+
+def _j(df: float) -> float:
+    # Hedges' exact small-sample factor, written out: Gamma(df/2) / (sqrt(df/2) Gamma((df-1)/2))
+    return math.exp(math.lgamma(df / 2) - math.lgamma((df - 1) / 2)) / math.sqrt(df / 2)
+
+
+@pytest.mark.parametrize("alternative", ["two-sided", "greater", "less"])
+@pytest.mark.parametrize("na,nb,sa,sb", _pairs())
+def test_one_sided_p_values_match_scipy_for_student_and_welch(alternative, na, nb, sa, sb):
+    rng = _rng(na * 7 + nb)
+    a, b = rng.normal(0.5, sa, na), rng.normal(0.49, sb, nb)
+    c = stats.compare(a, b, alternative=alternative)
+    assert c.alternative == alternative
+    for equal_var, got in ((True, c.student), (False, c.welch)):
+        ref = scipy.stats.ttest_ind(a, b, equal_var=equal_var, alternative=alternative)
+        assert got.statistic == pytest.approx(ref.statistic)
+        assert got.pvalue == pytest.approx(ref.pvalue)
+
+
+def test_unknown_alternative_is_refused():
+    with pytest.raises(ValueError, match="alternative"):
+        stats.compare([1.0, 2.0], [1.0, 3.0], alternative="bigger")
+
+
+@pytest.mark.parametrize("confidence", [0.9, 0.95, 0.99])
+@pytest.mark.parametrize("na,nb,sa,sb", _pairs())
+def test_mean_difference_intervals_match_scipy(confidence, na, nb, sa, sb):
+    rng = _rng(na + 3 * nb)
+    a, b = rng.normal(0.6, sa, na), rng.normal(0.5, sb, nb)
+    # the intervals stay two-sided whatever the alternative of the test
+    c = stats.compare(a, b, alternative="greater", confidence=confidence)
+    for equal_var, got in ((True, c.student), (False, c.welch)):
+        ci = scipy.stats.ttest_ind(a, b, equal_var=equal_var).confidence_interval(confidence)
+        assert (got.ci_low, got.ci_high) == (pytest.approx(ci.low), pytest.approx(ci.high))
+
+
+@pytest.mark.parametrize("na,nb,shift", [(3, 3, 1.0), (5, 8, 2.5), (60, 60, 0.4),
+                                         (60, 60, 12.0), (180, 180, 0.1)])
+def test_hedges_g_interval_is_the_noncentral_t_interval_times_j(na, nb, shift):
+    # Independent statement: the limits L, U of delta satisfy
+    # P(T <= t_obs | df, L / s) = 0.975 and P(T <= t_obs | df, U / s) = 0.025 (s =
+    # sqrt(1/na + 1/nb), T noncentral t); g's limits are J(df) times these.
+    rng = _rng(na * 11 + int(shift * 10))
+    a, b = rng.normal(shift, 1.0, na), rng.normal(0.0, 1.3, nb)
+    c = stats.compare(a, b)
+    df = na + nb - 2
+    sp = math.sqrt(((na - 1) * np.var(a, ddof=1) + (nb - 1) * np.var(b, ddof=1)) / df)
+    s = math.sqrt(1 / na + 1 / nb)
+    t_obs = (a.mean() - b.mean()) / (sp * s)
+    j = _j(df)
+    assert c.hedges_g == pytest.approx(j * (a.mean() - b.mean()) / sp)
+    assert c.g_ci_method == "noncentral t"
+    low, high = c.g_ci_low / (j * s), c.g_ci_high / (j * s)
+    assert scipy.stats.nct.cdf(t_obs, df, low) == pytest.approx(0.975, abs=1e-6)
+    assert scipy.stats.nct.cdf(t_obs, df, high) == pytest.approx(0.025, abs=1e-6)
+    assert c.g_ci_low < c.hedges_g < c.g_ci_high
+
+
+def test_hedges_g_interval_approaches_the_normal_approximation_for_large_samples():
+    rng = _rng(5)
+    na = nb = 2000
+    a, b = rng.normal(0.5, 1.0, na), rng.normal(0.0, 1.0, nb)
+    c = stats.compare(a, b)
+    g = c.hedges_g
+    se = math.sqrt((na + nb) / (na * nb) + g * g / (2 * (na + nb)))  # Hedges & Olkin 1985
+    z = scipy.stats.norm.ppf(0.975)
+    assert c.g_ci_low == pytest.approx(g - z * se, abs=2e-3)
+    assert c.g_ci_high == pytest.approx(g + z * se, abs=2e-3)
+
+
+def test_constant_groups_one_sided_p_follows_the_direction():
+    assert stats.compare([1.0] * 4, [0.0] * 4, alternative="greater").student.pvalue == 0.0
+    assert stats.compare([1.0] * 4, [0.0] * 4, alternative="less").student.pvalue == 1.0
+    assert stats.compare([0.0] * 4, [1.0] * 4, alternative="less").welch.pvalue == 0.0
+
+
+# ----------------------------------------------------------------------------- paper options
+
+
+def _two_method_rows(seed, conditions, n=60, mu=None, sd=None):
+    rng = _rng(seed)
+    mu = mu or {"Hebbian": 0.6, "Baseline": 0.58, "Other": 0.5}
+    sd = sd or {}
+    return {c: {m: rng.normal(v, sd.get(m, 0.05), n) for m, v in mu.items()}
+            for c in conditions}
+
+
+def test_paper_family_rule_adjusts_each_aggregate_test_by_the_pooled_conditions():
+    grouped = _two_method_rows(1, ["10", "50", "100", "20"])
+    res = stats.analyse_family(grouped, reference="Hebbian",
+                               aggregate_conditions=["10", "50", "100"], family_rule="paper")
+    agg = res.aggregate
+    assert agg.family_rule == "paper" and res.family_rule == "paper"
+    pooled = {m: np.concatenate([grouped[c][m] for c in ("10", "50", "100")])
+              for m in ("Hebbian", "Baseline", "Other")}
+    assert len(agg.reference_tests) == 2  # two comparisons, each with m = 3
+    for t in agg.reference_tests:
+        ref = scipy.stats.ttest_ind(pooled["Hebbian"], pooled[t.b])
+        assert t.comparison.student.df == 358
+        assert t.m == 3 and t.alone
+        assert t.p_bonferroni == pytest.approx(min(1.0, 3 * ref.pvalue))
+        assert t.p_holm == t.p_bonferroni
+        welch = scipy.stats.ttest_ind(pooled["Hebbian"], pooled[t.b], equal_var=False)
+        assert t.p_welch_bonferroni == pytest.approx(min(1.0, 3 * welch.pvalue))
+    # the per-condition tests keep their family: every test of the table
+    assert {t.m for t in res.reference_tests} == {8}
+
+
+def test_paper_family_rule_over_six_pooled_conditions_gives_df_718_and_m_6():
+    grouped = _two_method_rows(2, ["10", "50", "100", "linear", "bimodal", "rosenbrock"],
+                               mu={"Hebbian": 0.6, "Baseline": 0.59})
+    res = stats.analyse_family(grouped, reference="Hebbian", aggregate_conditions="all",
+                               family_rule="paper")
+    (t,) = res.aggregate.reference_tests
+    pooled = {m: np.concatenate([grouped[c][m] for c in grouped]) for m in ("Hebbian",
+                                                                            "Baseline")}
+    ref = scipy.stats.ttest_ind(pooled["Hebbian"], pooled["Baseline"])
+    assert t.comparison.student.df == 718 and t.m == 6
+    assert t.p_bonferroni == pytest.approx(min(1.0, 6 * ref.pvalue))
+
+
+def test_paper_family_rule_needs_an_aggregate_and_excludes_declared_sizes():
+    grouped = _two_method_rows(3, ["a", "b"])
+    with pytest.raises(ValueError, match="aggregate"):
+        stats.analyse_family(grouped, reference="Hebbian", family_rule="paper")
+    with pytest.raises(ValueError, match="paper"):
+        stats.analyse_family(grouped, reference="Hebbian", aggregate_conditions="all",
+                             family_rule="paper", aggregate_family_size=6)
+
+
+def test_welch_decides_the_marker_when_asked():
+    # A tiny, very noisy runner-up: Student's pooled variance is dominated by the big,
+    # tight group and calls the gap significant; Welch's does not.
+    rng = _rng(4)
+    best = rng.normal(0.70, 0.01, 60)
+    noisy = np.array([0.2, 0.9, 0.35, 0.75])  # mean 0.55, sd ~0.32
+    grouped = {"c": {"A": best, "B": noisy}}
+    student = scipy.stats.ttest_ind(best, noisy).pvalue
+    welch = scipy.stats.ttest_ind(best, noisy, equal_var=False).pvalue
+    assert student <= 0.05 < welch  # the data does what the test needs
+    by_student = stats.analyse_family(grouped)
+    by_welch = stats.analyse_family(grouped, test="welch")
+    assert by_student.best["c"] == "A" == by_welch.best["c"]
+    assert by_student.best_is_significant("c") is True
+    assert by_welch.best_is_significant("c") is False
+    assert by_welch.test_kind == "welch"
+
+
+@pytest.mark.parametrize("higher_is_better", [True, False])
+def test_one_sided_reference_tests_and_best_tests_towards_better(higher_is_better):
+    grouped = _two_method_rows(6, ["x", "y"], n=20, mu={"Hebbian": 0.55, "Baseline": 0.54,
+                                                       "Other": 0.5})
+    res = stats.analyse_family(grouped, reference="Hebbian", alternative="less",
+                               higher_is_better=higher_is_better)
+    for t in res.reference_tests:
+        ref = scipy.stats.ttest_ind(grouped[t.condition]["Hebbian"], grouped[t.condition][t.b],
+                                    alternative="less")
+        assert t.comparison.student.pvalue == pytest.approx(ref.pvalue)
+    towards = "greater" if higher_is_better else "less"
+    for t in res.best_tests:
+        ref = scipy.stats.ttest_ind(grouped[t.condition][t.a], grouped[t.condition][t.b],
+                                    alternative=towards)
+        assert t.comparison.alternative == towards
+        assert t.comparison.student.pvalue == pytest.approx(ref.pvalue)
+        assert t.p_bonferroni == pytest.approx(min(1.0, len(res.best_tests) * ref.pvalue))
+
+
+def test_tied_best_means_are_all_reported():
+    grouped = {"c": {"A": np.array([0.1, 0.3]), "B": np.array([0.3, 0.1]),
+                     "C": np.array([0.0, 0.1])}}
+    res = stats.analyse_family(grouped)
+    assert res.best["c"] == "A" and res.best_tied["c"] == ("A", "B")
+    low = stats.analyse_family(grouped, higher_is_better=False)
+    assert low.best_tied["c"] == ("C",)
+
+
+def test_grid_ties_are_all_best_and_welch_and_one_sided_apply():
+    rng = _rng(9)
+    same = rng.normal(0.5, 0.05, 30)
+    data = {("r1", "a"): same, ("r1", "b"): same[::-1].copy(),
+            ("r2", "a"): rng.normal(0.3, 0.05, 30), ("r2", "b"): rng.normal(0.49, 0.05, 30)}
+    res = stats.analyse_grid(data, alternative="greater", test="welch")
+    assert {("r1", "a"), ("r1", "b")} <= res.best
+    t = res.tests[("r2", "b")]
+    ref = scipy.stats.ttest_ind(same, data[("r2", "b")], equal_var=False, alternative="greater")
+    assert t.comparison.welch.pvalue == pytest.approx(ref.pvalue)
+    assert (("r2", "b") in res.marked) == (min(1.0, ref.pvalue * res.m) > 0.05)

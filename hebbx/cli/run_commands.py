@@ -7,6 +7,7 @@ error, printed as ``file: key: problem``, before anything is written); 130 inter
 from __future__ import annotations
 
 import json
+import re
 import signal
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -540,34 +541,35 @@ _REDUCERS = {
 }
 
 
-def analysis_data(store, manifest: dict, analysis: dict) -> tuple[dict[str, list], list[str]]:
-    """Long-form columns {"method"/"row", "condition"/"col", "value"} for one analysis,
-    from the store rows of the jobs in ``manifest`` only; plus notes (missing jobs)."""
+_RUN_SUFFIX = re.compile(r"^(?P<method>.+)\.(?P<run>\d+)$")
+
+
+def _source_values(store, manifest: dict, analysis: dict, where: str, keys: tuple[str, str],
+                   sources: Sequence[str | None], wanted: dict[str, list[str]]):
+    """One experiment's stored rows -> ({(job_id, label0, label1): values}, jobs kept).
+    A null value is refused like NaN."""
     exp, prof = manifest["experiment"], manifest["profile"]
-    where = f"{exp}[{prof}] analysis {analysis['name']!r}"
     jobs = {j["id"]: j for j in manifest["jobs"]}
     axes = [a["name"] for a in manifest["axes"]]
-    for axis in analysis["where"]:
+    for axis in wanted:
         if axis not in axes:
             raise AnalysisError(f"{where}: where.{axis}: not a matrix axis "
                                 f"({', '.join(axes)})")
     keep = {i: j for i, j in jobs.items()
-            if all(j["point"][a] in allowed for a, allowed in analysis["where"].items())}
+            if all(j["point"][a] in allowed for a, allowed in wanted.items())}
     table = store.read_table(exp, prof, analysis["table"], job_ids=list(keep))
     if table is None:
         raise AnalysisError(f"{where}: no stored rows in table {analysis['table']!r} yet")
     if analysis["value"] not in table.column_names:
         raise AnalysisError(f"{where}: value: table {analysis['table']!r} has no column "
                             f"{analysis['value']!r} ({', '.join(table.column_names)})")
-    grid = analysis["type"] == "grid"
-    keys = ("row", "col") if grid else ("method", "condition")
-    sources = [analysis[k] for k in keys]
     for key, src in zip(keys, sources, strict=True):
         if src is not None and src not in axes and src not in table.column_names:
             raise AnalysisError(f"{where}: {key}: {src!r} is neither a matrix axis "
                                 f"({', '.join(axes)}) nor a column of {analysis['table']!r}")
     cols = table.to_pydict()
     groups: dict[tuple[str, str, str], list[float]] = {}
+    nulls: dict[str, int] = {}
     for i, job_id in enumerate(cols["job_id"]):
         point = keep[job_id]["point"]
         labels = []
@@ -579,20 +581,101 @@ def analysis_data(store, manifest: dict, analysis: dict) -> tuple[dict[str, list
             else:
                 labels.append(str(cols[src][i]))
         value = cols[analysis["value"]][i]
-        if value is not None:
-            groups.setdefault((job_id, labels[0], labels[1]), []).append(float(value))
-    out: dict[str, list] = {keys[0]: [], keys[1]: [], "value": []}
+        if value is None:
+            nulls[job_id] = nulls.get(job_id, 0) + 1
+            continue
+        groups.setdefault((job_id, labels[0], labels[1]), []).append(float(value))
+    if nulls:
+        shown = ", ".join(f"{j} ({n})" for j, n in list(nulls.items())[:3])
+        raise AnalysisError(f"{where}: {sum(nulls.values())} null value(s) in column "
+                            f"{analysis['value']!r} of table {analysis['table']!r} (jobs: "
+                            f"{shown}{', ...' if len(nulls) > 3 else ''}); refused like NaN")
+    return groups, keep
+
+
+def analysis_data(store, manifest: dict, analysis: dict) -> tuple[dict[str, list], list[str]]:
+    """Long-form columns {"method"/"row", "condition"/"col", "value"} for one analysis,
+    from the store rows of the jobs in ``manifest`` only (and, with ``pool``, of the other
+    experiments it names, stored in the same profile); plus notes (missing jobs).
+
+    ``unit = "run"``: one value per job (per_job's reduction, the mean for "all"), each
+    method label without its run suffix ("text.0" -> "text") unless the experiment has a
+    run axis of its own (then its jobs are the runs)."""
+    exp, prof = manifest["experiment"], manifest["profile"]
+    where = f"{exp}[{prof}] analysis {analysis['name']!r}"
+    grid = analysis["type"] == "grid"
+    keys = ("row", "col") if grid else ("method", "condition")
+    by_run = analysis["unit"] == "run"
+    if analysis["pool"] is None:
+        parts = [(manifest, "", [analysis[k] for k in keys], analysis["where"], None, where)]
+    else:
+        parts = []
+        for i, entry in enumerate(analysis["pool"]):
+            name = entry["experiment"] or exp
+            other = manifest if name == exp else store.read_plan(name, prof)
+            at = f"{where}: pool[{i}]"
+            if other is None:
+                raise AnalysisError(f"{at}: experiment {name!r} has no stored plan in profile "
+                                    f"{prof!r} (run its spec first)")
+            parts.append((other, f"{name}/", [entry["method"] or analysis["method"],
+                                             entry["condition"]],
+                          entry["where"], entry["conditions"], at))
     reduce = _REDUCERS.get(analysis["per_job"])
-    # Plan order, so that rows and columns come out in the order of the matrix axes.
-    for (_job, a, b), values in sorted(groups.items(), key=lambda kv: keep[kv[0][0]]["index"]):
-        for v in (values if reduce is None else [reduce(values)]):
-            out[keys[0]].append(a)
-            out[keys[1]].append(b)
-            out["value"].append(v)
-    stored = len({j for j, _, _ in groups})
-    notes = [] if stored == len(keep) else [
-        f"{where}: only {stored} of {len(keep)} jobs are stored; the table is partial"]
+    if by_run and reduce is None:
+        reduce = _REDUCERS["mean"]
+    out: dict[str, list] = {keys[0]: [], keys[1]: [], "value": []}
+    notes: list[str] = []
+    for part_manifest, prefix, sources, wanted, conditions, at in parts:
+        groups, keep = _source_values(store, part_manifest, analysis, at, keys, sources, wanted)
+        if conditions is not None:
+            seen = {b for _j, _a, b in groups}
+            missing = [c for c in conditions if c not in seen]
+            if missing:
+                raise AnalysisError(f"{at}: conditions {', '.join(missing)} not in the data "
+                                    f"({', '.join(sorted(seen))})")
+            groups = {k: v for k, v in groups.items() if k[2] in conditions}
+        strip = by_run and not any(a["replicate"] for a in part_manifest["axes"])
+        runs: dict[str, list[str]] = {}
+        # Plan order, so that rows and columns come out in the order of the matrix axes.
+        for (_job, a, b), values in sorted(groups.items(),
+                                           key=lambda kv: keep[kv[0][0]]["index"]):
+            if strip:
+                match = _RUN_SUFFIX.match(a)
+                if match is None:
+                    raise AnalysisError(f"{at}: unit = 'run': method label {a!r} has no run "
+                                        "suffix ('.N', as a 'run:EXP/LABEL/N' reference "
+                                        "gives) and the experiment has no run axis")
+                if a not in runs.setdefault(match["method"], []):
+                    runs[match["method"]].append(a)
+                a = match["method"]
+            for v in (values if reduce is None else [reduce(values)]):
+                out[keys[0]].append(a)
+                out[keys[1]].append(prefix + b)
+                out["value"].append(v)
+        if runs:
+            notes.append(f"{at}: unit = run: " + "; ".join(
+                f"{m} = {', '.join(labels)}" for m, labels in runs.items()))
+        stored = len({j for j, _, _ in groups})
+        axes = {a["name"] for a in part_manifest["axes"]}
+        expected = len(keep) if conditions is None or sources[1] not in axes else len(
+            [j for j in keep.values() if j["point"][sources[1]] in conditions])
+        if stored != expected:
+            notes.append(f"{at}: only {stored} of {expected} jobs are stored; the table is "
+                         "partial")
     return out, notes
+
+
+def _normalised(analysis: dict) -> dict:
+    """A stored [[analysis]] (perhaps written by an older hebbx) with every key filled in."""
+    from pydantic import ValidationError
+
+    from hebbx.spec import AnalysisModel
+
+    try:
+        return AnalysisModel.model_validate(analysis).model_dump()
+    except ValidationError as exc:
+        raise AnalysisError(f"analysis {analysis.get('name')!r}: {exc.errors()[0]['msg']}"
+                            ) from None
 
 
 def run_analysis(store, manifest: dict, analysis: dict):
@@ -600,11 +683,12 @@ def run_analysis(store, manifest: dict, analysis: dict):
     from hebbx.stats import analyse_family, analyse_grid
     from hebbx.tables import TableFormat
 
+    analysis = _normalised(analysis)
     data, notes = analysis_data(store, manifest, analysis)
     name = analysis["title"] or analysis["name"]
     common = dict(higher_is_better=analysis["higher_is_better"], alpha=analysis["alpha"],
                   correction=analysis["correction"], confidence=analysis["confidence"],
-                  name=name)
+                  alternative=analysis["alternative"], test=analysis["test"], name=name)
     try:
         if analysis["type"] == "grid":
             result = analyse_grid(data, row_col="row", col_col="col", rows=analysis["rows"],
@@ -618,15 +702,26 @@ def run_analysis(store, manifest: dict, analysis: dict):
                 best_family_size=analysis["best_family_size"],
                 aggregate_conditions=analysis["aggregate"],
                 aggregate_family_size=analysis["aggregate_family_size"],
-                aggregate_best_family_size=analysis["aggregate_best_family_size"], **common)
+                aggregate_best_family_size=analysis["aggregate_best_family_size"],
+                family_rule=analysis["family_rule"], **common)
     except ValueError as exc:
         raise AnalysisError(f"{manifest['experiment']}[{manifest['profile']}] analysis "
                             f"{analysis['name']!r}: {exc}") from None
     fmt = TableFormat(decimals=analysis["decimals"], method_labels=analysis["method_labels"],
                       condition_labels=analysis["condition_labels"],
                       aggregate_label=analysis["aggregate_label"],
-                      show_std=analysis["show_std"])
+                      show_std=analysis["show_std"], unit=_unit_word(analysis))
     return result, fmt, notes + list(result.notes)
+
+
+def _unit_word(analysis: dict) -> str:
+    """What one sample of the table is, for its footnote."""
+    if analysis["unit"] == "run":
+        how = "mean" if analysis["per_job"] == "all" else analysis["per_job"]
+        return f"runs (each the {how} of its job's {analysis['table']})"
+    if analysis["per_job"] != "all":
+        return f"jobs ({analysis['per_job']} of each job's {analysis['table']})"
+    return "trials" if analysis["table"] == "trials" else f"rows of {analysis['table']}"
 
 
 def _analyses(targets: Sequence[str], profile: str, store, only: str | None = None):
@@ -646,72 +741,31 @@ def _analyses(targets: Sequence[str], profile: str, store, only: str | None = No
         _fail(f"{store.root}: no {what} in {', '.join(targets) or 'profile ' + repr(profile)}")
 
 
-def _fmt_p(p: float) -> str:
-    return "nan" if p != p else (f"{p:.0e}" if p < 1e-3 else f"{p:.3f}")
-
-
-def tests_tables(result) -> list:
-    """Every test behind a table, one rich table per set of tests."""
+def _rich_section(section):
     from rich import box
     from rich.table import Table
 
-    from hebbx.stats import FamilyResult
-
-    adj = {"bonferroni": "bonf", "holm": "holm"}[result.correction]
-    groups = []
-    if isinstance(result, FamilyResult):
-        groups += [("reference vs others", result.reference_tests),
-                   ("best vs others", result.best_tests)]
-        if result.aggregate is not None:
-            groups += [("aggregate: reference vs others", result.aggregate.reference_tests),
-                       ("aggregate: best vs others", result.aggregate.best_tests)]
-    else:
-        groups.append(("each cell vs the best of its scope", tuple(result.tests.values())))
-    out = []
-    for name, tests in groups:
-        if not tests:
-            continue
-        table = Table(title=f"{result.name}: {name} (Student t, Welch beside; p adjusted "
-                            f"({result.correction}) over m = {tests[0].m}; g = Hedges)",
-                      title_justify="left", box=box.SIMPLE, pad_edge=False)
-        for col in ("cond", "a vs b", "t", "df", "p", f"p {adj}", "Welch p", f"W {adj}", "g"):
-            table.add_column(col, justify="left" if col in ("cond", "a vs b") else "right",
-                             min_width={"cond": 6, "a vs b": 12}.get(col, 4))
-        for t in tests:
-            c = t.comparison
-            table.add_row(t.condition, f"{t.a} vs {t.b}",
-                          f"{c.student.statistic:.2f}", f"{c.student.df:.0f}",
-                          _fmt_p(c.student.pvalue), _fmt_p(t.adjusted(result.correction)),
-                          _fmt_p(c.welch.pvalue),
-                          _fmt_p(t.adjusted(result.correction, welch=True)),
-                          f"{c.hedges_g:.2f}")
-        out.append(table)
-    return out
-
-
-def summary_table(result):
-    """n, mean, std and the confidence interval of every cell."""
-    from rich import box
-    from rich.table import Table
-
-    from hebbx.stats import FamilyResult
-
-    table = Table(title=f"{result.name}: cells (CI from the t distribution)",
-                  title_justify="left", box=box.SIMPLE, pad_edge=False)
-    for col in ("method", "condition", "n", "mean", "std", "CI low", "CI high"):
-        table.add_column(col, justify="left" if col in ("method", "condition") else "right")
-    if isinstance(result, FamilyResult):
-        cells = [(m, c, result.summaries[c][m]) for c in result.conditions
-                 for m in result.methods]
-        if result.aggregate is not None:
-            agg = result.aggregate
-            cells += [(m, c, agg.summaries[c][m]) for c in agg.conditions for m in agg.methods]
-    else:
-        cells = [(r, c, result.summaries[(r, c)]) for r in result.rows for c in result.cols]
-    for m, c, s in cells:
-        table.add_row(m, c, str(s.n), f"{s.mean:.4g}", f"{s.std:.4g}", f"{s.ci_low:.4g}",
-                      f"{s.ci_high:.4g}")
+    table = Table(title=section.title, title_justify="left", box=box.SIMPLE, pad_edge=False)
+    for i, col in enumerate(section.header):
+        table.add_column(col, justify="left" if i < 2 else "right")
+    for row in section.rows:
+        table.add_row(*row)
     return table
+
+
+def tests_tables(result, fmt=None) -> list:
+    """Every test behind a table, one rich table per set of tests (titled with each
+    family's m), with the CIs of the mean difference and of Hedges' g."""
+    from hebbx.tables import detail_sections
+
+    return [_rich_section(sec) for sec in detail_sections(result, fmt)[1:]]
+
+
+def summary_table(result, fmt=None):
+    """n, mean, std and the confidence interval of every cell."""
+    from hebbx.tables import detail_sections
+
+    return _rich_section(detail_sections(result, fmt)[0])
 
 
 @app.command(epilog="Example: hebbx stats experiments/scalability.toml --profile ci   |   "
@@ -747,8 +801,8 @@ def stats(
             _fail(str(exc))
         console.print(to_rich(result, fmt))
         if details:
-            console.print(summary_table(result))
-            for table in tests_tables(result):
+            console.print(summary_table(result, fmt))
+            for table in tests_tables(result, fmt):
                 console.print(table)
         for note in notes:
             console.print(f"note: {note}", markup=False)
@@ -768,9 +822,11 @@ def tables(
 ) -> None:
     """Write the analysis tables as Markdown and LaTeX files.
 
-    One <name>.md and <name>.tex per [[analysis]], laid out like the paper's tables."""
+    One <name>.md and <name>.tex per [[analysis]], laid out like the paper's tables, and
+    <name>.details.md / .tex with every cell's CI and every test (CIs of the mean difference
+    and of Hedges' g). A table that cannot be computed has its old files removed."""
     from hebbx.store import Store
-    from hebbx.tables import write_tables
+    from hebbx.tables import remove_tables, write_details, write_tables
 
     _check_results_dir(results)
     _check_out_dir(out)
@@ -782,10 +838,13 @@ def tables(
             result, fmt, notes = run_analysis(store, manifest, spec_analysis)
         except AnalysisError as exc:
             typer.echo(str(exc), err=True)
+            for stale in remove_tables(target_dir, spec_analysis["name"]):
+                typer.echo(f"removed stale {stale}", err=True)
             failed = True
             continue
         md, tex = write_tables(result, target_dir, spec_analysis["name"], fmt)
-        typer.echo(f"{md}\n{tex}")
+        details_md, details_tex = write_details(result, target_dir, spec_analysis["name"], fmt)
+        typer.echo(f"{md}\n{tex}\n{details_md}\n{details_tex}")
         for note in notes:
             typer.echo(f"note: {note}", err=True)
     _warn(store)
