@@ -7,6 +7,7 @@ import re
 
 import numpy as np
 import pytest
+import scipy.stats
 from rich.console import Console
 
 from hebbx import stats, tables
@@ -157,3 +158,262 @@ def test_write_tables_atomically(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == ["scalability.md", "scalability.tex"]
     with pytest.raises(ValueError, match="stem"):
         tables.write_tables(res, out, "a/b")
+
+
+# ----------------------------------------------------------------------------- ties, notes
+
+
+def test_tied_best_means_are_all_bold():
+    data = {"c": {"A": np.array([0.1, 0.3]), "B": np.array([0.3, 0.1]),
+                  "C": np.array([0.0, 0.1])}}
+    md = tables.to_markdown(stats.analyse_family(data))
+    rows = {r.split("|")[1].strip(): r for r in _md_rows(md)[2:]}
+    assert "**" in rows["A"] and "**" in rows["B"] and "**" not in rows["C"]
+
+
+def test_footnote_names_welch_one_sided_the_paper_rule_and_the_unit():
+    res = stats.analyse_family(_grouped(), reference="Hebbian", test="welch",
+                               alternative="greater", aggregate_conditions="all",
+                               family_rule="paper")
+    note = tables.to_markdown(res, tables.TableFormat(unit="runs")).strip().splitlines()[-1]
+    assert "Welch's t-test" in note and "one-sided, best > other" in note
+    assert "N=60 runs per cell" in note
+    assert "m=2 for each test (aggregate)" in note and "paper's rule" in note
+
+
+# ----------------------------------------------------------------------------- details
+
+
+def _g4(x: float) -> str:
+    return f"{x:.4g}"
+
+
+def test_details_show_each_family_m_and_intervals_that_match_scipy():
+    data = _grouped(seed=3)
+    res = stats.analyse_family(data, reference="Hebbian", families={"10": "small",
+                                                                    "50": "large"})
+    sections = tables.detail_sections(res)
+    ref_section = next(s for s in sections if "reference vs others" in s.title)
+    assert "m=2 (small), m=2 (large)" in ref_section.title
+    md = tables.to_markdown_details(res)
+    for cond in ("10", "50"):
+        a, b = data[cond]["Hebbian"], data[cond]["Baseline"]
+        ci_s = scipy.stats.ttest_ind(a, b).confidence_interval(0.95)
+        ci_w = scipy.stats.ttest_ind(a, b, equal_var=False).confidence_interval(0.95)
+        row = next(r for r in ref_section.rows if r[:2] == (cond, "Hebbian vs Baseline"))
+        assert row[3] == f"[{_g4(ci_s.low)}, {_g4(ci_s.high)}]"
+        assert row[8] == f"[{_g4(ci_w.low)}, {_g4(ci_w.high)}]"
+        assert row[3] in md
+    tex = tables.to_latex_details(res)
+    assert tex.count(r"\begin{tabular}") == len(sections)
+    assert "%" not in tex.replace(r"\%", "")
+
+
+def test_remove_tables_deletes_only_that_stem(tmp_path):
+    res = stats.analyse_family(_grouped(), reference="Hebbian")
+    tables.write_tables(res, tmp_path, "one")
+    tables.write_details(res, tmp_path, "one")
+    tables.write_tables(res, tmp_path, "two")
+    removed = tables.remove_tables(tmp_path, "one")
+    assert sorted(p.name for p in removed) == ["one.details.md", "one.details.tex", "one.md",
+                                               "one.tex"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["two.md", "two.tex"]
+
+
+# ----------------------------------------------------------------------------- from the CLI
+
+RUNS_SPEC = """
+[experiment]
+name = "arms"
+kind = "normal"
+seed = 4
+plugins = ["fake_tasks"]
+
+[settings]
+n = 6
+shift = {{c1 = 0.0, c2 = 1.0}}
+
+[settings.means]
+"text.0" = 0.0
+"text.1" = 0.4
+"text.2" = 0.2
+"code.0" = 1.0
+"code.1" = 1.6
+"code.2" = 1.2
+
+[matrix]
+method = ["text.0", "text.1", "text.2", "code.0", "code.1", "code.2"]
+condition = ["c1", "c2"]
+
+[[analysis]]
+name = "arms_by_run"
+table = "trials"
+value = "fitness"
+method = "method"
+condition = "condition"
+reference = "code"
+unit = "run"
+alternative = "greater"
+{extra}
+"""
+
+POOL_ONE = """
+[experiment]
+name = "one"
+kind = "normal"
+seed = 5
+plugins = ["fake_tasks"]
+
+[settings]
+n = 20
+means = {A = 0.0, B = 0.3}
+shift = {c1 = 0.0, c2 = 0.5, c3 = 1.0, c4 = 9.0}
+
+[matrix]
+method = ["A", "B"]
+condition = ["c1", "c2", "c3", "c4"]
+"""
+
+POOL_TWO = """
+[experiment]
+name = "two"
+kind = "normal"
+seed = 6
+plugins = ["fake_tasks"]
+
+[settings]
+n = 20
+means = {A = 0.0, B = 0.2}
+shift = {d1 = 0.0, d2 = -0.5, d3 = 2.0}
+
+[matrix]
+method = ["A", "B"]
+condition = ["d1", "d2", "d3"]
+
+[[analysis]]
+name = "pooled"
+table = "trials"
+value = "fitness"
+method = "method"
+reference = "B"
+family_rule = "paper"
+pool = [{experiment = "one", condition = "condition", conditions = ["c1", "c2", "c3"]},
+        {condition = "condition"}]
+"""
+
+
+def _run_spec(tmp_path, text, name):
+    from hebbx.runner import RunOptions, run_plan
+    from hebbx.spec import build_plan, load_spec
+    from hebbx.store import Store
+
+    spec = tmp_path / f"{name}.toml"
+    spec.write_text(text)
+    store = Store(tmp_path / "results")
+    plan = build_plan(load_spec(spec), "default", store)
+    assert run_plan(plan, store, RunOptions(workers=0)).ok
+    return store, plan
+
+
+def _job_samples(store, plan, experiment):
+    import pyarrow.parquet as pq
+
+    return {(j.labels["method"], j.labels["condition"]): np.asarray(pq.read_table(
+        store.table_path(experiment, "default", "trials", j.id))["fitness"].to_pylist())
+        for j in plan.jobs}
+
+
+def test_unit_run_tests_per_run_means_with_n_runs(tmp_path):
+    from typer.testing import CliRunner
+
+    from hebbx.cli import app
+    from hebbx.cli.run_commands import run_analysis
+
+    store, plan = _run_spec(tmp_path, RUNS_SPEC.format(extra=""), "arms")
+    samples = _job_samples(store, plan, "arms")
+    manifest = store.read_plan("arms", "default")
+    result, fmt, notes = run_analysis(store, manifest, manifest["analysis"][0])
+    assert result.methods == ("text", "code")
+    assert any("text = text.0, text.1, text.2" in n for n in notes)
+    for cond in ("c1", "c2"):
+        runs = {m: np.array([samples[(f"{m}.{r}", cond)].mean() for r in range(3)])
+                for m in ("text", "code")}
+        for m, x in runs.items():
+            s = result.summaries[cond][m]
+            assert s.n == 3 and s.mean == pytest.approx(x.mean())
+            assert s.std == pytest.approx(np.std(x, ddof=1))
+        (t,) = [t for t in result.reference_tests if t.condition == cond]
+        ref = scipy.stats.ttest_ind(runs["code"], runs["text"], alternative="greater")
+        assert t.comparison.student.df == 4
+        assert t.comparison.student.pvalue == pytest.approx(ref.pvalue)
+        assert t.p_bonferroni == pytest.approx(min(1.0, 2 * ref.pvalue))
+    out = tmp_path / "tables"
+    written = CliRunner().invoke(app, ["tables", "arms", "--results", str(store.root),
+                                       "--out", str(out)])
+    assert written.exit_code == 0, written.output
+    assert "N=3 runs (each the mean of its job's trials) per cell" in (
+        out / "arms_by_run.md").read_text()
+    assert "n (runs" in (out / "arms_by_run.details.md").read_text()
+
+
+def test_unit_run_refuses_labels_without_a_run_suffix(tmp_path):
+    from hebbx.cli.run_commands import AnalysisError, run_analysis
+
+    text = RUNS_SPEC.format(extra="").replace('"text.0", "text.1"', '"text.0", "text1"') \
+        .replace('"text.1" = 0.4', '"text1" = 0.4')
+    assert '"text1" = 0.4' in text
+    store, _plan = _run_spec(tmp_path, text, "arms")
+    manifest = store.read_plan("arms", "default")
+    with pytest.raises(AnalysisError, match="run suffix"):
+        run_analysis(store, manifest, manifest["analysis"][0])
+
+
+def test_pooled_test_across_two_experiments_uses_the_papers_m(tmp_path):
+    from typer.testing import CliRunner
+
+    from hebbx.cli import app
+    from hebbx.cli.run_commands import run_analysis
+
+    store, plan_one = _run_spec(tmp_path, POOL_ONE, "one")
+    _store, plan_two = _run_spec(tmp_path, POOL_TWO, "two")
+    one = _job_samples(store, plan_one, "one")
+    two = _job_samples(store, plan_two, "two")
+    manifest = store.read_plan("two", "default")
+    result, _fmt, notes = run_analysis(store, manifest, manifest["analysis"][0])
+    assert notes == []
+    assert result.conditions == ("one/c1", "one/c2", "one/c3", "two/d1", "two/d2", "two/d3")
+    pooled = {m: np.concatenate([one[(m, c)] for c in ("c1", "c2", "c3")]
+                                + [two[(m, d)] for d in ("d1", "d2", "d3")]) for m in "AB"}
+    (t,) = result.aggregate.reference_tests
+    ref = scipy.stats.ttest_ind(pooled["B"], pooled["A"])
+    assert t.comparison.student.df == 6 * 20 * 2 - 2
+    assert t.m == 6 and t.p_bonferroni == pytest.approx(min(1.0, 6 * ref.pvalue))
+    shown = CliRunner().invoke(app, ["stats", "two", "--details", "--results",
+                                     str(store.root)], env={"COLUMNS": "250"})
+    assert shown.exit_code == 0, shown.output
+    assert "m=6 for each test (aggregate)" in shown.output
+
+
+def test_a_stored_null_is_refused_and_the_stale_tables_are_removed(tmp_path):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    from typer.testing import CliRunner
+
+    from hebbx.cli import app
+
+    store, plan = _run_spec(tmp_path, RUNS_SPEC.format(extra=""), "arms")
+    out = tmp_path / "tables"
+    args = ["tables", "arms", "--results", str(store.root), "--out", str(out)]
+    assert CliRunner().invoke(app, args).exit_code == 0
+    assert (out / "arms_by_run.md").exists()
+    path = store.table_path("arms", "default", "trials", plan.jobs[0].id)
+    table = pq.read_table(path)
+    values = table["fitness"].to_pylist()
+    values[2] = None
+    pq.write_table(table.set_column(table.column_names.index("fitness"), "fitness",
+                                    pa.array(values, pa.float64())), path)
+    refused = CliRunner().invoke(app, args)
+    assert refused.exit_code == 1
+    assert "1 null value(s)" in refused.output and "refused like NaN" in refused.output
+    assert "removed stale" in refused.output
+    assert not any(out.glob("arms_by_run*"))
