@@ -65,3 +65,27 @@ def report(
     except (OSError, ValueError) as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2) from None
+
+
+@app.command(epilog="Example: hebbx study --profile paper --results results/published")
+def study(
+    experiment: Annotated[str, typer.Argument(help="The study's retest experiment.")]
+    = "reproduction_retest",
+    profile: Annotated[str, typer.Option("--profile", "-p", help="Store profile to read.")]
+    = "paper",
+    results: Annotated[Path, typer.Option(help="The results store.")] = Path("results"),
+    reference: Annotated[str, typer.Option(help="The arm the others are tested against.")]
+    = "text",
+) -> None:
+    """The reproduction study per arm: F(20), F(100), F(100)/F(20) and blind - sighted at 100
+    robots, each run's best controller as the unit, tested against the reference arm."""
+    from hebbx.cli import checks
+
+    checks.stored_profile(results, profile)
+    from hebbx.store import Store
+    from hebbx.study import summary_markdown
+
+    try:
+        typer.echo(summary_markdown(Store(results), experiment, profile, reference))
+    except ValueError as exc:
+        checks.fail(str(exc))

@@ -1,0 +1,92 @@
+"""The reproduction study's per-arm summary (issue 10): does an arm's evolved Hebbian scale, and
+does it use its neighbours? The run is the unit.
+
+For every run of every arm (retest labels ARM.RUN, hebbx.spec's `variant` axis), from its
+stored retest trials: F(N) = the mean fitness of its 60 trials at N robots, sighted; the
+scaling ratio F(100) / F(20); and blind - sighted at 100 robots (a controller that uses its
+neighbours loses fitness when blinded, one that treats them as noise gains). Each arm's runs
+are compared with the reference arm's by hebbx.stats.compare (Welch decides, n = runs).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+
+import numpy as np
+
+from hebbx.stats import compare
+
+
+AXES = ("variant", "swarm_size", "world")  # the retest spec's run, size and sight axes
+
+
+def per_run_values(store, experiment: str, profile: str, small: str = "20",
+                   large: str = "100", axes: tuple[str, str, str] = AXES
+                   ) -> dict[str, dict[str, dict[str, float]]]:
+    """{arm: {run: {"F20": .., "F100": .., "ratio": .., "blind_gain": ..}}} from the store
+    (a missing cell gives nan in the values that need it)."""
+    table = store.read_table(experiment, profile, "trials")
+    if table is None:
+        raise ValueError(f"{experiment}[{profile}]: no stored trials")
+    missing = [a for a in axes if a not in table.column_names]
+    if missing:
+        raise ValueError(f"{experiment}[{profile}]: no axis {', '.join(missing)} in its trials")
+    cells: dict[tuple[str, str, str], list[float]] = defaultdict(list)
+    for variant, size, sight, fitness in zip(
+            *(table.column(a).to_pylist() for a in axes), table.column("fitness").to_pylist(),
+            strict=True):
+        cells[(variant, size, sight)].append(fitness)
+    out: dict[str, dict[str, dict[str, float]]] = defaultdict(dict)
+    for variant in sorted({v for v, _, _ in cells}):
+        arm, _, run = variant.rpartition(".")
+        if not arm:
+            raise ValueError(f"label {variant!r} has no .RUN suffix")
+
+        def mean(size, sight, variant=variant):
+            values = cells.get((variant, size, sight))
+            return math.fsum(values) / len(values) if values else math.nan
+
+        f_small, f_large = mean(small, "sighted"), mean(large, "sighted")
+        out[arm][run] = {"F20": f_small, "F100": f_large,
+                         "ratio": f_large / f_small,
+                         "blind_gain": mean(large, "blind") - f_large}
+    return dict(out)
+
+
+def _fmt(values: list[float]) -> str:
+    arr = np.asarray([v for v in values if math.isfinite(v)])
+    if arr.size == 0:
+        return "-"
+    sd = f" ± {arr.std(ddof=1):.3f}" if arr.size > 1 else ""
+    return f"{arr.mean():.3f}{sd}"
+
+
+def summary_markdown(store, experiment: str, profile: str, reference: str = "text",
+                     axes: tuple[str, str, str] = AXES) -> str:
+    """A Markdown table: per arm n runs, F(20), F(100), F(100)/F(20) and blind - sighted at
+    100 (mean ± sd over runs), each run's ratio, and Welch p against the reference arm."""
+    runs = per_run_values(store, experiment, profile, axes=axes)
+    ref = runs.get(reference)
+    lines = ["| arm | runs | F(20) | F(100) | F(100)/F(20) | per run | blind - sighted (100) |"
+             " p ratio vs ref (Welch) | p blind gain vs ref (Welch) | Hedges' g ratio [95% CI] |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for arm, by_run in runs.items():
+        vals = {k: [r[k] for r in by_run.values()] for k in ("F20", "F100", "ratio",
+                                                           "blind_gain")}
+        p_ratio = p_gain = g_text = "-"
+        if ref is not None and arm != reference:
+            ratio = compare(vals["ratio"], [r["ratio"] for r in ref.values()])
+            gain = compare(vals["blind_gain"], [r["blind_gain"] for r in ref.values()])
+            p_ratio, p_gain = f"{ratio.welch.pvalue:.3g}", f"{gain.welch.pvalue:.3g}"
+            g_text = (f"{ratio.hedges_g:.2f} [{ratio.g_ci_low:.2f}, {ratio.g_ci_high:.2f}]"
+                      if math.isfinite(ratio.hedges_g) else "-")
+        each = ", ".join(f"{r['ratio']:.2f}" for r in by_run.values())
+        lines.append(f"| {arm} | {len(by_run)} | {_fmt(vals['F20'])} | {_fmt(vals['F100'])} "
+                     f"| {_fmt(vals['ratio'])} | {each} | {_fmt(vals['blind_gain'])} "
+                     f"| {p_ratio} | {p_gain} | {g_text} |")
+    lines.append("")
+    lines.append(f"Mean ± sd over runs (each run: the mean of its trials per cell); p: "
+                 f"Welch's two-sided t-test of the per-run values against arm "
+                 f"{reference!r}, uncorrected (n = runs).")
+    return "\n".join(lines)
