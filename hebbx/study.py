@@ -17,7 +17,6 @@ import numpy as np
 
 from hebbx.stats import compare
 
-
 AXES = ("variant", "swarm_size", "world")  # the retest spec's run, size and sight axes
 
 
