@@ -12,21 +12,41 @@ import math
 
 import numpy as np
 
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
+
 from hebbx._jit import jit
 
 _LN2_HI = 6.93147180369123816490e-01
 _LN2_LO = 1.90821492927058770002e-10
 _INV_LN2 = 1.44269504088896338700e00
-# 2^-k factors for the binary decomposition of the exponent (k = 32, 16, ..., 1)
-_POW2 = ((32.0, 2.0 ** -32), (16.0, 2.0 ** -16), (8.0, 2.0 ** -8), (4.0, 2.0 ** -4),
-         (2.0, 2.0 ** -2), (1.0, 2.0 ** -1))
+
+
+@intrinsic
+def _bits_as_float(typingctx, bits):
+    """Reinterpret an int64 as the float64 with the same bits (a no-op on the CPU)."""
+    if not (isinstance(bits, types.Integer) and bits.bitwidth == 64):
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.DoubleType())
+
+    return types.float64(bits), codegen
+
+
+@jit(inline="always")
+def exact_pow2(n):
+    """2.0 ** n for an integral float n in [-1022, 1023], written straight into the exponent
+    field: a shift and an add that vectorise (a chain of selects cost 30 operations)."""
+    return _bits_as_float((np.int64(n) + 1023) << 52)
 
 
 @jit(inline="always")
 def fast_tanh(v):
     """tanh(v) = (1 - e) / (1 + e), e = exp(-2|v|), with exp written as branch-free
-    arithmetic (Cody-Waite range reduction, degree-13 Taylor polynomial, power of two by
-    binary decomposition) so that LLVM vectorises the loops calling it; libm's tanh is a
+    arithmetic (Cody-Waite range reduction, degree-13 Taylor polynomial, the power of two
+    set in the exponent bits) so that LLVM vectorises the loops calling it; libm's tanh is a
     scalar call and was the simulator's hottest line. Within 3e-16 of numpy's tanh."""
     a = min(abs(v), 20.0)  # tanh(20) is 1.0 in float64
     x = -2.0 * a
@@ -46,13 +66,7 @@ def fast_tanh(v):
     p = p * r + 0.5
     p = p * r + 1.0
     p = p * r + 1.0
-    m = -nf
-    scale = 1.0
-    for bit, factor in _POW2:
-        c = np.float64(m >= bit)
-        scale = scale * (1.0 + c * (factor - 1.0))
-        m = m - c * bit
-    e = p * scale
+    e = p * exact_pow2(nf)  # nf in [-58, 0]
     z = a * a  # near 0, (1 - e) cancels: the Taylor series keeps the relative accuracy
     small = a * (1.0 + z * (-1.0 / 3.0 + z * (2.0 / 15.0 + z * (-17.0 / 315.0))))
     t = small if a < 0.01 else (1.0 - e) / (1.0 + e)

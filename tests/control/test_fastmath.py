@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from hebbx._fastmath import fast_sincos, fast_tanh
+from hebbx._fastmath import exact_pow2, fast_sincos, fast_tanh
 from hebbx._jit import jit
 
 
@@ -37,3 +37,16 @@ def test_tanh_including_saturation_and_tiny_arguments():
     np.testing.assert_allclose(tanh, want, rtol=0, atol=4e-16)
     tiny = np.abs(xs) < 0.01  # and relatively accurate where tanh(x) ~ x
     np.testing.assert_allclose(tanh[tiny], want[tiny], rtol=1e-15, atol=0)
+
+
+@jit()
+def _pow2s(ns, out):
+    for i in range(ns.size):
+        out[i] = exact_pow2(ns[i])
+
+
+def test_exact_pow2_is_ldexp_over_the_normal_range():
+    ns = np.arange(-1022.0, 1024.0)
+    out = np.empty_like(ns)
+    _pow2s(ns, out)
+    np.testing.assert_array_equal(out, [math.ldexp(1.0, int(n)) for n in ns])

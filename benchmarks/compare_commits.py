@@ -1,0 +1,112 @@
+"""Simulator speed of a git commit against the working tree, interleaved, as ratios.
+
+    python benchmarks/compare_commits.py main                      # old = main, new = here
+    python benchmarks/compare_commits.py 81e1d67 --threads 1 2 --isa avx2 --repeats 7
+
+The old commit is checked out in a temporary `git worktree` (removed afterwards). Each side
+runs in its own persistent subprocess (benchmarks/_sim_worker.py with that side's `hebbx`
+first on the path, so each has its own numba cache), so both compile once; then the requests alternate
+old, new, old, new ... and each side keeps its best time, which cancels most of the noise of
+a shared machine. Ratios are old / new (> 1: the working tree is faster). The fitness sums of
+the timed steps are compared too: "identical" means bit for bit.
+
+--isa avx2 compiles both sides for an AVX2-only CPU (NUMBA_CPU_NAME=haswell and the
+haswell feature set), so AVX2 code can be timed on an AVX-512 machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+WORKER = Path(__file__).resolve().parent / "_sim_worker.py"
+DEFAULT = ["batch", "world20", "world100", "world1000", "pile1000"]
+STEPS = {"batch": 300, "world20": 2000, "world100": 600, "world1000": 60,
+         "world10000": 5, "pile1000": 5}
+ISA_ENV = {"native": {}, "avx2": {"NUMBA_CPU_NAME": "haswell", "NUMBA_CPU_FEATURES": ""}}
+
+
+class Side:
+    def __init__(self, label: str, src: Path, env: dict):
+        self.label = label
+        run_env = {**os.environ, **env, "PYTHONPATH": str(src)}
+        self.proc = subprocess.Popen([sys.executable, str(WORKER)], cwd=src, env=run_env,
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+
+    def ask(self, workload: str, threads: int, steps: int) -> dict:
+        self.proc.stdin.write(f"{workload} {threads} {steps}\n")
+        self.proc.stdin.flush()
+        line = self.proc.stdout.readline()
+        if not line:
+            raise RuntimeError(f"{self.label}: worker died")
+        return json.loads(line)
+
+    def close(self):
+        self.proc.stdin.close()
+        self.proc.wait()
+
+
+def compare(old: Side, new: Side, workloads, threads, repeats, steps_scale, echo=print):
+    rows = []
+    for workload in workloads:
+        steps = max(1, int(STEPS.get(workload, 100) * steps_scale))
+        for t in threads:
+            best = {"old": float("inf"), "new": float("inf")}
+            fit = {}
+            for _ in range(repeats):
+                for key, side in (("old", old), ("new", new)):
+                    reply = side.ask(workload, t, steps)
+                    best[key] = min(best[key], reply["s_per_step"])
+                    fit[key] = reply["fitness"]
+            same = fit["old"] == fit["new"]
+            diff = max(abs(a - b) / max(abs(a), 1e-300) for a, b in zip(fit["old"], fit["new"]))
+            row = {"workload": workload, "threads": t, "old_ms": best["old"] * 1e3,
+                   "new_ms": best["new"] * 1e3, "ratio": best["old"] / best["new"],
+                   "fitness": "identical" if same else f"max rel diff {diff:.1e}"}
+            rows.append(row)
+            echo(f"{workload:11s} {t} thr  old {row['old_ms']:9.3f} ms/step  new "
+                 f"{row['new_ms']:9.3f} ms/step  x{row['ratio']:6.2f}  fitness {row['fitness']}")
+    return rows
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("base", nargs="?", default="main", help="old commit (default: main)")
+    ap.add_argument("--workloads", nargs="+", default=DEFAULT,
+                    help=f"from {sorted(STEPS)} (default: {' '.join(DEFAULT)})")
+    ap.add_argument("--threads", nargs="+", type=int, default=[1, 2])
+    ap.add_argument("--repeats", type=int, default=5, help="alternations per figure")
+    ap.add_argument("--steps-scale", type=float, default=1.0, help="scale the timed steps")
+    ap.add_argument("--isa", choices=sorted(ISA_ENV), default="native")
+    ap.add_argument("--json", type=Path, help="also write the rows here")
+    args = ap.parse_args(argv)
+    env = ISA_ENV[args.isa]
+    sha = subprocess.run(["git", "rev-parse", "--short", args.base], cwd=ROOT, check=True,
+                         capture_output=True, text=True).stdout.strip()
+    with tempfile.TemporaryDirectory(prefix="hebbx-compare-") as tmp:
+        tree = Path(tmp) / "old"
+        subprocess.run(["git", "worktree", "add", "--detach", "--quiet", str(tree), sha],
+                       cwd=ROOT, check=True)
+        try:
+            old = Side(f"old {sha}", tree, env)
+            new = Side("new (working tree)", ROOT, env)
+            print(f"old = {sha}, new = working tree; isa {args.isa}; best of {args.repeats} "
+                  f"interleaved; ratio = old / new")
+            rows = compare(old, new, args.workloads, args.threads, args.repeats,
+                           args.steps_scale)
+            old.close()
+            new.close()
+        finally:
+            subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT)
+    if args.json:
+        args.json.write_text(json.dumps({"base": sha, "isa": args.isa, "rows": rows}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
