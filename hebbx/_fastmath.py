@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
 from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
@@ -33,6 +32,23 @@ def _bits_as_float(typingctx, bits):
         return builder.bitcast(args[0], ir.DoubleType())
 
     return types.float64(bits), codegen
+
+
+@intrinsic
+def float_bits(typingctx, x):
+    """The bits of a float64 as an int64. For x >= 0 they order as x does, which lets the
+    neighbour search take exact minima as integer reductions (these vectorise; float minima
+    do not without fast-math flags)."""
+    if not (isinstance(x, types.Float) and x.bitwidth == 64):
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.IntType(64))
+
+    return types.int64(x), codegen
+
+
+bits_as_float = _bits_as_float
 
 
 @jit(inline="always")

@@ -42,7 +42,7 @@ def activate(code, row, v):
 
 
 @jit()
-def forward_update(x, w, rules, sizes, acts, plastic, mu, act, acc, out):
+def forward_range(x, w, rules, sizes, acts, plastic, mu, act, acc, out, lo, hi):
     """Forward x (n_in, B) through weights w (P, B); then, if plastic, the ABCD update in place:
     dW[o, k] = mu * (A post_o pre_k + B pre_k + C post_o + D) with pre = the layer's input and
     post = its output. acts holds each layer's activation code (TANH for every layer of the
@@ -51,12 +51,12 @@ def forward_update(x, w, rules, sizes, acts, plastic, mu, act, acc, out):
     action therefore uses the weights from before the update. Writes outputs to out
     (n_out, B). Scratch: act (n_layers + 1, max width, B) keeps every layer's activations
     (one buffer per layer, indexed, never swapped or sliced: views cost reference counting
-    in the innermost loops), acc (B,)."""
+    in the innermost loops), acc (B,). Only members lo..hi are touched (each member's numbers
+    are computed alike in any range), so disjoint ranges may run in parallel."""
     n_layers = sizes.size - 1
     n_params = w.shape[0]
-    n_members = w.shape[1]
     for k in range(sizes[0]):
-        for b in range(n_members):
+        for b in range(lo, hi):
             act[0, k, b] = x[k, b]
     off = 0
     for layer in range(n_layers):
@@ -64,17 +64,17 @@ def forward_update(x, w, rules, sizes, acts, plastic, mu, act, acc, out):
         n_out = sizes[layer + 1]
         for o in range(n_out):
             row = off + o * n_in
-            for b in range(n_members):
+            for b in range(lo, hi):
                 acc[b] = 0.0
             for k in range(n_in):
-                for b in range(n_members):
+                for b in range(lo, hi):
                     acc[b] += w[row + k, b] * act[layer, k, b]
             code = acts[layer]
             if code == TANH:  # the hot path, kept a plain loop so it vectorises
-                for b in range(n_members):
+                for b in range(lo, hi):
                     act[layer + 1, o, b] = fast_tanh(acc[b])
             else:
-                for b in range(n_members):
+                for b in range(lo, hi):
                     act[layer + 1, o, b] = activate(code, o, acc[b])
         if plastic:
             for o in range(n_out):
@@ -85,14 +85,20 @@ def forward_update(x, w, rules, sizes, acts, plastic, mu, act, acc, out):
                     rb = mu * rules[n_params + p]
                     rc = mu * rules[2 * n_params + p]
                     rd = mu * rules[3 * n_params + p]
-                    for b in range(n_members):
+                    for b in range(lo, hi):
                         post = act[layer + 1, o, b]
                         pre = act[layer, k, b]
                         w[p, b] += ra * post * pre + rb * pre + rc * post + rd
         off += n_out * n_in
     for o in range(sizes[n_layers]):
-        for b in range(n_members):
+        for b in range(lo, hi):
             out[o, b] = act[n_layers, o, b]
+
+
+@jit()
+def forward_update(x, w, rules, sizes, acts, plastic, mu, act, acc, out):
+    """forward_range over every member."""
+    forward_range(x, w, rules, sizes, acts, plastic, mu, act, acc, out, 0, w.shape[1])
 
 
 def scratch(sizes, n_members: int):

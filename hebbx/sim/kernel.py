@@ -25,8 +25,10 @@ from numba import prange
 
 from hebbx._fastmath import fast_sincos
 from hebbx._jit import jit
-from hebbx.control.network import forward_update
+from hebbx.control.network import forward_range
+from hebbx.sim.collide import collide_grid, collide_pairs
 from hebbx.sim.maps import CIRCULAR, light_at
+from hebbx.sim.neighbours import SENSE_REACH, build_grid, nearest_grid, nearest_pairs
 from hebbx.sim.rng import normal, uniform
 
 # float parameters
@@ -53,155 +55,6 @@ def wrap_angle(a):
 
 
 @jit(inline="always")
-def quadrant(fx, fy):
-    """Quadrant of a point (fx, fy) in the robot frame: 0 front [-45, 45), 1 left [45, 135),
-    2 back [135, 180] U [-180, -135), 3 right [-135, -45) degrees of bearing atan2(fy, fx).
-    Comparisons replace atan2 (the hot path); ties follow the half-open intervals."""
-    if fx > 0.0 and -fx <= fy < fx:
-        return 0
-    if fy > 0.0 and fy >= fx and fy > -fx:
-        return 1
-    if fy < 0.0 and fy <= fx and -fy > fx:
-        return 3
-    return 2
-
-
-@jit(inline="always")
-def _offer(i, j, dx, dy, d2, cos_h, sin_h, best_d2, best_j):
-    """Neighbour j at offset (dx, dy) from robot i: keep it if nearest in its quadrant."""
-    fx = dx * cos_h[i] + dy * sin_h[i]
-    fy = -dx * sin_h[i] + dy * cos_h[i]
-    q = quadrant(fx, fy)
-    if d2 < best_d2[i, q]:
-        best_d2[i, q] = d2
-        best_j[i, q] = j
-
-
-@jit(inline="always")
-def _consider(i, j, pos, cos_h, sin_h, range2, best_d2, best_j):
-    dx = pos[j, 0] - pos[i, 0]
-    dy = pos[j, 1] - pos[i, 1]
-    d2 = dx * dx + dy * dy
-    if d2 <= range2:
-        _offer(i, j, dx, dy, d2, cos_h, sin_h, best_d2, best_j)
-
-
-@jit()
-def _build_grid(pos, n, cell_min, cell_start, cell_items, cell_of, grid_dims):
-    """Counting-sort robots into square cells of side >= cell_min over their bounding box.
-    The cell count is kept <= 4 n, so memory stays O(n) however far robots spread."""
-    xmin = pos[0, 0]
-    xmax = xmin
-    ymin = pos[0, 1]
-    ymax = ymin
-    for i in range(1, n):
-        xmin = min(xmin, pos[i, 0])
-        xmax = max(xmax, pos[i, 0])
-        ymin = min(ymin, pos[i, 1])
-        ymax = max(ymax, pos[i, 1])
-    cs = cell_min
-    nx = int((xmax - xmin) / cs) + 1
-    ny = int((ymax - ymin) / cs) + 1
-    while nx * ny > 4 * n:
-        cs *= 2.0
-        nx = int((xmax - xmin) / cs) + 1
-        ny = int((ymax - ymin) / cs) + 1
-    ncell = nx * ny
-    for c in range(ncell + 1):
-        cell_start[c] = 0
-    for i in range(n):
-        cx = int((pos[i, 0] - xmin) / cs)
-        cy = int((pos[i, 1] - ymin) / cs)
-        c = cy * nx + cx
-        cell_of[i] = c
-        cell_start[c + 1] += 1
-    for c in range(ncell):
-        cell_start[c + 1] += cell_start[c]
-    fill = cell_start[:ncell].copy()
-    for i in range(n):
-        c = cell_of[i]
-        cell_items[fill[c]] = i
-        fill[c] += 1
-    grid_dims[0] = nx
-    grid_dims[1] = ny
-
-
-@jit()
-def _neighbours_grid(pos, n, cos_h, sin_h, range2, best_d2, best_j, cell_start, cell_items,
-                     cell_of, grid_dims):
-    nx = grid_dims[0]
-    ny = grid_dims[1]
-    for i in range(n):
-        c = cell_of[i]
-        cx = c % nx
-        cy = c // nx
-        for gy in range(max(cy - 1, 0), min(cy + 2, ny)):
-            for gx in range(max(cx - 1, 0), min(cx + 2, nx)):
-                g = gy * nx + gx
-                for k in range(cell_start[g], cell_start[g + 1]):
-                    j = cell_items[k]
-                    if j != i:
-                        _consider(i, j, pos, cos_h, sin_h, range2, best_d2, best_j)
-
-
-@jit(inline="always")
-def _push_apart(pos, i, j, min_d, min_d2):
-    dx = pos[j, 0] - pos[i, 0]
-    dy = pos[j, 1] - pos[i, 1]
-    d2 = dx * dx + dy * dy
-    if d2 >= min_d2:
-        return False
-    d = math.sqrt(d2)
-    if d > 0.0:
-        ux = dx / d
-        uy = dy / d
-    else:  # coincident: separate along x, deterministically
-        ux = 1.0
-        uy = 0.0
-    # a hair more than the overlap, so rounding never leaves a residual overlap
-    half = 0.5 * (min_d - d) * (1.0 + 1e-9) + 1e-12
-    pos[i, 0] -= ux * half
-    pos[i, 1] -= uy * half
-    pos[j, 0] += ux * half
-    pos[j, 1] += uy * half
-    return True
-
-
-@jit()
-def _resolve_collisions(pos, n, min_d, iterations, use_grid, cell_start, cell_items, cell_of,
-                        grid_dims):
-    """Gauss-Seidel sweeps of pairwise push-apart until no pair overlaps (or `iterations`)."""
-    min_d2 = min_d * min_d
-    if use_grid:
-        _build_grid(pos, n, max(min_d, 0.5), cell_start, cell_items, cell_of, grid_dims)
-    for _ in range(iterations):
-        moved = False
-        if use_grid:
-            # The 3 x 3 cell walk of _neighbours_grid, written out again: a shared candidate
-            # list cost 20% at 300-1000 robots.
-            nx = grid_dims[0]
-            ny = grid_dims[1]
-            for i in range(n):
-                c = cell_of[i]
-                cx = c % nx
-                cy = c // nx
-                for gy in range(max(cy - 1, 0), min(cy + 2, ny)):
-                    for gx in range(max(cx - 1, 0), min(cx + 2, nx)):
-                        g = gy * nx + gx
-                        for k in range(cell_start[g], cell_start[g + 1]):
-                            j = cell_items[k]
-                            if j > i and _push_apart(pos, i, j, min_d, min_d2):
-                                moved = True
-        else:
-            for i in range(n):
-                for j in range(i + 1, n):
-                    if _push_apart(pos, i, j, min_d, min_d2):
-                        moved = True
-        if not moved:
-            break
-
-
-@jit(inline="always")
 def _noisy(value, std, s):
     return value + std * normal(s)
 
@@ -212,11 +65,188 @@ def _quantised(value, full_range):
     return np.round(value / full_range * 255.0) / 255.0 * full_range
 
 
+
+
+@jit(inline="always")
+def _light_params(step, fp, ip):
+    """(map code, centre x, centre y, radius) in force at `step` (the moved light after it)."""
+    if ip[I_SWITCH_STEP] >= 0 and step >= ip[I_SWITCH_STEP]:
+        return CIRCULAR, fp[F_SW_CX], fp[F_SW_CY], fp[F_SW_RADIUS]
+    return ip[I_MAP], fp[F_CX], fp[F_CY], fp[F_RADIUS]
+
+
+@jit()
+def _scratch(n, n_layers, max_width, n_in, n_scan):
+    """Per-world buffers; n_scan rows of candidate scratch (one per thread that scans)."""
+    f = np.empty((5, n))  # cos, sin, light, px, py
+    return (f, np.empty((n, 4)), np.empty((n, 4), dtype=np.int64), np.empty((n_in, n)),
+            np.zeros((n_layers + 1, max_width, n)), np.empty(n), np.empty((2, n)),
+            np.empty(4 * n + 2, dtype=np.int64), np.empty((2, n), dtype=np.int64),
+            np.empty(2, dtype=np.int64), np.empty((n_scan, 2, n), dtype=np.int64),
+            np.arange(n), np.empty((n, 2)))
+
+
+@jit()
+def _prepare(p, n, use_grid, sensor_range, f, cell_start, cell_ids, dims):
+    """Serial, O(n): the grid (cell order: ids, x, y into f[3], f[4]) or contiguous x, y."""
+    if use_grid:
+        build_grid(p, n, sensor_range / SENSE_REACH, cell_start, cell_ids[0], f[3], f[4], cell_ids[1], dims)
+    else:
+        for i in range(n):
+            f[3, i] = p[i, 0]
+            f[4, i] = p[i, 1]
+
+
+@jit()
+def _geometry(lo, hi, n, p, h, use_grid, range2, f, best_d2, best_j, cell_start, cell_ids,
+              dims, ident, scan, kind, arena, lcx, lcy, lradius, offmap):
+    """Robots lo..hi, each on its own: heading's sin / cos, nearest neighbour per quadrant,
+    true light."""
+    for i in range(lo, hi):
+        f[1, i], f[0, i] = fast_sincos(h[i])
+    if use_grid:
+        nearest_grid(lo, hi, p, f[0], f[1], range2, best_d2, best_j, cell_start, cell_ids[0],
+                     f[3], f[4], cell_ids[1], dims, scan[0], scan[1])
+    else:
+        nearest_pairs(lo, hi, n, f[3], f[4], ident, f[0], f[1], range2, best_d2, best_j,
+                      scan[0], scan[1])
+    for i in range(lo, hi):
+        f[2, i] = light_at(kind, p[i, 0], p[i, 1], arena, lcx, lcy, lradius, offmap)
+
+
+@jit()
+def _readings(step, n, h, f, best_d2, best_j, inputs, prev_out_w, group_w, wts, sets_w, s, fp,
+              ip, switch_thresholds, switch_probs):
+    """Serial over robots, in index order, because every random draw of the world comes from
+    its one stream: the draw order is that of the per-robot loop, whatever the threads.
+    Returns the swarm's summed true light."""
+    empty_d = fp[F_EMPTY_D]
+    noise = ip[I_NOISE] != 0
+    noise_empty = ip[I_NOISE_EMPTY] != 0
+    fault_p = fp[F_FAULT_P]
+    quantise = ip[I_QUANTISE] != 0
+    sensor_range = fp[F_RANGE]
+    switch_interval = ip[I_SWITCH_INTERVAL]
+    green = ip[I_GREEN]
+    n_params = wts.shape[0]
+    total_light = 0.0
+    for i in range(n):
+        true_light = f[2, i]
+        total_light += true_light
+        reading = true_light
+        if noise:
+            reading = _noisy(reading, fp[F_LIGHT_STD], s)
+        if quantise:
+            reading = _quantised(reading, 255.0)
+        for q in range(4):
+            j = best_j[i, q]
+            # a faulty reading is exactly 'empty' (authors: set after noise and rounding)
+            faulted = fault_p > 0.0 and uniform(s) < fault_p
+            if faulted:
+                d = empty_d
+                rel = 0.0
+            elif j >= 0:
+                d = math.sqrt(best_d2[i, q])
+                rel = wrap_angle(h[j] - h[i])
+                if noise:
+                    d = _noisy(d, fp[F_DIST_STD], s)
+                    rel = wrap_angle(_noisy(rel, fp[F_HEAD_STD], s))
+            else:
+                d = empty_d
+                rel = 0.0
+                if noise and noise_empty:
+                    d = _noisy(d, fp[F_DIST_STD], s)
+                    rel = wrap_angle(_noisy(rel, fp[F_HEAD_STD], s))
+            if quantise and not faulted:
+                d = _quantised(d, sensor_range)
+                rel = _quantised(rel, _TWO_PI)
+            inputs[q, i] = d - 1.0
+            inputs[4 + q, i] = rel / math.pi
+        inputs[8, i] = reading / 127.5 - 1.0
+        if ip[I_RECURRENT] != 0:
+            inputs[9, i] = prev_out_w[0, i]
+            inputs[10, i] = prev_out_w[1, i]
+        # --- 2. Baseline-A: re-draw the network from the light reading ---
+        if switch_interval > 0 and step % switch_interval == 0:
+            band = 0
+            for t_idx in range(switch_thresholds.size):
+                if reading > switch_thresholds[t_idx]:
+                    band += 1
+            g = green if uniform(s) < switch_probs[band] else 1 - green
+            group_w[i] = g
+            for q in range(n_params):
+                wts[q, i] = sets_w[g, q]
+    return total_light
+
+
+@jit()
+def _record(w, r, n, p, h, f, inputs, wts, rec_pos, rec_heading, rec_light, rec_weights,
+            rec_inputs):
+    for i in range(n):
+        rec_pos[w, r, i, 0] = p[i, 0]
+        rec_pos[w, r, i, 1] = p[i, 1]
+        rec_heading[w, r, i] = h[i]
+        rec_light[w, r, i] = f[2, i]
+    if rec_inputs.shape[1] > 0:
+        for i in range(n):
+            for k in range(inputs.shape[0]):
+                rec_inputs[w, r, i, k] = inputs[k, i]
+    if rec_weights.shape[1] > 0:
+        for i in range(n):
+            for q in range(wts.shape[0]):
+                rec_weights[w, r, i, q] = wts[q, i]
+
+
+@jit()
+def _move(lo, hi, p, h, f, out, prev_out_w, fp):
+    """Differential drive with the wheel cap, Euler step, robots lo..hi."""
+    dt = fp[F_DT]
+    half_track = fp[F_HALF_TRACK]
+    wheel_max = fp[F_WHEEL_MAX]
+    for i in range(lo, hi):
+        prev_out_w[0, i] = out[0, i]
+        prev_out_w[1, i] = out[1, i]
+        v = fp[F_V_GAIN] * out[0, i] + fp[F_V_BIAS]
+        omega = fp[F_OMEGA_GAIN] * out[1, i]
+        left = min(max(v - omega * half_track, -wheel_max), wheel_max)
+        right = min(max(v + omega * half_track, -wheel_max), wheel_max)
+        v = 0.5 * (left + right)
+        omega = (right - left) / (2.0 * half_track)
+        p[i, 0] += v * f[0, i] * dt
+        p[i, 1] += v * f[1, i] * dt
+        h[i] = wrap_angle(h[i] + omega * dt)
+
+
+@jit()
+def _collide(p, n, use_grid, fp, ip, cell_start, cell_ids, dims, f, anchor):
+    if ip[I_COLLISIONS] == 0:
+        return
+    min_d = 2.0 * fp[F_ROBOT_R]
+    if use_grid:
+        collide_grid(p, n, min_d, ip[I_COLL_ITERS], cell_start, cell_ids[0], f[3], f[4],
+                     cell_ids[1], dims, anchor)
+    else:
+        collide_pairs(p, n, min_d, ip[I_COLL_ITERS])
+
+
+@jit(inline="always")
+def _max_width(sizes):
+    width = 0
+    for k in range(sizes.size):
+        width = max(width, sizes[k])
+    return width
+
+
+# Robots per parallel chunk in run_steps_wide (or a multiple, to keep to ~32 chunks and their
+# scratch small): a multiple of the SIMD width, and enough work to dwarf the scheduling.
+CHUNK = 128
+
+
 @jit(parallel=True)
 def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng,
               fitness_sum, t0, n_steps, fp, ip, sizes, acts, switch_thresholds, switch_probs,
               rec_pos, rec_heading, rec_light, rec_weights, rec_inputs):
-    """Advance all worlds n_steps from step index t0, in place.
+    """Advance all worlds n_steps from step index t0, in place; worlds in parallel.
 
     Shapes: pos (W, N, 2), heading (W, N), prev_out (W, 2, N), weights (W, P, N) (robot
     innermost, see hebbx.control.network), rules (W, 4 * P) or (W, 0), weight_sets (W, G, P)
@@ -225,159 +255,79 @@ def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng,
     `record_every` steps (weights and network inputs as at the start of the step, before its
     update).
     """
-    n_worlds = pos.shape[0]
     n = pos.shape[1]
-    n_params = weights.shape[1]
-    arena = fp[F_ARENA]
-    dt = fp[F_DT]
+    use_grid = n > ip[I_GRID_THRESHOLD]
     range2 = fp[F_RANGE] * fp[F_RANGE]
-    empty_d = fp[F_EMPTY_D]
-    half_track = fp[F_HALF_TRACK]
-    wheel_max = fp[F_WHEEL_MAX]
-    min_d = 2.0 * fp[F_ROBOT_R]
-    noise = ip[I_NOISE] != 0
-    noise_empty = ip[I_NOISE_EMPTY] != 0
-    fault_p = fp[F_FAULT_P]
-    offmap = ip[I_OFFMAP]
-    quantise = ip[I_QUANTISE] != 0
-    sensor_range = fp[F_RANGE]
     plastic = ip[I_PLASTIC] != 0
-    recurrent = ip[I_RECURRENT] != 0
-    switch_interval = ip[I_SWITCH_INTERVAL]
-    green = ip[I_GREEN]
     record_every = ip[I_RECORD_EVERY]
     recording = rec_pos.shape[1] > 0
-    use_grid = n > ip[I_GRID_THRESHOLD]
-    max_width = 0
-    for k in range(sizes.size):
-        max_width = max(max_width, sizes[k])
-    n_in = sizes[0]
-
-    for w in prange(n_worlds):
-        cos_h = np.empty(n)
-        sin_h = np.empty(n)
-        best_d2 = np.empty((n, 4))
-        best_j = np.empty((n, 4), dtype=np.int64)
-        inputs = np.empty((n_in, n))
-        light_now = np.empty(n)
-        act = np.zeros((sizes.size, max_width, n))
-        acc = np.empty(n)
-        out = np.empty((2, n))
-        cell_start = np.empty(4 * n + 2, dtype=np.int64)
-        cell_items = np.empty(n, dtype=np.int64)
-        cell_of = np.empty(n, dtype=np.int64)
-        grid_dims = np.empty(2, dtype=np.int64)
+    for w in prange(pos.shape[0]):
+        (f, best_d2, best_j, inputs, act, acc, out, cell_start, cell_ids, dims, scan, ident,
+         anchor) = _scratch(n, sizes.size - 1, _max_width(sizes), sizes[0], 1)
         p = pos[w]
         h = heading[w]
-        s = rng[w]
-        wts = weights[w]
-        rls = rules[w]
         for step in range(t0, t0 + n_steps):
-            if ip[I_SWITCH_STEP] >= 0 and step >= ip[I_SWITCH_STEP]:
-                kind = CIRCULAR
-                lcx = fp[F_SW_CX]
-                lcy = fp[F_SW_CY]
-                lradius = fp[F_SW_RADIUS]
-            else:
-                kind = ip[I_MAP]
-                lcx = fp[F_CX]
-                lcy = fp[F_CY]
-                lradius = fp[F_RADIUS]
-            # --- 1. sense ---
-            for i in range(n):
-                sin_h[i], cos_h[i] = fast_sincos(h[i])
-            for i in range(n):
-                for q in range(4):
-                    best_d2[i, q] = np.inf
-                    best_j[i, q] = -1
-            if use_grid:
-                _build_grid(p, n, fp[F_RANGE], cell_start, cell_items, cell_of, grid_dims)
-                _neighbours_grid(p, n, cos_h, sin_h, range2, best_d2, best_j, cell_start,
-                                 cell_items, cell_of, grid_dims)
-            else:
-                for i in range(n):
-                    for j in range(n):
-                        if j != i:
-                            _consider(i, j, p, cos_h, sin_h, range2, best_d2, best_j)
-            mean_light = 0.0
-            for i in range(n):
-                true_light = light_at(kind, p[i, 0], p[i, 1], arena, lcx, lcy, lradius,
-                                      offmap)
-                light_now[i] = true_light
-                mean_light += true_light
-                reading = true_light
-                if noise:
-                    reading = _noisy(reading, fp[F_LIGHT_STD], s)
-                if quantise:
-                    reading = _quantised(reading, 255.0)
-                for q in range(4):
-                    j = best_j[i, q]
-                    # a faulty reading is exactly 'empty' (authors: set after noise and rounding)
-                    faulted = fault_p > 0.0 and uniform(s) < fault_p
-                    if faulted:
-                        d = empty_d
-                        rel = 0.0
-                    elif j >= 0:
-                        d = math.sqrt(best_d2[i, q])
-                        rel = wrap_angle(h[j] - h[i])
-                        if noise:
-                            d = _noisy(d, fp[F_DIST_STD], s)
-                            rel = wrap_angle(_noisy(rel, fp[F_HEAD_STD], s))
-                    else:
-                        d = empty_d
-                        rel = 0.0
-                        if noise and noise_empty:
-                            d = _noisy(d, fp[F_DIST_STD], s)
-                            rel = wrap_angle(_noisy(rel, fp[F_HEAD_STD], s))
-                    if quantise and not faulted:
-                        d = _quantised(d, sensor_range)
-                        rel = _quantised(rel, _TWO_PI)
-                    inputs[q, i] = d - 1.0
-                    inputs[4 + q, i] = rel / math.pi
-                inputs[8, i] = reading / 127.5 - 1.0
-                if recurrent:
-                    inputs[9, i] = prev_out[w, 0, i]
-                    inputs[10, i] = prev_out[w, 1, i]
-                # --- 2. Baseline-A: re-draw the network from the light reading ---
-                if switch_interval > 0 and step % switch_interval == 0:
-                    band = 0
-                    for t_idx in range(switch_thresholds.size):
-                        if reading > switch_thresholds[t_idx]:
-                            band += 1
-                    g = green if uniform(s) < switch_probs[band] else 1 - green
-                    group[w, i] = g
-                    for q in range(n_params):
-                        wts[q, i] = weight_sets[w, g, q]
-            fitness_sum[w] += mean_light / (255.0 * n)
+            kind, lcx, lcy, lradius = _light_params(step, fp, ip)
+            # --- 1. sense, 2. Baseline-A re-draw ---
+            _prepare(p, n, use_grid, fp[F_RANGE], f, cell_start, cell_ids, dims)
+            _geometry(0, n, n, p, h, use_grid, range2, f, best_d2, best_j, cell_start,
+                      cell_ids, dims, ident, scan[0], kind, fp[F_ARENA], lcx, lcy, lradius,
+                      ip[I_OFFMAP])
+            total = _readings(step, n, h, f, best_d2, best_j, inputs, prev_out[w], group[w],
+                              weights[w], weight_sets[w], rng[w], fp, ip, switch_thresholds,
+                              switch_probs)
+            fitness_sum[w] += total / (255.0 * n)
             if recording and (step - t0) % record_every == 0:
-                r = (step - t0) // record_every
-                for i in range(n):
-                    rec_pos[w, r, i, 0] = p[i, 0]
-                    rec_pos[w, r, i, 1] = p[i, 1]
-                    rec_heading[w, r, i] = h[i]
-                    rec_light[w, r, i] = light_now[i]
-                if rec_inputs.shape[1] > 0:
-                    for i in range(n):
-                        for k in range(n_in):
-                            rec_inputs[w, r, i, k] = inputs[k, i]
-                if rec_weights.shape[1] > 0:
-                    for i in range(n):
-                        for q in range(n_params):
-                            rec_weights[w, r, i, q] = wts[q, i]
-            # --- 3. act (and learn) for all robots at once, 4. move ---
-            forward_update(inputs, wts, rls, sizes, acts, plastic, fp[F_MU], act, acc, out)
-            for i in range(n):
-                prev_out[w, 0, i] = out[0, i]
-                prev_out[w, 1, i] = out[1, i]
-                v = fp[F_V_GAIN] * out[0, i] + fp[F_V_BIAS]
-                omega = fp[F_OMEGA_GAIN] * out[1, i]
-                left = min(max(v - omega * half_track, -wheel_max), wheel_max)
-                right = min(max(v + omega * half_track, -wheel_max), wheel_max)
-                v = 0.5 * (left + right)
-                omega = (right - left) / (2.0 * half_track)
-                p[i, 0] += v * cos_h[i] * dt
-                p[i, 1] += v * sin_h[i] * dt
-                h[i] = wrap_angle(h[i] + omega * dt)
-            if ip[I_COLLISIONS] != 0:
-                _resolve_collisions(p, n, min_d, ip[I_COLL_ITERS], use_grid, cell_start,
-                                    cell_items, cell_of, grid_dims)
+                _record(w, (step - t0) // record_every, n, p, h, f, inputs, weights[w],
+                        rec_pos, rec_heading, rec_light, rec_weights, rec_inputs)
+            # --- 3. act (and learn), 4. move, push apart ---
+            forward_range(inputs, weights[w], rules[w], sizes, acts, plastic, fp[F_MU], act,
+                          acc, out, 0, n)
+            _move(0, n, p, h, f, out, prev_out[w], fp)
+            _collide(p, n, use_grid, fp, ip, cell_start, cell_ids, dims, f, anchor)
+
+
+@jit(parallel=True)
+def run_steps_wide(pos, heading, prev_out, weights, rules, weight_sets, group, rng,
+                   fitness_sum, t0, n_steps, fp, ip, sizes, acts, switch_thresholds,
+                   switch_probs, rec_pos, rec_heading, rec_light, rec_weights, rec_inputs):
+    """run_steps for fewer worlds than threads: worlds one after another, and within a step
+    the per-robot phases (geometry, network, movement) in parallel chunks of CHUNK robots.
+    Every robot's numbers are computed the same way in any chunk and the serial phases
+    (random draws, fitness sum, collisions) are run_steps' own, so both give the same bits.
+    The step is the same sequence as in run_steps, written again with prange: Numba
+    parallelises only the outermost prange."""
+    n = pos.shape[1]
+    use_grid = n > ip[I_GRID_THRESHOLD]
+    range2 = fp[F_RANGE] * fp[F_RANGE]
+    plastic = ip[I_PLASTIC] != 0
+    record_every = ip[I_RECORD_EVERY]
+    recording = rec_pos.shape[1] > 0
+    chunk = CHUNK * max(1, (n + 32 * CHUNK - 1) // (32 * CHUNK))  # at most ~32 chunks
+    n_chunks = (n + chunk - 1) // chunk
+    for w in range(pos.shape[0]):
+        (f, best_d2, best_j, inputs, act, acc, out, cell_start, cell_ids, dims, scan, ident,
+         anchor) = _scratch(n, sizes.size - 1, _max_width(sizes), sizes[0], n_chunks)
+        p = pos[w]
+        h = heading[w]
+        for step in range(t0, t0 + n_steps):
+            kind, lcx, lcy, lradius = _light_params(step, fp, ip)
+            _prepare(p, n, use_grid, fp[F_RANGE], f, cell_start, cell_ids, dims)
+            for c in prange(n_chunks):
+                _geometry(c * chunk, min(n, (c + 1) * chunk), n, p, h, use_grid, range2, f,
+                          best_d2, best_j, cell_start, cell_ids, dims, ident, scan[c], kind,
+                          fp[F_ARENA], lcx, lcy, lradius, ip[I_OFFMAP])
+            total = _readings(step, n, h, f, best_d2, best_j, inputs, prev_out[w], group[w],
+                              weights[w], weight_sets[w], rng[w], fp, ip, switch_thresholds,
+                              switch_probs)
+            fitness_sum[w] += total / (255.0 * n)
+            if recording and (step - t0) % record_every == 0:
+                _record(w, (step - t0) // record_every, n, p, h, f, inputs, weights[w],
+                        rec_pos, rec_heading, rec_light, rec_weights, rec_inputs)
+            for c in prange(n_chunks):
+                lo = c * chunk
+                hi = min(n, lo + chunk)
+                forward_range(inputs, weights[w], rules[w], sizes, acts, plastic, fp[F_MU],
+                              act, acc, out, lo, hi)
+                _move(lo, hi, p, h, f, out, prev_out[w], fp)
+            _collide(p, n, use_grid, fp, ip, cell_start, cell_ids, dims, f, anchor)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from hebbx.control.registry import Controller
@@ -202,13 +203,16 @@ def rollout(cfg: WorldConfig, controller: Controller, state: SwarmState,
     rec_weights = np.zeros((w, n_rec if record and record.weights else 0, n, p))
     rec_inputs = np.zeros((w, n_rec if record and record.inputs else 0, n, controller.sizes[0]))
     fp, ip = _kernel_params(cfg, controller, every)
-    K.run_steps(state.pos, state.heading, state.prev_out, state.weights, state.rules,
-                state.weight_sets, state.group, state.rng, state.fitness_sum,
-                state.t, n_steps, fp, ip, np.asarray(controller.sizes, dtype=np.int64),
-                np.asarray(controller.activation_codes, dtype=np.int64),
-                np.asarray(controller.switch_thresholds, dtype=np.float64),
-                np.asarray(controller.switch_probs, dtype=np.float64),
-                rec_pos, rec_heading, rec_light, rec_weights, rec_inputs)
+    # Fewer worlds than threads: parallel over robots instead (same numbers, see run_steps_wide)
+    wide = w < numba.get_num_threads() and n > cfg.grid_threshold
+    run = K.run_steps_wide if wide else K.run_steps
+    run(state.pos, state.heading, state.prev_out, state.weights, state.rules,
+        state.weight_sets, state.group, state.rng, state.fitness_sum,
+        state.t, n_steps, fp, ip, np.asarray(controller.sizes, dtype=np.int64),
+        np.asarray(controller.activation_codes, dtype=np.int64),
+        np.asarray(controller.switch_thresholds, dtype=np.float64),
+        np.asarray(controller.switch_probs, dtype=np.float64),
+        rec_pos, rec_heading, rec_light, rec_weights, rec_inputs)
     records = None
     if record:
         records = {"step": state.t + every * np.arange(n_rec), "pos": rec_pos,

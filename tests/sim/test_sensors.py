@@ -127,3 +127,16 @@ def test_grid_search_equals_all_pairs():
     pairs = first_inputs(QUIET.replace(grid_threshold=10**6), CTRL, pos, heading)
     grid = first_inputs(QUIET.replace(grid_threshold=1), CTRL, pos, heading)
     np.testing.assert_array_equal(pairs, grid)
+
+
+def test_grid_sees_a_neighbour_at_exactly_the_range():
+    # (9 - x0) rounds to 6.0 while (7 - x0) stays below 4: without a margin on the cell side
+    # the robots at x = 7 and x = 9 fall two cells apart, and the grid missed a neighbour
+    # 2.0 m ahead that the all-pairs search (and the per-robot loop) sees
+    pos = np.array([(3.0000000000000004, 5.0), (7.0, 5.0), (9.0, 5.0)])
+    heading = np.zeros(3)
+    want = sensors(pos, heading, [0.0] * 3)
+    for threshold in (0, 10**6):
+        got = first_inputs(QUIET.replace(grid_threshold=threshold), CTRL, pos + 0.0, heading)
+        assert got[0, 1, 0] == pytest.approx(2.0 - 1.0)  # the middle robot's front: 2.0 m
+        np.testing.assert_allclose(got[0, :, :8], np.array(want)[:, :8], atol=1e-12)

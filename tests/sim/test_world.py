@@ -117,7 +117,7 @@ def test_collisions_with_cell_grid_too():
     state = reset(cfg, ctrl, genomes, 120, [np.random.SeedSequence(4)])
     out, _ = rollout(cfg, ctrl, state, 20)
     d = np.linalg.norm(out.pos[0, :, None] - out.pos[0, None], axis=-1)
-    assert d[np.triu_indices(120, 1)].min() >= 2 * 0.055 * (1 - 1e-9)
+    assert d[np.triu_indices(120, 1)].min() >= 2 * 0.055 - 1e-6  # the grid path's bound
 
 
 @pytest.mark.parametrize("n", [1, 20, 100])
@@ -147,3 +147,16 @@ def test_linear_map_spawns_on_the_dark_side():
     pos, _ = spawn(preset("linear"), 20, np.random.default_rng(1))
     assert np.all(np.abs(pos[:, 0] - 27.0) <= 1.5)
     assert 3.0 - 1.5 <= pos[:, 1].mean() <= 27.0 + 1.5
+
+
+def test_pressed_pile_on_the_grid_ends_each_step_within_the_overlap_bound():
+    from hebbx.sim.collide import OVERLAP_BOUND
+    ctrl = make_controller("hebbian")
+    genomes = np.random.default_rng(3).uniform(-1, 1, (1, ctrl.genome_size))
+    cfg = WorldConfig(spawn_box=0.8, spawn_min_separation=0.0, grid_threshold=8)
+    state = reset(cfg, ctrl, genomes, 200, [np.random.SeedSequence(6)])  # far too dense
+    state, _ = rollout(cfg, ctrl, state, 2)  # the first steps spread the pile out
+    for _ in range(3):
+        state, _ = rollout(cfg, ctrl, state, 1)
+        d = np.linalg.norm(state.pos[0, :, None] - state.pos[0, None], axis=-1)
+        assert 2 * 0.055 - d[np.triu_indices(200, 1)].min() <= OVERLAP_BOUND

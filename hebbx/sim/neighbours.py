@@ -1,0 +1,181 @@
+"""Nearest neighbour per 90-degree quadrant, all-pairs or over a cell grid, vectorisable.
+
+For robot i every candidate j gets, in one branch-free loop over contiguous coordinates, its
+squared distance, its quadrant in i's frame and a key: the float bits of d2 (which order as
+d2 does, d2 >= 0) or NONE when out of range or j == i. Four integer minima give each
+quadrant's nearest distance exactly; a second loop takes the smallest j at that distance.
+So the answer is the old scalar walk's (strict '<' in index order: ties go to the smallest
+j), and LLVM vectorises both loops, where the branchy walk ran a pair at a time.
+
+The grid sorts robots into square cells (counting sort) and keeps their coordinates in cell
+order, so the cells of one grid row next to a robot are one contiguous run.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hebbx._fastmath import bits_as_float, float_bits
+from hebbx._jit import jit
+
+NONE = np.iinfo(np.int64).max
+# Cells are this much wider than asked: a pair exactly `cell_min` apart (2 m for the
+# sensors) then never lands two cells apart through rounding of (x - xmin) / side.
+_CELL_MARGIN = 1.0 + 1e-6
+
+
+@jit()
+def build_grid(pos, n, cell_min, cell_start, ids, xs, ys, cell_of, dims):
+    """Cells of side >= cell_min over the robots' bounding box, at most 4 n of them (memory
+    O(n) however far robots spread). Robot order within a cell is by index. Writes
+    cell_start (ncell + 1 offsets), ids / xs / ys in cell order, cell_of, dims = (nx, ny)."""
+    xmin = pos[0, 0]
+    xmax = xmin
+    ymin = pos[0, 1]
+    ymax = ymin
+    for i in range(1, n):
+        xmin = min(xmin, pos[i, 0])
+        xmax = max(xmax, pos[i, 0])
+        ymin = min(ymin, pos[i, 1])
+        ymax = max(ymax, pos[i, 1])
+    side = cell_min * _CELL_MARGIN
+    # sized in floats first: a tiny cell over a wide box must not overflow an int
+    while ((xmax - xmin) / side + 1.0) * ((ymax - ymin) / side + 1.0) > 4.0 * n:
+        side *= 2.0
+    nx = int((xmax - xmin) / side) + 1
+    ny = int((ymax - ymin) / side) + 1
+    ncell = nx * ny
+    for c in range(ncell + 1):
+        cell_start[c] = 0
+    for i in range(n):
+        cx = min(int((pos[i, 0] - xmin) / side), nx - 1)
+        cy = min(int((pos[i, 1] - ymin) / side), ny - 1)
+        c = cy * nx + cx
+        cell_of[i] = c
+        cell_start[c + 1] += 1
+    for c in range(ncell):
+        cell_start[c + 1] += cell_start[c]
+    for i in range(n):  # cell_start[c] doubles as the fill pointer, then is shifted back
+        c = cell_of[i]
+        k = cell_start[c]
+        ids[k] = i
+        xs[k] = pos[i, 0]
+        ys[k] = pos[i, 1]
+        cell_start[c] = k + 1
+    for c in range(ncell, 0, -1):
+        cell_start[c] = cell_start[c - 1]
+    cell_start[0] = 0
+    dims[0] = nx
+    dims[1] = ny
+
+
+@jit(inline="always")
+def _scan(i, xi, yi, c, s, xs, ys, ids, lo, hi, range2, key, quad, at, m0, m1, m2, m3):
+    """Candidates lo..hi into key / quad from offset `at`; running quadrant minima."""
+    for k in range(lo, hi):
+        dx = xs[k] - xi
+        dy = ys[k] - yi
+        d2 = dx * dx + dy * dy
+        fx = dx * c + dy * s
+        fy = -dx * s + dy * c
+        # bearing quadrants by comparisons, ties on the half-open intervals: front [-45, 45)
+        # is -fx <= fy < fx, left [45, 135) fy >= fx and fy > -fx, right [-135, -45)
+        # -fy > fx and fy <= fx (each implies the sign of fx or fy), back the rest
+        front = (-fx <= fy) & (fy < fx)
+        left = (fy >= fx) & (fy > -fx)
+        right = (-fy > fx) & (fy <= fx)
+        q = 0 if front else (1 if left else (3 if right else 2))
+        b = float_bits(d2) if (d2 <= range2) & (ids[k] != i) else NONE
+        t = at + k - lo
+        key[t] = b
+        quad[t] = q
+        m0 = min(m0, b if q == 0 else NONE)
+        m1 = min(m1, b if q == 1 else NONE)
+        m2 = min(m2, b if q == 2 else NONE)
+        m3 = min(m3, b if q == 3 else NONE)
+    return m0, m1, m2, m3
+
+
+@jit(inline="always")
+def _smallest_j(ids, lo, hi, key, quad, at, m0, m1, m2, m3, j0, j1, j2, j3):
+    """Smallest id among candidates lo..hi that sit at their quadrant's minimum."""
+    for k in range(lo, hi):
+        t = at + k - lo
+        b = key[t]
+        q = quad[t]
+        j = ids[k]
+        j0 = min(j0, j if (q == 0) & (b == m0) else NONE)
+        j1 = min(j1, j if (q == 1) & (b == m1) else NONE)
+        j2 = min(j2, j if (q == 2) & (b == m2) else NONE)
+        j3 = min(j3, j if (q == 3) & (b == m3) else NONE)
+    return j0, j1, j2, j3
+
+
+@jit(inline="always")
+def _store(i, m0, m1, m2, m3, j0, j1, j2, j3, best_d2, best_j):
+    """inf / -1 where the quadrant is empty."""
+    ms = (m0, m1, m2, m3)
+    js = (j0, j1, j2, j3)
+    for q in range(4):
+        if ms[q] == NONE:
+            best_d2[i, q] = np.inf
+            best_j[i, q] = -1
+        else:
+            best_d2[i, q] = bits_as_float(ms[q])
+            best_j[i, q] = js[q]
+
+
+@jit()
+def nearest_pairs(lo, hi, n, px, py, ids, cos_h, sin_h, range2, best_d2, best_j, key, quad):
+    """Robots lo..hi against all n (px, py: coordinates, ids: 0..n-1)."""
+    for i in range(lo, hi):
+        m0, m1, m2, m3 = _scan(i, px[i], py[i], cos_h[i], sin_h[i], px, py, ids, 0, n,
+                               range2, key, quad, 0, NONE, NONE, NONE, NONE)
+        j0, j1, j2, j3 = _smallest_j(ids, 0, n, key, quad, 0, m0, m1, m2, m3,
+                                     NONE, NONE, NONE, NONE)
+        _store(i, m0, m1, m2, m3, j0, j1, j2, j3, best_d2, best_j)
+
+
+# The sensing grid's cells are half the range wide and a robot scans the 5 x 5 block around
+# its cell (25 cells of (r/2)^2 = 6.25 r^2 of area, against 9 r^2 for 3 x 3 cells of side r).
+SENSE_REACH = 2
+
+
+@jit()
+def nearest_grid(lo, hi, pos, cos_h, sin_h, range2, best_d2, best_j, cell_start, ids, xs, ys,
+                 cell_of, dims, key, quad):
+    """Robots lo..hi against the robots of the cells within SENSE_REACH of their own (cells
+    of side >= range / SENSE_REACH)."""
+    nx = dims[0]
+    ny = dims[1]
+    for i in range(lo, hi):
+        c = cell_of[i]
+        cx = c % nx
+        cy = c // nx
+        x0 = max(cx - SENSE_REACH, 0)
+        x1 = min(cx + SENSE_REACH, nx - 1)
+        y0 = max(cy - SENSE_REACH, 0)
+        y1 = min(cy + SENSE_REACH + 1, ny)
+        m0 = NONE
+        m1 = NONE
+        m2 = NONE
+        m3 = NONE
+        at = 0
+        for gy in range(y0, y1):  # each grid row's run of cells is contiguous
+            a = cell_start[gy * nx + x0]
+            b = cell_start[gy * nx + x1 + 1]
+            m0, m1, m2, m3 = _scan(i, pos[i, 0], pos[i, 1], cos_h[i], sin_h[i], xs, ys, ids,
+                                   a, b, range2, key, quad, at, m0, m1, m2, m3)
+            at += b - a
+        j0 = NONE
+        j1 = NONE
+        j2 = NONE
+        j3 = NONE
+        at = 0
+        for gy in range(y0, y1):
+            a = cell_start[gy * nx + x0]
+            b = cell_start[gy * nx + x1 + 1]
+            j0, j1, j2, j3 = _smallest_j(ids, a, b, key, quad, at, m0, m1, m2, m3,
+                                         j0, j1, j2, j3)
+            at += b - a
+        _store(i, m0, m1, m2, m3, j0, j1, j2, j3, best_d2, best_j)
