@@ -90,7 +90,8 @@ def _scratch(n, n_layers, max_width, n_in, n_scan):
 def _prepare(p, n, use_grid, sensor_range, f, cell_start, cell_ids, dims):
     """Serial, O(n): the grid (cell order: ids, x, y into f[3], f[4]) or contiguous x, y."""
     if use_grid:
-        build_grid(p, n, sensor_range / SENSE_REACH, cell_start, cell_ids[0], f[3], f[4], cell_ids[1], dims)
+        build_grid(p, n, sensor_range / SENSE_REACH, cell_start, cell_ids[0], f[3], f[4],
+                   cell_ids[1], dims)
     else:
         for i in range(n):
             f[3, i] = p[i, 0]
