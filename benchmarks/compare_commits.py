@@ -5,8 +5,8 @@
 
 The old commit is checked out in a temporary `git worktree` (removed afterwards). Each side
 runs in its own persistent subprocess (benchmarks/_sim_worker.py with that side's `hebbx`
-first on the path, so each has its own numba cache), so both compile once; then the requests alternate
-old, new, old, new ... and each side keeps its best time, which cancels most of the noise of
+first on the path, so each has its own numba cache) and compiles once; then the requests
+alternate old, new, old, new ... and each side keeps its best time, which cancels most of the noise of
 a shared machine. Ratios are old / new (> 1: the working tree is faster). The fitness sums
 of the timed steps are compared too: "identical" means bit for bit.
 
@@ -65,7 +65,8 @@ def compare(old: Side, new: Side, workloads, threads, repeats, steps_scale, echo
                     best[key] = min(best[key], reply["s_per_step"])
                     fit[key] = reply["fitness"]
             same = fit["old"] == fit["new"]
-            diff = max(abs(a - b) / max(abs(a), 1e-300) for a, b in zip(fit["old"], fit["new"]))
+            pairs = zip(fit["old"], fit["new"], strict=True)
+            diff = max(abs(a - b) / max(abs(a), 1e-300) for a, b in pairs)
             row = {"workload": workload, "threads": t, "old_ms": best["old"] * 1e3,
                    "new_ms": best["new"] * 1e3, "ratio": best["old"] / best["new"],
                    "fitness": "identical" if same else f"max rel diff {diff:.1e}"}
