@@ -14,6 +14,9 @@ from hebbx.control import make_controller
 from hebbx.sim import WorldConfig, reset, rollout
 from hebbx.tasks.swarm import evaluate
 
+# CPU names whose default feature set (NUMBA_CPU_FEATURES="") stops at AVX2
+_AVX2_NAMES = ("haswell", "broadwell", "skylake", "znver1", "znver2", "znver3")
+
 
 def _cpu_name() -> str:
     try:
@@ -26,13 +29,36 @@ def _cpu_name() -> str:
     return platform.processor() or "unknown CPU"
 
 
-def _steps_per_second(cfg, controller, n_worlds, n_robots, steps, seed=0) -> float:
+def simd_level() -> str:
+    """The instruction set numba compiles for (honours NUMBA_CPU_NAME / NUMBA_CPU_FEATURES)."""
+    import llvmlite.binding as llvm
+    name = numba.config.CPU_NAME or llvm.get_host_cpu_name()
+    features = numba.config.CPU_FEATURES
+    if features is None:
+        features = llvm.get_host_cpu_features().flatten()
+    if features == "":  # the named CPU's own feature set
+        level = "AVX2" if name in _AVX2_NAMES else "the CPU's defaults"
+        return f"{level} (target {name})"
+    on = {f[1:] for f in features.split(",") if f.startswith("+")}
+    level = next((label for flag, label in (("avx512f", "AVX-512"), ("avx2", "AVX2"),
+                                              ("avx", "AVX"), ("sse4.2", "SSE4.2"))
+                  if flag in on), "SSE2")
+    return f"{level} (target {name})"
+
+
+def _state(cfg, controller, n_worlds, n_robots, seed=0, warm=10):
     rng = np.random.default_rng(seed)
     genomes = rng.uniform(-1, 1, (n_worlds, controller.genome_size))
-    state = reset(cfg, controller, genomes, n_robots, np.random.SeedSequence(seed).spawn(n_worlds))
-    state, _ = rollout(cfg, controller, state, 10)  # compile / warm up, and leave the spawn
+    state = reset(cfg, controller, genomes, n_robots,
+                  np.random.SeedSequence(seed).spawn(n_worlds))
+    state, _ = rollout(cfg, controller, state, warm)  # compile / warm up, and leave the spawn
+    return state
+
+
+def _per_step(cfg, controller, n_worlds, n_robots, steps, seed=0, repeats=3, warm=10) -> float:
+    state = _state(cfg, controller, n_worlds, n_robots, seed, warm)
     best = np.inf
-    for _ in range(3):
+    for _ in range(repeats):
         started = time.perf_counter()
         rollout(cfg, controller, state, steps)
         best = min(best, time.perf_counter() - started)
@@ -40,24 +66,30 @@ def _steps_per_second(cfg, controller, n_worlds, n_robots, steps, seed=0) -> flo
 
 
 def run_bench(steps: int = 600, threads: int | None = None,
-              echo: Callable[[str], None] = print, generation: bool = True) -> dict:
+              echo: Callable[[str], None] = print, generation: bool = True,
+              phases: bool = True) -> dict:
     if threads is not None:
         numba.set_num_threads(threads)
     controller = make_controller("hebbian")
     cfg = WorldConfig()
     figures: dict = {
         "cpu": _cpu_name(), "cores": os.cpu_count(), "numba_threads": numba.get_num_threads(),
-        "threading_layer": None, "numpy": np.__version__, "numba": numba.__version__,
+        "simd": simd_level(), "threading_layer": None, "numpy": np.__version__,
+        "numba": numba.__version__,
     }
     echo(f"machine: {figures['cpu']}, {figures['cores']} cores; numba {numba.__version__}, "
-         f"{figures['numba_threads']} threads")
+         f"{figures['numba_threads']} threads; compiled for {figures['simd']}")
     echo("workload: Hebbian 9-9-9-2, noise and faults on, collisions on, circular map")
-    cases = [("evolution batch 90 worlds x 20", 90, 20, steps),
-             ("one world of 20", 1, 20, steps),
-             ("one world of 100", 1, 100, steps),
-             ("one world of 1000", 1, 1000, max(steps // 10, 10))]
-    for label, n_worlds, n_robots, n_steps in cases:
-        per_step = _steps_per_second(cfg, controller, n_worlds, n_robots, n_steps)
+    pile = cfg.replace(spawn_box=2.0, spawn_min_separation=0.0)
+    cases = [("evolution batch 90 worlds x 20", cfg, 90, 20, steps, 10),
+             ("one world of 20", cfg, 1, 20, steps, 10),
+             ("one world of 100", cfg, 1, 100, steps, 10),
+             ("one world of 1000", cfg, 1, 1000, max(steps // 10, 10), 10),
+             ("one world of 10000", cfg, 1, 10000, max(steps // 100, 3), 3),
+             # 1000 robots dropped into a 2 x 2 m box: a pile pressed together
+             ("pressed pile of 1000", pile, 1, 1000, 3, 3)]
+    for label, world, n_worlds, n_robots, n_steps, warm in cases:
+        per_step = _per_step(world, controller, n_worlds, n_robots, n_steps, warm=warm)
         rate = n_worlds * n_robots / per_step
         figures[label] = {"ms_per_step": per_step * 1e3, "robot_steps_per_s": rate}
         echo(f"{label:32s} {per_step * 1e3:8.3f} ms/step {rate / 1e6:8.2f} M robot-steps/s")
@@ -65,6 +97,17 @@ def run_bench(steps: int = 600, threads: int | None = None,
         figures["threading_layer"] = numba.threading_layer()
     except ValueError:
         pass
+    if phases:
+        from hebbx.bench_phases import phase_breakdown
+        before = numba.get_num_threads()
+        numba.set_num_threads(1)
+        state = _state(cfg, controller, 90, 20)
+        parts = phase_breakdown(cfg, controller, state, lambda c, k: _per_step(
+            c, k, 90, 20, max(steps // 2, 10)))
+        numba.set_num_threads(before)
+        figures["phases_1_thread_ms"] = parts
+        echo("one batched step (90 x 20) by phase, 1 thread, ms: " + "; ".join(
+            f"{k} {v:.3f}" for k, v in parts.items()))
     if generation:
         started = time.perf_counter()
         genomes = np.random.default_rng(1).uniform(-1, 1, (30, controller.genome_size))
