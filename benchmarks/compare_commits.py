@@ -6,9 +6,9 @@
 The old commit is checked out in a temporary `git worktree` (removed afterwards). Each side
 runs in its own persistent subprocess (benchmarks/_sim_worker.py with that side's `hebbx`
 first on the path, so each has its own numba cache) and compiles once; then the requests
-alternate old, new, old, new ... and each side keeps its best time, which cancels most of the noise of
-a shared machine. Ratios are old / new (> 1: the working tree is faster). The fitness sums
-of the timed steps are compared too: "identical" means bit for bit.
+alternate old, new, old, new ... and each side keeps its best time, which cancels most of
+the noise of a shared machine. Ratios are old / new (> 1: the working tree is faster). The
+fitness sums of the timed steps are compared too: "identical" means bit for bit.
 
 --isa avx2 compiles both sides for an AVX2-only CPU (NUMBA_CPU_NAME=haswell and the
 haswell feature set), so AVX2 code can be timed on an AVX-512 machine.

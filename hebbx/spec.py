@@ -687,6 +687,12 @@ class Plan:
                       "point": j.labels, "config": j.config} for j in self.jobs],
         }
 
+    def resolved_only(self) -> tuple[Plan, int]:
+        """This plan without the jobs whose references do not resolve yet (strict=False
+        plans give them an empty id), and how many those were."""
+        jobs = tuple(j for j in self.jobs if j.id)
+        return dataclasses.replace(self, jobs=jobs), len(self.jobs) - len(jobs)
+
     def cost(self, job: Job) -> float:
         fn = schema_for(job.kind).cost
         return fn(job.config) if fn is not None else 1.0

@@ -291,6 +291,9 @@ def run(
     verify: Annotated[bool, typer.Option(
         "--verify", help="Read every stored table page (checksums) first; damaged files are "
                          "moved aside and their jobs rerun.")] = False,
+    ready: Annotated[bool, typer.Option(
+        "--ready", help="Run only the jobs whose references resolve now (e.g. the retests of "
+                        "the evolution runs that have finished); the others wait.")] = False,
 ) -> None:
     """Run every job of the specs that is not stored yet, and store the results.
 
@@ -329,10 +332,15 @@ def run(
         with _sigterm_as_interrupt():
             for spec in loaded:
                 try:
-                    the_plan = build_plan(spec, profile, store)
+                    the_plan = build_plan(spec, profile, store, strict=not ready)
                 except SpecError as exc:
                     _report(summaries)
                     _fail(str(exc))
+                if ready:
+                    the_plan, waiting = the_plan.resolved_only()
+                    if waiting:
+                        typer.echo(f"{spec.name}[{profile}]: {waiting} jobs wait for "
+                                   "references that are not finished yet (--ready)")
                 try:
                     summary = run_plan(the_plan, store, options, make_progress(quiet))
                 except TaskUnavailable as exc:
