@@ -55,9 +55,12 @@ reference = "B"
 """
 
 
+SOURCE: list[str] = []  # --source: run another checkout's hebbx (e.g. main) instead
+
+
 def env() -> dict[str, str]:
-    return {**os.environ, "PYTHONPATH": f"{TESTS}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
-            "COLUMNS": "120"}
+    path = os.pathsep.join([*SOURCE, str(TESTS), os.environ.get("PYTHONPATH", "")])
+    return {**os.environ, "PYTHONPATH": path, "COLUMNS": "120"}
 
 
 def build(root: Path, n_jobs: int) -> tuple[Path, dict]:
@@ -119,26 +122,48 @@ def timed(args: list[str]) -> dict:
             **({"stderr": err.strip().splitlines()[-1]} if code else {})}
 
 
-def bench(n_jobs: int, keep: Path | None) -> dict:
-    root = Path(tempfile.mkdtemp(prefix=f"bench-store-{n_jobs}-", dir=keep))
+def commands(root: Path) -> dict[str, list[str]]:
+    spec, results = root / "normals.toml", str(root / "results")
+    return {
+        "--help": ["--help"],
+        "ls": ["ls", "--results", results],
+        "plan": ["plan", str(spec), "--results", results],
+        "stats": ["stats", "normals", "--results", results],
+        "export": ["export", "normals", "--results", results, "--format", "parquet",
+                   "--out", str(root / "export")],
+        "run (no-op)": ["run", str(spec), "--results", results, "-q"],
+    }
+
+
+def bench(n_jobs: int, keep: Path | None, compact: bool) -> dict:
+    """Build (or, with --keep, reuse) a store of n_jobs and time the commands on it; with
+    ``compact``, then `hebbx compact` it (timed) and time the commands again."""
+    if keep is not None:
+        root = keep / f"store-{n_jobs}"
+        built = root / "built.json"
+    else:
+        root = Path(tempfile.mkdtemp(prefix=f"bench-store-{n_jobs}-"))
+        built = None
     try:
-        # Built in a child: this process stays small, and a child's peak RSS starts from
-        # its parent's (Linux keeps it across fork and exec).
-        done = subprocess.run([sys.executable, __file__, "--build", str(n_jobs), str(root)],
-                              env=env(), capture_output=True, text=True, check=True)
-        figures = json.loads(done.stdout.strip().splitlines()[-1])
-        spec = root / "normals.toml"
-        results = str(root / "results")
-        commands = {
-            "--help": ["--help"],
-            "ls": ["ls", "--results", results],
-            "plan": ["plan", str(spec), "--results", results],
-            "stats": ["stats", "normals", "--results", results],
-            "export": ["export", "normals", "--results", results, "--format", "parquet",
-                       "--out", str(root / "export")],
-            "run (no-op)": ["run", str(spec), "--results", results, "-q"],
-        }
-        figures["commands"] = {name: timed(args) for name, args in commands.items()}
+        if built is not None and built.is_file():
+            figures = json.loads(built.read_text())
+        else:
+            root.mkdir(parents=True, exist_ok=True)
+            # Built in a child: this process stays small, and a child's peak RSS starts
+            # from its parent's (Linux keeps it across fork and exec).
+            done = subprocess.run([sys.executable, __file__, "--build", str(n_jobs),
+                                   str(root)], env=env(), capture_output=True, text=True,
+                                  check=True)
+            figures = json.loads(done.stdout.strip().splitlines()[-1])
+            if built is not None:
+                built.write_text(json.dumps(figures))
+        figures = dict(figures, source=SOURCE[0] if SOURCE else str(ROOT))
+        figures["commands"] = {name: timed(args) for name, args in commands(root).items()}
+        if compact:
+            figures["compact"] = timed(["compact", "normals", "--results",
+                                        str(root / "results")])
+            figures["compacted"] = {name: timed(args)
+                                    for name, args in commands(root).items()}
         return figures
     finally:
         if keep is None:
@@ -148,17 +173,24 @@ def bench(n_jobs: int, keep: Path | None) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sizes", nargs="*", type=int, default=[1000, 10000])
-    parser.add_argument("--keep", type=Path, help="build the stores here and keep them")
+    parser.add_argument("--keep", type=Path, help="build the stores here (store-N/) and keep "
+                                                  "them; a store built before is reused")
     parser.add_argument("--json", type=Path, help="also write the figures here")
+    parser.add_argument("--source", help="time the hebbx found in this source tree (a "
+                                         "checkout of another commit) instead of this one")
+    parser.add_argument("--compact", action="store_true",
+                        help="then run `hebbx compact` and time every command again")
     parser.add_argument("--build", nargs=2, metavar=("N", "DIR"), help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.source:
+        SOURCE.append(str(Path(args.source).resolve()))
     if args.build:
         _spec, figures = build(Path(args.build[1]), int(args.build[0]))
         print(json.dumps(figures))
         return
     out = {}
     for n in args.sizes:
-        out[n] = bench(n, args.keep)
+        out[n] = bench(n, args.keep, args.compact)
         print(json.dumps({n: out[n]}, indent=1), flush=True)
     if args.json:
         args.json.write_text(json.dumps(out, indent=1))

@@ -421,6 +421,9 @@ class RunOptions:
     timeout_s: float | None = None  # per job; None: the spec's experiment.timeout_s, if any
     lock_stale_s: float = 120.0  # take over a job lock whose holder gave no sign this long
     verify: bool = False  # read every page of every stored table before deciding what runs
+    # Compact the stored jobs' per-job files into parts (Store.compact) whenever this many
+    # are loose, during the run and at its end; 0: never (`hebbx compact` then does it).
+    compact_every: int = 1000
 
 
 class StoreUnwritable(RuntimeError):
@@ -539,6 +542,7 @@ class _Run:
         self.job_pid: dict[str, int] = {}  # job id -> the local worker process running it
         self.restarts: list[float] = []  # when the process pool was last rebuilt
         self.names = {j.id: j.describe() for j in plan.jobs}
+        self.since_compact = 0  # jobs stored since the last compaction
 
     def meta(self, job: Job, outcome: JobOutcome) -> dict[str, Any]:
         spec = self.plan.spec
@@ -578,6 +582,7 @@ class _Run:
             else:
                 self.store.clear_checkpoint(self.exp, self.profile, job.id)
                 self.summary.completed += 1
+                self.since_compact += 1
                 self.progress.finished(job.id, job.describe(), "ok", meta["wall_s"])
                 return True
         self._writing(lambda: self.store.record_failure(self.exp, self.profile, job.id, meta),
@@ -615,7 +620,8 @@ class _Run:
         except BaseException:
             pool.close(stop=True)
             raise
-        self.attempts = {j: r["attempt"] or 0 for j, r in self.store.records(exp, prof).items()}
+        self.attempts = {j: a or 0 for j, a in
+                         self.store.records(exp, prof).column("attempt").items()}
         todo = deque(j for j in self.plan.jobs if j.id not in done)
         self.summary.already = len(self.plan.jobs) - len(todo)
         self.progress.begin(f"{exp}[{prof}]", len(self.plan.jobs), self.summary.already,
@@ -715,6 +721,8 @@ class _Run:
                     finally:
                         heartbeat.remove(lock)
                         lock.release()
+                if opts.compact_every and self.since_compact >= opts.compact_every:
+                    self._compact()
                 if broken or submit_broken:
                     # Every job still in this pool is lost with it: find whose worker died.
                     submit_broken = False
@@ -749,6 +757,8 @@ class _Run:
                 for _job, lock in in_flight.values():
                     lock.release()
                 self._refresh_index()
+                if opts.compact_every and not self.summary.interrupted:
+                    self._compact()
                 self.progress.end()
         return self.summary
 
@@ -838,6 +848,20 @@ class _Run:
             self.store.write_plan(self.exp, self.profile, manifest)
         except OSError as exc:  # e.g. a read-only store: every job is stored, nothing to do
             self.progress.note(f"warning: could not update plan.json: {exc.strerror}")
+
+    def _compact(self) -> None:
+        """Move the stored jobs' per-job files into parts once ``compact_every`` of them
+        are loose (a failure only leaves them loose: the store stays as it was)."""
+        self.since_compact = 0
+        try:
+            result = self.store.compact(self.exp, self.profile,
+                                        min_jobs=self.options.compact_every)
+        except (OSError, pa.ArrowException) as exc:
+            self.progress.note(f"warning: compaction of {self.exp}[{self.profile}] stopped "
+                               f"({exc}); the jobs stay in per-job files")
+            return
+        if result is not None and result.jobs:
+            self._refresh_index()
 
     def _refresh_index(self) -> None:
         try:

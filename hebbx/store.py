@@ -19,6 +19,7 @@ counted twice. Nothing here imports the rest of hebbx.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import fcntl
 import json
@@ -27,16 +28,18 @@ import shutil
 import socket
 import tempfile
 import time
-from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
-from hebbx.atomic import atomic_write, current_umask
+from hebbx.atomic import atomic_file, atomic_write, current_umask, fsync_dir
 
 # Part of every job id. 2: the authors' world (issue 8): bi-modal and Rosenbrock maps and
 # their starts, the moved light at the corner, faulty readings exact, Baseline-A's switch.
@@ -48,7 +51,19 @@ RESERVED_DIRS = frozenset({METADATA, "checkpoints", "locks", "corrupt"})
 # Top-level names under results/ that are not experiments.
 RESERVED_EXPERIMENTS = frozenset({"tables", "exports", "adhoc"})  # adhoc: `hebbx evolve`
 PLAN_FILE = "plan.json"
-INDEX_FILE = "metadata-index.parquet"  # a cache of the metadata rows, beside metadata/
+INDEX_FILE = "metadata-index.parquet"  # a cache of the per-job metadata rows, beside metadata/
+# The store layout, separate from SCHEMA_VERSION (which is part of every job id): 1, per-job
+# files only; 2, also compacted parts (part-N.parquet in metadata/ and in each table's
+# folder). A store gets the file with its first compaction; without one it is layout 1,
+# which layout 2 reads unchanged.
+LAYOUT_FILE = "layout.json"
+LAYOUT_VERSION = 2
+LAYOUT_ABOUT = ("metadata/part-N.parquet commits <table>/part-N.parquet (see hebbx "
+                "docs/store.md); a job's per-job file, where there is one, wins over parts")
+PART_JOBS = 25_000  # jobs per compacted part at most
+READ_BATCH = 1000  # files per dataset scan
+COMPACTION_LOCK = "_compaction"  # in locks/; not a job lock (those end in .lock)
+LOOSE = 2**62  # the _part of a row read from a per-job file: above every part number
 
 METADATA_SCHEMA = pa.schema([
     ("job_id", pa.string()),
@@ -92,6 +107,57 @@ METADATA_SCHEMA = pa.schema([
 
 INDEX_SCHEMA = pa.schema([*METADATA_SCHEMA, pa.field("_mtime_ns", pa.int64()),
                           pa.field("_size", pa.int64()), pa.field("_inode", pa.int64())])
+_VIEW_SCHEMA = pa.schema([*METADATA_SCHEMA, pa.field("_part", pa.int64())])
+
+
+def part_name(n: int) -> str:
+    return f"part-{n:06d}.parquet"
+
+
+def part_number(name: str) -> int | None:
+    """N for "part-N.parquet" (a compacted part), None for a per-job file's name."""
+    if name.startswith("part-") and name.endswith(".parquet"):
+        digits = name[len("part-"):-len(".parquet")]
+        if digits.isdigit():
+            return int(digits)
+    return None
+
+
+class Rows(Mapping[str, dict[str, Any]]):
+    """job_id -> metadata row as a dict, made from a pyarrow table only for the rows asked
+    for (a dict per row of 100 000 jobs is most of the time and memory of a listing)."""
+
+    def __init__(self, table: pa.Table) -> None:
+        self.table = table
+        ids = table.column("job_id").to_pylist()
+        self._pos = dict(zip(ids, range(len(ids)), strict=True))
+        self._rows: dict[str, dict[str, Any]] = {}
+
+    def __getitem__(self, job_id: str) -> dict[str, Any]:
+        row = self._rows.get(job_id)
+        if row is None:
+            row = self._rows[job_id] = self.table.slice(self._pos[job_id], 1).to_pylist()[0]
+        return row
+
+    def __contains__(self, job_id: object) -> bool:
+        return job_id in self._pos
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._pos)
+
+    def __len__(self) -> int:
+        return len(self._pos)
+
+    def column(self, name: str) -> dict[str, Any]:
+        """job_id -> one column's value, for every row at once."""
+        return dict(zip(self._pos, self.table.column(name).to_pylist(), strict=True))
+
+
+@dataclass
+class CompactResult:
+    jobs: int = 0  # jobs moved into parts
+    parts: list[str] = field(default_factory=list)  # the parts written
+    tidied: int = 0  # files left by a crashed compaction, removed
 
 
 class StoreError(ValueError):
@@ -154,6 +220,10 @@ class Store:
     def __init__(self, root: str | os.PathLike[str] = "results") -> None:
         self.root = Path(root)
         self.problems: list[str] = []
+        self._parts: dict[Path, tuple[tuple[int, int, int], pa.Table]] = {}  # metadata parts
+        self._part_pos: dict[tuple[Path, int], dict[str, int]] = {}
+        self._known_parts: dict[Path, set[int]] = {}
+        self._layouts: dict[Path, int] = {}
 
     # ------------------------------------------------------------------ paths
 
@@ -206,41 +276,71 @@ class Store:
         if not directory.is_dir():
             return []
         return sorted(p for p in directory.glob("*.parquet")
-                      if not p.name.startswith((".", "_")))
+                      if not p.name.startswith((".", "_")) and part_number(p.name) is None)
 
-    def _read_files(self, files: list[Path], schema: pa.Schema | None = None) -> pa.Table | None:
-        """Read many parquet files as one dataset; isolate unreadable ones if that fails."""
+    def _read_files(self, files: list[Path], schema: pa.Schema | None = None,
+                    gone: list[Path] | None = None, bad: list[Path] | None = None
+                    ) -> pa.Table | None:
+        """Read many parquet files as one table, ``READ_BATCH`` files per dataset scan (so
+        memory does not grow with the file count beyond the rows themselves); unreadable
+        files are reported and left out. Files that vanished meanwhile (a compaction moved
+        them into a part) go to ``gone`` when it is given, unreported."""
         if not files:
             return None
-        try:
-            return ds.dataset([str(f) for f in files], format=_VERIFIED,
-                              schema=schema).to_table()
-        except (OSError, pa.ArrowException):
-            pass
-        good: list[pa.Table] = []
-        for f in files:
+        parts: list[pa.Table] = []
+        for start in range(0, len(files), READ_BATCH):
+            batch = files[start:start + READ_BATCH]
             try:
-                good.append(read_parquet(f, schema=schema))
-            except (OSError, pa.ArrowException) as exc:
-                self._report(f, exc)
-        if not good:
+                parts.append(ds.dataset([str(f) for f in batch], format=_VERIFIED,
+                                        schema=schema).to_table())
+                continue
+            except (OSError, pa.ArrowException):
+                pass
+            for f in batch:
+                try:
+                    parts.append(read_parquet(f, schema=schema))
+                except FileNotFoundError as exc:
+                    if gone is None:
+                        self._report(f, exc)
+                    else:
+                        gone.append(f)
+                except (OSError, pa.ArrowException) as exc:
+                    self._report(f, exc)
+                    if bad is not None:
+                        bad.append(f)
+        parts = [p for p in parts if p.num_rows or len(parts) == 1]
+        if not parts:
             return None
-        return pa.concat_tables(good, promote_options="default")
+        return pa.concat_tables(parts, promote_options="default") if len(parts) > 1 \
+            else parts[0]
 
-    def _metadata_stats(self, experiment: str, profile: str
-                        ) -> dict[str, tuple[int, int, int]]:
+    def _scan_metadata(self, experiment: str, profile: str
+                       ) -> tuple[dict[str, tuple[int, int, int]], dict[int, tuple[int, int, int]]]:
+        """(per-job files: job -> (mtime, size, inode), parts: number -> the same)."""
         directory = self.exp_dir(experiment, profile) / METADATA
         try:
             entries = list(os.scandir(directory))
         except FileNotFoundError:
-            return {}
-        out = {}
+            return {}, {}
+        loose, parts = {}, {}
         for entry in entries:
             name = entry.name
             if name.endswith(".parquet") and not name.startswith((".", "_")):
-                st = entry.stat()
-                out[name[:-len(".parquet")]] = (st.st_mtime_ns, st.st_size, st.st_ino)
-        return out
+                try:
+                    st = entry.stat()
+                except FileNotFoundError:  # compacted meanwhile
+                    continue
+                key = (st.st_mtime_ns, st.st_size, st.st_ino)
+                n = part_number(name)
+                if n is None:
+                    loose[name[:-len(".parquet")]] = key
+                else:
+                    parts[n] = key
+        return loose, parts
+
+    def _metadata_stats(self, experiment: str, profile: str
+                        ) -> dict[str, tuple[int, int, int]]:
+        return self._scan_metadata(experiment, profile)[0]
 
     def _read_index(self, experiment: str, profile: str) -> pa.Table | None:
         path = self.exp_dir(experiment, profile) / INDEX_FILE
@@ -249,35 +349,99 @@ class Store:
         except (OSError, pa.ArrowException):  # missing or damaged: it is only a cache
             return None
 
-    def metadata(self, experiment: str, profile: str) -> pa.Table:
-        """Every readable metadata row of an experiment/profile (failed jobs included).
-
-        The per-job files are the truth; metadata-index.parquet caches their rows with each
-        file's (mtime, size, inode), and only files that changed since are opened."""
-        stats = self._metadata_stats(experiment, profile)
+    def _loose_rows(self, experiment: str, profile: str,
+                    stats: Mapping[str, tuple[int, int, int]]) -> tuple[pa.Table, bool]:
+        """The rows of the per-job metadata files in ``stats``, sorted by job id; the index
+        caches them with each file's (mtime, size, inode), and only files that changed
+        since are opened. Also whether some file vanished while it was read."""
         index = self._read_index(experiment, profile)
         parts, stale = [], dict(stats)
-        if index is not None and index.num_rows:
+        if index is not None and index.num_rows and stats:
             keys = zip(index["job_id"].to_pylist(), index["_mtime_ns"].to_pylist(),
                        index["_size"].to_pylist(), index["_inode"].to_pylist(), strict=True)
             fresh = [stats.get(job) == (mtime, size, inode) for job, mtime, size, inode in keys]
-            kept = index.filter(pa.array(fresh)).select(METADATA_SCHEMA.names)
+            kept = index.filter(pa.array(fresh, pa.bool_())).select(METADATA_SCHEMA.names)
             for job in kept["job_id"].to_pylist():
                 stale.pop(job, None)
             parts.append(kept)
         directory = self.exp_dir(experiment, profile) / METADATA
+        gone: list[Path] = []
         read = self._read_files([directory / f"{j}.parquet" for j in sorted(stale)],
-                                METADATA_SCHEMA)
+                                METADATA_SCHEMA, gone=gone)
         if read is not None:
             parts.append(read)
         if not parts:
-            return METADATA_SCHEMA.empty_table()
-        return pa.concat_tables(parts).sort_by("job_id")
+            return METADATA_SCHEMA.empty_table(), bool(gone)
+        table = pa.concat_tables(parts) if len(parts) > 1 else parts[0]
+        return table.sort_by("job_id") if len(parts) > 1 else table, bool(gone)
+
+    def _part_meta(self, experiment: str, profile: str, n: int,
+                   key: tuple[int, int, int] | None) -> pa.Table | None:
+        """The rows of metadata part ``n`` (cached while the file is unchanged)."""
+        path = self.exp_dir(experiment, profile) / METADATA / part_name(n)
+        cached = self._parts.get(path)
+        if cached is not None and (key is None or cached[0] == key):
+            return cached[1]
+        try:
+            table = read_parquet(path, schema=METADATA_SCHEMA)
+            if key is None:
+                st = path.stat()
+                key = (st.st_mtime_ns, st.st_size, st.st_ino)
+        except FileNotFoundError:
+            return None
+        except (OSError, pa.ArrowException) as exc:
+            self._report(path, exc)
+            return None
+        self._parts[path] = (key, table)
+        return table
+
+    def _view(self, experiment: str, profile: str) -> pa.Table:
+        """Every job's row from where it is stored now, sorted by job id: METADATA_SCHEMA
+        plus ``_part``, the part number holding it or LOOSE for a per-job file. A per-job
+        file wins over any part (it is newer: a job rerun after its part was damaged), a
+        later part over an earlier one."""
+        self._check_layout(experiment, profile)
+        for _attempt in range(5):
+            loose, parts = self._scan_metadata(experiment, profile)
+            pieces = []
+            for n in sorted(parts):
+                table = self._part_meta(experiment, profile, n, parts[n])
+                if table is not None and table.num_rows:
+                    pieces.append(table.append_column(
+                        "_part", pa.array(np.full(table.num_rows, n, np.int64))))
+            rows, vanished = self._loose_rows(experiment, profile, loose)
+            if not vanished:
+                break  # else a compaction ran meanwhile: look again
+        if rows.num_rows:
+            pieces.append(rows.append_column(
+                "_part", pa.array(np.full(rows.num_rows, LOOSE, np.int64))))
+        if not pieces:
+            return _VIEW_SCHEMA.empty_table()
+        if len(pieces) == 1:
+            return pieces[0]
+        table = pa.concat_tables(pieces).sort_by([("job_id", "ascending"),
+                                                  ("_part", "descending")])
+        ids = table["job_id"].combine_chunks()
+        first = pc.not_equal(ids.slice(1), ids.slice(0, len(ids) - 1))
+        keep = pa.concat_arrays([pa.array([True]), first.fill_null(True)])
+        return table.filter(keep)
+
+    def metadata(self, experiment: str, profile: str) -> pa.Table:
+        """Every readable metadata row of an experiment/profile (failed jobs included), one
+        per job, sorted by job id, from the per-job files and the compacted parts."""
+        return self._view(experiment, profile).select(METADATA_SCHEMA.names)
 
     def refresh_index(self, experiment: str, profile: str) -> None:
-        """Rewrite the metadata cache (the runner does, before and after a run)."""
-        stats = self._metadata_stats(experiment, profile)  # before reading: see metadata()
-        table = self.metadata(experiment, profile)
+        """Rewrite the cache of the per-job metadata files (the runner does, before and
+        after a run) when it is out of date. Compacted parts need no cache."""
+        stats = self._metadata_stats(experiment, profile)  # before reading: see _loose_rows
+        index = self._read_index(experiment, profile)
+        if index is not None and index.num_rows == len(stats) and all(
+                stats.get(j) == k for j, k in zip(index["job_id"].to_pylist(), zip(
+                    index["_mtime_ns"].to_pylist(), index["_size"].to_pylist(),
+                    index["_inode"].to_pylist(), strict=True), strict=True)):
+            return  # up to date: nothing to write
+        table, _ = self._loose_rows(experiment, profile, stats)
         jobs = table["job_id"].to_pylist()
         known = [j in stats for j in jobs]
         table = table.filter(pa.array(known, pa.bool_())) if table.num_rows else table
@@ -286,9 +450,9 @@ class Store:
             table = table.append_column(name, pa.array([stats[j][i] for j in jobs], pa.int64()))
         write_parquet_atomic(self.exp_dir(experiment, profile) / INDEX_FILE, table)
 
-    def records(self, experiment: str, profile: str) -> dict[str, dict[str, Any]]:
-        """job_id -> metadata row as a dict."""
-        return {row["job_id"]: row for row in self.metadata(experiment, profile).to_pylist()}
+    def records(self, experiment: str, profile: str) -> Rows:
+        """job_id -> metadata row as a dict (built when asked for)."""
+        return Rows(self.metadata(experiment, profile))
 
     def _tables_readable(self, experiment: str, profile: str, record: Mapping[str, Any],
                          quarantine: bool, deep: bool = False) -> bool:
@@ -310,45 +474,136 @@ class Store:
                         self.quarantine(experiment, profile, path)
         return ok
 
+    def _part_readable(self, experiment: str, profile: str, n: int, tables: Iterable[str],
+                       quarantine: bool, deep: bool, jobs: int) -> bool:
+        """Whether every table file of part ``n`` is whole (``deep``: every page reads).
+        A damaged part is moved aside whole (``quarantine``), so its jobs rerun and no
+        reader, hebbx or a glob, sees their rows twice."""
+        base = self.exp_dir(experiment, profile)
+        for table in sorted(tables):
+            path = base / table / part_name(n)
+            try:
+                if deep:
+                    for _ in pq.ParquetFile(path, page_checksum_verification=True
+                                            ).iter_batches():
+                        pass
+                else:
+                    _check_parquet_ends(path)
+            except (OSError, pa.ArrowException) as exc:
+                if isinstance(exc, FileNotFoundError):
+                    self.problems.append(f"{path}: missing; its {jobs} jobs will rerun")
+                else:
+                    self._report(path, exc)
+                if quarantine:
+                    self._quarantine_part(experiment, profile, n)
+                return False
+        return True
+
+    def _quarantine_part(self, experiment: str, profile: str, n: int) -> None:
+        base = self.exp_dir(experiment, profile)
+        # the metadata part first: from then on no table file of the part counts
+        for directory in [base / METADATA, *(base / t for t in self.table_names(
+                experiment, profile))]:
+            path = directory / part_name(n)
+            if path.is_file():
+                self.quarantine(experiment, profile, path)
+
+    def _completed_view(self, experiment: str, profile: str, *, verify: bool = True,
+                        quarantine: bool = False, deep: bool = False) -> pa.Table:
+        if quarantine:
+            self._quarantine_bad_metadata(experiment, profile)
+        view = self._view(experiment, profile)
+        view = view.filter(pc.fill_null(pc.equal(view["status"], "ok"), False))
+        if not verify or not view.num_rows:
+            return view
+        part = view["_part"].to_numpy()
+        keep = np.ones(len(part), bool)
+        for n in np.unique(part):
+            rows = np.flatnonzero(part == n)
+            sub = view.take(pa.array(rows))
+            if n == LOOSE:
+                for i, job, tables in zip(rows, sub["job_id"].to_pylist(),
+                                          sub["tables"].to_pylist(), strict=True):
+                    keep[i] = self._tables_readable(
+                        experiment, profile, {"job_id": job, "tables": tables}, quarantine,
+                        deep)
+            else:
+                names = pc.unique(pc.list_flatten(sub["tables"])).to_pylist()
+                if not self._part_readable(experiment, profile, int(n), names, quarantine,
+                                           deep, len(rows)):
+                    keep[rows] = False
+        return view.filter(pa.array(keep))
+
     def completed(self, experiment: str, profile: str, *, verify: bool = True,
-                  quarantine: bool = False, deep: bool = False) -> dict[str, dict[str, Any]]:
+                  quarantine: bool = False, deep: bool = False) -> Rows:
         """Jobs stored with status ok (and, with ``verify``, readable table footers).
 
         ``quarantine`` moves unreadable files aside so the job reruns (used by `hebbx run`).
         ``deep`` reads every page of every table file (checksums included) instead of only
         checking that each file is whole (`hebbx run --verify`).
         """
-        if quarantine:
-            self._quarantine_bad_metadata(experiment, profile)
-        out = {}
-        for job_id, rec in self.records(experiment, profile).items():
-            if rec["status"] != "ok":
-                continue
-            if verify and not self._tables_readable(experiment, profile, rec, quarantine,
-                                                    deep):
-                continue
-            out[job_id] = rec
-        return out
+        return Rows(self._completed_view(experiment, profile, verify=verify,
+                                         quarantine=quarantine, deep=deep
+                                         ).select(METADATA_SCHEMA.names))
 
     def is_completed(self, experiment: str, profile: str, job_id: str) -> bool:
         path = self.exp_dir(experiment, profile) / METADATA / f"{job_id}.parquet"
         try:
             rows = read_parquet(path, schema=METADATA_SCHEMA).to_pylist()
         except FileNotFoundError:
-            return False
+            return self._part_completed(experiment, profile, job_id)
         except (OSError, pa.ArrowException) as exc:
             self._report(path, exc)
             return False
         return bool(rows) and rows[0]["status"] == "ok" and self._tables_readable(
             experiment, profile, rows[0], quarantine=False)
 
+    def _part_completed(self, experiment: str, profile: str, job_id: str) -> bool:
+        """is_completed for a job with no per-job file: is it in a (whole) part? Parts are
+        numbered in order, so new ones are found by looking for the next numbers."""
+        directory = self.exp_dir(experiment, profile) / METADATA
+        known = self._known_parts.get(directory)
+        if known is None:
+            known = self._known_parts[directory] = set(
+                self._scan_metadata(experiment, profile)[1])
+        n = max(known, default=0) + 1
+        while (directory / part_name(n)).is_file():
+            known.add(n)
+            n += 1
+        for n in sorted(known, reverse=True):
+            table = self._part_meta(experiment, profile, n, None)
+            if table is None:
+                continue
+            where = self._part_pos.get((directory, n))
+            if where is None:
+                where = self._part_pos[(directory, n)] = {
+                    j: i for i, j in enumerate(table["job_id"].to_pylist())}
+            i = where.get(job_id)
+            if i is None:
+                continue
+            row = table.slice(i, 1).to_pylist()[0]
+            return row["status"] == "ok" and self._part_readable(
+                experiment, profile, n, row["tables"] or [], False, False, 1)
+        return False
+
     def _quarantine_bad_metadata(self, experiment: str, profile: str) -> None:
-        for path in self._files(self.exp_dir(experiment, profile) / METADATA):
+        directory = self.exp_dir(experiment, profile) / METADATA
+        if not directory.is_dir():
+            return
+        for path in sorted(directory.glob("*.parquet")):
+            if path.name.startswith((".", "_")):
+                continue
             try:
                 _check_parquet_ends(path)
+            except FileNotFoundError:
+                continue
             except (OSError, pa.ArrowException) as exc:
                 self._report(path, exc)
-                self.quarantine(experiment, profile, path)
+                n = part_number(path.name)
+                if n is None:
+                    self.quarantine(experiment, profile, path)
+                else:
+                    self._quarantine_part(experiment, profile, n)
 
     def quarantine(self, experiment: str, profile: str, path: Path) -> Path:
         """Move an unreadable file to corrupt/<table>/ so a rerun replaces it."""
@@ -362,6 +617,24 @@ class Store:
         os.replace(path, target)
         self.problems.append(f"{path}: moved aside to {target}")
         return target
+
+    # ------------------------------------------------------------------ layout
+
+    def _check_layout(self, experiment: str, profile: str) -> None:
+        path = self.exp_dir(experiment, profile) / LAYOUT_FILE
+        if path in self._layouts:
+            return
+        try:
+            version = int(json.loads(path.read_text())["layout"])
+        except FileNotFoundError:
+            version = 1
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise StoreError(f"{path}: unreadable ({exc}); it says how the store is laid "
+                             "out, so it must be repaired by hand") from None
+        if version > LAYOUT_VERSION:
+            raise StoreError(f"{path}: store layout {version} was written by a newer hebbx "
+                             f"(this one reads up to {LAYOUT_VERSION}); upgrade hebbx")
+        self._layouts[path] = version
 
     # ------------------------------------------------------------------ writing
 
@@ -396,6 +669,188 @@ class Store:
 
     def clear_checkpoint(self, experiment: str, profile: str, job_id: str) -> None:
         shutil.rmtree(self.checkpoint_dir(experiment, profile, job_id), ignore_errors=True)
+
+    # ------------------------------------------------------------------ compaction
+
+    def compact(self, experiment: str, profile: str, *, part_jobs: int = PART_JOBS,
+                batch_jobs: int = READ_BATCH, min_jobs: int = 1,
+                step: Callable[[str], None] | None = None) -> CompactResult | None:
+        """Move the stored (ok) jobs' per-job files into parts: ``metadata/part-N.parquet``
+        with their rows and ``<table>/part-N.parquet`` with their records, at most
+        ``part_jobs`` jobs a part. None when another process is compacting this store.
+
+        Each part's table files are written atomically first, then its metadata file — the
+        commit of the part, as a metadata row is a job's — and only then are the per-job
+        files it replaces removed, metadata first. A crash at any point leaves each job
+        readable exactly once: before the commit the part is an orphan no reader counts;
+        after it a job still holding a per-job metadata file is read from that file, the
+        others from the part. ``step`` (for tests) is called at each stage."""
+        step = step or (lambda _what: None)
+        base = self.exp_dir(experiment, profile)
+        if not base.is_dir():
+            return CompactResult()
+        with _try_flock(base / "locks" / COMPACTION_LOCK) as held:
+            if not held:
+                return None
+            result = CompactResult()
+            self._tidy(experiment, profile, self._view(experiment, profile), result)
+            loose, _parts = self._scan_metadata(experiment, profile)
+            view = self._completed_view(experiment, profile)
+            view = view.filter(pc.equal(view["_part"], LOOSE))
+            if view.num_rows < max(1, min_jobs):
+                return result
+            self._write_layout(experiment, profile)
+            n = self._next_part(experiment, profile)
+            for start in range(0, view.num_rows, part_jobs):
+                rows = view.slice(start, part_jobs).select(METADATA_SCHEMA.names)
+                done = self._write_part(experiment, profile, n, rows, batch_jobs, step)
+                if done is not None:
+                    step("committed")
+                    result.parts.append(part_name(n))
+                    result.jobs += done.num_rows
+                    self._remove_loose(experiment, profile, done, loose, step)
+                    n += 1
+            return result
+
+    def _write_layout(self, experiment: str, profile: str) -> None:
+        path = self.exp_dir(experiment, profile) / LAYOUT_FILE
+        if not path.is_file():
+            write_json_atomic(path, {"layout": LAYOUT_VERSION, "about": LAYOUT_ABOUT})
+        self._layouts.pop(path, None)
+
+    def _next_part(self, experiment: str, profile: str) -> int:
+        """One more than any part number in use, in any table or corrupt/, so that an
+        orphan of a crashed compaction is never taken for a new part."""
+        base = self.exp_dir(experiment, profile)
+        top = 0
+        for directory in [base / METADATA, *(base / t for t in self.table_names(
+                experiment, profile)), *sorted((base / "corrupt").glob("*"))]:
+            for path in directory.glob("part-*.parquet*") if directory.is_dir() else []:
+                top = max(top, part_number(path.name.split(".parquet")[0] + ".parquet") or 0)
+        return top + 1
+
+    def _write_part(self, experiment: str, profile: str, n: int, rows: pa.Table,
+                    batch_jobs: int, step: Callable[[str], None]) -> pa.Table | None:
+        """Write part ``n`` from the per-job files of the jobs in ``rows``; returns the
+        rows it committed (jobs whose files could not be read stay per-job files)."""
+        base = self.exp_dir(experiment, profile)
+        jobs = rows["job_id"].to_pylist()
+        listed = rows["tables"].to_pylist()
+        names = sorted({t for ts in listed for t in ts or []})
+        left_out: set[str] = set()
+        writers: dict[str, pq.ParquetWriter] = {}
+        with contextlib.ExitStack() as stack:
+            handles = {t: stack.enter_context(atomic_file(base / t / part_name(n)))
+                       for t in names}
+            for start in range(0, len(jobs), batch_jobs):
+                batch = list(zip(jobs[start:start + batch_jobs],
+                                 listed[start:start + batch_jobs], strict=True))
+                data: dict[str, pa.Table] = {}
+                for t in names:
+                    files = [base / t / f"{j}.parquet" for j, ts in batch if t in (ts or [])]
+                    bad: list[Path] = []
+                    table = self._read_files(files, bad=bad, gone=bad)
+                    left_out.update(p.stem for p in bad)
+                    if table is not None and t in writers:
+                        table = _cast_rows(table, writers[t].schema, left_out)
+                    if table is not None:
+                        data[t] = table
+                for t, table in data.items():
+                    if left_out:
+                        table = table.filter(pc.invert(pc.is_in(
+                            table["job_id"], pa.array(sorted(left_out), pa.string()))))
+                    if t not in writers:
+                        writers[t] = stack.enter_context(pq.ParquetWriter(
+                            handles[t], table.schema, write_page_checksum=True))
+                    writers[t].write_table(table)
+                step("batch")
+            for t in names:  # a table no job of the part has rows in: an empty file
+                if t not in writers:
+                    schema = pa.schema([("job_id", pa.string())])
+                    stack.enter_context(pq.ParquetWriter(handles[t], schema,
+                                                         write_page_checksum=True))
+        step("tables")
+        if left_out:
+            for job in sorted(left_out):
+                self.problems.append(f"{base}: job {job}: a file could not be read; "
+                                     "left out of the compaction")
+            rows = rows.filter(pc.invert(pc.is_in(rows["job_id"],
+                                                  pa.array(sorted(left_out), pa.string()))))
+        if not rows.num_rows:
+            for t in names:
+                (base / t / part_name(n)).unlink(missing_ok=True)
+            return None
+        write_parquet_atomic(base / METADATA / part_name(n), rows)  # the commit
+        return rows
+
+    def _remove_loose(self, experiment: str, profile: str, rows: pa.Table,
+                      loose: Mapping[str, tuple[int, int, int]],
+                      step: Callable[[str], None]) -> None:
+        """The per-job files of jobs now in a part: metadata first (unless it changed since
+        it was read: a runner stored the job again meanwhile), then their tables."""
+        base = self.exp_dir(experiment, profile)
+        jobs = rows["job_id"].to_pylist()
+        removed = []
+        for job in jobs:
+            path = base / METADATA / f"{job}.parquet"
+            try:
+                st = path.stat()
+            except FileNotFoundError:
+                continue
+            if loose.get(job) == (st.st_mtime_ns, st.st_size, st.st_ino):
+                path.unlink(missing_ok=True)
+                removed.append(job)
+                step("metadata removed")
+        fsync_dir(base / METADATA)
+        for job, tables in zip(removed, _rows_tables(rows, removed), strict=True):
+            for t in tables:
+                (base / t / f"{job}.parquet").unlink(missing_ok=True)
+            step("table removed")
+            self._drop_lock(experiment, profile, job)
+        for t in {t for ts in rows["tables"].to_pylist() for t in ts or []}:
+            fsync_dir(base / t)
+
+    def _tidy(self, experiment: str, profile: str, view: pa.Table,
+              result: CompactResult) -> None:
+        """What a crashed compaction left: table parts without a metadata part (written
+        before its commit) and per-job table files of jobs that are in a part now."""
+        base = self.exp_dir(experiment, profile)
+        loose, parts = self._scan_metadata(experiment, profile)
+        # A per-job file whose row a part holds unchanged (same attempt, start and end): a
+        # compaction died between its commit and removing it. The part has the job now.
+        in_part: dict[str, tuple] = {}
+        for n in sorted(parts):
+            table = self._part_meta(experiment, profile, n, parts[n])
+            if table is not None:
+                in_part.update(zip(table["job_id"].to_pylist(), zip(
+                    table["attempt"].to_pylist(), table["start"].to_pylist(),
+                    table["end"].to_pylist(), table["status"].to_pylist(), strict=True),
+                    strict=True))
+        mine = view.filter(pc.equal(view["_part"], LOOSE))
+        left = [j for j, *row in zip(mine["job_id"].to_pylist(), mine["attempt"].to_pylist(),
+                                     mine["start"].to_pylist(), mine["end"].to_pylist(),
+                                     mine["status"].to_pylist(), strict=True)
+                if in_part.get(j) == tuple(row)]
+        if left:
+            self._remove_loose(experiment, profile, mine.filter(pc.is_in(
+                mine["job_id"], pa.array(left, pa.string()))), loose, lambda _what: None)
+            result.tidied += len(left)
+        in_parts = set(view.filter(pc.not_equal(view["_part"], LOOSE))["job_id"].to_pylist())
+        in_parts.update(left)
+        for directory in [base / METADATA, *(base / t for t in self.table_names(
+                experiment, profile))]:  # temp files of a killed compaction (we hold its lock)
+            for path in directory.glob(".part-*.tmp") if directory.is_dir() else []:
+                path.unlink(missing_ok=True)
+                result.tidied += 1
+        for t in self.table_names(experiment, profile):
+            for path in (base / t).glob("*.parquet"):
+                n = part_number(path.name)
+                if n is not None and n not in parts:
+                    path.unlink(missing_ok=True)
+                    result.tidied += 1
+                elif n is None and path.stem in in_parts:
+                    path.unlink(missing_ok=True)
+                    result.tidied += 1
 
     # ------------------------------------------------------------------ locks
 
@@ -448,6 +903,25 @@ class Store:
         finally:
             os.close(mutex)
 
+    def _drop_lock(self, experiment: str, profile: str, job_id: str) -> None:
+        """Remove a stored job's lock file, so that locks/ does not grow with the store.
+        Only while holding it, and only if it is still the file the name points to: a
+        runner that opened it before the unlink finds, once it holds it, that the name is
+        no longer its file (try_lock checks) and makes a new one."""
+        path = self.exp_dir(experiment, profile) / "locks" / f"{job_id}.lock"
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CLOEXEC)
+        except OSError:
+            return
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            if _names(fd, path):
+                path.unlink()
+        except OSError:
+            pass  # held: someone is at it; leave it
+        finally:
+            os.close(fd)
+
     def running(self, experiment: str, profile: str) -> set[str]:
         """Job ids whose lock some process holds right now."""
         locks = self.exp_dir(experiment, profile) / "locks"
@@ -479,7 +953,7 @@ class Store:
     def read_table(self, experiment: str, profile: str, table: str,
                    job_ids: Iterable[str] | None = None,
                    all_jobs: bool = False) -> pa.Table | None:
-        """The rows of ``table`` from committed ok jobs of the current plan.
+        """The rows of ``table`` from committed ok jobs of the current plan, in job id order.
 
         ``job_ids``: only these among them. ``all_jobs``: also jobs of earlier versions of the
         spec that are still stored (their ids are no longer planned). Unreadable files are
@@ -488,14 +962,54 @@ class Store:
         if table == METADATA:
             meta = self.metadata(experiment, profile)
             if planned is not None:
-                meta = meta.filter(pa.array([j in planned for j in meta["job_id"].to_pylist()],
-                                            pa.bool_()))
+                meta = meta.filter(pc.is_in(meta["job_id"], pa.array(sorted(planned),
+                                                                     pa.string())))
             return meta if meta.num_rows else None
-        committed = self.completed(experiment, profile, verify=False)
-        wanted = [j for j in (committed if job_ids is None else job_ids)
-                  if j in committed and (planned is None or j in planned)]
-        directory = self.exp_dir(experiment, profile) / table
-        return self._read_files(self._files(directory, sorted(wanted)))
+        for _attempt in range(5):
+            view = self._completed_view(experiment, profile, verify=False)
+            for wanted in (planned, None if job_ids is None else set(job_ids)):
+                if wanted is not None:
+                    view = view.filter(pc.is_in(view["job_id"],
+                                                pa.array(sorted(wanted), pa.string())))
+            directory = self.exp_dir(experiment, profile) / table
+            part = view["_part"].to_numpy()
+            ids = view["job_id"]
+            pieces: list[pa.Table] = []
+            gone: list[Path] = []
+            for n in np.unique(part):
+                sub = ids.take(pa.array(np.flatnonzero(part == n)))
+                if n == LOOSE:
+                    files = self._files(directory, sub.to_pylist())
+                    read = self._read_files(files, gone=gone)
+                else:
+                    meta = self._parts.get(directory.parent / METADATA / part_name(int(n)))
+                    read = self._read_part(directory / part_name(int(n)), sub,
+                                           None if meta is None else meta[1].num_rows)
+                if read is not None:
+                    pieces.append(read)
+            if not gone:
+                break  # else a compaction moved files meanwhile: look again
+        pieces = [p for p in pieces if p.num_rows]
+        if not pieces:
+            return None
+        if len(pieces) == 1:
+            return pieces[0]
+        out = pa.concat_tables(pieces, promote_options="default")
+        return out.take(pc.sort_indices(out["job_id"]))  # stable: a job's rows keep order
+
+    def _read_part(self, path: Path, jobs: pa.Array, total: int | None) -> pa.Table | None:
+        """The rows of ``jobs`` in one table part (the part may hold rows of jobs stored
+        elsewhere since: those are not its rows any more)."""
+        try:
+            dataset = ds.dataset(str(path), format=_VERIFIED)
+            if total == len(jobs):  # every job of the part: no filter needed
+                return dataset.to_table()
+            return dataset.to_table(filter=pc.field("job_id").isin(jobs))
+        except FileNotFoundError:
+            self.problems.append(f"{path}: missing; its jobs will rerun")
+        except (OSError, pa.ArrowException) as exc:
+            self._report(path, exc)
+        return None
 
 
 def _names(fd: int, path: Path) -> bool:
@@ -536,3 +1050,36 @@ def _with_labels(table: pa.Table, job_id: str, labels: Mapping[str, str]) -> pa.
     for i, (name, col) in enumerate(columns.items()):
         out = out.add_column(i, name, col)
     return out
+
+
+def _rows_tables(rows: pa.Table, jobs: list[str]) -> list[list[str]]:
+    tables = dict(zip(rows["job_id"].to_pylist(), rows["tables"].to_pylist(), strict=True))
+    return [tables[j] or [] for j in jobs]
+
+
+def _cast_rows(table: pa.Table, schema: pa.Schema, left_out: set[str]) -> pa.Table | None:
+    """``table`` in the part's ``schema``; when it cannot be, its jobs stay per-job files."""
+    if table.schema.equals(schema):
+        return table
+    try:
+        return table.select(schema.names).cast(schema)
+    except (KeyError, ValueError, pa.ArrowException):
+        left_out.update(table["job_id"].to_pylist())
+        return None
+
+
+@contextlib.contextmanager
+def _try_flock(path: Path) -> Iterator[bool]:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                raise
+            yield False
+            return
+        yield True
+    finally:
+        os.close(fd)

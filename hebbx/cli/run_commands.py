@@ -231,13 +231,21 @@ def _human(seconds: float) -> str:
     return f"{seconds / 3600:.1f} h"
 
 
+RATE_SAMPLE = 2000  # stored jobs per profile the time estimate looks at, at most
+
+
 def _seconds_per_cost(store, experiment: str) -> float | None:
-    """Wall seconds per unit of cost over this experiment's stored jobs (any profile)."""
+    """Wall seconds per unit of cost over this experiment's stored jobs (any profile; of a
+    large store, RATE_SAMPLE of them evenly spread in job id order)."""
     wall = cost = 0.0
     for exp, prof in store.experiments():
         if exp != experiment:
             continue
-        for rec in store.completed(exp, prof, verify=False).values():
+        done = store.completed(exp, prof, verify=False).table
+        if done.num_rows > RATE_SAMPLE:
+            step = done.num_rows / RATE_SAMPLE
+            done = done.take([int(i * step) for i in range(RATE_SAMPLE)])
+        for rec in done.select(["kind", "config", "wall_s"]).to_pylist():
             job_cost = _config_cost(rec)
             if job_cost and rec["wall_s"]:
                 wall += rec["wall_s"]
@@ -294,6 +302,10 @@ def run(
     ready: Annotated[bool, typer.Option(
         "--ready", help="Run only the jobs whose references resolve now (e.g. the retests of "
                         "the evolution runs that have finished); the others wait.")] = False,
+    compact_every: Annotated[int, typer.Option(
+        min=0, help="Compact the stored jobs' per-job files into a few part files whenever "
+                    "this many are loose, during the run and at its end (0: never; see "
+                    "`hebbx compact`).")] = 1000,
 ) -> None:
     """Run every job of the specs that is not stored yet, and store the results.
 
@@ -326,7 +338,8 @@ def run(
     options = RunOptions(workers=workers, backend=backend, scheduler=scheduler,  # type: ignore[arg-type]
                          fail_fast=fail_fast, restart=restart,
                          threads_per_worker=threads_per_worker, timeout_s=timeout,
-                         lock_stale_s=stale_lock_s, verify=verify)
+                         lock_stale_s=stale_lock_s, verify=verify,
+                         compact_every=compact_every)
     summaries = []
     try:
         with _sigterm_as_interrupt():
@@ -415,22 +428,23 @@ def ls(
         records = store.records(exp, prof)
         done = store.completed(exp, prof)
         running = store.running(exp, prof)
+        status_of, attempt, wall = (records.column(c) for c in ("status", "attempt", "wall_s"))
         table = Table(title=f"{exp} [{prof}]")
         for col in ("#", "job id", *[a["name"] for a in manifest["axes"]], "status",
                     "attempt", "wall s"):
             table.add_column(col, no_wrap=col == "job id")
         for job in manifest["jobs"]:
-            rec = records.get(job["id"])
+            known = job["id"] in records
             status = ("running" if job["id"] in running else "stored" if job["id"] in done
-                      else rec["status"] if rec else "pending")
+                      else status_of[job["id"]] if known else "pending")
             table.add_row(str(job["index"]), job["id"], *job["point"].values(), status,
-                          str(rec["attempt"]) if rec else "",
-                          f"{rec['wall_s']:.1f}" if rec and rec["wall_s"] else "")
+                          str(attempt[job["id"]]) if known else "",
+                          f"{wall[job['id']]:.1f}" if known and wall[job["id"]] else "")
         console.print(table)
         if errors:
             for job in manifest["jobs"]:
-                rec = records.get(job["id"])
-                if rec and rec["status"] == "failed":
+                if status_of.get(job["id"]) == "failed":
+                    rec = records[job["id"]]
                     typer.echo(f"--- {exp}[{prof}] {job['id']} {job['point']}")
                     typer.echo(rec["error"] or "")
     _warn(store)
@@ -454,6 +468,47 @@ def _counts(store, exp: str, prof: str) -> dict[str, Any]:
 def _warn(store) -> None:
     for problem in dict.fromkeys(store.problems):
         typer.echo(f"warning: {problem}", err=True)
+
+
+# ----------------------------------------------------------------------------- compact
+
+
+@app.command(epilog="Example: hebbx compact   |   hebbx compact evolution --profile ci")
+def compact(
+    experiment: Annotated[str | None, typer.Argument(help="Only this experiment.")] = None,
+    profile: Annotated[str | None, typer.Option("--profile", "-p", help="Only this profile.")
+                       ] = None,
+    results: ResultsOpt = Path("results"),
+) -> None:
+    """Move stored jobs' per-job files into a few part files per table.
+
+    Listing, planning and reading a store of many thousand jobs then opens a few files
+    instead of two per job. Safe at any time, also beside a running `hebbx run` (which
+    compacts on its own every --compact-every jobs): a crash leaves every job readable
+    exactly once. See docs/store.md."""
+    from hebbx.store import Store
+
+    _check_results_dir(results)
+    store = Store(results)
+    pairs = [(e, p) for e, p in store.experiments()
+             if (experiment is None or e == experiment) and (profile is None or p == profile)]
+    if experiment is not None and not pairs:
+        _fail(f"{results}: {experiment}: no such experiment"
+              + (f" in profile {profile!r}" if profile else ""))
+    for exp, prof in pairs:
+        try:
+            result = store.compact(exp, prof)
+        except OSError as exc:
+            _warn(store)
+            _fail(f"{exp}[{prof}]: cannot compact ({exc}); the store is as it was", 1)
+        if result is None:
+            typer.echo(f"{exp}[{prof}]: another process is compacting it; skipped")
+        elif result.jobs:
+            typer.echo(f"{exp}[{prof}]: {result.jobs} jobs moved into "
+                       f"{', '.join(result.parts)}")
+        else:
+            typer.echo(f"{exp}[{prof}]: nothing to compact")
+    _warn(store)
 
 
 # ----------------------------------------------------------------------------- export
