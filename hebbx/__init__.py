@@ -1,3 +1,25 @@
-"""hebbx: reproduce and extend "Emergent Heterogeneous Swarm Control Through Hebbian Learning"."""
+"""hebbx: reproduce and extend "Emergent Heterogeneous Swarm Control Through Hebbian Learning".
+
+The public API (hebbx.api; README "Python API"): Store, run, plan, best, retest, preset,
+analyse, SpecError. They load on first use, so `import hebbx` (every worker process, `hebbx
+--help`) stays cheap.
+"""
 
 __version__ = "0.1.0"
+
+__all__ = ["SpecError", "Store", "analyse", "best", "plan", "preset", "retest", "run"]
+
+_HOME = {"Store": "hebbx.store", "SpecError": "hebbx.spec",
+         **{name: "hebbx.api" for name in ("analyse", "best", "plan", "preset", "retest", "run")}}
+
+
+def __getattr__(name: str):
+    if name in _HOME:
+        import importlib
+
+        return getattr(importlib.import_module(_HOME[name]), name)
+    raise AttributeError(f"module 'hebbx' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *__all__])

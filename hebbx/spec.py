@@ -54,12 +54,15 @@ class SpecError(ValueError):
         super().__init__(f"{self.file}: {key}: {problem}")
 
 
-class _Problem(Exception):
+class Problem(Exception):
     """A problem at a key path inside some table; turned into a SpecError at the boundary."""
 
     def __init__(self, key: tuple[str | int, ...], message: str) -> None:
         super().__init__(message)
         self.key, self.message = key, message
+
+
+_Problem = Problem  # the name plugins written for hebbx 0.1 raise (docs/spec-format.md then)
 
 
 def format_key(key: Sequence[str | int]) -> str:
@@ -78,7 +81,7 @@ _BOUNDS = {"greater_than_equal": (">=", "ge"), "greater_than": (">", "gt"),
            "less_than_equal": ("<=", "le"), "less_than": ("<", "lt")}
 
 
-def _from_pydantic(exc: ValidationError, prefix: tuple[str | int, ...] = ()) -> _Problem:
+def _from_pydantic(exc: ValidationError, prefix: tuple[str | int, ...] = ()) -> Problem:
     err = exc.errors()[0]
     kind, msg = err["type"], err["msg"]
     if kind == "extra_forbidden":
@@ -95,7 +98,7 @@ def _from_pydantic(exc: ValidationError, prefix: tuple[str | int, ...] = ()) -> 
         msg = msg[:1].lower() + msg[1:]
         if "input" in err and not kind.startswith("value_error"):
             msg += f" (got {_short(err['input'])})"
-    return _Problem(prefix + tuple(err["loc"]), msg)
+    return Problem(prefix + tuple(err["loc"]), msg)
 
 
 # ----------------------------------------------------------------------------- file models
@@ -232,7 +235,7 @@ class SpecModel(_Strict):
 class ConfigSchema:
     """How the spec layer checks and canonicalises one task kind's job config."""
 
-    validate: Callable[[dict], dict]  # raises _Problem; returns the canonical config
+    validate: Callable[[dict], dict]  # raises Problem; returns the canonical config
     shorthands: Mapping[str, Callable[[str], dict]] = field(default_factory=dict)
     cost: Callable[[dict], float] | None = None  # for `hebbx plan`; None: 1 per job
     references: bool = False  # may its controller be "best:..." / "run:..."?
@@ -300,7 +303,7 @@ def _typed_options(options: dict, fields: dict[str, str], key: tuple = ()) -> di
         if name in fields:
             ok, value = _conform(fields[name], value)
             if not ok:
-                raise _Problem(key + (name,), f"expected {fields[name]}, got {_short(value)}")
+                raise Problem(key + (name,), f"expected {fields[name]}, got {_short(value)}")
         out[name] = value
     return out
 
@@ -316,33 +319,33 @@ def _check_controller(value: Any, allow_ref: bool) -> dict:
     from hebbx.control.registry import Controller
 
     if not isinstance(value, dict):
-        raise _Problem((), "must be a controller kind name or a table with `kind`")
+        raise Problem((), "must be a controller kind name or a table with `kind`")
     table_ref = value.get("switch_probs")
     if isinstance(table_ref, str):  # 'from:ratios', resolved against the store at plan time
         if not allow_ref:
-            raise _Problem(("switch_probs",), "a switch table reference is only allowed in "
+            raise Problem(("switch_probs",), "a switch table reference is only allowed in "
                                               "retest specs")
         try:
             switching.parse(table_ref)
         except switching.SwitchTableError as exc:
-            raise _Problem(("switch_probs",), str(exc)) from None
+            raise Problem(("switch_probs",), str(exc)) from None
         checked = _check_controller({k: v for k, v in value.items() if k != "switch_probs"},
                                     allow_ref)
         return {**checked, "switch_probs": table_ref}
     if "ref" in value:
         if not allow_ref:
-            raise _Problem(("ref",), "controller references are only allowed in retest specs")
+            raise Problem(("ref",), "controller references are only allowed in retest specs")
         if "kind" in value:
-            raise _Problem(("kind",), "give either `kind` or `ref`, not both")
+            raise Problem(("kind",), "give either `kind` or `ref`, not both")
         if not isinstance(value["ref"], str):
-            raise _Problem(("ref",), "must be a string like 'best:evolution/hebbian'")
+            raise Problem(("ref",), "must be a string like 'best:evolution/hebbian'")
         parse_reference(value["ref"])
         return dict(value)
     kind = value.get("kind")
     if kind is None:
-        raise _Problem(("kind",), "required key is missing")
+        raise Problem(("kind",), "required key is missing")
     if not isinstance(kind, str) or kind not in KINDS:
-        raise _Problem(("kind",), f"unknown controller kind {_short(kind)} "
+        raise Problem(("kind",), f"unknown controller kind {_short(kind)} "
                                   f"(known: {', '.join(sorted(KINDS))})")
     fields = {f.name: str(f.type) for f in dataclasses.fields(Controller) if f.name != "kind"}
     options = _typed_options({k: v for k, v in value.items() if k != "kind"}, fields)
@@ -351,12 +354,12 @@ def _check_controller(value: Any, allow_ref: bool) -> dict:
     except TypeError as exc:
         bad = re.search(r"unexpected keyword argument '(\w+)'", str(exc))
         if bad:
-            raise _Problem((bad.group(1),), f"unknown option for controller kind {kind!r}") \
+            raise Problem((bad.group(1),), f"unknown option for controller kind {kind!r}") \
                 from None
-        raise _Problem((), f"{kind}: {exc}") from None
+        raise Problem((), f"{kind}: {exc}") from None
     except ValueError as exc:
         key, msg = _message_key(str(exc), list(fields) + ["depth", "width", "hidden", "preset"])
-        raise _Problem(key, msg) from None
+        raise Problem(key, msg) from None
     return {"kind": kind, **options}
 
 
@@ -373,27 +376,27 @@ def _check_world(value: Any) -> dict:
     from hebbx.sim.config import WORLD_PRESETS
 
     if not isinstance(value, dict):
-        raise _Problem((), "must be an arena name or a table with `arena`")
+        raise Problem((), "must be an arena name or a table with `arena`")
     arena = value.get("arena", "circular")
     if not isinstance(arena, str) or arena not in ARENAS:
-        raise _Problem(("arena",), f"unknown arena {_short(arena)} (known: {', '.join(ARENAS)})")
+        raise Problem(("arena",), f"unknown arena {_short(arena)} (known: {', '.join(ARENAS)})")
     world_preset = value.get("preset", "paper-text")
     if not isinstance(world_preset, str) or world_preset not in WORLD_PRESETS:
-        raise _Problem(("preset",), f"unknown preset {_short(world_preset)} "
+        raise Problem(("preset",), f"unknown preset {_short(world_preset)} "
                                     f"(known: {', '.join(WORLD_PRESETS)})")
     fields = {f.name: str(f.type) for f in dataclasses.fields(WorldConfig)}
     overrides = {k: v for k, v in value.items() if k not in ("arena", "preset")}
     for name in overrides:
         if name not in fields:
-            raise _Problem((name,), "not a WorldConfig field (see hebbx.sim.WorldConfig)")
+            raise Problem((name,), "not a WorldConfig field (see hebbx.sim.WorldConfig)")
     overrides = _typed_options(overrides, fields)
     try:
         world = preset(arena, world_preset, **overrides)
     except (TypeError, ValueError) as exc:
         key, msg = _message_key(str(exc).split("; ")[0], list(fields))
-        raise _Problem(key, msg) from None
+        raise Problem(key, msg) from None
     if (problem := world_problem(world)) is not None:
-        raise _Problem(("trial_s",), problem)
+        raise Problem(("trial_s",), problem)
     named = {"arena": arena} if "preset" not in value else {"arena": arena,
                                                             "preset": world_preset}
     return {**named, **overrides}
@@ -417,8 +420,8 @@ def _n_steps(world: dict) -> int:
 def _nested(key: str, check: Callable[[Any], dict], value: Any) -> dict:
     try:
         return check(value)
-    except _Problem as p:
-        raise _Problem((key, *p.key), p.message) from None
+    except Problem as p:
+        raise Problem((key, *p.key), p.message) from None
 
 
 class _EvolveModel(_Strict):
@@ -462,17 +465,17 @@ def _validate_retest(config: dict) -> dict:
     genome = out["genome"]
     if "ref" in out["controller"]:
         if genome is not None:
-            raise _Problem(("genome",), "give either a genome or a controller reference")
+            raise Problem(("genome",), "give either a genome or a controller reference")
         del out["genome"]
         return out
     if genome is None:
-        raise _Problem(("genome",), "required with an explicit controller (or use a "
+        raise Problem(("genome",), "required with an explicit controller (or use a "
                                     "reference such as controller = 'best:evolution/hebbian')")
     if not all(math.isfinite(g) for g in genome):
-        raise _Problem(("genome",), "has non-finite values")
+        raise Problem(("genome",), "has non-finite values")
     size = _controller_genome_size(out["controller"])
     if len(genome) != size:
-        raise _Problem(("genome",), f"has {len(genome)} values; controller "
+        raise Problem(("genome",), f"has {len(genome)} values; controller "
                                     f"{out['controller']['kind']} needs {size}")
     out["genome"] = [float(g) for g in genome]
     return out
@@ -498,7 +501,7 @@ def _validate_plain(config: dict) -> dict:
     try:
         return json.loads(canonical_json(config))
     except (TypeError, ValueError) as exc:
-        raise _Problem((), f"not JSON-able: {exc}") from None
+        raise Problem((), f"not JSON-able: {exc}") from None
 
 
 _PLAIN = ConfigSchema(_validate_plain)
@@ -531,53 +534,53 @@ def parse_reference(text: str) -> Reference:
     mode, sep, rest = text.partition(":")
     parts = rest.split("/")
     if not sep or mode not in ("best", "run") or not parts[0] or not all(parts):
-        raise _Problem(("ref",), f"bad reference {text!r}: use 'best:EXPERIMENT/LABEL...' "
+        raise Problem(("ref",), f"bad reference {text!r}: use 'best:EXPERIMENT/LABEL...' "
                                  "or 'run:EXPERIMENT/LABEL.../RUN'")
     if mode == "best":
         return Reference(text, "best", parts[0], tuple(parts[1:]), None)
     if len(parts) < 2 or not parts[-1].isdigit():
-        raise _Problem(("ref",), f"bad reference {text!r}: 'run:' ends with a run number")
+        raise Problem(("ref",), f"bad reference {text!r}: 'run:' ends with a run number")
     return Reference(text, "run", parts[0], tuple(parts[1:-1]), int(parts[-1]))
 
 
 def resolve_reference(ref: Reference, profile: str, store: Store) -> tuple[dict, list, dict]:
-    """-> (controller config, genome, source record). Raises _Problem if missing/unfinished."""
+    """-> (controller config, genome, source record). Raises Problem if missing/unfinished."""
     where = f"reference {ref.text!r} (profile {profile!r}, store {store.root})"
     manifest = store.read_plan(ref.experiment, profile)
     if manifest is None:
-        raise _Problem((), f"{where}: experiment {ref.experiment!r} has no results; run its "
+        raise Problem((), f"{where}: experiment {ref.experiment!r} has no results; run its "
                            "spec first with the same profile")
     source = REFERENCE_SOURCES.get(manifest["kind"])
     if source is None:
-        raise _Problem((), f"{where}: kind {manifest['kind']!r} stores no genomes")
+        raise Problem((), f"{where}: kind {manifest['kind']!r} stores no genomes")
     labelled = [a["name"] for a in manifest["axes"] if not a["replicate"]]
     if len(ref.labels) > len(labelled):
-        raise _Problem((), f"{where}: {len(ref.labels)} labels given but the experiment has "
+        raise Problem((), f"{where}: {len(ref.labels)} labels given but the experiment has "
                            f"{len(labelled)} axes ({', '.join(labelled) or 'none'})")
     has_run = any(a["replicate"] for a in manifest["axes"])
     if ref.run is not None and not has_run:
-        raise _Problem((), f"{where}: experiment {ref.experiment!r} has no run axis")
+        raise Problem((), f"{where}: experiment {ref.experiment!r} has no run axis")
     wanted = dict(zip(labelled, ref.labels, strict=False))  # a prefix of the axes
     matching = [j for j in manifest["jobs"]
                 if all(j["point"].get(a) == lab for a, lab in wanted.items())
                 and (ref.run is None or j["point"].get(REPLICATE_AXIS) == str(ref.run))]
     if not matching:
         known = sorted({"/".join(j["point"][a] for a in labelled) for j in manifest["jobs"]})
-        raise _Problem((), f"{where}: no job matches (known: {', '.join(known)})")
+        raise Problem((), f"{where}: no job matches (known: {', '.join(known)})")
     done = store.completed(ref.experiment, profile)
     missing = [j for j in matching if j["id"] not in done]
     if missing:
-        raise _Problem((), f"{where}: {len(missing)} of {len(matching)} matching jobs are not "
+        raise Problem((), f"{where}: {len(missing)} of {len(matching)} matching jobs are not "
                            "finished; run that experiment to completion first")
     order = {j["id"]: i for i, j in enumerate(matching)}
     table = store.read_table(ref.experiment, profile, source.table, job_ids=list(order))
     if table is None or table.num_rows == 0:
-        raise _Problem((), f"{where}: table {source.table!r} is empty or unreadable")
+        raise Problem((), f"{where}: table {source.table!r} is empty or unreadable")
     rows = table.select([c for c in ("job_id", "generation", source.fitness, source.genome)
                          if c in table.column_names]).to_pylist()
     rows = [r for r in rows if r.get(source.fitness) is not None and r.get(source.genome)]
     if not rows:
-        raise _Problem((), f"{where}: no stored genome in {source.table!r}")
+        raise Problem((), f"{where}: no stored genome in {source.table!r}")
     # Best fitness; ties go to the earliest job in plan order, then the earliest row.
     best = max(enumerate(rows), key=lambda ir: (ir[1][source.fitness],
                                                -order[ir[1]["job_id"]], -ir[0]))[1]
@@ -770,21 +773,21 @@ def _axis(name: str, raw: Any, origin: str, schema: ConfigSchema) -> Axis:
     if name == REPLICATE_AXIS:
         if isinstance(raw, int) and not isinstance(raw, bool):
             if raw < 1:
-                raise _Problem(key, f"must be >= 1 (got {raw})")
+                raise Problem(key, f"must be >= 1 (got {raw})")
             raw = list(range(raw))
         if (not isinstance(raw, list) or not raw
                 or not all(isinstance(r, int) and not isinstance(r, bool) and r >= 0
                            for r in raw)):
-            raise _Problem(key, "must be a count (run = 10) or a list of run numbers >= 0")
+            raise Problem(key, "must be a count (run = 10) or a list of run numbers >= 0")
         if len(set(raw)) != len(raw):
-            raise _Problem(key, "has repeated run numbers")
+            raise Problem(key, "has repeated run numbers")
         return Axis(name, tuple(raw), tuple(str(r) for r in raw), origin)
     if name == VARIANT_AXIS:
         return _variant_axis(raw, key, origin)
     if not all(_SEGMENT.match(seg) for seg in name.split(".")):
-        raise _Problem(key, "an axis is a dotted settings path like swarm_size or world.arena")
+        raise Problem(key, "an axis is a dotted settings path like swarm_size or world.arena")
     if not isinstance(raw, list) or not raw:
-        raise _Problem(key, "must be a non-empty list of values")
+        raise Problem(key, "must be a non-empty list of values")
     top = name.split(".")[0]
     values, labels = [], []
     for i, value in enumerate(raw):
@@ -792,7 +795,7 @@ def _axis(name: str, raw: Any, origin: str, schema: ConfigSchema) -> Axis:
         if isinstance(value, dict) and "label" in value:
             label = value["label"]
             if not isinstance(label, str) or not label:
-                raise _Problem((*key, i, "label"), "must be a non-empty string")
+                raise Problem((*key, i, "label"), "must be a non-empty string")
             value = {k: v for k, v in value.items() if k != "label"}
         if "." not in name and top in schema.shorthands and isinstance(value, str):
             expanded = schema.shorthands[top](value)
@@ -803,13 +806,13 @@ def _axis(name: str, raw: Any, origin: str, schema: ConfigSchema) -> Axis:
             if isinstance(value, dict):
                 label = parse_ref_label(value) or value.get("kind") or value.get("arena")
                 if not isinstance(label, str):
-                    raise _Problem((*key, i), "a table value needs a `label`")
+                    raise Problem((*key, i), "a table value needs a `label`")
             else:
                 label = _label_of(value)
         if "/" in label:
-            raise _Problem((*key, i), f"label {label!r} may not contain '/'")
+            raise Problem((*key, i), f"label {label!r} may not contain '/'")
         if label in labels:
-            raise _Problem((*key, i), f"label {label!r} appears twice on this axis")
+            raise Problem((*key, i), f"label {label!r} appears twice on this axis")
         values.append(value)
         labels.append(label)
     return Axis(name, tuple(values), tuple(labels), origin)
@@ -817,21 +820,21 @@ def _axis(name: str, raw: Any, origin: str, schema: ConfigSchema) -> Axis:
 
 def _variant_axis(raw: Any, key: tuple, origin: str) -> Axis:
     if not isinstance(raw, list) or not raw:
-        raise _Problem(key, "must be a non-empty list of tables {label = ..., "
+        raise Problem(key, "must be a non-empty list of tables {label = ..., "
                             "\"dotted.path\" = value, ...}")
     values, labels = [], []
     for i, value in enumerate(raw):
         if not isinstance(value, dict):
-            raise _Problem((*key, i), "a variant is a table {label = ..., \"path\" = value}")
+            raise Problem((*key, i), "a variant is a table {label = ..., \"path\" = value}")
         label = value.get("label")
         if not isinstance(label, str) or not label or "/" in label:
-            raise _Problem((*key, i, "label"), "must be a non-empty string without '/'")
+            raise Problem((*key, i, "label"), "must be a non-empty string without '/'")
         if label in labels:
-            raise _Problem((*key, i), f"label {label!r} appears twice on this axis")
+            raise Problem((*key, i), f"label {label!r} appears twice on this axis")
         settings = {k: v for k, v in value.items() if k != "label"}
         for path in settings:
             if not all(_SEGMENT.match(seg) for seg in path.split(".")):
-                raise _Problem((*key, i, path), "a variant key is a dotted settings path")
+                raise Problem((*key, i, path), "a variant key is a dotted settings path")
         values.append(settings)
         labels.append(label)
     return Axis(VARIANT_AXIS, tuple(values), tuple(labels), origin)
@@ -841,7 +844,7 @@ def parse_ref_label(value: Any) -> str | None:
     if isinstance(value, dict) and isinstance(value.get("ref"), str):
         try:
             return parse_reference(value["ref"]).label
-        except _Problem:
+        except Problem:
             return None
     return None
 
@@ -851,7 +854,7 @@ def _set_path(config: dict, path: tuple[str, ...], value: Any) -> None:
     for part in path[:-1]:
         nxt = node.setdefault(part, {})
         if not isinstance(nxt, dict):
-            raise _Problem(path, f"cannot set inside {part!r}, which is not a table")
+            raise Problem(path, f"cannot set inside {part!r}, which is not a table")
         node = nxt
     last = path[-1]
     node[last] = _merge(node[last], value) if last in node else copy.deepcopy(value)
@@ -916,7 +919,7 @@ def _expand(spec: Spec, profile: str) -> _Expanded:
     try:
         axes = tuple(_axis(n, matrix_over.get(n, raw), origin if n in matrix_over else "matrix",
                            schema) for n, raw in spec.matrix.items())
-    except _Problem as p:
+    except Problem as p:
         raise spec.error(format_key(p.key), p.message) from None
     base = _merge(_expand_shorthands(spec.settings, schema.shorthands),
                   _expand_shorthands(overrides, schema.shorthands))
@@ -933,7 +936,7 @@ def _expand(spec: Spec, profile: str) -> _Expanded:
                     for path, v in axis.settings_of(value):
                         _set_path(config, path, v)
             config = schema.validate(config)
-        except _Problem as p:
+        except Problem as p:
             raise spec.error(_origin(p.key, draft, axes, profile, overrides), p.message) \
                 from None
         drafts.append(dataclasses.replace(draft, config=config))
@@ -1007,13 +1010,13 @@ def _resolve_switch_table(config: dict, profile: str, store: Store | None,
     from hebbx.control.registry import Controller
 
     if store is None:
-        raise _Problem(("controller", "switch_probs"), "a switch table needs a store")
+        raise Problem(("controller", "switch_probs"), "a switch table needs a store")
     thresholds = tuple(ctrl.get("switch_thresholds", Controller.switch_thresholds))
     try:
         probs, green, record = switching.from_store(store, switching.parse(ctrl["switch_probs"]),
                                                     profile, thresholds)
     except switching.SwitchTableError as exc:
-        raise _Problem(("controller", "switch_probs"), str(exc)) from None
+        raise Problem(("controller", "switch_probs"), str(exc)) from None
     config = dict(config, controller=dict(ctrl, switch_probs=list(probs), green_set=green))
     return schema.validate(config), record
 
@@ -1035,17 +1038,17 @@ def build_plan(spec: Spec, profile: str = DEFAULT_PROFILE, store: Store | None =
             try:
                 ref = parse_reference(ctrl["ref"])
                 if store is None:
-                    raise _Problem(("controller",), f"reference {ref.text!r} needs a store")
+                    raise Problem(("controller",), f"reference {ref.text!r} needs a store")
                 if ref.text not in cache:
                     try:
                         cache[ref.text] = resolve_reference(ref, profile, store)
-                    except _Problem as p:
-                        raise _Problem(("controller", *p.key), p.message) from None
+                    except Problem as p:
+                        raise Problem(("controller", *p.key), p.message) from None
                 controller, genome, record = cache[ref.text]
                 overrides = {k: v for k, v in ctrl.items() if k != "ref"}
                 config = dict(config, controller=_merge(controller, overrides), genome=genome)
                 config = schema.validate(config)
-            except _Problem as p:
+            except Problem as p:
                 key = _origin(p.key, d, expanded.axes, profile, expanded.overrides)
                 if strict:
                     raise spec.error(key, p.message) from None
@@ -1055,7 +1058,7 @@ def build_plan(spec: Spec, profile: str = DEFAULT_PROFILE, store: Store | None =
             sources = {"controller": record}
         try:
             config, table_record = _resolve_switch_table(config, profile, store, schema)
-        except _Problem as p:
+        except Problem as p:
             key = _origin(p.key, d, expanded.axes, profile, expanded.overrides)
             if strict:
                 raise spec.error(key, p.message) from None

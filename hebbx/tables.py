@@ -344,6 +344,24 @@ def to_rich(result: TableResult, fmt: TableFormat | None = None) -> Table:
     return table
 
 
+def details_to_rich(result: TableResult, fmt: TableFormat | None = None) -> list[Table]:
+    """The details for the terminal: n, mean, std and CI of every cell, then every test
+    behind the table, one rich table per set of tests (titled with each family's m), with
+    the CIs of the mean difference and of Hedges' g."""
+    from rich import box
+
+    out = []
+    for section in detail_sections(result, fmt):
+        table = Table(title=section.title, title_justify="left", box=box.SIMPLE,
+                      pad_edge=False)
+        for i, col in enumerate(section.header):
+            table.add_column(col, justify="left" if i < 2 else "right")
+        for row in section.rows:
+            table.add_row(*row)
+        out.append(table)
+    return out
+
+
 # ----------------------------------------------------------------------------- markdown
 
 

@@ -21,7 +21,7 @@ from rich.console import Console
 from typer.testing import CliRunner
 
 from hebbx.cli import app
-from hebbx.cli.run_commands import run_analysis
+from hebbx.experiment_tables import run_analysis
 from hebbx.progress import LogProgress, RichProgress
 from hebbx.runner import RunOptions, run_plan
 from hebbx.spec import build_plan, load_spec

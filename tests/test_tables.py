@@ -327,7 +327,7 @@ def test_unit_run_tests_per_run_means_with_n_runs(tmp_path):
     from typer.testing import CliRunner
 
     from hebbx.cli import app
-    from hebbx.cli.run_commands import run_analysis
+    from hebbx.experiment_tables import run_analysis
 
     store, plan = _run_spec(tmp_path, RUNS_SPEC.format(extra=""), "arms")
     samples = _job_samples(store, plan, "arms")
@@ -357,7 +357,7 @@ def test_unit_run_tests_per_run_means_with_n_runs(tmp_path):
 
 
 def test_unit_run_refuses_labels_without_a_run_suffix(tmp_path):
-    from hebbx.cli.run_commands import AnalysisError, run_analysis
+    from hebbx.experiment_tables import AnalysisError, run_analysis
 
     text = RUNS_SPEC.format(extra="").replace('"text.0", "text.1"', '"text.0", "text1"') \
         .replace('"text.1" = 0.4', '"text1" = 0.4')
@@ -372,7 +372,7 @@ def test_pooled_test_across_two_experiments_uses_the_papers_m(tmp_path):
     from typer.testing import CliRunner
 
     from hebbx.cli import app
-    from hebbx.cli.run_commands import run_analysis
+    from hebbx.experiment_tables import run_analysis
 
     store, plan_one = _run_spec(tmp_path, POOL_ONE, "one")
     _store, plan_two = _run_spec(tmp_path, POOL_TWO, "two")

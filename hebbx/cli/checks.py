@@ -13,9 +13,10 @@ MAX_SWARM = 100_000  # robots in one world: far beyond the paper's 1000, still f
 MAX_SEED = 2**63 - 1
 
 
-def fail(message: str) -> NoReturn:
+def fail(message: str, code: int = 2) -> NoReturn:
+    """The one way a command stops on bad input (2) or an unusable store (1)."""
     typer.echo(message, err=True)
-    raise typer.Exit(2)
+    raise typer.Exit(code)
 
 
 def seed(value: int, option: str = "--seed") -> int:
@@ -89,7 +90,7 @@ def genome(values, ctrl, what: str):
 
 def load(source: str, controller_kind: str | None, profile: str, results: Path):
     """(genome, controller) from any SOURCE `hebbx simulate` takes, fully checked."""
-    from hebbx.cli.genomes import load_genome
+    from hebbx.genomes import load_genome
 
     try:
         values, spec = load_genome(source, controller_kind, profile, results)

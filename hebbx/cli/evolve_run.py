@@ -10,11 +10,10 @@ from pathlib import Path
 import numpy as np
 import typer
 
+from hebbx.genomes import CONFIG_KEY
 from hebbx.store import write_parquet_atomic
 from hebbx.tasks import JobContext
 from hebbx.tasks.evolve_task import evolve_task
-
-CONFIG_KEY = b"hebbx.config"
 
 
 def run_evolve(controller: str, options: dict, generations: int, population: int,

@@ -181,8 +181,8 @@ def curves(
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from hebbx.cli.evolve_run import CONFIG_KEY
     from hebbx.figures import plot_learning_curves
+    from hebbx.genomes import CONFIG_KEY
 
     parts, counts = [], {}
     for run in runs:

@@ -40,12 +40,12 @@ _ARCH = re.compile(r"^d(\d+)w(\d+)$")
 
 def best_controller(store, profile: str, label: str):
     """(Controller, genome) of a method's stored best, or None if not evolved yet."""
-    from hebbx.spec import _Problem, parse_reference, resolve_reference
+    from hebbx.genomes import stored_genome
     from hebbx.tasks.swarm import controller_from
 
     try:
-        spec, genome, _ = resolve_reference(parse_reference(BEST[label]), profile, store)
-    except _Problem:
+        genome, spec = stored_genome(store, BEST[label], profile)
+    except ValueError:  # not evolved (or not finished) in this store yet
         return None
     if label in RATIO_TABLE:  # deployed as the specs deploy it (scalability.toml)
         spec = {**spec, "switch_interval_s": 0.0, **_derived_switch(store, profile, label)}

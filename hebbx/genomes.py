@@ -1,4 +1,5 @@
-"""Load a genome (and its controller spec) from a run folder, parquet file or genome file."""
+"""Genomes and their controllers from wherever hebbx keeps them: a store reference, a run
+folder or generations table of `hebbx evolve`, a .npy or .json genome file."""
 
 from __future__ import annotations
 
@@ -8,17 +9,21 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from hebbx.cli.evolve_run import CONFIG_KEY
+from hebbx.spec import Problem, parse_reference, resolve_reference
+from hebbx.store import Store
+
+# The parquet metadata key under which `hebbx evolve` keeps the run's config.
+CONFIG_KEY = b"hebbx.config"
 
 
 def load_genome(source: str, controller: str | None, profile: str = "default",
-                results: Path = Path("results")) -> tuple[np.ndarray, dict]:
+                results: str | Path | Store = Path("results")) -> tuple[np.ndarray, dict]:
     """(genome, controller spec). A generations table gives its best genome over all
     generations; its metadata names the controller. A store reference
     ("best:evolution/hebbian", "run:evolution/hebbian/3") is resolved in `results` under
     `profile`, exactly as retest specs resolve it."""
     if source.startswith(("best:", "run:")):
-        return _from_store(source, profile, results)
+        return stored_genome(results, source, profile)
     path = Path(source)
     if path.is_dir():
         path = path / "generations.parquet"
@@ -45,12 +50,13 @@ def load_genome(source: str, controller: str | None, profile: str = "default",
     return genome, spec
 
 
-def _from_store(reference: str, profile: str, results: Path) -> tuple[np.ndarray, dict]:
-    from hebbx.spec import _Problem, parse_reference, resolve_reference
-    from hebbx.store import Store
-
+def stored_genome(store: str | Path | Store, reference: str, profile: str = "default"
+                  ) -> tuple[np.ndarray, dict]:
+    """(genome, controller spec) of a store reference, as a retest spec resolves it.
+    Raises ValueError when the reference is malformed, missing or not finished."""
+    store = store if isinstance(store, Store) else Store(store)
     try:
-        spec, genome, _ = resolve_reference(parse_reference(reference), profile, Store(results))
-    except _Problem as problem:
+        spec, genome, _ = resolve_reference(parse_reference(reference), profile, store)
+    except Problem as problem:
         raise ValueError(problem.message) from None
     return np.asarray(genome, dtype=np.float64), spec

@@ -1,0 +1,304 @@
+"""The `[[analysis]]` step: a stored experiment's rows -> the statistics behind its tables.
+
+`analysis_data` gathers one analysis' samples (its jobs only; with `pool`, other experiments'
+too), `run_analysis` runs its tests (hebbx.stats) and says how to render them (hebbx.tables),
+`table_of` wraps both as an `ExperimentTable` that renders and writes itself.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from pydantic import ValidationError
+
+from hebbx.experiments import load_specs
+from hebbx.spec import AnalysisModel, build_plan
+from hebbx.stats import analyse_family, analyse_grid
+from hebbx.store import Store
+from hebbx.tables import (
+    TableFormat,
+    TableResult,
+    details_to_rich,
+    remove_tables,
+    to_latex,
+    to_markdown,
+    to_markdown_details,
+    to_rich,
+    write_details,
+    write_tables,
+)
+
+
+class AnalysisError(ValueError):
+    """A table that cannot be computed from what is stored (one line, naming the analysis)."""
+
+
+class UnknownExperiment(LookupError):
+    """A target that is neither a spec file nor an experiment stored in the profile."""
+
+
+def manifest_for(target: str | Path, profile: str, store: Store) -> dict:
+    """A spec path -> its current plan; an experiment name -> the plan stored with it.
+    Raises SpecError for a bad spec, UnknownExperiment for a name the store lacks."""
+    path = Path(target)
+    if str(target).endswith(".toml") or path.is_file():
+        spec = load_specs([path], profile)[0]
+        return build_plan(spec, profile, store).manifest()
+    manifest = store.read_plan(str(target), profile)
+    if manifest is None:
+        raise UnknownExperiment(f"{store.root}: {target}: no such experiment in profile "
+                                f"{profile!r} (run its spec first, or pass the spec file)")
+    return manifest
+
+
+_REDUCERS = {
+    "last": lambda v: v[-1], "max": max, "min": min,
+    "mean": lambda v: sum(v) / len(v),
+    "median": lambda v: sorted(v)[len(v) // 2] if len(v) % 2 else
+    (sorted(v)[len(v) // 2 - 1] + sorted(v)[len(v) // 2]) / 2,
+}
+
+
+_RUN_SUFFIX = re.compile(r"^(?P<method>.+)\.(?P<run>\d+)$")
+
+
+def _source_values(store, manifest: dict, analysis: dict, where: str, keys: tuple[str, str],
+                   sources: Sequence[str | None], wanted: dict[str, list[str]]):
+    """One experiment's stored rows -> ({(job_id, label0, label1): values}, jobs kept).
+    A null value is refused like NaN."""
+    exp, prof = manifest["experiment"], manifest["profile"]
+    jobs = {j["id"]: j for j in manifest["jobs"]}
+    axes = [a["name"] for a in manifest["axes"]]
+    for axis in wanted:
+        if axis not in axes:
+            raise AnalysisError(f"{where}: where.{axis}: not a matrix axis "
+                                f"({', '.join(axes)})")
+    keep = {i: j for i, j in jobs.items()
+            if all(j["point"][a] in allowed for a, allowed in wanted.items())}
+    table = store.read_table(exp, prof, analysis["table"], job_ids=list(keep))
+    if table is None:
+        raise AnalysisError(f"{where}: no stored rows in table {analysis['table']!r} yet")
+    if analysis["value"] not in table.column_names:
+        raise AnalysisError(f"{where}: value: table {analysis['table']!r} has no column "
+                            f"{analysis['value']!r} ({', '.join(table.column_names)})")
+    for key, src in zip(keys, sources, strict=True):
+        if src is not None and src not in axes and src not in table.column_names:
+            raise AnalysisError(f"{where}: {key}: {src!r} is neither a matrix axis "
+                                f"({', '.join(axes)}) nor a column of {analysis['table']!r}")
+    cols = table.to_pydict()
+    groups: dict[tuple[str, str, str], list[float]] = {}
+    nulls: dict[str, int] = {}
+    for i, job_id in enumerate(cols["job_id"]):
+        point = keep[job_id]["point"]
+        labels = []
+        for src in sources:
+            if src is None:
+                labels.append("all")
+            elif src in axes:
+                labels.append(point[src])
+            else:
+                labels.append(str(cols[src][i]))
+        value = cols[analysis["value"]][i]
+        if value is None:
+            nulls[job_id] = nulls.get(job_id, 0) + 1
+            continue
+        groups.setdefault((job_id, labels[0], labels[1]), []).append(float(value))
+    if nulls:
+        shown = ", ".join(f"{j} ({n})" for j, n in list(nulls.items())[:3])
+        raise AnalysisError(f"{where}: {sum(nulls.values())} null value(s) in column "
+                            f"{analysis['value']!r} of table {analysis['table']!r} (jobs: "
+                            f"{shown}{', ...' if len(nulls) > 3 else ''}); refused like NaN")
+    return groups, keep
+
+
+def analysis_data(store, manifest: dict, analysis: dict) -> tuple[dict[str, list], list[str]]:
+    """Long-form columns {"method"/"row", "condition"/"col", "value"} for one analysis,
+    from the store rows of the jobs in ``manifest`` only (and, with ``pool``, of the other
+    experiments it names, stored in the same profile); plus notes (missing jobs).
+
+    ``unit = "run"``: one value per job (per_job's reduction, the mean for "all"), each
+    method label without its run suffix ("text.0" -> "text") unless the experiment has a
+    run axis of its own (then its jobs are the runs)."""
+    exp, prof = manifest["experiment"], manifest["profile"]
+    where = f"{exp}[{prof}] analysis {analysis['name']!r}"
+    grid = analysis["type"] == "grid"
+    keys = ("row", "col") if grid else ("method", "condition")
+    by_run = analysis["unit"] == "run"
+    if analysis["pool"] is None:
+        parts = [(manifest, "", [analysis[k] for k in keys], analysis["where"], None, where)]
+    else:
+        parts = []
+        for i, entry in enumerate(analysis["pool"]):
+            name = entry["experiment"] or exp
+            other = manifest if name == exp else store.read_plan(name, prof)
+            at = f"{where}: pool[{i}]"
+            if other is None:
+                raise AnalysisError(f"{at}: experiment {name!r} has no stored plan in profile "
+                                    f"{prof!r} (run its spec first)")
+            parts.append((other, f"{name}/", [entry["method"] or analysis["method"],
+                                             entry["condition"]],
+                          entry["where"], entry["conditions"], at))
+    reduce = _REDUCERS.get(analysis["per_job"])
+    if by_run and reduce is None:
+        reduce = _REDUCERS["mean"]
+    out: dict[str, list] = {keys[0]: [], keys[1]: [], "value": []}
+    notes: list[str] = []
+    for part_manifest, prefix, sources, wanted, conditions, at in parts:
+        groups, keep = _source_values(store, part_manifest, analysis, at, keys, sources, wanted)
+        if conditions is not None:
+            seen = {b for _j, _a, b in groups}
+            missing = [c for c in conditions if c not in seen]
+            if missing:
+                raise AnalysisError(f"{at}: conditions {', '.join(missing)} not in the data "
+                                    f"({', '.join(sorted(seen))})")
+            groups = {k: v for k, v in groups.items() if k[2] in conditions}
+        strip = by_run and not any(a["replicate"] for a in part_manifest["axes"])
+        runs: dict[str, list[str]] = {}
+        # Plan order, so that rows and columns come out in the order of the matrix axes.
+        for (_job, a, b), values in sorted(groups.items(),
+                                           key=lambda kv: keep[kv[0][0]]["index"]):
+            if strip:
+                match = _RUN_SUFFIX.match(a)
+                if match is None:
+                    raise AnalysisError(f"{at}: unit = 'run': method label {a!r} has no run "
+                                        "suffix ('.N', as a 'run:EXP/LABEL/N' reference "
+                                        "gives) and the experiment has no run axis")
+                if a not in runs.setdefault(match["method"], []):
+                    runs[match["method"]].append(a)
+                a = match["method"]
+            for v in (values if reduce is None else [reduce(values)]):
+                out[keys[0]].append(a)
+                out[keys[1]].append(prefix + b)
+                out["value"].append(v)
+        if runs:
+            notes.append(f"{at}: unit = run: " + "; ".join(
+                f"{m} = {', '.join(labels)}" for m, labels in runs.items()))
+        stored = len({j for j, _, _ in groups})
+        axes = {a["name"] for a in part_manifest["axes"]}
+        expected = len(keep) if conditions is None or sources[1] not in axes else len(
+            [j for j in keep.values() if j["point"][sources[1]] in conditions])
+        if stored != expected:
+            notes.append(f"{at}: only {stored} of {expected} jobs are stored; the table is "
+                         "partial")
+    return out, notes
+
+
+def _normalised(analysis: dict) -> dict:
+    """A stored [[analysis]] (perhaps written by an older hebbx) with every key filled in."""
+    try:
+        return AnalysisModel.model_validate(analysis).model_dump()
+    except ValidationError as exc:
+        raise AnalysisError(f"analysis {analysis.get('name')!r}: {exc.errors()[0]['msg']}"
+                            ) from None
+
+
+def run_analysis(store, manifest: dict, analysis: dict):
+    """-> (TableResult, TableFormat, notes) for one [[analysis]] of a stored experiment."""
+    analysis = _normalised(analysis)
+    data, notes = analysis_data(store, manifest, analysis)
+    name = analysis["title"] or analysis["name"]
+    common = dict(higher_is_better=analysis["higher_is_better"], alpha=analysis["alpha"],
+                  correction=analysis["correction"], confidence=analysis["confidence"],
+                  alternative=analysis["alternative"], test=analysis["test"], name=name)
+    try:
+        if analysis["type"] == "grid":
+            result = analyse_grid(data, row_col="row", col_col="col", rows=analysis["rows"],
+                                  cols=analysis["cols"], scope=analysis["scope"],
+                                  family_size=analysis["family_size"], **common)
+        else:
+            result = analyse_family(
+                data, reference=analysis["reference"], methods=analysis["methods"],
+                conditions=analysis["conditions"], others=analysis["others"],
+                families=analysis["families"], family_size=analysis["family_size"],
+                best_family_size=analysis["best_family_size"],
+                aggregate_conditions=analysis["aggregate"],
+                aggregate_family_size=analysis["aggregate_family_size"],
+                aggregate_best_family_size=analysis["aggregate_best_family_size"],
+                family_rule=analysis["family_rule"], **common)
+    except ValueError as exc:
+        raise AnalysisError(f"{manifest['experiment']}[{manifest['profile']}] analysis "
+                            f"{analysis['name']!r}: {exc}") from None
+    fmt = TableFormat(decimals=analysis["decimals"], method_labels=analysis["method_labels"],
+                      condition_labels=analysis["condition_labels"],
+                      aggregate_label=analysis["aggregate_label"],
+                      show_std=analysis["show_std"], unit=_unit_word(analysis))
+    return result, fmt, notes + list(result.notes)
+
+
+def _unit_word(analysis: dict) -> str:
+    """What one sample of the table is, for its footnote."""
+    if analysis["unit"] == "run":
+        how = "mean" if analysis["per_job"] == "all" else analysis["per_job"]
+        return f"runs (each the {how} of its job's {analysis['table']})"
+    if analysis["per_job"] != "all":
+        return f"jobs ({analysis['per_job']} of each job's {analysis['table']})"
+    return "trials" if analysis["table"] == "trials" else f"rows of {analysis['table']}"
+
+
+def analyses_of(targets: Sequence[str | Path], profile: str, store: Store,
+                only: str | None = None) -> list[tuple[dict, dict]]:
+    """(manifest, [[analysis]] table) pairs of the targets (spec files or experiment names;
+    none: every experiment stored in ``profile``), only the analysis named ``only`` if given.
+    Raises UnknownExperiment when there is none."""
+    if targets:
+        manifests = [manifest_for(t, profile, store) for t in targets]
+    else:
+        manifests = [m for e, p in store.experiments() if p == profile
+                     and (m := store.read_plan(e, p)) is not None]
+    found = [(manifest, analysis) for manifest in manifests
+             for analysis in manifest.get("analysis", [])
+             if only is None or analysis["name"] == only]
+    if not found:
+        what = f"analysis {only!r}" if only else "[[analysis]] tables"
+        raise UnknownExperiment(f"{store.root}: no {what} in "
+                                f"{', '.join(map(str, targets)) or 'profile ' + repr(profile)}")
+    return found
+
+
+@dataclass(frozen=True)
+class ExperimentTable:
+    """One [[analysis]] of one stored experiment, computed: its tests, its rendering
+    and the notes (a partial table, the runs pooled) that belong beside it."""
+
+    experiment: str
+    profile: str
+    name: str  # the analysis' name, the stem of its files
+    result: TableResult
+    format: TableFormat
+    notes: tuple[str, ...]
+
+    def to_markdown(self) -> str:
+        return to_markdown(self.result, self.format)
+
+    def to_latex(self) -> str:
+        return to_latex(self.result, self.format)
+
+    def details_markdown(self) -> str:
+        """Every cell's n, mean, std and CI, and every test behind the marks."""
+        return to_markdown_details(self.result, self.format)
+
+    def to_rich(self):
+        return to_rich(self.result, self.format)
+
+    def details_rich(self) -> list:
+        return details_to_rich(self.result, self.format)
+
+    def write(self, out_dir: str | Path) -> list[Path]:
+        """<name>.md, .tex, .details.md, .details.tex in out_dir, each written atomically."""
+        return [*write_tables(self.result, out_dir, self.name, self.format),
+                *write_details(self.result, out_dir, self.name, self.format)]
+
+
+def table_of(store: Store, manifest: dict, analysis: dict) -> ExperimentTable:
+    """Compute one [[analysis]] of a stored experiment. Raises AnalysisError."""
+    result, fmt, notes = run_analysis(store, manifest, analysis)
+    return ExperimentTable(manifest["experiment"], manifest["profile"], analysis["name"],
+                           result, fmt, tuple(notes))
+
+
+def remove_stale(out_dir: str | Path, name: str) -> list[Path]:
+    """The files of a table that can no longer be computed (never left behind stale)."""
+    return remove_tables(out_dir, name)
