@@ -8,6 +8,8 @@ from typer.testing import CliRunner
 
 import hebbx.runner
 import hebbx.spec
+import hebbx.spec.identity
+import hebbx.spec.plan
 import hebbx.store
 from hebbx.cli import app
 from hebbx.spec import build_plan, load_spec
@@ -37,7 +39,8 @@ def test_a_version_1_store_plans_and_keeps_its_files(tmp_path: Path, monkeypatch
     current = hebbx.store.SCHEMA_VERSION
     assert current >= 2
     with monkeypatch.context() as m:  # what hebbx 0.1 (schema 1) wrote
-        for module in (hebbx.store, hebbx.spec, hebbx.runner):
+        # every module that stamps the schema version (job ids, plan.json, metadata rows)
+        for module in (hebbx.store, hebbx.spec.identity, hebbx.spec.plan, hebbx.runner):
             m.setattr(module, "SCHEMA_VERSION", 1)
         res = runner.invoke(app, ["run", str(spec_path), "--results", str(results), "-j", "0"])
         assert res.exit_code == 0, res.output
@@ -66,6 +69,6 @@ def test_a_version_1_store_plans_and_keeps_its_files(tmp_path: Path, monkeypatch
 def test_the_schema_version_is_part_of_every_job_id():
     a = hebbx.spec.job_id("retest", {"x": 1}, 1, [0])
     with pytest.MonkeyPatch.context() as m:
-        m.setattr(hebbx.spec, "SCHEMA_VERSION", 1)
+        m.setattr(hebbx.spec.identity, "SCHEMA_VERSION", 1)
         b = hebbx.spec.job_id("retest", {"x": 1}, 1, [0])
     assert a != b

@@ -1,18 +1,13 @@
-"""The `hebbx` command line. Each submodule registers its commands on `app`."""
-
-import typer
-
-app = typer.Typer(
-    help="hebbx: evolve Hebbian swarm controllers, run the paper's experiments, get its tables.",
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-)
+"""The `hebbx` command line. Each submodule registers its commands on `app`; each command is
+argument checks, one library call (hebbx.api and the modules under it) and printing."""
 
 # Command modules register themselves on import (help lists them in this order).
-from hebbx.cli import (  # noqa: E402,F401
+from hebbx.cli import (  # noqa: F401
     core_commands,
     figure_commands,
     paper_commands,
     run_commands,
 )
+from hebbx.cli.app import app
+
+__all__ = ["app"]

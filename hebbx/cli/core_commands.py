@@ -9,12 +9,8 @@ from typing import Annotated
 
 import typer
 
-from hebbx.cli import app
-
-
-def _fail(message: str) -> None:
-    typer.echo(f"error: {message}", err=True)
-    raise typer.Exit(2)
+from hebbx.cli import checks
+from hebbx.cli.app import app
 
 
 @app.command(epilog="Example: hebbx evolve --controller hebbian --generations 5 "
@@ -39,7 +35,6 @@ def evolve(
     RESULTS/adhoc/evolve/<controller>-<arena>-s<seed>/generations.parquet and resumes from
     its checkpoint if interrupted.
     """
-    from hebbx.cli import checks
     from hebbx.cli.evolve_run import run_evolve
 
     checks.seed(seed)
@@ -51,7 +46,7 @@ def evolve(
         run_evolve(controller, options, generations, population, swarm_size, repeats, arena,
                    trial_s, seed, out)
     except ValueError as exc:
-        _fail(str(exc))
+        checks.fail(f"error: {exc}")
 
 
 @app.command(epilog="Example: hebbx simulate best:evolution/hebbian --profile ci "
@@ -78,7 +73,6 @@ def simulate(
     """Retest a controller: fitness of `reps` fresh trials in an arena."""
     import numpy as np
 
-    from hebbx.cli import checks
     from hebbx.tasks.swarm import trial_fitness
 
     checks.seed(seed)

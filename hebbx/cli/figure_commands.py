@@ -12,7 +12,8 @@ from typing import Annotated
 
 import typer
 
-from hebbx.cli import app
+from hebbx.cli import checks
+from hebbx.cli.app import app
 
 figures_app = typer.Typer(help="Draw the paper's figures (PNG and PDF).", no_args_is_help=True)
 app.add_typer(figures_app, name="figures")
@@ -26,11 +27,6 @@ ControllerOpt = Annotated[str | None, typer.Option(
     help="Controller kind; read from the run's metadata when omitted.")]
 
 
-def _fail(message: str) -> None:
-    typer.echo(f"error: {message}", err=True)
-    raise typer.Exit(2)
-
-
 ProfileOpt = Annotated[str, typer.Option("--profile", "-p",
                                           help="Store profile for best:/run: sources.")]
 ResultsOpt = Annotated[Path, typer.Option(help="The results store for best:/run: sources.")]
@@ -38,14 +34,10 @@ ResultsOpt = Annotated[Path, typer.Option(help="The results store for best:/run:
 
 def _load(source: str, controller: str | None, profile: str = "default",
           results: Path = Path("results")):
-    from hebbx.cli import checks
-
     return checks.load(source, controller, profile, results)
 
 
 def _world(arena: str, trial_s: float, switch_s: float | None):
-    from hebbx.cli import checks
-
     checks.seconds(trial_s, "--trial-s")
     checks.seconds(switch_s, "--switch-s")
     spec: dict = {"arena": arena, "trial_s": trial_s}
@@ -142,10 +134,11 @@ def dynamics(
 
     genome, ctrl = _load(source, controller, profile, results)
     if not ctrl.plastic:
-        _fail(f"{source}: weight dynamics need a plastic (Hebbian) controller, "
-              f"got {ctrl.kind!r}")
+        checks.fail(f"error: {source}: weight dynamics need a plastic (Hebbian) controller, "
+                    f"got {ctrl.kind!r}")
     if not 0 < switch_s < trial_s:
-        _fail(f"--switch-s: must lie inside the trial (0, {trial_s:g}), got {switch_s:g}")
+        checks.fail(f"error: --switch-s: must lie inside the trial (0, {trial_s:g}), "
+                    f"got {switch_s:g}")
     trials = []
     for arena, switch in (("circular", None), ("dynamic", switch_s)):
         cfg = _world(arena, trial_s, switch)
@@ -188,13 +181,13 @@ def curves(
     for run in runs:
         path = run / "generations.parquet" if run.is_dir() else run
         if not path.exists():
-            _fail(f"no such file {path}")
+            checks.fail(f"error: no such file {path}")
         try:
             table = pq.read_table(path)
             meta = json.loads((table.schema.metadata or {}).get(CONFIG_KEY, b"{}"))
             column = table.column(value)
         except (OSError, ValueError, KeyError, pa.ArrowException) as exc:
-            _fail(f"{path}: {exc}")
+            checks.fail(f"error: {path}: {exc}")
         method = _run_label(meta, path)
         counts[method] = counts.get(method, 0) + 1
         parts.append(pa.table({
@@ -221,7 +214,6 @@ def replay(
     out: Annotated[Path, typer.Option(help="GIF file to write.")] = Path("trial.gif"),
 ) -> None:
     """An animated GIF of one trial: robots with heading ticks over the light map."""
-    from hebbx.cli import checks
     from hebbx.figures import animate_trial
     from hebbx.figures.common import method_label
     from hebbx.tasks.swarm import record_trial

@@ -7,7 +7,8 @@ from typing import Annotated
 
 import typer
 
-from hebbx.cli import app
+from hebbx.cli import checks
+from hebbx.cli.app import app
 from hebbx.cli.figure_commands import figures_app
 
 
@@ -24,8 +25,6 @@ def paper(
 ) -> None:
     """Learning curves, architecture grid, trajectories of the best controllers, weight
     dynamics, light maps, reality-gap bars and MARL curves, from the stored experiments."""
-    from hebbx.cli import checks
-
     checks.seconds(trial_s, "--trial-s")
     checks.out_dir(out)
     checks.stored_profile(results, profile)  # else only figures of nothing get drawn
@@ -48,8 +47,6 @@ def report(
         help="Rewrite this file's paper-vs-hebbx section (else print it).")] = None,
 ) -> None:
     """The paper's swarm tables beside hebbx's numbers from the store, for the README."""
-    from hebbx.cli import checks
-
     checks.stored_profile(results, profile)  # else a table of dashes would be written
     from hebbx.report import PAPER_VALUES, paper_vs_hebbx, update_readme
     from hebbx.store import Store
@@ -79,8 +76,6 @@ def study(
 ) -> None:
     """The reproduction study per arm: F(20), F(100), F(100)/F(20) and blind - sighted at 100
     robots, each run's best controller as the unit, tested against the reference arm."""
-    from hebbx.cli import checks
-
     checks.stored_profile(results, profile)
     from hebbx.store import Store
     from hebbx.study import summary_markdown

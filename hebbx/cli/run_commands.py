@@ -15,7 +15,8 @@ from typing import Annotated, Any, NoReturn
 
 import typer
 
-from hebbx.cli import app, checks
+from hebbx.cli import checks
+from hebbx.cli.app import app
 
 RESULTS_HELP = "The results store (a directory)."
 ProfileOpt = Annotated[str, typer.Option("--profile", "-p", help="Profile to use: a "

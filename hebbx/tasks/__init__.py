@@ -5,11 +5,17 @@ SeedSequence that the runner derives from the experiment seed and the job's posi
 matrix, and a JobContext. It returns named pyarrow Tables (e.g. "generations", "trials"),
 which the store writes atomically. Long tasks checkpoint into `ctx.checkpoint_dir` and resume
 from it, so a killed job ends with the numbers an uninterrupted one gives.
+
+A task registers itself and its config schema in one call, beside its function:
+``@register("retest", schema=ConfigSchema(validate, shorthands, cost=...))``. The spec layer
+(hebbx.spec) validates every job's config once with that schema and gives the task the
+canonical result. This module imports no other part of hebbx, so that task modules may use
+the spec layer's helpers without an import circle.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,21 +36,43 @@ class JobContext:
 
 Task = Callable[[dict, np.random.SeedSequence, JobContext], dict[str, pa.Table]]
 
+
+@dataclass(frozen=True)
+class ConfigSchema:
+    """How the spec layer checks and canonicalises one task kind's job config."""
+
+    # raises hebbx.spec.Problem(key path, message); returns the canonical config
+    validate: Callable[[dict], dict]
+    shorthands: Mapping[str, Callable[[str], dict]] = field(default_factory=dict)
+    cost: Callable[[dict], float] | None = None  # for `hebbx plan`; None: 1 per job
+    references: bool = False  # may its controller be "best:..." / "run:..."?
+    cost_unit: str = "cost units"
+
+
+# The registry: kind -> task function, and kind -> its config schema (kinds registered
+# without one take any JSON-able config as it is). Only `register` writes them.
 TASKS: dict[str, Task] = {}
+SCHEMAS: dict[str, ConfigSchema] = {}
 
 
-def register(kind: str) -> Callable[[Task], Task]:
+def register(kind: str, schema: ConfigSchema | None = None) -> Callable[[Task], Task]:
     def deco(fn: Task) -> Task:
         TASKS[kind] = fn
+        if schema is not None:
+            SCHEMAS[kind] = schema
         return fn
 
     return deco
 
 
-def get_task(kind: str) -> Task:
-    # Import the task modules lazily so `hebbx --help` stays fast.
+def load_builtin() -> None:
+    """Import hebbx's own task modules (they register on import); lazily, so that
+    `hebbx --help` stays fast."""
     from hebbx.tasks import evolve_task, marl_task, retest_task  # noqa: F401
 
+
+def get_task(kind: str) -> Task:
+    load_builtin()
     if kind not in TASKS:
         raise ValueError(f"kind: unknown task kind {kind!r} (known: {sorted(TASKS)})")
     return TASKS[kind]

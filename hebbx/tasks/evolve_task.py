@@ -2,13 +2,20 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pyarrow as pa
+from pydantic import Field, ValidationError
 
 from hebbx.evolve import CMAConfig, run_cmaes
 from hebbx.seeding import child
-from hebbx.tasks import JobContext, register
+from hebbx.spec.errors import from_pydantic
+from hebbx.spec.models import Strict
+from hebbx.spec.schemas import nested
+from hebbx.tasks import ConfigSchema, JobContext, register
 from hebbx.tasks.swarm import controller_from, evaluate, world_from
+from hebbx.tasks.swarm_config import SHORTHANDS, check_controller, check_world, n_steps
 
 GENERATION_SCHEMA = pa.schema([
     ("generation", pa.int64()), ("best", pa.float64()), ("median", pa.float64()),
@@ -18,6 +25,35 @@ GENERATION_SCHEMA = pa.schema([
 ])
 
 
+class EvolveConfig(Strict):
+    controller: dict[str, Any]
+    world: dict[str, Any] = {"arena": "circular"}
+    swarm_size: int = Field(20, ge=1)
+    repeats: int = Field(3, ge=1)
+    population: int = Field(30, ge=2)
+    generations: int = Field(100, ge=1)
+    sigma0: float = Field(1.0, gt=0, allow_inf_nan=False)
+    separable: bool = False  # diagonal CMA-ES, for genomes of thousands of dimensions
+
+
+
+def validate_evolve(config: dict) -> dict:
+    try:
+        out = EvolveConfig.model_validate(config).model_dump()
+    except ValidationError as exc:
+        raise from_pydantic(exc) from None
+    out["controller"] = nested("controller", lambda v: check_controller(v, False),
+                                out["controller"])
+    out["world"] = nested("world", check_world, out["world"])
+    return out
+
+
+SCHEMA = ConfigSchema(
+    validate_evolve, SHORTHANDS,
+    cost=lambda c: float(c["population"] * c["generations"] * c["repeats"] * c["swarm_size"]
+                         * n_steps(c["world"])), cost_unit="robot-steps")
+
+
 def cma_config(config: dict) -> CMAConfig:
     return CMAConfig(population=int(config.get("population", 30)),
                      generations=int(config.get("generations", 100)),
@@ -25,7 +61,7 @@ def cma_config(config: dict) -> CMAConfig:
                      separable=bool(config.get("separable", False)))
 
 
-@register("evolve")
+@register("evolve", schema=SCHEMA)
 def evolve_task(config: dict, seed: np.random.SeedSequence, ctx: JobContext,
                 stop_after: int | None = None) -> dict[str, pa.Table]:
     controller = controller_from(config["controller"])

@@ -69,7 +69,8 @@ import pyarrow as pa
 from hebbx.atomic import atomic_write_text
 from hebbx.evolve import CMAConfig, Generation, run_cmaes
 from hebbx.seeding import child
-from hebbx.tasks import JobContext, register
+from hebbx.spec.errors import Problem
+from hebbx.tasks import ConfigSchema, JobContext, register
 
 ENVS = ("multiwalker", "waterworld")
 EVOLVED = ("hebbian", "baseline")
@@ -226,37 +227,24 @@ def _marl_config(method: str, table: dict):
     return MARLConfig(algorithm=method, **kw)
 
 
-def _register_schema() -> None:
-    """Let specs of kind "marl" canonicalise through ``validate_config`` (job ids), the way
-    docs/spec-format.md says a plugin registers a config schema."""
+def _validate(config: dict) -> dict:
+    """validate_config for the spec layer: its ``key: problem`` at that key."""
     try:
-        from hebbx import spec
-    except ImportError:  # the spec layer is optional for running the task directly
-        return
-    schema_cls = getattr(spec, "ConfigSchema", None)
-    problem = getattr(spec, "_Problem", None)
-    registry = getattr(spec, "CONFIG_SCHEMAS", None)
-    if schema_cls is None or problem is None or registry is None:
-        return
+        return validate_config(config)
+    except ValueError as exc:
+        head, sep, rest = str(exc).partition(": ")
+        key = tuple(head.split(".")) if sep and head else ()
+        raise Problem(key, rest if sep else str(exc)) from None
 
-    def validate(config: dict) -> dict:
-        try:
-            return validate_config(config)
-        except ValueError as exc:
-            head, sep, rest = str(exc).partition(": ")
-            key = tuple(head.split(".")) if sep and head else ()
-            raise problem(key, rest if sep else str(exc)) from None
 
-    options: dict[str, Any] = {"cost": lambda c: float(c["budget_steps"])}
-    if "cost_unit" in {f.name for f in dataclasses.fields(schema_cls)}:
-        options["cost_unit"] = "env steps"
-    registry["marl"] = schema_cls(validate, **options)
+SCHEMA = ConfigSchema(_validate, cost=lambda c: float(c["budget_steps"]),
+                      cost_unit="env steps")
 
 
 # ----------------------------------------------------------------------------- task
 
 
-@register("marl")
+@register("marl", schema=SCHEMA)
 def marl_task(config: dict, seed: np.random.SeedSequence, ctx: JobContext) -> dict[str, pa.Table]:
     """Run one marl job (see the module docstring for config, tables and checkpoints)."""
     from hebbx.marl.envs import env_metadata
@@ -440,5 +428,3 @@ def _rl_param_count(cfg, n_agents: int, obs_dim: int, act_dim: int) -> int:
     critic = mlp([n_agents * (obs_dim + act_dim), *cfg.critic_hidden, 1])
     return n_agents * (actor + (2 if cfg.algorithm == "matd3" else 1) * critic)
 
-
-_register_schema()

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+from typing import Any
+
 import numpy as np
 
 from hebbx.control.registry import Controller, make_controller
@@ -58,9 +61,16 @@ def world_from(spec: dict) -> WorldConfig:
     for key in ("light_centre", "switch_centre"):
         if key in spec and spec[key] is not None:
             spec[key] = tuple(spec[key])
-    from hebbx.spec import world_problem
-
     world = preset(arena, world_preset, **spec)
     if (problem := world_problem(world)) is not None:
         raise ValueError(f"trial_s: {problem}")
     return world
+
+
+def world_problem(world: Any) -> str | None:
+    """Why a WorldConfig cannot make a trial (infinite, or shorter than one step), or None."""
+    if not math.isfinite(world.trial_s) or not math.isfinite(world.dt):
+        return f"must be a finite number of seconds, got {world.trial_s}"
+    if world.n_steps < 1:
+        return f"{world.trial_s} s is shorter than one control step ({world.dt} s)"
+    return None

@@ -1,0 +1,168 @@
+"""The plan: a spec's jobs in one profile, each with its config (references resolved
+against the store), its seed (experiment seed + spawn key = the job's position in the
+matrix, so seeds never depend on scheduling or workers) and its content-addressed id."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hebbx import switching
+from hebbx.spec.errors import Problem
+from hebbx.spec.expansion import expand, merge, origin_of
+from hebbx.spec.identity import job_id
+from hebbx.spec.models import DEFAULT_PROFILE, Axis, Spec
+from hebbx.spec.references import parse_reference, resolve_reference
+from hebbx.spec.schemas import schema_for
+from hebbx.store import SCHEMA_VERSION, Store
+from hebbx.tasks import ConfigSchema
+
+
+@dataclass(frozen=True)
+class Job:
+    experiment: str
+    profile: str
+    kind: str
+    index: int  # position in the plan's job list (axis order, first axis outermost)
+    position: tuple[int, ...]  # index of its value along each axis
+    point: tuple[tuple[str, str], ...]  # (axis, label) in axis order
+    config: dict
+    entropy: int
+    spawn_key: tuple[int, ...]
+    id: str
+    sources: dict = field(default_factory=dict)  # resolved references, by config key
+
+    @property
+    def labels(self) -> dict[str, str]:
+        return dict(self.point)
+
+    def seed_sequence(self) -> np.random.SeedSequence:
+        return np.random.SeedSequence(self.entropy, spawn_key=self.spawn_key)
+
+    def describe(self) -> str:
+        return " ".join(f"{a}={lab}" for a, lab in self.point) or self.id
+
+
+@dataclass(frozen=True)
+class Plan:
+    spec: Spec
+    profile: str
+    axes: tuple[Axis, ...]
+    jobs: tuple[Job, ...]
+
+    def manifest(self) -> dict:
+        """What the store keeps in plan.json: enough to list, reference and analyse."""
+        return {
+            "experiment": self.spec.name, "profile": self.profile, "kind": self.spec.kind,
+            "schema_version": SCHEMA_VERSION, "spec_path": str(self.spec.path),
+            "spec_hash": self.spec.spec_hash, "seed": self.spec.seed,
+            "axes": [{"name": a.name, "labels": list(a.labels), "replicate": a.replicate}
+                     for a in self.axes],
+            "analysis": [a.model_dump() for a in self.spec.analyses],
+            "jobs": [{"id": j.id, "index": j.index, "position": list(j.position),
+                      "point": j.labels, "config": j.config} for j in self.jobs],
+        }
+
+    def resolved_only(self) -> tuple[Plan, int]:
+        """This plan without the jobs whose references do not resolve yet (strict=False
+        plans give them an empty id), and how many those were."""
+        jobs = tuple(j for j in self.jobs if j.id)
+        return dataclasses.replace(self, jobs=jobs), len(self.jobs) - len(jobs)
+
+    def cost(self, job: Job) -> float:
+        fn = schema_for(job.kind).cost
+        return fn(job.config) if fn is not None else 1.0
+
+    @property
+    def cost_unit(self) -> str:
+        schema = schema_for(self.spec.kind)
+        return schema.cost_unit if schema.cost is not None else "jobs"
+
+
+def references(spec: Spec, profile: str) -> set[str]:
+    """Experiments this spec's jobs reference (for ordering several specs)."""
+    found = set()
+    for draft in expand(spec, profile).drafts:
+        ref = draft.config.get("controller", {})
+        if isinstance(ref, dict) and "ref" in ref:
+            found.add(parse_reference(ref["ref"]).experiment)
+        if isinstance(ref, dict) and isinstance(ref.get("switch_probs"), str):
+            found.add(switching.parse(ref["switch_probs"]))
+    return found
+
+
+
+def _resolve_switch_table(config: dict, profile: str, store: Store | None,
+                          schema: ConfigSchema) -> tuple[dict, dict | None]:
+    """A controller's `switch_probs = "from:EXP"` -> the probabilities and green set derived
+    from that ratio experiment's stored trials (hebbx.switching)."""
+    ctrl = config.get("controller")
+    if not (isinstance(ctrl, dict) and isinstance(ctrl.get("switch_probs"), str)):
+        return config, None
+    from hebbx.control.registry import Controller
+
+    if store is None:
+        raise Problem(("controller", "switch_probs"), "a switch table needs a store")
+    thresholds = tuple(ctrl.get("switch_thresholds", Controller.switch_thresholds))
+    try:
+        probs, green, record = switching.from_store(store, switching.parse(ctrl["switch_probs"]),
+                                                    profile, thresholds)
+    except switching.SwitchTableError as exc:
+        raise Problem(("controller", "switch_probs"), str(exc)) from None
+    config = dict(config, controller=dict(ctrl, switch_probs=list(probs), green_set=green))
+    return schema.validate(config), record
+
+
+def build_plan(spec: Spec, profile: str = DEFAULT_PROFILE, store: Store | None = None,
+               strict: bool = True) -> Plan:
+    """The jobs of ``spec`` in ``profile``, references resolved against ``store``.
+
+    With ``strict=False`` a job whose reference cannot be resolved yet gets an empty id and
+    ``sources["unresolved"]`` says why (for `hebbx plan`); `hebbx run` is strict."""
+    expanded = expand(spec, profile)
+    schema = schema_for(spec.kind)
+    cache: dict[str, tuple[dict, list, dict]] = {}
+    jobs = []
+    for d in expanded.drafts:
+        config, sources = d.config, {}
+        ctrl = config.get("controller")
+        if schema.references and isinstance(ctrl, dict) and "ref" in ctrl:
+            try:
+                ref = parse_reference(ctrl["ref"])
+                if store is None:
+                    raise Problem(("controller",), f"reference {ref.text!r} needs a store")
+                if ref.text not in cache:
+                    try:
+                        cache[ref.text] = resolve_reference(ref, profile, store)
+                    except Problem as p:
+                        raise Problem(("controller", *p.key), p.message) from None
+                controller, genome, record = cache[ref.text]
+                overrides = {k: v for k, v in ctrl.items() if k != "ref"}
+                config = dict(config, controller=merge(controller, overrides), genome=genome)
+                config = schema.validate(config)
+            except Problem as p:
+                key = origin_of(p.key, d, expanded.axes, profile, expanded.overrides)
+                if strict:
+                    raise spec.error(key, p.message) from None
+                jobs.append(Job(spec.name, profile, spec.kind, d.index, d.position, d.point,
+                                config, spec.seed, d.position, "", {"unresolved": p.message}))
+                continue
+            sources = {"controller": record}
+        try:
+            config, table_record = _resolve_switch_table(config, profile, store, schema)
+        except Problem as p:
+            key = origin_of(p.key, d, expanded.axes, profile, expanded.overrides)
+            if strict:
+                raise spec.error(key, p.message) from None
+            jobs.append(Job(spec.name, profile, spec.kind, d.index, d.position, d.point,
+                            config, spec.seed, d.position, "", {"unresolved": p.message}))
+            continue
+        if table_record is not None:
+            sources = {**sources, "switch_probs": table_record}
+        entropy, spawn_key = spec.seed, d.position
+        jobs.append(Job(spec.name, profile, spec.kind, d.index, d.position, d.point, config,
+                        entropy, spawn_key, job_id(spec.kind, config, entropy, spawn_key),
+                        sources))
+    return Plan(spec, profile, expanded.axes, tuple(jobs))
