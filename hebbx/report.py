@@ -15,7 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
+from hebbx.atomic import atomic_write_text
 from hebbx.stats import describe
+from hebbx.tables import markdown_table, md_escape
 
 PAPER_VALUES = Path(__file__).with_name("paper_values.toml")
 START = "<!-- paper-vs-hebbx:start -->"
@@ -45,11 +47,10 @@ def paper_vs_hebbx(store, profile: str, values_file: Path) -> str:
         data, meta = _cells(store, table["experiment"], profile, table["condition_axis"])
         lines.append(f"**{name.capitalize()}** (paper | hebbx, mean ± std, N per cell)")
         lines.append("")
-        header = ["method"] + table["conditions"]
-        lines.append("| " + " | ".join(header) + " |")
-        lines.append("|" + "---|" * len(header))
+        header = [md_escape(h) for h in ["method", *table["conditions"]]]
+        rows = []
         for method, cells in table["values"].items():
-            row = [LABELS.get(method, method)]
+            row = [md_escape(LABELS.get(method, method))]
             for cond, (mean, std) in zip(table["conditions"], cells, strict=True):
                 ours = "not run"
                 if data is not None:
@@ -58,8 +59,8 @@ def paper_vs_hebbx(store, profile: str, values_file: Path) -> str:
                         s = describe(data[2][sel])
                         ours = f"{s.mean:.2f} ± {s.std:.3f} (N={s.n})"
                 row.append(f"{mean:.2f} ± {std:.3f} \\| {ours}")
-            lines.append("| " + " | ".join(row) + " |")
-        lines.append("")
+            rows.append(row)
+        lines += [*markdown_table(header, rows), ""]
         for rec in meta or []:
             if rec.get("status") == "ok":
                 hosts.add(rec.get("worker_host") or rec.get("host") or "?")
@@ -78,6 +79,4 @@ def update_readme(readme: Path, text: str) -> None:
         raise ValueError(f"{readme}: markers {START} ... {END} not found")
     head, rest = body.split(START, 1)
     _, tail = rest.split(END, 1)
-    tmp = readme.with_suffix(".tmp")
-    tmp.write_text(f"{head}{START}\n{text}\n{END}{tail}")
-    tmp.replace(readme)
+    atomic_write_text(readme, f"{head}{START}\n{text}\n{END}{tail}")

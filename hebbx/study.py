@@ -16,6 +16,7 @@ from collections import defaultdict
 import numpy as np
 
 from hebbx.stats import compare
+from hebbx.tables import markdown_table, md_escape
 
 AXES = ("variant", "swarm_size", "world")  # the retest spec's run, size and sight axes
 
@@ -67,9 +68,10 @@ def summary_markdown(store, experiment: str, profile: str, reference: str = "tex
     100 (mean ± sd over runs), each run's ratio, and Welch p against the reference arm."""
     runs = per_run_values(store, experiment, profile, axes=axes)
     ref = runs.get(reference)
-    lines = ["| arm | runs | F(20) | F(100) | F(100)/F(20) | per run | blind - sighted (100) |"
-             " p ratio vs ref (Welch) | p blind gain vs ref (Welch) | Hedges' g ratio [95% CI] |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    header = ["arm", "runs", "F(20)", "F(100)", "F(100)/F(20)", "per run",
+              "blind - sighted (100)", "p ratio vs ref (Welch)", "p blind gain vs ref (Welch)",
+              "Hedges' g ratio [95% CI]"]
+    rows = []
     for arm, by_run in runs.items():
         vals = {k: [r[k] for r in by_run.values()] for k in ("F20", "F100", "ratio",
                                                            "blind_gain")}
@@ -81,10 +83,10 @@ def summary_markdown(store, experiment: str, profile: str, reference: str = "tex
             g_text = (f"{ratio.hedges_g:.2f} [{ratio.g_ci_low:.2f}, {ratio.g_ci_high:.2f}]"
                       if math.isfinite(ratio.hedges_g) else "-")
         each = ", ".join(f"{r['ratio']:.2f}" for r in by_run.values())
-        lines.append(f"| {arm} | {len(by_run)} | {_fmt(vals['F20'])} | {_fmt(vals['F100'])} "
-                     f"| {_fmt(vals['ratio'])} | {each} | {_fmt(vals['blind_gain'])} "
-                     f"| {p_ratio} | {p_gain} | {g_text} |")
-    lines.append("")
+        rows.append([md_escape(arm), str(len(by_run)), _fmt(vals["F20"]), _fmt(vals["F100"]),
+                     _fmt(vals["ratio"]), each, _fmt(vals["blind_gain"]), p_ratio, p_gain,
+                     g_text])
+    lines = [*markdown_table(header, rows), ""]
     lines.append(f"Mean ± sd over runs (each run: the mean of its trials per cell); p: "
                  f"Welch's two-sided t-test of the per-run values against arm "
                  f"{reference!r}, uncorrected (n = runs).")

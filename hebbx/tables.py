@@ -292,11 +292,10 @@ def to_markdown_details(result: TableResult, fmt: TableFormat | None = None) -> 
     """The details (cells and every test) as Markdown tables, each under its title."""
     out = []
     for sec in detail_sections(result, fmt):
-        out += [f"**{_md_escape(sec.title)}**", "",
-                "| " + " | ".join(_md_escape(h) for h in sec.header) + " |",
-                "|" + "|".join(":---" if i < 2 else "---:" for i in range(len(sec.header)))
-                + "|"]
-        out += ["| " + " | ".join(_md_escape(v) for v in row) + " |" for row in sec.rows]
+        out += [f"**{_md_escape(sec.title)}**", ""]
+        out += markdown_table([_md_escape(h) for h in sec.header],
+                              [[_md_escape(v) for v in row] for row in sec.rows],
+                              [":---" if i < 2 else "---:" for i in range(len(sec.header))])
         out.append("")
     return "\n".join(out)
 
@@ -365,11 +364,25 @@ def details_to_rich(result: TableResult, fmt: TableFormat | None = None) -> list
 # ----------------------------------------------------------------------------- markdown
 
 
-def _md_escape(text: str) -> str:
+def md_escape(text: str) -> str:
+    """Plain text as Markdown that shows it as written (in a table cell too)."""
     out = text.replace("\\", "\\\\")
     for ch in "|*_`":
         out = out.replace(ch, "\\" + ch)
     return out
+
+
+_md_escape = md_escape
+
+
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]],
+                   align: Sequence[str] | None = None) -> list[str]:
+    """The lines of a GitHub-flavoured Markdown table; the one writer of them in hebbx.
+    Cells are Markdown already (pass plain text through md_escape); ``align`` gives each
+    column's ":---", "---:" or "---" (default "---")."""
+    align = align or ["---"] * len(header)
+    return ["| " + " | ".join(header) + " |", "|" + "|".join(align) + "|",
+            *("| " + " | ".join(row) + " |" for row in rows)]
 
 
 def to_markdown(result: TableResult, fmt: TableFormat | None = None) -> str:
@@ -377,8 +390,7 @@ def to_markdown(result: TableResult, fmt: TableFormat | None = None) -> str:
     fmt = fmt or TableFormat()
     lay = _layout(result, fmt)
     header = [_md_escape(lay.corner), *(_md_escape(c) for c in lay.columns)]
-    lines = ["| " + " | ".join(header) + " |",
-             "|" + "|".join([":---", *["---:"] * len(lay.columns)]) + "|"]
+    rows = []
     for label, cells in lay.rows:
         rendered = [_md_escape(label)]
         for cell in cells:
@@ -387,7 +399,8 @@ def to_markdown(result: TableResult, fmt: TableFormat | None = None) -> str:
             if cell.bold:
                 body = f"**{body}**"
             rendered.append(body + _md_escape(cell.marker))
-        lines.append("| " + " | ".join(rendered) + " |")
+        rows.append(rendered)
+    lines = markdown_table(header, rows, [":---", *["---:"] * len(lay.columns)])
     lines += ["", _md_escape(_note(result, fmt, "±", "alpha"))]
     return "\n".join(lines) + "\n"
 
