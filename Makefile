@@ -48,6 +48,7 @@ paper-tables: $(STAMP)
 
 lint: $(CORE_STAMP)
 	$(BIN)/ruff check hebbx tests benchmarks
+	$(BIN)/ruff format --check hebbx tests benchmarks
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache

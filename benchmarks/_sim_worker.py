@@ -48,9 +48,16 @@ def main():
         started = time.perf_counter()
         out, _ = rollout(cfg, ctrl, state, int(steps))
         elapsed = time.perf_counter() - started
-        print(json.dumps({"s_per_step": elapsed / int(steps),
-                          "fitness": out.fitness_sum.tolist(),
-                          "pos": out.pos[0, :4].ravel().tolist()}), flush=True)
+        print(
+            json.dumps(
+                {
+                    "s_per_step": elapsed / int(steps),
+                    "fitness": out.fitness_sum.tolist(),
+                    "pos": out.pos[0, :4].ravel().tolist(),
+                }
+            ),
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -59,8 +59,11 @@ def controller_overhead(name: str, kind: str, steps: int) -> dict:
         done += 1
     env.close()
     return {
-        "env": name, "controller": kind, "genome_size": controller.genome_size,
-        "steps": steps, "env_step_us": round(1e6 * t_env / steps, 1),
+        "env": name,
+        "controller": kind,
+        "genome_size": controller.genome_size,
+        "steps": steps,
+        "env_step_us": round(1e6 * t_env / steps, 1),
         "controller_us": round(1e6 * t_ctrl / steps, 1),
         "glue_us": round(1e6 * t_glue / steps, 1),
         "controller_overhead_pct": round(100 * t_ctrl / t_env, 2),
@@ -78,8 +81,14 @@ def evaluator_rate(name: str, workers: int, max_steps: int) -> dict:
         t0 = time.perf_counter()
         _, spent = evaluator.fitness(genomes, np.random.SeedSequence(1))
         elapsed = time.perf_counter() - t0
-    return {"env": name, "eval_workers": workers, "population": 30, "episode_cap": max_steps,
-            "steps": spent, "steps_per_s": round(spent / elapsed, 1)}
+    return {
+        "env": name,
+        "eval_workers": workers,
+        "population": 30,
+        "episode_cap": max_steps,
+        "steps": spent,
+        "steps_per_s": round(spent / elapsed, 1),
+    }
 
 
 def training_rate(name: str, algorithm: str, steps: int) -> dict:
@@ -87,10 +96,15 @@ def training_rate(name: str, algorithm: str, steps: int) -> dict:
     t0 = time.perf_counter()
     rec = train(name, cfg, np.random.SeedSequence(0), steps, steps, 1, eval_max_steps=1)
     elapsed = time.perf_counter() - t0
-    return {"env": name, "algorithm": algorithm, "threads": torch.get_num_threads(),
-            "steps": steps, "updates": int(rec["n_updates"][-1]),
-            "train_steps_per_s": round(steps / elapsed, 1),
-            "update_ms": round(1e3 * update_cost(name, cfg, "cpu", repeats=20), 2)}
+    return {
+        "env": name,
+        "algorithm": algorithm,
+        "threads": torch.get_num_threads(),
+        "steps": steps,
+        "updates": int(rec["n_updates"][-1]),
+        "train_steps_per_s": round(steps / elapsed, 1),
+        "update_ms": round(1e3 * update_cost(name, cfg, "cpu", repeats=20), 2),
+    }
 
 
 def main() -> None:

@@ -88,11 +88,21 @@ def build(root: Path, n_jobs: int) -> tuple[Path, dict]:
         for job in plan.jobs:
             seed = np.random.SeedSequence(job.entropy, spawn_key=job.spawn_key)
             tables = TASKS["normal"](dict(job.config), seed, JobContext())
-            meta = dict(base, experiment="normals", profile="default", kind="normal",
-                        attempt=1, index=job.index, position=list(job.position),
-                        point=json.dumps(job.labels), config=json.dumps(job.config),
-                        sources="{}", seed_entropy=str(job.entropy),
-                        spawn_key=list(job.spawn_key), wall_s=0.01)
+            meta = dict(
+                base,
+                experiment="normals",
+                profile="default",
+                kind="normal",
+                attempt=1,
+                index=job.index,
+                position=list(job.position),
+                point=json.dumps(job.labels),
+                config=json.dumps(job.config),
+                sources="{}",
+                seed_entropy=str(job.entropy),
+                spawn_key=list(job.spawn_key),
+                wall_s=0.01,
+            )
             store.commit("normals", "default", job.id, tables, meta, job.labels)
     finally:
         hebbx.atomic.os.fsync = real_fsync
@@ -102,14 +112,18 @@ def build(root: Path, n_jobs: int) -> tuple[Path, dict]:
     store.refresh_index("normals", "default")
     index = time.process_time() - t0
     rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    return spec_path, {"jobs": len(plan.jobs), "build_cpu_s": round(built, 1),
-                       "refresh_index_cpu_s": round(index, 2),
-                       "refresh_index_peak_rss_mb": round(max(rss0, rss1) / 1024)}
+    return spec_path, {
+        "jobs": len(plan.jobs),
+        "build_cpu_s": round(built, 1),
+        "refresh_index_cpu_s": round(index, 2),
+        "refresh_index_peak_rss_mb": round(max(rss0, rss1) / 1024),
+    }
 
 
 def timed(args: list[str]) -> dict:
-    proc = subprocess.Popen([str(HEBBX), *args], env=env(), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        [str(HEBBX), *args], env=env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
     start = time.perf_counter()
     _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - start
@@ -117,9 +131,13 @@ def timed(args: list[str]) -> dict:
     proc.stderr.close()
     code = os.waitstatus_to_exitcode(status)
     proc.returncode = code
-    return {"cpu_s": round(usage.ru_utime + usage.ru_stime, 2), "wall_s": round(wall, 2),
-            "peak_rss_mb": round(usage.ru_maxrss / 1024), "exit": code,
-            **({"stderr": err.strip().splitlines()[-1]} if code else {})}
+    return {
+        "cpu_s": round(usage.ru_utime + usage.ru_stime, 2),
+        "wall_s": round(wall, 2),
+        "peak_rss_mb": round(usage.ru_maxrss / 1024),
+        "exit": code,
+        **({"stderr": err.strip().splitlines()[-1]} if code else {}),
+    }
 
 
 def commands(root: Path) -> dict[str, list[str]]:
@@ -129,8 +147,16 @@ def commands(root: Path) -> dict[str, list[str]]:
         "ls": ["ls", "--results", results],
         "plan": ["plan", str(spec), "--results", results],
         "stats": ["stats", "normals", "--results", results],
-        "export": ["export", "normals", "--results", results, "--format", "parquet",
-                   "--out", str(root / "export")],
+        "export": [
+            "export",
+            "normals",
+            "--results",
+            results,
+            "--format",
+            "parquet",
+            "--out",
+            str(root / "export"),
+        ],
         "run (no-op)": ["run", str(spec), "--results", results, "-q"],
     }
 
@@ -151,19 +177,21 @@ def bench(n_jobs: int, keep: Path | None, compact: bool) -> dict:
             root.mkdir(parents=True, exist_ok=True)
             # Built in a child: this process stays small, and a child's peak RSS starts
             # from its parent's (Linux keeps it across fork and exec).
-            done = subprocess.run([sys.executable, __file__, "--build", str(n_jobs),
-                                   str(root)], env=env(), capture_output=True, text=True,
-                                  check=True)
+            done = subprocess.run(
+                [sys.executable, __file__, "--build", str(n_jobs), str(root)],
+                env=env(),
+                capture_output=True,
+                text=True,
+                check=True,
+            )
             figures = json.loads(done.stdout.strip().splitlines()[-1])
             if built is not None:
                 built.write_text(json.dumps(figures))
         figures = dict(figures, source=SOURCE[0] if SOURCE else str(ROOT))
         figures["commands"] = {name: timed(args) for name, args in commands(root).items()}
         if compact:
-            figures["compact"] = timed(["compact", "normals", "--results",
-                                        str(root / "results")])
-            figures["compacted"] = {name: timed(args)
-                                    for name, args in commands(root).items()}
+            figures["compact"] = timed(["compact", "normals", "--results", str(root / "results")])
+            figures["compacted"] = {name: timed(args) for name, args in commands(root).items()}
         return figures
     finally:
         if keep is None:
@@ -173,13 +201,22 @@ def bench(n_jobs: int, keep: Path | None, compact: bool) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sizes", nargs="*", type=int, default=[1000, 10000])
-    parser.add_argument("--keep", type=Path, help="build the stores here (store-N/) and keep "
-                                                  "them; a store built before is reused")
+    parser.add_argument(
+        "--keep",
+        type=Path,
+        help="build the stores here (store-N/) and keep them; a store built before is reused",
+    )
     parser.add_argument("--json", type=Path, help="also write the figures here")
-    parser.add_argument("--source", help="time the hebbx found in this source tree (a "
-                                         "checkout of another commit) instead of this one")
-    parser.add_argument("--compact", action="store_true",
-                        help="then run `hebbx compact` and time every command again")
+    parser.add_argument(
+        "--source",
+        help="time the hebbx found in this source tree (a "
+        "checkout of another commit) instead of this one",
+    )
+    parser.add_argument(
+        "--compact",
+        action="store_true",
+        help="then run `hebbx compact` and time every command again",
+    )
     parser.add_argument("--build", nargs=2, metavar=("N", "DIR"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.source:

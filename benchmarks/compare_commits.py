@@ -27,8 +27,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 WORKER = Path(__file__).resolve().parent / "_sim_worker.py"
 DEFAULT = ["batch", "world20", "world100", "world1000", "pile1000"]
-STEPS = {"batch": 300, "world20": 2000, "world100": 600, "world1000": 60,
-         "world10000": 5, "pile1000": 5}
+STEPS = {
+    "batch": 300,
+    "world20": 2000,
+    "world100": 600,
+    "world1000": 60,
+    "world10000": 5,
+    "pile1000": 5,
+}
 ISA_ENV = {"native": {}, "avx2": {"NUMBA_CPU_NAME": "haswell", "NUMBA_CPU_FEATURES": ""}}
 
 
@@ -36,8 +42,14 @@ class Side:
     def __init__(self, label: str, src: Path, env: dict):
         self.label = label
         run_env = {**os.environ, **env, "PYTHONPATH": str(src)}
-        self.proc = subprocess.Popen([sys.executable, str(WORKER)], cwd=src, env=run_env,
-                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        self.proc = subprocess.Popen(
+            [sys.executable, str(WORKER)],
+            cwd=src,
+            env=run_env,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
 
     def ask(self, workload: str, threads: int, steps: int) -> dict:
         self.proc.stdin.write(f"{workload} {threads} {steps}\n")
@@ -67,20 +79,31 @@ def compare(old: Side, new: Side, workloads, threads, repeats, steps_scale, echo
             same = fit["old"] == fit["new"]
             pairs = zip(fit["old"], fit["new"], strict=True)
             diff = max(abs(a - b) / max(abs(a), 1e-300) for a, b in pairs)
-            row = {"workload": workload, "threads": t, "old_ms": best["old"] * 1e3,
-                   "new_ms": best["new"] * 1e3, "ratio": best["old"] / best["new"],
-                   "fitness": "identical" if same else f"max rel diff {diff:.1e}"}
+            row = {
+                "workload": workload,
+                "threads": t,
+                "old_ms": best["old"] * 1e3,
+                "new_ms": best["new"] * 1e3,
+                "ratio": best["old"] / best["new"],
+                "fitness": "identical" if same else f"max rel diff {diff:.1e}",
+            }
             rows.append(row)
-            echo(f"{workload:11s} {t} thr  old {row['old_ms']:9.3f} ms/step  new "
-                 f"{row['new_ms']:9.3f} ms/step  x{row['ratio']:6.2f}  fitness {row['fitness']}")
+            echo(
+                f"{workload:11s} {t} thr  old {row['old_ms']:9.3f} ms/step  new "
+                f"{row['new_ms']:9.3f} ms/step  x{row['ratio']:6.2f}  fitness {row['fitness']}"
+            )
     return rows
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("base", nargs="?", default="main", help="old commit (default: main)")
-    ap.add_argument("--workloads", nargs="+", default=DEFAULT,
-                    help=f"from {sorted(STEPS)} (default: {' '.join(DEFAULT)})")
+    ap.add_argument(
+        "--workloads",
+        nargs="+",
+        default=DEFAULT,
+        help=f"from {sorted(STEPS)} (default: {' '.join(DEFAULT)})",
+    )
     ap.add_argument("--threads", nargs="+", type=int, default=[1, 2])
     ap.add_argument("--repeats", type=int, default=5, help="alternations per figure")
     ap.add_argument("--steps-scale", type=float, default=1.0, help="scale the timed steps")
@@ -88,19 +111,26 @@ def main(argv=None):
     ap.add_argument("--json", type=Path, help="also write the rows here")
     args = ap.parse_args(argv)
     env = ISA_ENV[args.isa]
-    sha = subprocess.run(["git", "rev-parse", "--short", args.base], cwd=ROOT, check=True,
-                         capture_output=True, text=True).stdout.strip()
+    sha = subprocess.run(
+        ["git", "rev-parse", "--short", args.base],
+        cwd=ROOT,
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
     with tempfile.TemporaryDirectory(prefix="hebbx-compare-") as tmp:
         tree = Path(tmp) / "old"
-        subprocess.run(["git", "worktree", "add", "--detach", "--quiet", str(tree), sha],
-                       cwd=ROOT, check=True)
+        subprocess.run(
+            ["git", "worktree", "add", "--detach", "--quiet", str(tree), sha], cwd=ROOT, check=True
+        )
         try:
             old = Side(f"old {sha}", tree, env)
             new = Side("new (working tree)", ROOT, env)
-            print(f"old = {sha}, new = working tree; isa {args.isa}; best of {args.repeats} "
-                  f"interleaved; ratio = old / new")
-            rows = compare(old, new, args.workloads, args.threads, args.repeats,
-                           args.steps_scale)
+            print(
+                f"old = {sha}, new = working tree; isa {args.isa}; best of {args.repeats} "
+                f"interleaved; ratio = old / new"
+            )
+            rows = compare(old, new, args.workloads, args.threads, args.repeats, args.steps_scale)
             old.close()
             new.close()
         finally:

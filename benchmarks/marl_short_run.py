@@ -62,19 +62,23 @@ def plot(curve: pa.Table, path: Path, title: str) -> None:
     ret = curve.column("episode_return").to_numpy()
     runs = curve.column("run").to_numpy(zero_copy_only=False)
     env_names = sorted(set(envs))
-    fig, axes = plt.subplots(1, len(env_names), figsize=(6.4 * len(env_names), 4.0),
-                             squeeze=False)
+    fig, axes = plt.subplots(1, len(env_names), figsize=(6.4 * len(env_names), 4.0), squeeze=False)
     for ax, env in zip(axes[0], env_names, strict=True):
         for method in ORDER:
             sel = (methods == method) & (envs == env)
             if not sel.any():
                 continue
             grid = np.unique(at[sel])
-            per_run = np.array([[ret[sel & (runs == r) & (at == g)][0] for g in grid]
-                                for r in np.unique(runs[sel])])
-            line, = ax.plot(grid, per_run.mean(axis=0), label=f"{method} (n={len(per_run)})")
-            ax.fill_between(grid, per_run.min(axis=0), per_run.max(axis=0), alpha=0.15,
-                            color=line.get_color())
+            per_run = np.array(
+                [
+                    [ret[sel & (runs == r) & (at == g)][0] for g in grid]
+                    for r in np.unique(runs[sel])
+                ]
+            )
+            (line,) = ax.plot(grid, per_run.mean(axis=0), label=f"{method} (n={len(per_run)})")
+            ax.fill_between(
+                grid, per_run.min(axis=0), per_run.max(axis=0), alpha=0.15, color=line.get_color()
+            )
         ax.set_xlabel("timesteps (eval_at)")
         ax.set_ylabel("evaluation return (mean over agents)")
         ax.set_title(f"{env}, {title}: mean over runs, band min-max", fontsize=9)
@@ -96,26 +100,38 @@ def main() -> None:
     jobs_dir = args.out / "jobs"
     jobs_dir.mkdir(parents=True, exist_ok=True)
     todo = []
-    for job in sorted(plan.jobs, key=lambda j: (ORDER.index(j.labels["method"]),
-                                                 int(j.labels["run"]))):
+    for job in sorted(
+        plan.jobs, key=lambda j: (ORDER.index(j.labels["method"]), int(j.labels["run"]))
+    ):
         stem = f"{job.labels['env']}_{job.labels['method']}_{job.labels['run']}"
         if not (jobs_dir / f"{stem}.final.parquet").exists():
             todo.append((stem, job))
     print(f"{len(plan.jobs)} jobs, {len(todo)} to run, {args.workers} workers", flush=True)
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(args.workers, mp_context=ctx, initializer=_init) as pool:
-        futures = {pool.submit(run_job, job.config, job.entropy, job.spawn_key,
-                               str(args.out / "checkpoints" / job.id)): (stem, job)
-                   for stem, job in todo}
+        futures = {
+            pool.submit(
+                run_job,
+                job.config,
+                job.entropy,
+                job.spawn_key,
+                str(args.out / "checkpoints" / job.id),
+            ): (stem, job)
+            for stem, job in todo
+        }
         for future in as_completed(futures):
             stem, job = futures[future]
             tables, wall = future.result()
             for name, table in tables.items():
-                pq.write_table(with_run(table, job.labels["run"]),
-                               jobs_dir / f"{stem}.{name}.parquet")
+                pq.write_table(
+                    with_run(table, job.labels["run"]), jobs_dir / f"{stem}.{name}.parquet"
+                )
             last = tables["final"].to_pylist()[0]
-            print(f"{stem}: {wall / 60:.1f} min, steps {last['step']}, "
-                  f"final return {last['episode_return']:.2f}", flush=True)
+            print(
+                f"{stem}: {wall / 60:.1f} min, steps {last['step']}, "
+                f"final return {last['episode_return']:.2f}",
+                flush=True,
+            )
     combined = {}
     for name in ("curve", "final"):
         parts = [pq.read_table(p) for p in sorted(jobs_dir.glob(f"*.{name}.parquet"))]
@@ -131,8 +147,10 @@ def main() -> None:
                 values = np.array([r["episode_return"] for r in rows])
                 std = values.std(ddof=1) if len(rows) > 1 else 0.0
                 wall = np.mean([r["wall_s"] for r in rows])
-                print(f"{env:12s} {method:9s} {len(rows):2d}   {values.mean():9.2f} +- "
-                      f"{std:6.2f}   {wall:8.0f}")
+                print(
+                    f"{env:12s} {method:9s} {len(rows):2d}   {values.mean():9.2f} +- "
+                    f"{std:6.2f}   {wall:8.0f}"
+                )
     print(f"wrote {args.out}")
 
 

@@ -29,10 +29,20 @@ WORLDS = [
     ("Rosenbrock (reconstruction)", "rosenbrock", {}, 20, "0.08-0.41"),
     ("dynamic (moved light at 300 s)", "dynamic", {}, 20, "-"),
     ("reality gap 8 x 8 m", "reality_gap", {}, 10, "-"),
-    ("hebbx 0.1 bi-modal (Gaussians, circle start)", "circular",
-     {"light_map": "bimodal_gauss"}, 20, "0.21-0.57"),
-    ("hebbx 0.1 Rosenbrock (log, circle start)", "circular",
-     {"light_map": "rosenbrock_log"}, 20, "0.08-0.41"),
+    (
+        "hebbx 0.1 bi-modal (Gaussians, circle start)",
+        "circular",
+        {"light_map": "bimodal_gauss"},
+        20,
+        "0.21-0.57",
+    ),
+    (
+        "hebbx 0.1 Rosenbrock (log, circle start)",
+        "circular",
+        {"light_map": "rosenbrock_log"},
+        20,
+        "0.08-0.41",
+    ),
 ]
 
 

@@ -9,8 +9,11 @@ __version__ = "0.1.0"
 
 __all__ = ["SpecError", "Store", "analyse", "best", "plan", "preset", "retest", "run"]
 
-_HOME = {"Store": "hebbx.store", "SpecError": "hebbx.spec",
-         **{name: "hebbx.api" for name in ("analyse", "best", "plan", "preset", "retest", "run")}}
+_HOME = {
+    "Store": "hebbx.store",
+    "SpecError": "hebbx.spec",
+    **{name: "hebbx.api" for name in ("analyse", "best", "plan", "preset", "retest", "run")},
+}
 
 
 def __getattr__(name: str):

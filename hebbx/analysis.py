@@ -87,8 +87,10 @@ def snapshot_indices(times_s: np.ndarray, at_s: Sequence[float]) -> np.ndarray:
     spacing = np.median(np.diff(times_s)) if times_s.size > 1 else 0.0
     outside = (at < times_s[0] - spacing) | (at > times_s[-1] + spacing)
     if outside.any():
-        raise ValueError(f"snapshot times {at[outside].tolist()} s lie outside the records "
-                         f"({times_s[0]:g} .. {times_s[-1]:g} s)")
+        raise ValueError(
+            f"snapshot times {at[outside].tolist()} s lie outside the records "
+            f"({times_s[0]:g} .. {times_s[-1]:g} s)"
+        )
     return np.abs(times_s[None, :] - at[:, None]).argmin(axis=1)
 
 
@@ -99,10 +101,14 @@ class Histograms:
     counts: list[np.ndarray]  # K arrays of counts (or densities)
 
 
-def weight_histograms(weights: np.ndarray, times_s: np.ndarray,
-                      at_s: Sequence[float] = (0.0, 150.0, 300.0, 450.0, 600.0),
-                      bins: int = 40, ranges: Sequence[tuple[float, float]] | None = None,
-                      density: bool = True) -> Histograms:
+def weight_histograms(
+    weights: np.ndarray,
+    times_s: np.ndarray,
+    at_s: Sequence[float] = (0.0, 150.0, 300.0, 450.0, 600.0),
+    bins: int = 40,
+    ranges: Sequence[tuple[float, float]] | None = None,
+    density: bool = True,
+) -> Histograms:
     """Histogram of all N x P weights at the records nearest `at_s`.
 
     `ranges` (one (lo, hi) per time) fixes the bins, e.g. to share them between the static and
@@ -110,8 +116,9 @@ def weight_histograms(weights: np.ndarray, times_s: np.ndarray,
     weights = _check_weights(weights)
     times_s = np.asarray(times_s, dtype=np.float64)
     if times_s.shape != (weights.shape[0],):
-        raise ValueError(f"times_s: expected {weights.shape[0]} record times, "
-                         f"got shape {times_s.shape}")
+        raise ValueError(
+            f"times_s: expected {weights.shape[0]} record times, got shape {times_s.shape}"
+        )
     idx = snapshot_indices(times_s, at_s)
     if ranges is not None and len(ranges) != len(idx):
         raise ValueError(f"ranges: need one (lo, hi) per time ({len(idx)}), got {len(ranges)}")

@@ -38,19 +38,32 @@ def _paths(specs: PathOrPaths) -> list:
     return [specs] if isinstance(specs, str | Path) else list(specs)
 
 
-def plan(specs: PathOrPaths, profile: str = "default", store: str | Path | Store = "results",
-         follow: bool = True) -> list[PlanStatus]:
+def plan(
+    specs: PathOrPaths,
+    profile: str = "default",
+    store: str | Path | Store = "results",
+    follow: bool = True,
+) -> list[PlanStatus]:
     """Each spec's jobs (and, with ``follow``, those of the specs it references, found
     beside it, first) with their status in ``store`` and the cost of the rest. Writes
     nothing. Raises hebbx.spec.SpecError."""
     store = _store(store)
-    return [plan_status(spec, profile, store)
-            for spec in load_specs(_paths(specs), profile, follow=follow)]
+    return [
+        plan_status(spec, profile, store)
+        for spec in load_specs(_paths(specs), profile, follow=follow)
+    ]
 
 
-def run(specs: PathOrPaths, profile: str = "default", store: str | Path | Store = "results",
-        workers: int | None = None, follow: bool = True, progress: bool = False,
-        ready: bool = False, **options) -> list:
+def run(
+    specs: PathOrPaths,
+    profile: str = "default",
+    store: str | Path | Store = "results",
+    workers: int | None = None,
+    follow: bool = True,
+    progress: bool = False,
+    ready: bool = False,
+    **options,
+) -> list:
     """Run every job of the specs not stored yet (referenced experiments' specs first) and
     store the results; a rerun resumes. ``workers``: local processes (None: one per core;
     0: in this process); ``options``: the other fields of hebbx.runner.RunOptions
@@ -64,12 +77,22 @@ def run(specs: PathOrPaths, profile: str = "default", store: str | Path | Store 
     store = _store(store)
     specs_ = load_specs(_paths(specs), profile, follow=follow)
     run_options = RunOptions(workers=workers, **options)
-    return list(run_specs(specs_, profile, store, run_options, make_progress(not progress),
-                          ready=ready, note=print if progress else None))
+    return list(
+        run_specs(
+            specs_,
+            profile,
+            store,
+            run_options,
+            make_progress(not progress),
+            ready=ready,
+            note=print if progress else None,
+        )
+    )
 
 
-def best(store: str | Path | Store, reference: str, profile: str = "default"
-         ) -> tuple[Controller, np.ndarray]:
+def best(
+    store: str | Path | Store, reference: str, profile: str = "default"
+) -> tuple[Controller, np.ndarray]:
     """(Controller, genome) a store reference names, resolved as retest specs resolve it:
     "best:EXPERIMENT/LABEL..." (the best genome of the matching jobs) or
     "run:EXPERIMENT/LABEL.../RUN". Raises ValueError when it is missing or unfinished."""
@@ -85,8 +108,14 @@ def preset(arena: str = "circular", preset: str = "paper-text", **overrides) -> 
     return _world_preset(arena, preset, **overrides)
 
 
-def retest(controller: Controller | dict | str, genome, world: WorldConfig | dict | str,
-           swarm_size: int = 20, repetitions: int = 60, seed=0) -> np.ndarray:
+def retest(
+    controller: Controller | dict | str,
+    genome,
+    world: WorldConfig | dict | str,
+    swarm_size: int = 20,
+    repetitions: int = 60,
+    seed=0,
+) -> np.ndarray:
     """Fitness of ``repetitions`` trials of one genome (each its own random start), as a
     retest job computes it: a retest job's trials are ``retest(..., seed=job.seed_sequence())``.
     ``controller``: a Controller, a kind name or a controller table; ``world``: a WorldConfig,
@@ -94,17 +123,23 @@ def retest(controller: Controller | dict | str, genome, world: WorldConfig | dic
     from hebbx.tasks.swarm import controller_from, trial_fitness, world_from
 
     if not isinstance(controller, Controller):
-        controller = controller_from({"kind": controller} if isinstance(controller, str)
-                                     else controller)
+        controller = controller_from(
+            {"kind": controller} if isinstance(controller, str) else controller
+        )
     if not isinstance(world, WorldConfig):
         world = world_from({"arena": world} if isinstance(world, str) else world)
     genome = np.asarray(genome, dtype=np.float64)
-    return trial_fitness(controller, genome[None, :], world, seed, int(swarm_size),
-                         int(repetitions))[0]
+    return trial_fitness(
+        controller, genome[None, :], world, seed, int(swarm_size), int(repetitions)
+    )[0]
 
 
-def analyse(store: str | Path | Store, target: str | Path | Sequence[str | Path] = (),
-            profile: str = "default", analysis: str | None = None) -> list[ExperimentTable]:
+def analyse(
+    store: str | Path | Store,
+    target: str | Path | Sequence[str | Path] = (),
+    profile: str = "default",
+    analysis: str | None = None,
+) -> list[ExperimentTable]:
     """The [[analysis]] tables of a stored experiment (by name), of a spec file's current
     plan, or (no target) of every experiment stored in ``profile``; only the analysis named
     ``analysis`` if given. Each table has ``.to_markdown()``, ``.to_latex()``,
@@ -113,5 +148,7 @@ def analyse(store: str | Path | Store, target: str | Path | Sequence[str | Path]
     UnknownExperiment."""
     store = _store(store)
     targets = [] if not target else _paths(target)
-    return [table_of(store, manifest, spec_analysis)
-            for manifest, spec_analysis in analyses_of(targets, profile, store, analysis)]
+    return [
+        table_of(store, manifest, spec_analysis)
+        for manifest, spec_analysis in analyses_of(targets, profile, store, analysis)
+    ]

@@ -32,6 +32,7 @@ def _cpu_name() -> str:
 def simd_level() -> str:
     """The instruction set numba compiles for (honours NUMBA_CPU_NAME / NUMBA_CPU_FEATURES)."""
     import llvmlite.binding as llvm
+
     name = numba.config.CPU_NAME or llvm.get_host_cpu_name()
     features = numba.config.CPU_FEATURES
     if features is None:
@@ -40,17 +41,26 @@ def simd_level() -> str:
         level = "AVX2" if name in _AVX2_NAMES else "the CPU's defaults"
         return f"{level} (target {name})"
     on = {f[1:] for f in features.split(",") if f.startswith("+")}
-    level = next((label for flag, label in (("avx512f", "AVX-512"), ("avx2", "AVX2"),
-                                              ("avx", "AVX"), ("sse4.2", "SSE4.2"))
-                  if flag in on), "SSE2")
+    level = next(
+        (
+            label
+            for flag, label in (
+                ("avx512f", "AVX-512"),
+                ("avx2", "AVX2"),
+                ("avx", "AVX"),
+                ("sse4.2", "SSE4.2"),
+            )
+            if flag in on
+        ),
+        "SSE2",
+    )
     return f"{level} (target {name})"
 
 
 def _state(cfg, controller, n_worlds, n_robots, seed=0, warm=10):
     rng = np.random.default_rng(seed)
     genomes = rng.uniform(-1, 1, (n_worlds, controller.genome_size))
-    state = reset(cfg, controller, genomes, n_robots,
-                  np.random.SeedSequence(seed).spawn(n_worlds))
+    state = reset(cfg, controller, genomes, n_robots, np.random.SeedSequence(seed).spawn(n_worlds))
     state, _ = rollout(cfg, controller, state, warm)  # compile / warm up, and leave the spawn
     return state
 
@@ -65,29 +75,41 @@ def _per_step(cfg, controller, n_worlds, n_robots, steps, seed=0, repeats=3, war
     return best / steps
 
 
-def run_bench(steps: int = 600, threads: int | None = None,
-              echo: Callable[[str], None] = print, generation: bool = True,
-              phases: bool = True) -> dict:
+def run_bench(
+    steps: int = 600,
+    threads: int | None = None,
+    echo: Callable[[str], None] = print,
+    generation: bool = True,
+    phases: bool = True,
+) -> dict:
     if threads is not None:
         numba.set_num_threads(threads)
     controller = make_controller("hebbian")
     cfg = WorldConfig()
     figures: dict = {
-        "cpu": _cpu_name(), "cores": os.cpu_count(), "numba_threads": numba.get_num_threads(),
-        "simd": simd_level(), "threading_layer": None, "numpy": np.__version__,
+        "cpu": _cpu_name(),
+        "cores": os.cpu_count(),
+        "numba_threads": numba.get_num_threads(),
+        "simd": simd_level(),
+        "threading_layer": None,
+        "numpy": np.__version__,
         "numba": numba.__version__,
     }
-    echo(f"machine: {figures['cpu']}, {figures['cores']} cores; numba {numba.__version__}, "
-         f"{figures['numba_threads']} threads; compiled for {figures['simd']}")
+    echo(
+        f"machine: {figures['cpu']}, {figures['cores']} cores; numba {numba.__version__}, "
+        f"{figures['numba_threads']} threads; compiled for {figures['simd']}"
+    )
     echo("workload: Hebbian 9-9-9-2, noise and faults on, collisions on, circular map")
     pile = cfg.replace(spawn_box=2.0, spawn_min_separation=0.0)
-    cases = [("evolution batch 90 worlds x 20", cfg, 90, 20, steps, 10),
-             ("one world of 20", cfg, 1, 20, steps, 10),
-             ("one world of 100", cfg, 1, 100, steps, 10),
-             ("one world of 1000", cfg, 1, 1000, max(steps // 10, 10), 10),
-             ("one world of 10000", cfg, 1, 10000, max(steps // 100, 3), 3),
-             # 1000 robots dropped into a 2 x 2 m box: a pile pressed together
-             ("pressed pile of 1000", pile, 1, 1000, 3, 3)]
+    cases = [
+        ("evolution batch 90 worlds x 20", cfg, 90, 20, steps, 10),
+        ("one world of 20", cfg, 1, 20, steps, 10),
+        ("one world of 100", cfg, 1, 100, steps, 10),
+        ("one world of 1000", cfg, 1, 1000, max(steps // 10, 10), 10),
+        ("one world of 10000", cfg, 1, 10000, max(steps // 100, 3), 3),
+        # 1000 robots dropped into a 2 x 2 m box: a pile pressed together
+        ("pressed pile of 1000", pile, 1, 1000, 3, 3),
+    ]
     for label, world, n_worlds, n_robots, n_steps, warm in cases:
         per_step = _per_step(world, controller, n_worlds, n_robots, n_steps, warm=warm)
         rate = n_worlds * n_robots / per_step
@@ -99,15 +121,19 @@ def run_bench(steps: int = 600, threads: int | None = None,
         pass
     if phases:
         from hebbx.bench_phases import phase_breakdown
+
         before = numba.get_num_threads()
         numba.set_num_threads(1)
         state = _state(cfg, controller, 90, 20)
-        parts = phase_breakdown(cfg, controller, state, lambda c, k: _per_step(
-            c, k, 90, 20, max(steps // 2, 10)))
+        parts = phase_breakdown(
+            cfg, controller, state, lambda c, k: _per_step(c, k, 90, 20, max(steps // 2, 10))
+        )
         numba.set_num_threads(before)
         figures["phases_1_thread_ms"] = parts
-        echo("one batched step (90 x 20) by phase, 1 thread, ms: " + "; ".join(
-            f"{k} {v:.3f}" for k, v in parts.items()))
+        echo(
+            "one batched step (90 x 20) by phase, 1 thread, ms: "
+            + "; ".join(f"{k} {v:.3f}" for k, v in parts.items())
+        )
     if generation:
         started = time.perf_counter()
         genomes = np.random.default_rng(1).uniform(-1, 1, (30, controller.genome_size))
@@ -115,11 +141,15 @@ def run_bench(steps: int = 600, threads: int | None = None,
         generation_s = time.perf_counter() - started
         figures["generation_s"] = generation_s
         figures["paper_run_s"] = 100 * generation_s
-        echo(f"one generation (30 x 3 trials x 20 robots x {cfg.n_steps} steps): "
-             f"{generation_s:.2f} s; a 100-generation paper run: "
-             f"{100 * generation_s / 60:.1f} min")
+        echo(
+            f"one generation (30 x 3 trials x 20 robots x {cfg.n_steps} steps): "
+            f"{generation_s:.2f} s; a 100-generation paper run: "
+            f"{100 * generation_s / 60:.1f} min"
+        )
     target = 5e6
     batch = figures["evolution batch 90 worlds x 20"]["robot_steps_per_s"]
-    echo(f"target >= {target / 1e6:.0f} M robot-steps/s for the batch: "
-         f"{'met' if batch >= target else 'NOT met'} ({batch / 1e6:.2f} M)")
+    echo(
+        f"target >= {target / 1e6:.0f} M robot-steps/s for the batch: "
+        f"{'met' if batch >= target else 'NOT met'} ({batch / 1e6:.2f} M)"
+    )
     return figures

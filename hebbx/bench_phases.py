@@ -17,14 +17,35 @@ from hebbx.sim.world import _kernel_params
 def _sense_worlds(pos, heading, fp, ip, reps):
     n = pos.shape[1]
     use_grid = n > ip[K.I_GRID_THRESHOLD]
-    f, best_d2, best_j, inputs, act, acc, out, cell_start, cell_ids, dims, scan, ident, \
-        anchor = K._scratch(n, 3, 9, 9, 1)
+    f, best_d2, best_j, inputs, act, acc, out, cell_start, cell_ids, dims, scan, ident, anchor = (
+        K._scratch(n, 3, 9, 9, 1)
+    )
     for _ in range(reps):
         for w in range(pos.shape[0]):
             K._prepare(pos[w], n, use_grid, fp[K.F_RANGE], f, cell_start, cell_ids, dims)
-            K._geometry(0, n, n, pos[w], heading[w], use_grid, fp[K.F_RANGE] ** 2, f, best_d2,
-                        best_j, cell_start, cell_ids, dims, ident, scan[0], ip[K.I_MAP],
-                        fp[K.F_ARENA], fp[K.F_CX], fp[K.F_CY], fp[K.F_RADIUS], 0)
+            K._geometry(
+                0,
+                n,
+                n,
+                pos[w],
+                heading[w],
+                use_grid,
+                fp[K.F_RANGE] ** 2,
+                f,
+                best_d2,
+                best_j,
+                cell_start,
+                cell_ids,
+                dims,
+                ident,
+                scan[0],
+                ip[K.I_MAP],
+                fp[K.F_ARENA],
+                fp[K.F_CX],
+                fp[K.F_CY],
+                fp[K.F_RADIUS],
+                0,
+            )
 
 
 @jit()
@@ -36,8 +57,7 @@ def _network_worlds(weights, rules, sizes, acts, plastic, mu, reps):
     out = np.empty((2, n))
     for _ in range(reps):
         for w in range(weights.shape[0]):
-            forward_range(x, weights[w], rules[w], sizes, acts, plastic, mu, act, acc, out,
-                          0, n)
+            forward_range(x, weights[w], rules[w], sizes, acts, plastic, mu, act, acc, out, 0, n)
 
 
 def _best(fn, *args, repeats=5):
@@ -59,14 +79,31 @@ def phase_breakdown(cfg, controller, state, per_step_of) -> dict:
     reps = 50
     full = per_step_of(cfg, controller)
     sense = _best(_sense_worlds, state.pos, state.heading, fp, ip, reps)
-    forward = _best(_network_worlds, state.weights.copy(), state.rules, sizes, acts, False,
-                    controller.mu, reps)
-    learn = _best(_network_worlds, state.weights.copy(), state.rules, sizes, acts, True,
-                  controller.mu, reps) - forward
+    forward = _best(
+        _network_worlds, state.weights.copy(), state.rules, sizes, acts, False, controller.mu, reps
+    )
+    learn = (
+        _best(
+            _network_worlds,
+            state.weights.copy(),
+            state.rules,
+            sizes,
+            acts,
+            True,
+            controller.mu,
+            reps,
+        )
+        - forward
+    )
     draws = full - per_step_of(cfg.replace(noise=False, fault_prob=0.0), controller)
     collide = full - per_step_of(cfg.replace(collisions=False), controller)
     rest = full - sense - forward - learn - draws - collide
-    return {"step": full * 1e3, "sensing (neighbours, light)": sense * 1e3,
-            "random numbers (noise, faults)": draws * 1e3, "network forward": forward * 1e3,
-            "plasticity (ABCD)": learn * 1e3, "collisions": collide * 1e3,
-            "movement, readings, fitness (the rest)": rest * 1e3}
+    return {
+        "step": full * 1e3,
+        "sensing (neighbours, light)": sense * 1e3,
+        "random numbers (noise, faults)": draws * 1e3,
+        "network forward": forward * 1e3,
+        "plasticity (ABCD)": learn * 1e3,
+        "collisions": collide * 1e3,
+        "movement, readings, fitness (the rest)": rest * 1e3,
+    }

@@ -83,7 +83,11 @@ def _new_strategy(genome_size: int, bounds, cfg: CMAConfig, seed: np.random.Seed
         "verb_disp": 0,
         "verb_log": 0,
         "maxiter": cfg.generations,
-        "tolx": 0, "tolfun": 0, "tolfunhist": 0, "tolstagnation": 10**9, "tolflatfitness": 10**9,
+        "tolx": 0,
+        "tolfun": 0,
+        "tolfunhist": 0,
+        "tolstagnation": 10**9,
+        "tolflatfitness": 10**9,
     }
     if bounds is not None:
         opts["bounds"] = [bounds[0], bounds[1]]
@@ -112,8 +116,11 @@ def _load(path: Path) -> dict:
     else:
         data = blob
     saved = pickle.loads(data)
-    if not isinstance(saved, dict) or not isinstance(saved.get("records"), list) \
-            or "es" not in saved:
+    if (
+        not isinstance(saved, dict)
+        or not isinstance(saved.get("records"), list)
+        or "es" not in saved
+    ):
         raise ValueError("not an evolution checkpoint")
     return saved
 
@@ -126,12 +133,17 @@ def _set_aside(path: Path) -> Path:
     return target
 
 
-def run_cmaes(evaluate: Evaluate, genome_size: int, bounds: tuple[float, float] | None,
-              cfg: CMAConfig, seed: np.random.SeedSequence,
-              checkpoint_dir: Path | None = None,
-              on_generation: Callable[[Generation], None] | None = None,
-              stop_after: int | None = None,
-              note: Callable[[str], None] | None = None) -> list[Generation]:
+def run_cmaes(
+    evaluate: Evaluate,
+    genome_size: int,
+    bounds: tuple[float, float] | None,
+    cfg: CMAConfig,
+    seed: np.random.SeedSequence,
+    checkpoint_dir: Path | None = None,
+    on_generation: Callable[[Generation], None] | None = None,
+    stop_after: int | None = None,
+    note: Callable[[str], None] | None = None,
+) -> list[Generation]:
     """Maximise fitness with CMA-ES (pycma minimises -F). Returns one record per generation.
 
     With checkpoint_dir, state is saved after every generation and an existing checkpoint is
@@ -148,7 +160,8 @@ def run_cmaes(evaluate: Evaluate, genome_size: int, bounds: tuple[float, float] 
             target = _set_aside(ckpt)
             (note or (lambda _text: None))(
                 f"checkpoint {ckpt} is corrupt ({type(exc).__name__}: {exc}); moved aside "
-                f"to {target.name}; restarting from generation 0")
+                f"to {target.name}; restarting from generation 0"
+            )
     if saved is not None:
         es, records = saved["es"], saved["records"]
         best_so_far, evaluations = saved["best_so_far"], saved["evaluations"]
@@ -171,16 +184,30 @@ def run_cmaes(evaluate: Evaluate, genome_size: int, bounds: tuple[float, float] 
         best = int(np.argmax(fitness))
         best_so_far = max(best_so_far, float(fitness[best]))
         rec = Generation(
-            generation=g, best=float(fitness[best]), median=float(np.median(fitness)),
-            mean=float(fitness.mean()), std=float(fitness.std()), sigma=float(es.sigma),
-            evaluations=evaluations, wall_s=time.perf_counter() - started,
-            best_so_far=best_so_far, best_genome=genomes[best].tolist())
+            generation=g,
+            best=float(fitness[best]),
+            median=float(np.median(fitness)),
+            mean=float(fitness.mean()),
+            std=float(fitness.std()),
+            sigma=float(es.sigma),
+            evaluations=evaluations,
+            wall_s=time.perf_counter() - started,
+            best_so_far=best_so_far,
+            best_genome=genomes[best].tolist(),
+        )
         records.append(rec)
         done_here += 1
         if ckpt is not None:
             ckpt.parent.mkdir(parents=True, exist_ok=True)
-            _save(ckpt, {"es": es, "records": records, "best_so_far": best_so_far,
-                         "evaluations": evaluations})
+            _save(
+                ckpt,
+                {
+                    "es": es,
+                    "records": records,
+                    "best_so_far": best_so_far,
+                    "evaluations": evaluations,
+                },
+            )
         if on_generation is not None:
             on_generation(rec)
     return records

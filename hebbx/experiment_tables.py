@@ -49,24 +49,38 @@ def manifest_for(target: str | Path, profile: str, store: Store) -> dict:
         return build_plan(spec, profile, store).manifest()
     manifest = store.read_plan(str(target), profile)
     if manifest is None:
-        raise UnknownExperiment(f"{store.root}: {target}: no such experiment in profile "
-                                f"{profile!r} (run its spec first, or pass the spec file)")
+        raise UnknownExperiment(
+            f"{store.root}: {target}: no such experiment in profile "
+            f"{profile!r} (run its spec first, or pass the spec file)"
+        )
     return manifest
 
 
 _REDUCERS = {
-    "last": lambda v: v[-1], "max": max, "min": min,
+    "last": lambda v: v[-1],
+    "max": max,
+    "min": min,
     "mean": lambda v: sum(v) / len(v),
-    "median": lambda v: sorted(v)[len(v) // 2] if len(v) % 2 else
-    (sorted(v)[len(v) // 2 - 1] + sorted(v)[len(v) // 2]) / 2,
+    "median": lambda v: (
+        sorted(v)[len(v) // 2]
+        if len(v) % 2
+        else (sorted(v)[len(v) // 2 - 1] + sorted(v)[len(v) // 2]) / 2
+    ),
 }
 
 
 _RUN_SUFFIX = re.compile(r"^(?P<method>.+)\.(?P<run>\d+)$")
 
 
-def _source_values(store, manifest: dict, analysis: dict, where: str, keys: tuple[str, str],
-                   sources: Sequence[str | None], wanted: dict[str, list[str]]):
+def _source_values(
+    store,
+    manifest: dict,
+    analysis: dict,
+    where: str,
+    keys: tuple[str, str],
+    sources: Sequence[str | None],
+    wanted: dict[str, list[str]],
+):
     """One experiment's stored rows -> ({(job_id, label0, label1): values}, jobs kept).
     A null value is refused like NaN."""
     exp, prof = manifest["experiment"], manifest["profile"]
@@ -74,20 +88,26 @@ def _source_values(store, manifest: dict, analysis: dict, where: str, keys: tupl
     axes = [a["name"] for a in manifest["axes"]]
     for axis in wanted:
         if axis not in axes:
-            raise AnalysisError(f"{where}: where.{axis}: not a matrix axis "
-                                f"({', '.join(axes)})")
-    keep = {i: j for i, j in jobs.items()
-            if all(j["point"][a] in allowed for a, allowed in wanted.items())}
+            raise AnalysisError(f"{where}: where.{axis}: not a matrix axis ({', '.join(axes)})")
+    keep = {
+        i: j
+        for i, j in jobs.items()
+        if all(j["point"][a] in allowed for a, allowed in wanted.items())
+    }
     table = store.read_table(exp, prof, analysis["table"], job_ids=list(keep))
     if table is None:
         raise AnalysisError(f"{where}: no stored rows in table {analysis['table']!r} yet")
     if analysis["value"] not in table.column_names:
-        raise AnalysisError(f"{where}: value: table {analysis['table']!r} has no column "
-                            f"{analysis['value']!r} ({', '.join(table.column_names)})")
+        raise AnalysisError(
+            f"{where}: value: table {analysis['table']!r} has no column "
+            f"{analysis['value']!r} ({', '.join(table.column_names)})"
+        )
     for key, src in zip(keys, sources, strict=True):
         if src is not None and src not in axes and src not in table.column_names:
-            raise AnalysisError(f"{where}: {key}: {src!r} is neither a matrix axis "
-                                f"({', '.join(axes)}) nor a column of {analysis['table']!r}")
+            raise AnalysisError(
+                f"{where}: {key}: {src!r} is neither a matrix axis "
+                f"({', '.join(axes)}) nor a column of {analysis['table']!r}"
+            )
     cols = table.to_pydict()
     groups: dict[tuple[str, str, str], list[float]] = {}
     nulls: dict[str, int] = {}
@@ -108,9 +128,11 @@ def _source_values(store, manifest: dict, analysis: dict, where: str, keys: tupl
         groups.setdefault((job_id, labels[0], labels[1]), []).append(float(value))
     if nulls:
         shown = ", ".join(f"{j} ({n})" for j, n in list(nulls.items())[:3])
-        raise AnalysisError(f"{where}: {sum(nulls.values())} null value(s) in column "
-                            f"{analysis['value']!r} of table {analysis['table']!r} (jobs: "
-                            f"{shown}{', ...' if len(nulls) > 3 else ''}); refused like NaN")
+        raise AnalysisError(
+            f"{where}: {sum(nulls.values())} null value(s) in column "
+            f"{analysis['value']!r} of table {analysis['table']!r} (jobs: "
+            f"{shown}{', ...' if len(nulls) > 3 else ''}); refused like NaN"
+        )
     return groups, keep
 
 
@@ -136,11 +158,20 @@ def analysis_data(store, manifest: dict, analysis: dict) -> tuple[dict[str, list
             other = manifest if name == exp else store.read_plan(name, prof)
             at = f"{where}: pool[{i}]"
             if other is None:
-                raise AnalysisError(f"{at}: experiment {name!r} has no stored plan in profile "
-                                    f"{prof!r} (run its spec first)")
-            parts.append((other, f"{name}/", [entry["method"] or analysis["method"],
-                                             entry["condition"]],
-                          entry["where"], entry["conditions"], at))
+                raise AnalysisError(
+                    f"{at}: experiment {name!r} has no stored plan in profile "
+                    f"{prof!r} (run its spec first)"
+                )
+            parts.append(
+                (
+                    other,
+                    f"{name}/",
+                    [entry["method"] or analysis["method"], entry["condition"]],
+                    entry["where"],
+                    entry["conditions"],
+                    at,
+                )
+            )
     reduce = _REDUCERS.get(analysis["per_job"])
     if by_run and reduce is None:
         reduce = _REDUCERS["mean"]
@@ -152,37 +183,44 @@ def analysis_data(store, manifest: dict, analysis: dict) -> tuple[dict[str, list
             seen = {b for _j, _a, b in groups}
             missing = [c for c in conditions if c not in seen]
             if missing:
-                raise AnalysisError(f"{at}: conditions {', '.join(missing)} not in the data "
-                                    f"({', '.join(sorted(seen))})")
+                raise AnalysisError(
+                    f"{at}: conditions {', '.join(missing)} not in the data "
+                    f"({', '.join(sorted(seen))})"
+                )
             groups = {k: v for k, v in groups.items() if k[2] in conditions}
         strip = by_run and not any(a["replicate"] for a in part_manifest["axes"])
         runs: dict[str, list[str]] = {}
         # Plan order, so that rows and columns come out in the order of the matrix axes.
-        for (_job, a, b), values in sorted(groups.items(),
-                                           key=lambda kv: keep[kv[0][0]]["index"]):
+        for (_job, a, b), values in sorted(groups.items(), key=lambda kv: keep[kv[0][0]]["index"]):
             if strip:
                 match = _RUN_SUFFIX.match(a)
                 if match is None:
-                    raise AnalysisError(f"{at}: unit = 'run': method label {a!r} has no run "
-                                        "suffix ('.N', as a 'run:EXP/LABEL/N' reference "
-                                        "gives) and the experiment has no run axis")
+                    raise AnalysisError(
+                        f"{at}: unit = 'run': method label {a!r} has no run "
+                        "suffix ('.N', as a 'run:EXP/LABEL/N' reference "
+                        "gives) and the experiment has no run axis"
+                    )
                 if a not in runs.setdefault(match["method"], []):
                     runs[match["method"]].append(a)
                 a = match["method"]
-            for v in (values if reduce is None else [reduce(values)]):
+            for v in values if reduce is None else [reduce(values)]:
                 out[keys[0]].append(a)
                 out[keys[1]].append(prefix + b)
                 out["value"].append(v)
         if runs:
-            notes.append(f"{at}: unit = run: " + "; ".join(
-                f"{m} = {', '.join(labels)}" for m, labels in runs.items()))
+            notes.append(
+                f"{at}: unit = run: "
+                + "; ".join(f"{m} = {', '.join(labels)}" for m, labels in runs.items())
+            )
         stored = len({j for j, _, _ in groups})
         axes = {a["name"] for a in part_manifest["axes"]}
-        expected = len(keep) if conditions is None or sources[1] not in axes else len(
-            [j for j in keep.values() if j["point"][sources[1]] in conditions])
+        expected = (
+            len(keep)
+            if conditions is None or sources[1] not in axes
+            else len([j for j in keep.values() if j["point"][sources[1]] in conditions])
+        )
         if stored != expected:
-            notes.append(f"{at}: only {stored} of {expected} jobs are stored; the table is "
-                         "partial")
+            notes.append(f"{at}: only {stored} of {expected} jobs are stored; the table is partial")
     return out, notes
 
 
@@ -191,8 +229,9 @@ def _normalised(analysis: dict) -> dict:
     try:
         return AnalysisModel.model_validate(analysis).model_dump()
     except ValidationError as exc:
-        raise AnalysisError(f"analysis {analysis.get('name')!r}: {exc.errors()[0]['msg']}"
-                            ) from None
+        raise AnalysisError(
+            f"analysis {analysis.get('name')!r}: {exc.errors()[0]['msg']}"
+        ) from None
 
 
 def run_analysis(store, manifest: dict, analysis: dict):
@@ -200,31 +239,55 @@ def run_analysis(store, manifest: dict, analysis: dict):
     analysis = _normalised(analysis)
     data, notes = analysis_data(store, manifest, analysis)
     name = analysis["title"] or analysis["name"]
-    common = dict(higher_is_better=analysis["higher_is_better"], alpha=analysis["alpha"],
-                  correction=analysis["correction"], confidence=analysis["confidence"],
-                  alternative=analysis["alternative"], test=analysis["test"], name=name)
+    common = dict(
+        higher_is_better=analysis["higher_is_better"],
+        alpha=analysis["alpha"],
+        correction=analysis["correction"],
+        confidence=analysis["confidence"],
+        alternative=analysis["alternative"],
+        test=analysis["test"],
+        name=name,
+    )
     try:
         if analysis["type"] == "grid":
-            result = analyse_grid(data, row_col="row", col_col="col", rows=analysis["rows"],
-                                  cols=analysis["cols"], scope=analysis["scope"],
-                                  family_size=analysis["family_size"], **common)
+            result = analyse_grid(
+                data,
+                row_col="row",
+                col_col="col",
+                rows=analysis["rows"],
+                cols=analysis["cols"],
+                scope=analysis["scope"],
+                family_size=analysis["family_size"],
+                **common,
+            )
         else:
             result = analyse_family(
-                data, reference=analysis["reference"], methods=analysis["methods"],
-                conditions=analysis["conditions"], others=analysis["others"],
-                families=analysis["families"], family_size=analysis["family_size"],
+                data,
+                reference=analysis["reference"],
+                methods=analysis["methods"],
+                conditions=analysis["conditions"],
+                others=analysis["others"],
+                families=analysis["families"],
+                family_size=analysis["family_size"],
                 best_family_size=analysis["best_family_size"],
                 aggregate_conditions=analysis["aggregate"],
                 aggregate_family_size=analysis["aggregate_family_size"],
                 aggregate_best_family_size=analysis["aggregate_best_family_size"],
-                family_rule=analysis["family_rule"], **common)
+                family_rule=analysis["family_rule"],
+                **common,
+            )
     except ValueError as exc:
-        raise AnalysisError(f"{manifest['experiment']}[{manifest['profile']}] analysis "
-                            f"{analysis['name']!r}: {exc}") from None
-    fmt = TableFormat(decimals=analysis["decimals"], method_labels=analysis["method_labels"],
-                      condition_labels=analysis["condition_labels"],
-                      aggregate_label=analysis["aggregate_label"],
-                      show_std=analysis["show_std"], unit=_unit_word(analysis))
+        raise AnalysisError(
+            f"{manifest['experiment']}[{manifest['profile']}] analysis {analysis['name']!r}: {exc}"
+        ) from None
+    fmt = TableFormat(
+        decimals=analysis["decimals"],
+        method_labels=analysis["method_labels"],
+        condition_labels=analysis["condition_labels"],
+        aggregate_label=analysis["aggregate_label"],
+        show_std=analysis["show_std"],
+        unit=_unit_word(analysis),
+    )
     return result, fmt, notes + list(result.notes)
 
 
@@ -238,23 +301,32 @@ def _unit_word(analysis: dict) -> str:
     return "trials" if analysis["table"] == "trials" else f"rows of {analysis['table']}"
 
 
-def analyses_of(targets: Sequence[str | Path], profile: str, store: Store,
-                only: str | None = None) -> list[tuple[dict, dict]]:
+def analyses_of(
+    targets: Sequence[str | Path], profile: str, store: Store, only: str | None = None
+) -> list[tuple[dict, dict]]:
     """(manifest, [[analysis]] table) pairs of the targets (spec files or experiment names;
     none: every experiment stored in ``profile``), only the analysis named ``only`` if given.
     Raises UnknownExperiment when there is none."""
     if targets:
         manifests = [manifest_for(t, profile, store) for t in targets]
     else:
-        manifests = [m for e, p in store.experiments() if p == profile
-                     and (m := store.read_plan(e, p)) is not None]
-    found = [(manifest, analysis) for manifest in manifests
-             for analysis in manifest.get("analysis", [])
-             if only is None or analysis["name"] == only]
+        manifests = [
+            m
+            for e, p in store.experiments()
+            if p == profile and (m := store.read_plan(e, p)) is not None
+        ]
+    found = [
+        (manifest, analysis)
+        for manifest in manifests
+        for analysis in manifest.get("analysis", [])
+        if only is None or analysis["name"] == only
+    ]
     if not found:
         what = f"analysis {only!r}" if only else "[[analysis]] tables"
-        raise UnknownExperiment(f"{store.root}: no {what} in "
-                                f"{', '.join(map(str, targets)) or 'profile ' + repr(profile)}")
+        raise UnknownExperiment(
+            f"{store.root}: no {what} in "
+            f"{', '.join(map(str, targets)) or 'profile ' + repr(profile)}"
+        )
     return found
 
 
@@ -288,15 +360,18 @@ class ExperimentTable:
 
     def write(self, out_dir: str | Path) -> list[Path]:
         """<name>.md, .tex, .details.md, .details.tex in out_dir, each written atomically."""
-        return [*write_tables(self.result, out_dir, self.name, self.format),
-                *write_details(self.result, out_dir, self.name, self.format)]
+        return [
+            *write_tables(self.result, out_dir, self.name, self.format),
+            *write_details(self.result, out_dir, self.name, self.format),
+        ]
 
 
 def table_of(store: Store, manifest: dict, analysis: dict) -> ExperimentTable:
     """Compute one [[analysis]] of a stored experiment. Raises AnalysisError."""
     result, fmt, notes = run_analysis(store, manifest, analysis)
-    return ExperimentTable(manifest["experiment"], manifest["profile"], analysis["name"],
-                           result, fmt, tuple(notes))
+    return ExperimentTable(
+        manifest["experiment"], manifest["profile"], analysis["name"], result, fmt, tuple(notes)
+    )
 
 
 def remove_stale(out_dir: str | Path, name: str) -> list[Path]:

@@ -40,16 +40,18 @@ def load_specs(paths: Sequence[str | Path], profile: str, follow: bool = False) 
     def checked(path: Path) -> Spec:
         spec = load_spec(path)
         if profile not in spec.profile_names:
-            raise spec.error("profile", f"unknown profile {profile!r} (have: "
-                                        f"{', '.join(spec.profile_names)})")
+            raise spec.error(
+                "profile", f"unknown profile {profile!r} (have: {', '.join(spec.profile_names)})"
+            )
         return spec
 
     specs = [checked(path) for path in spec_files(paths)]
     seen: dict[str, Path] = {}
     for spec in specs:
         if spec.name in seen:
-            raise spec.error("experiment.name", f"{spec.name!r} is also the name of "
-                                                f"{seen[spec.name]}")
+            raise spec.error(
+                "experiment.name", f"{spec.name!r} is also the name of {seen[spec.name]}"
+            )
         seen[spec.name] = spec.path
     deps = {s.name: references(s, profile) for s in specs}
     todo = list(specs)
@@ -79,8 +81,9 @@ def find_spec(directory: Path, experiment: str) -> Path | None:
             found.append(path)
     preferred = [p for p in found if p.stem == experiment]
     if len(found) > 1 and not preferred:
-        raise SpecError(found[1], "experiment.name", f"{experiment!r} is also the name of "
-                                                     f"{found[0]}")
+        raise SpecError(
+            found[1], "experiment.name", f"{experiment!r} is also the name of {found[0]}"
+        )
     return (preferred or found or [None])[0]
 
 
@@ -91,8 +94,11 @@ def ordered(specs: list[Spec], deps: dict[str, set[str]]) -> list[Spec]:
     while pending:
         ready = [s for s in pending if deps[s.name] & names <= done]
         if not ready:
-            raise SpecError(pending[0].path, "matrix", "references form a cycle between "
-                            + ", ".join(s.name for s in pending))
+            raise SpecError(
+                pending[0].path,
+                "matrix",
+                "references form a cycle between " + ", ".join(s.name for s in pending),
+            )
         out.append(ready[0])
         done.add(ready[0].name)
         pending.remove(ready[0])
@@ -155,8 +161,7 @@ def plan_status(spec: Spec, profile: str, store: Store) -> PlanStatus:
         else:
             status = "pending"
         jobs.append(JobStatus(job, status, the_plan.cost(job)))
-    return PlanStatus(the_plan, tuple(jobs), seconds_per_cost(store, spec.name),
-                      tuple(waiting))
+    return PlanStatus(the_plan, tuple(jobs), seconds_per_cost(store, spec.name), tuple(waiting))
 
 
 RATE_SAMPLE = 2000  # stored jobs per profile the time estimate looks at, at most
@@ -192,8 +197,15 @@ def _record_cost(record: dict) -> float | None:
 # ----------------------------------------------------------------------------- run
 
 
-def run_specs(specs: Sequence[Spec], profile: str, store: Store, options=None,
-              progress=None, ready: bool = False, note=None) -> Iterator:
+def run_specs(
+    specs: Sequence[Spec],
+    profile: str,
+    store: Store,
+    options=None,
+    progress=None,
+    ready: bool = False,
+    note=None,
+) -> Iterator:
     """Run each spec's plan in turn (referenced experiments first, as load_specs orders
     them), yielding each RunSummary; stops after an interrupted run, or a failed one under
     ``fail_fast``. A plan is built only when its turn comes, so it sees the references the
@@ -208,8 +220,10 @@ def run_specs(specs: Sequence[Spec], profile: str, store: Store, options=None,
         if ready:
             the_plan, waiting = the_plan.resolved_only()
             if waiting and note is not None:
-                note(f"{spec.name}[{profile}]: {waiting} jobs wait for references that are "
-                     "not finished yet (--ready)")
+                note(
+                    f"{spec.name}[{profile}]: {waiting} jobs wait for references that are "
+                    "not finished yet (--ready)"
+                )
         try:
             summary = run_plan(the_plan, store, options, progress)
         except TaskUnavailable as exc:  # the spec's kind names it: report it at that key

@@ -16,8 +16,12 @@ from hebbx.store import Store
 CONFIG_KEY = b"hebbx.config"
 
 
-def load_genome(source: str, controller: str | None, profile: str = "default",
-                results: str | Path | Store = Path("results")) -> tuple[np.ndarray, dict]:
+def load_genome(
+    source: str,
+    controller: str | None,
+    profile: str = "default",
+    results: str | Path | Store = Path("results"),
+) -> tuple[np.ndarray, dict]:
     """(genome, controller spec). A generations table gives its best genome over all
     generations; its metadata names the controller. A store reference
     ("best:evolution/hebbian", "run:evolution/hebbian/3") is resolved in `results` under
@@ -50,8 +54,9 @@ def load_genome(source: str, controller: str | None, profile: str = "default",
     return genome, spec
 
 
-def stored_genome(store: str | Path | Store, reference: str, profile: str = "default"
-                  ) -> tuple[np.ndarray, dict]:
+def stored_genome(
+    store: str | Path | Store, reference: str, profile: str = "default"
+) -> tuple[np.ndarray, dict]:
     """(genome, controller spec) of a store reference, as a retest spec resolves it.
     Raises ValueError when the reference is malformed, missing or not finished."""
     store = store if isinstance(store, Store) else Store(store)

@@ -50,8 +50,9 @@ class ProgressSink:
 
     def reported(self, job_id: str, data: Mapping[str, Any]) -> None: ...
 
-    def finished(self, job_id: str, name: str, status: str, wall_s: float | None,
-                 error: str | None = None) -> None: ...
+    def finished(
+        self, job_id: str, name: str, status: str, wall_s: float | None, error: str | None = None
+    ) -> None: ...
 
     def note(self, text: str) -> None: ...
 
@@ -109,8 +110,9 @@ class LogProgress(ProgressSink, _Counts):
             self._last_print[job_id] = now
             self._line(f"  {self.names.get(job_id, job_id)}: {format_report(data)}")
 
-    def finished(self, job_id: str, name: str, status: str, wall_s: float | None,
-                 error: str | None = None) -> None:
+    def finished(
+        self, job_id: str, name: str, status: str, wall_s: float | None, error: str | None = None
+    ) -> None:
         self.running.pop(job_id, None)
         setattr(self, status, getattr(self, status) + 1)
         eta = self.eta()
@@ -123,8 +125,10 @@ class LogProgress(ProgressSink, _Counts):
         self._line(text)
 
     def end(self) -> None:
-        self._line(f"finished: {self.ok} ok, {self.failed} failed, {self.skipped} skipped, "
-                   f"{self.to_run - self.n_finished} left, {_duration(time.monotonic() - self.t0)}")
+        self._line(
+            f"finished: {self.ok} ok, {self.failed} failed, {self.skipped} skipped, "
+            f"{self.to_run - self.n_finished} left, {_duration(time.monotonic() - self.t0)}"
+        )
 
 
 class RichProgress(ProgressSink, _Counts):
@@ -133,21 +137,33 @@ class RichProgress(ProgressSink, _Counts):
     def __init__(self, console: Console | None = None) -> None:
         _Counts.__init__(self)
         self.console = console or Console()
-        self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                            TextColumn("eta"), TimeRemainingColumn(), console=self.console,
-                            auto_refresh=False)
+        self.bar = Progress(
+            TextColumn("{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("eta"),
+            TimeRemainingColumn(),
+            console=self.console,
+            auto_refresh=False,
+        )
         self.task = self.bar.add_task("", total=1)
         self.live: Live | None = None
 
     def _render(self) -> Group:
-        self.bar.update(self.task, completed=self.n_finished,
-                        description=f"{escape(self.title)}  [green]{self.ok} ok[/] "
-                                    f"[red]{self.failed} failed[/] {len(self.running)} running")
+        self.bar.update(
+            self.task,
+            completed=self.n_finished,
+            description=f"{escape(self.title)}  [green]{self.ok} ok[/] "
+            f"[red]{self.failed} failed[/] {len(self.running)} running",
+        )
         table = Table(box=None, show_header=False, padding=(0, 1))
         now = time.monotonic()
         for job_id, start in list(self.running.items())[:20]:
-            table.add_row(escape(self.names.get(job_id, job_id)), _duration(now - start),
-                          escape(self.last.get(job_id, "")))
+            table.add_row(
+                escape(self.names.get(job_id, job_id)),
+                _duration(now - start),
+                escape(self.last.get(job_id, "")),
+            )
         if len(self.running) > 20:
             table.add_row(f"... {len(self.running) - 20} more", "", "")
         return Group(self.bar, table)
@@ -160,10 +176,10 @@ class RichProgress(ProgressSink, _Counts):
         self.title, self.total, self.already, self.to_run = title, total, already, to_run
         self.t0 = time.monotonic()
         self.bar.update(self.task, total=max(to_run, 1))
-        self.console.print(f"{title}: {total} jobs, {already} already stored, {to_run} to run",
-                           markup=False)
-        self.live = Live(self._render(), console=self.console, refresh_per_second=4,
-                         transient=True)
+        self.console.print(
+            f"{title}: {total} jobs, {already} already stored, {to_run} to run", markup=False
+        )
+        self.live = Live(self._render(), console=self.console, refresh_per_second=4, transient=True)
         self.live.start()
 
     def submitted(self, job_id: str, name: str) -> None:
@@ -177,8 +193,9 @@ class RichProgress(ProgressSink, _Counts):
         self.last[job_id] = format_report(data)
         self._refresh()
 
-    def finished(self, job_id: str, name: str, status: str, wall_s: float | None,
-                 error: str | None = None) -> None:
+    def finished(
+        self, job_id: str, name: str, status: str, wall_s: float | None, error: str | None = None
+    ) -> None:
         self.running.pop(job_id, None)
         self.last.pop(job_id, None)
         setattr(self, status, getattr(self, status) + 1)
@@ -193,9 +210,12 @@ class RichProgress(ProgressSink, _Counts):
         if self.live is not None:
             self.live.stop()
             self.live = None
-        self.console.print(f"{self.title}: {self.ok} ok, {self.failed} failed, "
-                           f"{self.skipped} skipped, {self.to_run - self.n_finished} left "
-                           f"({_duration(time.monotonic() - self.t0)})", markup=False)
+        self.console.print(
+            f"{self.title}: {self.ok} ok, {self.failed} failed, "
+            f"{self.skipped} skipped, {self.to_run - self.n_finished} left "
+            f"({_duration(time.monotonic() - self.t0)})",
+            markup=False,
+        )
 
 
 def make_progress(quiet: bool = False, stream: TextIO | None = None) -> ProgressSink:

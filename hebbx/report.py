@@ -22,10 +22,15 @@ from hebbx.tables import markdown_table, md_escape
 PAPER_VALUES = Path(__file__).with_name("paper_values.toml")
 START = "<!-- paper-vs-hebbx:start -->"
 END = "<!-- paper-vs-hebbx:end -->"
-LABELS = {"baseline": "Baseline", "baseline_a": "Baseline-A",
-          "baseline_reservoir": "Baseline (reservoir)",
-          "baseline_a_reservoir": "Baseline-A (reservoir)", "hebbian_1": "Hebbian-1",
-          "recurrent": "Recurrent", "hebbian": "Hebbian"}
+LABELS = {
+    "baseline": "Baseline",
+    "baseline_a": "Baseline-A",
+    "baseline_reservoir": "Baseline (reservoir)",
+    "baseline_a_reservoir": "Baseline-A (reservoir)",
+    "hebbian_1": "Hebbian-1",
+    "recurrent": "Recurrent",
+    "hebbian": "Hebbian",
+}
 
 
 def _cells(store, experiment: str, profile: str, axis: str):
@@ -67,9 +72,11 @@ def paper_vs_hebbx(store, profile: str, values_file: Path) -> str:
                 if rec.get("start") is not None:
                     dates.append(str(rec["start"])[:10])
     when = f"{min(dates)} to {max(dates)}" if dates else "no stored jobs"
-    lines.append(f"hebbx numbers: profile `{profile}`, made on {', '.join(sorted(hosts)) or '-'}"
-                 f" ({when}); table generated {datetime.now(UTC):%Y-%m-%d} on "
-                 f"{socket.gethostname()} by `hebbx report --profile {profile}`.")
+    lines.append(
+        f"hebbx numbers: profile `{profile}`, made on {', '.join(sorted(hosts)) or '-'}"
+        f" ({when}); table generated {datetime.now(UTC):%Y-%m-%d} on "
+        f"{socket.gethostname()} by `hebbx report --profile {profile}`."
+    )
     return "\n".join(lines)
 
 

@@ -199,7 +199,8 @@ def _init_worker(message_queue: Any, parent: int, threads: int) -> None:
 
 def _check_tables(result: Any) -> dict[str, pa.Table]:
     if not isinstance(result, dict) or not all(
-            isinstance(k, str) and isinstance(v, pa.Table) for k, v in result.items()):
+        isinstance(k, str) and isinstance(v, pa.Table) for k, v in result.items()
+    ):
         raise TypeError(f"a task must return dict[str, pyarrow.Table], got {type(result)}")
     return result
 
@@ -219,16 +220,20 @@ def execute_job(payload: JobPayload) -> JobOutcome:
         task = resolve_task(payload.kind)
         checkpoints = Path(payload.checkpoint_dir)
         checkpoints.mkdir(parents=True, exist_ok=True)
-        ctx = JobContext(checkpoint_dir=checkpoints, report=lambda data: _send(
-            payload.channel, {"job": job, "event": "report", "data": dict(data)}),
-            note=lambda text: _send(payload.channel, {"job": job, "event": "note",
-                                                      "text": str(text)}))
+        ctx = JobContext(
+            checkpoint_dir=checkpoints,
+            report=lambda data: _send(
+                payload.channel, {"job": job, "event": "report", "data": dict(data)}
+            ),
+            note=lambda text: _send(
+                payload.channel, {"job": job, "event": "note", "text": str(text)}
+            ),
+        )
         seed = np.random.SeedSequence(payload.entropy, spawn_key=payload.spawn_key)
         tables = _check_tables(task(copy.deepcopy(payload.config), seed, ctx))
         return JobOutcome(job, "ok", tables, None, start, time.time(), host, pid)
     except Exception:
-        return JobOutcome(job, "failed", {}, traceback.format_exc(), start, time.time(),
-                          host, pid)
+        return JobOutcome(job, "failed", {}, traceback.format_exc(), start, time.time(), host, pid)
     finally:
         restore_blas()
 
@@ -263,16 +268,21 @@ def describe_exit(code: int | None) -> str:
         sig = signal.Signals(-code)
     except ValueError:
         return f"worker killed by signal {-code}"
-    hint = {signal.SIGKILL: " (out of memory?)", signal.SIGSEGV: " (segmentation fault)",
-            signal.SIGBUS: " (bus error)", signal.SIGABRT: " (aborted)"}.get(sig, "")
+    hint = {
+        signal.SIGKILL: " (out of memory?)",
+        signal.SIGSEGV: " (segmentation fault)",
+        signal.SIGBUS: " (bus error)",
+        signal.SIGABRT: " (aborted)",
+    }.get(sig, "")
     return f"worker killed by {sig.name}{hint}"
 
 
 class _Pool:
     """An executor plus its message channel, for one backend."""
 
-    def __init__(self, backend: str, workers: int, threads: int, scheduler: str | None,
-                 jobs: int) -> None:
+    def __init__(
+        self, backend: str, workers: int, threads: int, scheduler: str | None, jobs: int
+    ) -> None:
         self.backend, self.scheduler = backend, scheduler
         self.client: Any = None
         self.cluster: Any = None
@@ -300,8 +310,11 @@ class _Pool:
         self._mp_queue = ctx.Queue()
         self._procs = {}
         self.executor = ProcessPoolExecutor(
-            max_workers=self.n, mp_context=ctx, initializer=_init_worker,
-            initargs=(self._mp_queue, os.getpid(), self.threads))
+            max_workers=self.n,
+            mp_context=ctx,
+            initializer=_init_worker,
+            initargs=(self._mp_queue, os.getpid(), self.threads),
+        )
 
     def _start_dask(self, workers: int) -> None:
         from distributed import Client, LocalCluster
@@ -311,9 +324,13 @@ class _Pool:
                 # the connect timeout is dask's (distributed.comm.timeouts.connect)
                 self.client = Client(self.scheduler)
             else:
-                self.cluster = LocalCluster(n_workers=workers or cores(), threads_per_worker=1,
-                                            processes=True, host="127.0.0.1",
-                                            dashboard_address=None)
+                self.cluster = LocalCluster(
+                    n_workers=workers or cores(),
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=None,
+                )
                 self.client = Client(self.cluster)
         except (OSError, TimeoutError, ValueError) as exc:
             where = self.scheduler or "a local dask cluster"
@@ -430,8 +447,9 @@ class StoreUnwritable(RuntimeError):
     """The store cannot be written (read-only, disk full, no permission): the run stops."""
 
 
-WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EPERM,
-                          errno.EDQUOT, errno.EFBIG})
+WRITE_ERRNOS = frozenset(
+    {errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EPERM, errno.EDQUOT, errno.EFBIG}
+)
 MAX_LOSSES = 3  # a job lost this often with a pool broken by others fails anyway
 MAX_RESTARTS = 10  # pools broken within a minute before the runner gives up
 HEARTBEAT_S = 1.0  # how often a runner touches the locks it holds (see Store.try_lock)
@@ -490,12 +508,18 @@ def _version(dist: str) -> str | None:
 def git_commit() -> str | None:
     where = Path(hebbx.__file__).resolve().parent
     try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=where, capture_output=True,
-                              text=True, timeout=10)
+        head = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=where, capture_output=True, text=True, timeout=10
+        )
         if head.returncode != 0:
             return None
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               cwd=where, capture_output=True, text=True, timeout=10)
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=where,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
     except (OSError, subprocess.SubprocessError):
         return None
     return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
@@ -504,11 +528,16 @@ def git_commit() -> str | None:
 def provenance() -> dict[str, Any]:
     """What made the records: versions, commit, host. Computed once per run."""
     return {
-        "hebbx_version": hebbx.__version__, "git_commit": git_commit(),
-        "python_version": platform.python_version(), "numpy_version": np.__version__,
-        "cma_version": _version("cma"), "pettingzoo_version": _version("pettingzoo"),
-        "torch_version": _version("torch"), "pyarrow_version": pa.__version__,
-        "host": socket.gethostname(), "runner_pid": os.getpid(),
+        "hebbx_version": hebbx.__version__,
+        "git_commit": git_commit(),
+        "python_version": platform.python_version(),
+        "numpy_version": np.__version__,
+        "cma_version": _version("cma"),
+        "pettingzoo_version": _version("pettingzoo"),
+        "torch_version": _version("torch"),
+        "pyarrow_version": pa.__version__,
+        "host": socket.gethostname(),
+        "runner_pid": os.getpid(),
         "schema_version": SCHEMA_VERSION,
     }
 
@@ -531,8 +560,9 @@ def _last_line(text: str | None) -> str:
 
 
 class _Run:
-    def __init__(self, plan: Plan, store: Store, options: RunOptions,
-                 progress: ProgressSink) -> None:
+    def __init__(
+        self, plan: Plan, store: Store, options: RunOptions, progress: ProgressSink
+    ) -> None:
         self.plan, self.store, self.options, self.progress = plan, store, options, progress
         self.exp, self.profile = plan.spec.name, plan.profile
         self.summary = RunSummary(self.exp, self.profile, len(plan.jobs))
@@ -547,33 +577,55 @@ class _Run:
     def meta(self, job: Job, outcome: JobOutcome) -> dict[str, Any]:
         spec = self.plan.spec
         return dict(
-            self.base, experiment=self.exp, profile=self.profile, kind=job.kind,
-            attempt=self.attempts.get(job.id, 0) + 1, index=job.index,
-            position=list(job.position), point=json.dumps(job.labels),
-            config=json.dumps(job.config, sort_keys=True), sources=json.dumps(job.sources),
-            seed_entropy=str(job.entropy), spawn_key=list(job.spawn_key),
-            spec_name=spec.path.name, spec_path=str(spec.path), spec_hash=spec.spec_hash,
-            worker_host=outcome.host, worker_pid=outcome.pid, start=_stamp(outcome.start),
-            end=_stamp(outcome.end), wall_s=outcome.end - outcome.start, error=outcome.error)
+            self.base,
+            experiment=self.exp,
+            profile=self.profile,
+            kind=job.kind,
+            attempt=self.attempts.get(job.id, 0) + 1,
+            index=job.index,
+            position=list(job.position),
+            point=json.dumps(job.labels),
+            config=json.dumps(job.config, sort_keys=True),
+            sources=json.dumps(job.sources),
+            seed_entropy=str(job.entropy),
+            spawn_key=list(job.spawn_key),
+            spec_name=spec.path.name,
+            spec_path=str(spec.path),
+            spec_hash=spec.spec_hash,
+            worker_host=outcome.host,
+            worker_pid=outcome.pid,
+            start=_stamp(outcome.start),
+            end=_stamp(outcome.end),
+            wall_s=outcome.end - outcome.start,
+            error=outcome.error,
+        )
 
     def payload(self, job: Job, pool: _Pool) -> JobPayload:
         ckpt = self.store.checkpoint_dir(self.exp, self.profile, job.id)
         if self.options.restart:
             self.store.clear_checkpoint(self.exp, self.profile, job.id)
-        return JobPayload(job.id, job.kind, job.config, job.entropy, job.spawn_key,
-                          str(ckpt.resolve()), self.plan.spec.plugins, pool.threads,
-                          pool.channel)
+        return JobPayload(
+            job.id,
+            job.kind,
+            job.config,
+            job.entropy,
+            job.spawn_key,
+            str(ckpt.resolve()),
+            self.plan.spec.plugins,
+            pool.threads,
+            pool.channel,
+        )
 
     def record(self, job: Job, outcome: JobOutcome) -> bool:
         meta = self.meta(job, outcome)
         if outcome.status == "ok":
             try:
-                self.store.commit(self.exp, self.profile, job.id, outcome.tables, meta,
-                                  job.labels)
+                self.store.commit(self.exp, self.profile, job.id, outcome.tables, meta, job.labels)
             except OSError as exc:
                 if exc.errno in WRITE_ERRNOS:  # the store's fault, not the job's: stop
-                    raise StoreUnwritable(f"{_where(exc, self.store.root)}: cannot write "
-                                          f"({exc.strerror})") from None
+                    raise StoreUnwritable(
+                        f"{_where(exc, self.store.root)}: cannot write ({exc.strerror})"
+                    ) from None
                 outcome.status, outcome.error = "failed", traceback.format_exc()
                 meta = self.meta(job, outcome)
             except Exception:
@@ -585,12 +637,14 @@ class _Run:
                 self.since_compact += 1
                 self.progress.finished(job.id, job.describe(), "ok", meta["wall_s"])
                 return True
-        self._writing(lambda: self.store.record_failure(self.exp, self.profile, job.id, meta),
-                      self.store.root)
+        self._writing(
+            lambda: self.store.record_failure(self.exp, self.profile, job.id, meta), self.store.root
+        )
         self.summary.failed += 1
         self.summary.failures.append((job.describe(), _last_line(outcome.error)))
-        self.progress.finished(job.id, job.describe(), "failed", meta["wall_s"],
-                               _last_line(outcome.error))
+        self.progress.finished(
+            job.id, job.describe(), "failed", meta["wall_s"], _last_line(outcome.error)
+        )
         return False
 
     def run(self) -> RunSummary:
@@ -610,22 +664,25 @@ class _Run:
             return self.summary
         opts = self.options
         workers = cores() if opts.workers is None else opts.workers
-        pool = _Pool(opts.backend, workers, opts.threads_per_worker or 0, opts.scheduler,
-                     len(pending))
+        pool = _Pool(
+            opts.backend, workers, opts.threads_per_worker or 0, opts.scheduler, len(pending)
+        )
         try:
-            self._writing(lambda: self.store.write_plan(exp, prof, self.plan.manifest()),
-                          self.store.exp_dir(exp, prof))
+            self._writing(
+                lambda: self.store.write_plan(exp, prof, self.plan.manifest()),
+                self.store.exp_dir(exp, prof),
+            )
             self._refresh_index()  # first: the checks below then read one cache
             done = self.store.completed(exp, prof, quarantine=True, deep=self.options.verify)
         except BaseException:
             pool.close(stop=True)
             raise
-        self.attempts = {j: a or 0 for j, a in
-                         self.store.records(exp, prof).column("attempt").items()}
+        self.attempts = {
+            j: a or 0 for j, a in self.store.records(exp, prof).column("attempt").items()
+        }
         todo = deque(j for j in self.plan.jobs if j.id not in done)
         self.summary.already = len(self.plan.jobs) - len(todo)
-        self.progress.begin(f"{exp}[{prof}]", len(self.plan.jobs), self.summary.already,
-                            len(todo))
+        self.progress.begin(f"{exp}[{prof}]", len(self.plan.jobs), self.summary.already, len(todo))
         for problem in dict.fromkeys(self.store.problems):
             self.progress.note(f"warning: {problem}")
         if not todo:
@@ -654,18 +711,22 @@ class _Run:
                     last_retry = time.monotonic()
                 while todo and len(in_flight) < pool.window:
                     job = todo.popleft()
-                    lock = self.store.try_lock(self.exp, self.profile, job.id,
-                                               stale_s=opts.lock_stale_s)
+                    lock = self.store.try_lock(
+                        self.exp, self.profile, job.id, stale_s=opts.lock_stale_s
+                    )
                     if lock is None:
                         if job.id not in noted:
                             noted.add(job.id)
-                            self.progress.note(f"{job.describe()}: held by another runner; "
-                                               "waiting for it")
+                            self.progress.note(
+                                f"{job.describe()}: held by another runner; waiting for it"
+                            )
                         waiting.append(job)
                         continue
                     if lock.took_over:
-                        self.progress.note(f"{job.describe()}: its lock was held by "
-                                           f"{lock.took_over}; taking it over")
+                        self.progress.note(
+                            f"{job.describe()}: its lock was held by "
+                            f"{lock.took_over}; taking it over"
+                        )
                     if self.store.is_completed(self.exp, self.profile, job.id):
                         lock.release()  # another runner finished it meanwhile
                         self.summary.elsewhere += 1
@@ -694,8 +755,9 @@ class _Run:
                     if waiting:
                         time.sleep(opts.poll_s)
                     continue
-                finished, _ = wait(list(in_flight), timeout=opts.poll_s,
-                                   return_when=FIRST_COMPLETED)
+                finished, _ = wait(
+                    list(in_flight), timeout=opts.poll_s, return_when=FIRST_COMPLETED
+                )
                 self.forward(pool)
                 if timeout is not None:
                     self._enforce_timeout(pool, in_flight, started, timed_out, timeout)
@@ -712,7 +774,8 @@ class _Run:
                             raise
                         cause = timed_out.get(job.id) or (
                             f"worker lost ({type(exc).__name__}: {exc}); killed by a signal "
-                            "or out of memory?")
+                            "or out of memory?"
+                        )
                         now = time.time()
                         outcome = JobOutcome(job.id, "failed", {}, cause, now, now, "", -1)
                     try:
@@ -766,15 +829,21 @@ class _Run:
         now = time.monotonic()
         self.restarts = [t for t in self.restarts if now - t < 60] + [now]
         if len(self.restarts) > MAX_RESTARTS:  # e.g. workers that die while starting up
-            codes = sorted({describe_exit(c) for c in pool.exit_codes().values()
-                            if c is not None})
-            raise PoolUnavailable(f"worker processes: {MAX_RESTARTS} pools broken within a "
-                                  f"minute ({'; '.join(codes) or 'worker lost'})")
+            codes = sorted({describe_exit(c) for c in pool.exit_codes().values() if c is not None})
+            raise PoolUnavailable(
+                f"worker processes: {MAX_RESTARTS} pools broken within a "
+                f"minute ({'; '.join(codes) or 'worker lost'})"
+            )
         pool.restart()
 
-    def _enforce_timeout(self, pool: _Pool, in_flight: dict[Future, tuple[Job, JobLock]],
-                         started: dict[str, float], timed_out: dict[str, str],
-                         timeout: float) -> None:
+    def _enforce_timeout(
+        self,
+        pool: _Pool,
+        in_flight: dict[Future, tuple[Job, JobLock]],
+        started: dict[str, float],
+        timed_out: dict[str, str],
+        timeout: float,
+    ) -> None:
         now = time.monotonic()
         for fut, (job, _lock) in in_flight.items():
             if job.id in timed_out or now - started.get(job.id, now) <= timeout:
@@ -790,14 +859,21 @@ class _Run:
                 if not fut.done():
                     fut.set_exception(TimeoutError(timed_out[job.id]))  # type: ignore[union-attr]
 
-    def _blame(self, pool: _Pool, broken: list[tuple[Job, JobLock]],
-               timed_out: dict[str, str], losses: dict[str, int]
-               ) -> list[tuple[Job, JobOutcome | None]]:
+    def _blame(
+        self,
+        pool: _Pool,
+        broken: list[tuple[Job, JobLock]],
+        timed_out: dict[str, str],
+        losses: dict[str, int],
+    ) -> list[tuple[Job, JobOutcome | None]]:
         """Which lost job's worker died, and of what: (job, failed outcome) for it, (job,
         None) for the innocent ones, which the executor killed with the pool."""
         # The executor stops the surviving workers with SIGTERM; any other end is a death.
-        dead = {pid: code for pid, code in pool.exit_codes().items()
-                if code is not None and code != -signal.SIGTERM}
+        dead = {
+            pid: code
+            for pid, code in pool.exit_codes().items()
+            if code is not None and code != -signal.SIGTERM
+        }
         out: list[tuple[Job, JobOutcome | None]] = []
         suspects = []
         now = time.time()
@@ -819,14 +895,27 @@ class _Run:
         unexplained = [pid for pid in dead if pid not in blamed]
         unknown = [j for j in suspects if j.id not in self.job_pid]
         if unexplained and len(unknown) == 1:  # died before its start message got out
-            out.append((unknown[0], failed(unknown[0], describe_exit(dead[unexplained[0]]),
-                                           unexplained[0])))
+            out.append(
+                (
+                    unknown[0],
+                    failed(unknown[0], describe_exit(dead[unexplained[0]]), unexplained[0]),
+                )
+            )
             suspects.remove(unknown[0])
         for job in suspects:
             losses[job.id] = losses.get(job.id, 0) + 1
             if losses[job.id] >= MAX_LOSSES:
-                out.append((job, failed(job, f"worker lost {losses[job.id]} times (pool "
-                                             "broken; killed by a signal?)", -1)))
+                out.append(
+                    (
+                        job,
+                        failed(
+                            job,
+                            f"worker lost {losses[job.id]} times (pool "
+                            "broken; killed by a signal?)",
+                            -1,
+                        ),
+                    )
+                )
             else:
                 out.append((job, None))
         return out
@@ -836,8 +925,9 @@ class _Run:
             write()
         except OSError as exc:
             if exc.errno in WRITE_ERRNOS:
-                raise StoreUnwritable(f"{_where(exc, where)}: cannot write "
-                                      f"({exc.strerror})") from None
+                raise StoreUnwritable(
+                    f"{_where(exc, where)}: cannot write ({exc.strerror})"
+                ) from None
             raise
 
     def _write_plan_if_changed(self) -> None:
@@ -854,11 +944,12 @@ class _Run:
         are loose (a failure only leaves them loose: the store stays as it was)."""
         self.since_compact = 0
         try:
-            result = self.store.compact(self.exp, self.profile,
-                                        min_jobs=self.options.compact_every)
+            result = self.store.compact(self.exp, self.profile, min_jobs=self.options.compact_every)
         except (OSError, pa.ArrowException) as exc:
-            self.progress.note(f"warning: compaction of {self.exp}[{self.profile}] stopped "
-                               f"({exc}); the jobs stay in per-job files")
+            self.progress.note(
+                f"warning: compaction of {self.exp}[{self.profile}] stopped "
+                f"({exc}); the jobs stay in per-job files"
+            )
             return
         if result is not None and result.jobs:
             self._refresh_index()
@@ -887,12 +978,20 @@ def resolve_task_in_parent(plan: Plan) -> None:
     resolve_task(plan.spec.kind)
 
 
-def run_plan(plan: Plan, store: Store, options: RunOptions | None = None,
-             progress: ProgressSink | None = None) -> RunSummary:
+def run_plan(
+    plan: Plan,
+    store: Store,
+    options: RunOptions | None = None,
+    progress: ProgressSink | None = None,
+) -> RunSummary:
     """Run every job of ``plan`` not yet stored; returns counts (see RunSummary)."""
     return _Run(plan, store, options or RunOptions(), progress or ProgressSink()).run()
 
 
-def run_plans(plans: Sequence[Plan], store: Store, options: RunOptions | None = None,
-              progress: ProgressSink | None = None) -> list[RunSummary]:
+def run_plans(
+    plans: Sequence[Plan],
+    store: Store,
+    options: RunOptions | None = None,
+    progress: ProgressSink | None = None,
+) -> list[RunSummary]:
     return [run_plan(p, store, options, progress) for p in plans]

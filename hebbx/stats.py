@@ -85,13 +85,24 @@ def describe(values: Iterable[float] | np.ndarray, confidence: float = 0.95) -> 
     mean = float(np.mean(x))
     if n < 2:
         nan = math.nan
-        return Summary(n, mean, nan, nan, nan, nan, float(x.min()), float(x.max()), confidence,
-                       note="n < 2: std, sem and CI undefined")
+        return Summary(
+            n,
+            mean,
+            nan,
+            nan,
+            nan,
+            nan,
+            float(x.min()),
+            float(x.max()),
+            confidence,
+            note="n < 2: std, sem and CI undefined",
+        )
     std = float(np.std(x, ddof=1))
     sem = std / math.sqrt(n)
     half = float(scipy.stats.t.ppf(0.5 + confidence / 2.0, n - 1)) * sem
-    return Summary(n, mean, std, sem, mean - half, mean + half, float(x.min()), float(x.max()),
-                   confidence)
+    return Summary(
+        n, mean, std, sem, mean - half, mean + half, float(x.min()), float(x.max()), confidence
+    )
 
 
 # ----------------------------------------------------------------------------- two samples
@@ -162,6 +173,7 @@ def _g_interval_normal(g: float, na: int, nb: int, confidence: float) -> tuple[f
 
 def _ncp_for(t_obs: float, df: float, prob: float) -> float:
     """The noncentrality lambda with P(T <= t_obs | df, lambda) = prob (decreasing in lambda)."""
+
     def f(ncp: float) -> float:
         return float(scipy.stats.nct.cdf(t_obs, df, ncp)) - prob
 
@@ -178,8 +190,9 @@ def _ncp_for(t_obs: float, df: float, prob: float) -> float:
     raise ArithmeticError("no bracket for the noncentrality parameter")
 
 
-def hedges_g_interval(t_student: float, na: int, nb: int, confidence: float = 0.95
-                      ) -> tuple[float, float, str]:
+def hedges_g_interval(
+    t_student: float, na: int, nb: int, confidence: float = 0.95
+) -> tuple[float, float, str]:
     """Two-sided CI of Hedges' g from Student's t (df = na + nb - 2): the noncentral-t
     interval for delta (limits lambda * sqrt(1/na + 1/nb)) times J(df); the normal
     approximation of Hedges & Olkin where the noncentral t cannot be inverted.
@@ -201,8 +214,12 @@ def hedges_g_interval(t_student: float, na: int, nb: int, confidence: float = 0.
         return low, high, "normal approximation"
 
 
-def compare(a: Iterable[float] | np.ndarray, b: Iterable[float] | np.ndarray,
-            alternative: Alternative = "two-sided", confidence: float = 0.95) -> Comparison:
+def compare(
+    a: Iterable[float] | np.ndarray,
+    b: Iterable[float] | np.ndarray,
+    alternative: Alternative = "two-sided",
+    confidence: float = 0.95,
+) -> Comparison:
     """Student's pooled-variance t-test (df = na + nb - 2) and Welch's test beside it,
     Cohen's d (pooled sd), Hedges' g, mean difference, and their confidence intervals.
 
@@ -224,8 +241,19 @@ def compare(a: Iterable[float] | np.ndarray, b: Iterable[float] | np.ndarray,
     extra = dict(alternative=alternative, confidence=confidence)
     if na < 2 or nb < 2:
         undefined = TTest(nan, nan, nan)
-        return Comparison(na, nb, ma, mb, diff, undefined, undefined, nan, nan,
-                          note="n < 2 in a group: t-tests and effect sizes undefined", **extra)
+        return Comparison(
+            na,
+            nb,
+            ma,
+            mb,
+            diff,
+            undefined,
+            undefined,
+            nan,
+            nan,
+            note="n < 2 in a group: t-tests and effect sizes undefined",
+            **extra,
+        )
     va, vb = float(np.var(x, ddof=1)), float(np.var(y, ddof=1))
     df_student = float(na + nb - 2)
     constant = np.ptp(x) == 0.0 and np.ptp(y) == 0.0
@@ -235,14 +263,34 @@ def compare(a: Iterable[float] | np.ndarray, b: Iterable[float] | np.ndarray,
         diff = float(x[0] - y[0])
         if diff == 0.0:
             t = TTest(nan, df_student, nan, diff, diff)
-            return Comparison(na, nb, ma, mb, diff, t, TTest(nan, nan, nan, diff, diff), nan,
-                              nan, note="both groups constant and identical: no test possible",
-                              **extra)
+            return Comparison(
+                na,
+                nb,
+                ma,
+                mb,
+                diff,
+                t,
+                TTest(nan, nan, nan, diff, diff),
+                nan,
+                nan,
+                note="both groups constant and identical: no test possible",
+                **extra,
+            )
         stat = math.copysign(math.inf, diff)
         p = _infinite_p(diff, alternative)
-        return Comparison(na, nb, ma, mb, diff, TTest(stat, df_student, p, diff, diff),
-                          TTest(stat, nan, p, diff, diff), stat, stat,
-                          note="zero variance in both groups: statistic infinite", **extra)
+        return Comparison(
+            na,
+            nb,
+            ma,
+            mb,
+            diff,
+            TTest(stat, df_student, p, diff, diff),
+            TTest(stat, nan, p, diff, diff),
+            stat,
+            stat,
+            note="zero variance in both groups: statistic infinite",
+            **extra,
+        )
     with warnings.catch_warnings():
         # Near-constant data triggers a precision warning; the numbers are still what we report.
         warnings.simplefilter("ignore", RuntimeWarning)
@@ -259,13 +307,31 @@ def compare(a: Iterable[float] | np.ndarray, b: Iterable[float] | np.ndarray,
     t_two_sided = diff / (pooled_sd * math.sqrt(1 / na + 1 / nb))
     g_low, g_high, g_method = hedges_g_interval(t_two_sided, na, nb, confidence)
     return Comparison(
-        na, nb, ma, mb, diff,
-        TTest(float(student.statistic), df_student, float(student.pvalue),
-              diff - half_s, diff + half_s),
-        TTest(float(welch.statistic), float(df_welch), float(welch.pvalue),
-              diff - half_w, diff + half_w),
-        float(d), float(g), g_ci_low=float(g_low), g_ci_high=float(g_high),
-        g_ci_method=g_method, **extra,
+        na,
+        nb,
+        ma,
+        mb,
+        diff,
+        TTest(
+            float(student.statistic),
+            df_student,
+            float(student.pvalue),
+            diff - half_s,
+            diff + half_s,
+        ),
+        TTest(
+            float(welch.statistic),
+            float(df_welch),
+            float(welch.pvalue),
+            diff - half_w,
+            diff + half_w,
+        ),
+        float(d),
+        float(g),
+        g_ci_low=float(g_low),
+        g_ci_high=float(g_high),
+        g_ci_method=g_method,
+        **extra,
     )
 
 
@@ -273,8 +339,9 @@ def compare(a: Iterable[float] | np.ndarray, b: Iterable[float] | np.ndarray,
 
 
 def _family_p(pvalues: Iterable[float] | np.ndarray, m: int | None) -> tuple[np.ndarray, int]:
-    p = np.asarray(list(pvalues) if not isinstance(pvalues, np.ndarray) else pvalues,
-                   dtype=float).reshape(-1)
+    p = np.asarray(
+        list(pvalues) if not isinstance(pvalues, np.ndarray) else pvalues, dtype=float
+    ).reshape(-1)
     finite = p[~np.isnan(p)]
     if np.any((finite < 0.0) | (finite > 1.0)):
         raise ValueError("p-values must lie in [0, 1]")
@@ -330,25 +397,33 @@ def _column(data: Any, name: str) -> list[Any]:
             raise ValueError(f"a record is missing key '{name}'") from exc
         except TypeError as exc:
             raise ValueError("records must be mappings (dicts)") from exc
-    raise ValueError(f"unsupported data type {type(data).__name__}: pass a pyarrow Table, "
-                     "a dict of columns, a list of records or {condition: {method: values}}")
+    raise ValueError(
+        f"unsupported data type {type(data).__name__}: pass a pyarrow Table, "
+        "a dict of columns, a list of records or {condition: {method: values}}"
+    )
 
 
 def _is_grouped(data: Any) -> bool:
-    return isinstance(data, Mapping) and len(data) > 0 and all(
-        isinstance(v, Mapping) for v in data.values())
+    return (
+        isinstance(data, Mapping)
+        and len(data) > 0
+        and all(isinstance(v, Mapping) for v in data.values())
+    )
 
 
-def group_values(data: Any, *, group_col: str, member_col: str, value_col: str = "value"
-                 ) -> Grouped:
+def group_values(
+    data: Any, *, group_col: str, member_col: str, value_col: str = "value"
+) -> Grouped:
     """Long-form rows -> {group: {member: values}} with labels as str, first-seen order.
 
     ``data``: a pyarrow Table, a dict of equal-length columns, a list of record dicts, or an
     already grouped ``{group: {member: values}}`` mapping (passed through, labels str-ed).
     """
     if _is_grouped(data):
-        return {str(g): {str(k): _as_sample(v, f"{g}/{k}") for k, v in inner.items()}
-                for g, inner in data.items()}
+        return {
+            str(g): {str(k): _as_sample(v, f"{g}/{k}") for k, v in inner.items()}
+            for g, inner in data.items()
+        }
     groups = _column(data, group_col)
     members = _column(data, member_col)
     values = _column(data, value_col)
@@ -361,8 +436,10 @@ def group_values(data: Any, *, group_col: str, member_col: str, value_col: str =
         if v is None:
             raise ValueError(f"{g}/{k}: missing value in column '{value_col}'")
         collected.setdefault(str(g), {}).setdefault(str(k), []).append(float(v))
-    return {g: {k: _as_sample(v, f"{g}/{k}") for k, v in inner.items()}
-            for g, inner in collected.items()}
+    return {
+        g: {k: _as_sample(v, f"{g}/{k}") for k, v in inner.items()}
+        for g, inner in collected.items()
+    }
 
 
 def _ordered(requested: Sequence[Any] | None, seen: Iterable[str], what: str) -> tuple[str, ...]:
@@ -408,8 +485,13 @@ class PairTest:
             return self.p_welch_holm if welch else self.p_holm
         raise ValueError(f"unknown correction '{correction}' (use bonferroni or holm)")
 
-    def a_significantly_better(self, alpha: float, correction: Correction = "bonferroni",
-                               higher_is_better: bool = True, welch: bool = False) -> bool:
+    def a_significantly_better(
+        self,
+        alpha: float,
+        correction: Correction = "bonferroni",
+        higher_is_better: bool = True,
+        welch: bool = False,
+    ) -> bool:
         p = self.adjusted(correction, welch)
         if math.isnan(p) or p > alpha:
             return False
@@ -469,15 +551,16 @@ class FamilyResult:
         if top is None or top == str(other):
             return False
         return self.test(condition, top, other).a_significantly_better(
-            self.alpha, self.correction, self.higher_is_better, self.welch)
+            self.alpha, self.correction, self.higher_is_better, self.welch
+        )
 
     def best_is_significant(self, condition: str) -> bool:
         """Best significantly better than every other method (after correction)."""
         tests = [t for t in self.best_tests if t.condition == str(condition)]
         return bool(tests) and all(
-            t.a_significantly_better(self.alpha, self.correction, self.higher_is_better,
-                                     self.welch)
-            for t in tests)
+            t.a_significantly_better(self.alpha, self.correction, self.higher_is_better, self.welch)
+            for t in tests
+        )
 
     def family_sizes(self) -> dict[str, int]:
         """family name -> m, for the footnote."""
@@ -487,8 +570,9 @@ class FamilyResult:
         return sizes
 
 
-def _tied_best(candidates: Iterable[tuple[Key, Summary]], higher_is_better: bool
-               ) -> tuple[Key, ...]:
+def _tied_best(
+    candidates: Iterable[tuple[Key, Summary]], higher_is_better: bool
+) -> tuple[Key, ...]:
     """Every candidate with the best finite mean, in the caller's order; the first is 'the'
     best (the one max/min would pick)."""
     finite = [(k, s.mean) for k, s in candidates if math.isfinite(s.mean)]
@@ -512,9 +596,12 @@ def best_alternative(alternative: Alternative, higher_is_better: bool) -> Altern
     return "greater" if higher_is_better else "less"
 
 
-def _correct(raw: list[tuple[str, str, str, Comparison]], family_of: Mapping[str, str],
-             family_size: int | Mapping[str, int] | None, alone: bool = False
-             ) -> tuple[PairTest, ...]:
+def _correct(
+    raw: list[tuple[str, str, str, Comparison]],
+    family_of: Mapping[str, str],
+    family_size: int | Mapping[str, int] | None,
+    alone: bool = False,
+) -> tuple[PairTest, ...]:
     """Adjust (condition, a, b, comparison) tuples family by family; keep input order.
     ``alone``: each test is adjusted by itself with its family's m, min(1, m p)."""
     by_family: dict[str, list[int]] = {}
@@ -539,8 +626,19 @@ def _correct(raw: list[tuple[str, str, str, Comparison]], family_of: Mapping[str
             pb, ph, wb, wh = bonferroni(ps, m), holm(ps, m), bonferroni(pw, m), holm(pw, m)
         for j, i in enumerate(idx):
             cond, a, b, comp = raw[i]
-            out[i] = PairTest(cond, a, b, comp, fam, m, float(pb[j]), float(ph[j]),
-                              float(wb[j]), float(wh[j]), alone)
+            out[i] = PairTest(
+                cond,
+                a,
+                b,
+                comp,
+                fam,
+                m,
+                float(pb[j]),
+                float(ph[j]),
+                float(wb[j]),
+                float(wh[j]),
+                alone,
+            )
     return tuple(t for t in out if t is not None)
 
 
@@ -549,18 +647,25 @@ def _check_test(test: str) -> None:
         raise ValueError(f"unknown test '{test}' (use student or welch)")
 
 
-def analyse_grouped(grouped: Mapping[str, Mapping[str, np.ndarray]], *,
-                    reference: str | None = None,
-                    methods: Sequence[str] | None = None,
-                    conditions: Sequence[Any] | None = None,
-                    others: Sequence[str] | None = None,
-                    families: Mapping[str, str] | None = None,
-                    family_size: int | Mapping[str, int] | None = None,
-                    best_family_size: int | Mapping[str, int] | None = None,
-                    higher_is_better: bool = True, alpha: float = 0.05,
-                    correction: Correction = "bonferroni", confidence: float = 0.95,
-                    alternative: Alternative = "two-sided", test: TestKind = "student",
-                    alone: bool = False, name: str = "") -> FamilyResult:
+def analyse_grouped(
+    grouped: Mapping[str, Mapping[str, np.ndarray]],
+    *,
+    reference: str | None = None,
+    methods: Sequence[str] | None = None,
+    conditions: Sequence[Any] | None = None,
+    others: Sequence[str] | None = None,
+    families: Mapping[str, str] | None = None,
+    family_size: int | Mapping[str, int] | None = None,
+    best_family_size: int | Mapping[str, int] | None = None,
+    higher_is_better: bool = True,
+    alpha: float = 0.05,
+    correction: Correction = "bonferroni",
+    confidence: float = 0.95,
+    alternative: Alternative = "two-sided",
+    test: TestKind = "student",
+    alone: bool = False,
+    name: str = "",
+) -> FamilyResult:
     """The family analysis on {condition: {method: values}} (no aggregate column).
 
     ``family_size`` declares m for the reference tests, ``best_family_size`` for the
@@ -607,28 +712,55 @@ def analyse_grouped(grouped: Mapping[str, Mapping[str, np.ndarray]], *,
     summaries = {c: {m: describe(grouped[c][m], confidence) for m in meths} for c in conds}
     tied = {c: _tied_best(summaries[c].items(), higher_is_better) for c in conds}
     best = {c: (t[0] if t else None) for c, t in tied.items()}
-    ref_raw = [] if ref is None else [
-        (c, ref, o, compare(grouped[c][ref], grouped[c][o], alternative, confidence))
-        for c in conds for o in targets]
-    best_raw = [(c, top, o, compare(grouped[c][top], grouped[c][o], best_alt, confidence))
-                for c in conds if (top := best[c]) is not None for o in meths if o != top]
-    notes = sorted({f"{c}/{m}: {s.note}" for c in conds for m, s in summaries[c].items()
-                    if s.note}
-                   | {f"{cond}: {a} vs {b}: {comp.note}"
-                      for cond, a, b, comp in (*ref_raw, *best_raw) if comp.note})
+    ref_raw = (
+        []
+        if ref is None
+        else [
+            (c, ref, o, compare(grouped[c][ref], grouped[c][o], alternative, confidence))
+            for c in conds
+            for o in targets
+        ]
+    )
+    best_raw = [
+        (c, top, o, compare(grouped[c][top], grouped[c][o], best_alt, confidence))
+        for c in conds
+        if (top := best[c]) is not None
+        for o in meths
+        if o != top
+    ]
+    notes = sorted(
+        {f"{c}/{m}: {s.note}" for c in conds for m, s in summaries[c].items() if s.note}
+        | {
+            f"{cond}: {a} vs {b}: {comp.note}"
+            for cond, a, b, comp in (*ref_raw, *best_raw)
+            if comp.note
+        }
+    )
     return FamilyResult(
-        name=name, methods=meths, conditions=conds, reference=ref, alpha=alpha,
-        higher_is_better=higher_is_better, correction=correction, summaries=summaries,
+        name=name,
+        methods=meths,
+        conditions=conds,
+        reference=ref,
+        alpha=alpha,
+        higher_is_better=higher_is_better,
+        correction=correction,
+        summaries=summaries,
         best=best,
         reference_tests=_correct(ref_raw, family_of, family_size, alone),
         best_tests=_correct(best_raw, family_of, best_family_size, alone),
-        notes=tuple(notes), test_kind=test, alternative=alternative, best_tied=tied,
+        notes=tuple(notes),
+        test_kind=test,
+        alternative=alternative,
+        best_tied=tied,
         family_rule="paper" if alone else "tests",
     )
 
 
-def pool(grouped: Mapping[str, Mapping[str, np.ndarray]], conditions: Sequence[Any],
-         methods: Sequence[str] | None = None) -> dict[str, np.ndarray]:
+def pool(
+    grouped: Mapping[str, Mapping[str, np.ndarray]],
+    conditions: Sequence[Any],
+    methods: Sequence[str] | None = None,
+) -> dict[str, np.ndarray]:
     """Concatenate each method's samples over ``conditions`` (the paper's pooled groups)."""
     conds = _ordered(conditions, grouped.keys(), "conditions")
     if not conds:
@@ -640,11 +772,19 @@ def pool(grouped: Mapping[str, Mapping[str, np.ndarray]], conditions: Sequence[A
     return {m: np.concatenate([grouped[c][m] for c in conds]) for m in meths}
 
 
-def aggregate(data: Any, *, conditions: Sequence[Any] | None = None,
-              method_col: str = "method", condition_col: str = "condition",
-              value_col: str = "value", label: str = AGGREGATE,
-              family_size: int | None = None, best_family_size: int | None = None,
-              family_rule: FamilyRule = "tests", **options: Any) -> FamilyResult:
+def aggregate(
+    data: Any,
+    *,
+    conditions: Sequence[Any] | None = None,
+    method_col: str = "method",
+    condition_col: str = "condition",
+    value_col: str = "value",
+    label: str = AGGREGATE,
+    family_size: int | None = None,
+    best_family_size: int | None = None,
+    family_rule: FamilyRule = "tests",
+    **options: Any,
+) -> FamilyResult:
     """Pool the given conditions (default: all) per method and test as one condition.
 
     3 conditions x 60 vs 3 x 60 gives Student df = 358; 6 x 60 vs 6 x 60 gives df = 718.
@@ -655,8 +795,9 @@ def aggregate(data: Any, *, conditions: Sequence[Any] | None = None,
     pooled conditions, alpha = 6, df = 718 for 6); it excludes the two sizes.
     ``options`` go to ``analyse_grouped`` (reference, methods, others, alpha, ...).
     """
-    grouped = group_values(data, group_col=condition_col, member_col=method_col,
-                           value_col=value_col)
+    grouped = group_values(
+        data, group_col=condition_col, member_col=method_col, value_col=value_col
+    )
     conds = tuple(grouped) if conditions is None else tuple(str(c) for c in conditions)
     pooled = pool(grouped, conds, options.get("methods"))
     if family_rule not in ("tests", "paper"):
@@ -664,32 +805,47 @@ def aggregate(data: Any, *, conditions: Sequence[Any] | None = None,
     alone = family_rule == "paper"
     if alone:
         if family_size is not None or best_family_size is not None:
-            raise ValueError("family_rule 'paper' sets m to the number of pooled conditions; "
-                             "do not also declare the aggregate family sizes")
+            raise ValueError(
+                "family_rule 'paper' sets m to the number of pooled conditions; "
+                "do not also declare the aggregate family sizes"
+            )
         family_size = best_family_size = len(conds)
-    result = analyse_grouped({label: pooled}, family_size=family_size,
-                             best_family_size=best_family_size,
-                             families={label: AGGREGATE}, alone=alone, **options)
+    result = analyse_grouped(
+        {label: pooled},
+        family_size=family_size,
+        best_family_size=best_family_size,
+        families={label: AGGREGATE},
+        alone=alone,
+        **options,
+    )
     return replace(result, pooled_conditions=conds)
 
 
-def analyse_family(data: Any, *, reference: str | None = None,
-                   methods: Sequence[str] | None = None,
-                   conditions: Sequence[Any] | None = None,
-                   others: Sequence[str] | None = None,
-                   method_col: str = "method", condition_col: str = "condition",
-                   value_col: str = "value",
-                   families: Mapping[str, str] | None = None,
-                   family_size: int | Mapping[str, int] | None = None,
-                   best_family_size: int | Mapping[str, int] | None = None,
-                   aggregate_conditions: Sequence[Any] | Literal["all"] | None = None,
-                   aggregate_family_size: int | None = None,
-                   aggregate_best_family_size: int | None = None,
-                   family_rule: FamilyRule = "tests",
-                   higher_is_better: bool = True, alpha: float = 0.05,
-                   correction: Correction = "bonferroni", confidence: float = 0.95,
-                   alternative: Alternative = "two-sided", test: TestKind = "student",
-                   name: str = "") -> FamilyResult:
+def analyse_family(
+    data: Any,
+    *,
+    reference: str | None = None,
+    methods: Sequence[str] | None = None,
+    conditions: Sequence[Any] | None = None,
+    others: Sequence[str] | None = None,
+    method_col: str = "method",
+    condition_col: str = "condition",
+    value_col: str = "value",
+    families: Mapping[str, str] | None = None,
+    family_size: int | Mapping[str, int] | None = None,
+    best_family_size: int | Mapping[str, int] | None = None,
+    aggregate_conditions: Sequence[Any] | Literal["all"] | None = None,
+    aggregate_family_size: int | None = None,
+    aggregate_best_family_size: int | None = None,
+    family_rule: FamilyRule = "tests",
+    higher_is_better: bool = True,
+    alpha: float = 0.05,
+    correction: Correction = "bonferroni",
+    confidence: float = 0.95,
+    alternative: Alternative = "two-sided",
+    test: TestKind = "student",
+    name: str = "",
+) -> FamilyResult:
     """Per-condition summaries and corrected tests for one paper-style table.
 
     data: long-form rows (pyarrow Table, dict of columns, list of records) with
@@ -709,29 +865,50 @@ def analyse_family(data: Any, *, reference: str | None = None,
     other); the best-vs-others tests are then one-sided towards better.
     test: "student" (default, the paper's) or "welch" decides the marker.
     """
-    grouped = group_values(data, group_col=condition_col, member_col=method_col,
-                           value_col=value_col)
+    grouped = group_values(
+        data, group_col=condition_col, member_col=method_col, value_col=value_col
+    )
     if family_rule not in ("tests", "paper"):
         raise ValueError(f"unknown family_rule '{family_rule}' (use tests or paper)")
     if family_rule == "paper" and aggregate_conditions is None:
-        raise ValueError("family_rule 'paper' sets the m of the aggregate tests: give "
-                         "aggregate_conditions")
-    common = dict(reference=reference, methods=methods, others=others,
-                  higher_is_better=higher_is_better, alpha=alpha, correction=correction,
-                  confidence=confidence, alternative=alternative, test=test, name=name)
-    result = analyse_grouped(grouped, conditions=conditions, families=families,
-                             family_size=family_size, best_family_size=best_family_size,
-                             **common)
+        raise ValueError(
+            "family_rule 'paper' sets the m of the aggregate tests: give aggregate_conditions"
+        )
+    common = dict(
+        reference=reference,
+        methods=methods,
+        others=others,
+        higher_is_better=higher_is_better,
+        alpha=alpha,
+        correction=correction,
+        confidence=confidence,
+        alternative=alternative,
+        test=test,
+        name=name,
+    )
+    result = analyse_grouped(
+        grouped,
+        conditions=conditions,
+        families=families,
+        family_size=family_size,
+        best_family_size=best_family_size,
+        **common,
+    )
     if aggregate_conditions is None:
         return result
-    pooled_conds = result.conditions if aggregate_conditions == "all" else tuple(
-        str(c) for c in aggregate_conditions)
-    agg = aggregate({c: grouped[c] for c in _ordered(pooled_conds, grouped, "conditions")},
-                    family_size=aggregate_family_size,
-                    best_family_size=aggregate_best_family_size, family_rule=family_rule,
-                    **common)
-    return replace(result, aggregate=agg, notes=result.notes + agg.notes,
-                   family_rule=family_rule)
+    pooled_conds = (
+        result.conditions
+        if aggregate_conditions == "all"
+        else tuple(str(c) for c in aggregate_conditions)
+    )
+    agg = aggregate(
+        {c: grouped[c] for c in _ordered(pooled_conds, grouped, "conditions")},
+        family_size=aggregate_family_size,
+        best_family_size=aggregate_best_family_size,
+        family_rule=family_rule,
+        **common,
+    )
+    return replace(result, aggregate=agg, notes=result.notes + agg.notes, family_rule=family_rule)
 
 
 # ----------------------------------------------------------------------------- 2-D grids
@@ -767,13 +944,24 @@ class GridResult:
         return self.test_kind == "welch"
 
 
-def analyse_grid(data: Any, *, row_col: str = "row", col_col: str = "col",
-                 value_col: str = "value", rows: Sequence[Any] | None = None,
-                 cols: Sequence[Any] | None = None, scope: GridScope = "grid",
-                 higher_is_better: bool = True, alpha: float = 0.05,
-                 correction: Correction = "bonferroni", family_size: int | None = None,
-                 confidence: float = 0.95, alternative: Alternative = "two-sided",
-                 test: TestKind = "student", name: str = "") -> GridResult:
+def analyse_grid(
+    data: Any,
+    *,
+    row_col: str = "row",
+    col_col: str = "col",
+    value_col: str = "value",
+    rows: Sequence[Any] | None = None,
+    cols: Sequence[Any] | None = None,
+    scope: GridScope = "grid",
+    higher_is_better: bool = True,
+    alpha: float = 0.05,
+    correction: Correction = "bonferroni",
+    family_size: int | None = None,
+    confidence: float = 0.95,
+    alternative: Alternative = "two-sided",
+    test: TestKind = "student",
+    name: str = "",
+) -> GridResult:
     """Grid of samples (long form, {row: {col: values}} or {(row, col): values}) ->
     best cell(s) and the cells not significantly worse (Student test vs best, or Welch's
     with ``test="welch"``; two-sided, or one-sided towards better when ``alternative`` is
@@ -816,18 +1004,37 @@ def analyse_grid(data: Any, *, row_col: str = "row", col_col: str = "col",
     raw = []
     for cell in compared:
         top = best_of[scope_key(cell)]
-        comp = compare(grouped[top[0]][top[1]], grouped[cell[0]][cell[1]], best_alt,
-                       confidence)
+        comp = compare(grouped[top[0]][top[1]], grouped[cell[0]][cell[1]], best_alt, confidence)
         raw.append((f"{cell[0]}|{cell[1]}", f"{top[0]}|{top[1]}", f"{cell[0]}|{cell[1]}", comp))
     corrected = _correct(raw, {t[0]: "grid" for t in raw}, family_size)
     tests = dict(zip(compared, corrected, strict=True))
     best = frozenset(tied)
-    not_worse = {cell for cell, t in tests.items()
-                 if not t.a_significantly_better(alpha, correction, higher_is_better,
-                                                 test == "welch")}
+    not_worse = {
+        cell
+        for cell, t in tests.items()
+        if not t.a_significantly_better(alpha, correction, higher_is_better, test == "welch")
+    }
     m = corrected[0].m if corrected else 0
-    notes = tuple(sorted({f"{r}/{c}: {s.note}" for (r, c), s in summaries.items() if s.note}
-                         | {f"{t.b} vs best {t.a}: {t.comparison.note}"
-                            for t in corrected if t.comparison.note}))
-    return GridResult(name, rr, cc, scope, alpha, higher_is_better, correction, summaries,
-                      best, tests, frozenset(best | not_worse), m, notes, test, alternative)
+    notes = tuple(
+        sorted(
+            {f"{r}/{c}: {s.note}" for (r, c), s in summaries.items() if s.note}
+            | {f"{t.b} vs best {t.a}: {t.comparison.note}" for t in corrected if t.comparison.note}
+        )
+    )
+    return GridResult(
+        name,
+        rr,
+        cc,
+        scope,
+        alpha,
+        higher_is_better,
+        correction,
+        summaries,
+        best,
+        tests,
+        frozenset(best | not_worse),
+        m,
+        notes,
+        test,
+        alternative,
+    )

@@ -58,55 +58,65 @@ INDEX_FILE = "metadata-index.parquet"  # a cache of the per-job metadata rows, b
 # which layout 2 reads unchanged.
 LAYOUT_FILE = "layout.json"
 LAYOUT_VERSION = 2
-LAYOUT_ABOUT = ("metadata/part-N.parquet commits <table>/part-N.parquet (see hebbx "
-                "docs/store.md); a job's per-job file, where there is one, wins over parts")
+LAYOUT_ABOUT = (
+    "metadata/part-N.parquet commits <table>/part-N.parquet (see hebbx "
+    "docs/store.md); a job's per-job file, where there is one, wins over parts"
+)
 PART_JOBS = 25_000  # jobs per compacted part at most
 READ_BATCH = 1000  # files per dataset scan
 COMPACTION_LOCK = "_compaction"  # in locks/; not a job lock (those end in .lock)
 LOOSE = 2**62  # the _part of a row read from a per-job file: above every part number
 
-METADATA_SCHEMA = pa.schema([
-    ("job_id", pa.string()),
-    ("experiment", pa.string()),
-    ("profile", pa.string()),
-    ("kind", pa.string()),
-    ("status", pa.string()),  # "ok" or "failed"
-    ("attempt", pa.int64()),  # 1 on the first try, +1 per rerun of a failed job
-    ("index", pa.int64()),  # position in the plan's job list
-    ("position", pa.list_(pa.int64())),  # index of its value along each matrix axis
-    ("point", pa.string()),  # JSON {axis: label}
-    ("config", pa.string()),  # canonical JSON of the job config (what the id hashes)
-    ("sources", pa.string()),  # JSON: resolved references (experiment, job, generation)
-    ("tables", pa.list_(pa.string())),
-    ("rows", pa.string()),  # JSON {table: number of rows}
-    ("seed_entropy", pa.string()),  # decimal; may exceed int64
-    ("spawn_key", pa.list_(pa.int64())),
-    ("spec_name", pa.string()),
-    ("spec_path", pa.string()),
-    ("spec_hash", pa.string()),  # sha256 of the spec file's bytes
-    ("schema_version", pa.int64()),
-    ("hebbx_version", pa.string()),
-    ("git_commit", pa.string()),
-    ("python_version", pa.string()),
-    ("numpy_version", pa.string()),
-    ("cma_version", pa.string()),
-    ("pettingzoo_version", pa.string()),
-    ("torch_version", pa.string()),
-    ("pyarrow_version", pa.string()),
-    ("backend", pa.string()),
-    ("host", pa.string()),  # where the runner ran
-    ("runner_pid", pa.int64()),
-    ("worker_host", pa.string()),  # where the job ran
-    ("worker_pid", pa.int64()),
-    ("start", pa.timestamp("us", tz="UTC")),
-    ("end", pa.timestamp("us", tz="UTC")),
-    ("wall_s", pa.float64()),
-    ("error", pa.string()),  # traceback of a failed job
-])
+METADATA_SCHEMA = pa.schema(
+    [
+        ("job_id", pa.string()),
+        ("experiment", pa.string()),
+        ("profile", pa.string()),
+        ("kind", pa.string()),
+        ("status", pa.string()),  # "ok" or "failed"
+        ("attempt", pa.int64()),  # 1 on the first try, +1 per rerun of a failed job
+        ("index", pa.int64()),  # position in the plan's job list
+        ("position", pa.list_(pa.int64())),  # index of its value along each matrix axis
+        ("point", pa.string()),  # JSON {axis: label}
+        ("config", pa.string()),  # canonical JSON of the job config (what the id hashes)
+        ("sources", pa.string()),  # JSON: resolved references (experiment, job, generation)
+        ("tables", pa.list_(pa.string())),
+        ("rows", pa.string()),  # JSON {table: number of rows}
+        ("seed_entropy", pa.string()),  # decimal; may exceed int64
+        ("spawn_key", pa.list_(pa.int64())),
+        ("spec_name", pa.string()),
+        ("spec_path", pa.string()),
+        ("spec_hash", pa.string()),  # sha256 of the spec file's bytes
+        ("schema_version", pa.int64()),
+        ("hebbx_version", pa.string()),
+        ("git_commit", pa.string()),
+        ("python_version", pa.string()),
+        ("numpy_version", pa.string()),
+        ("cma_version", pa.string()),
+        ("pettingzoo_version", pa.string()),
+        ("torch_version", pa.string()),
+        ("pyarrow_version", pa.string()),
+        ("backend", pa.string()),
+        ("host", pa.string()),  # where the runner ran
+        ("runner_pid", pa.int64()),
+        ("worker_host", pa.string()),  # where the job ran
+        ("worker_pid", pa.int64()),
+        ("start", pa.timestamp("us", tz="UTC")),
+        ("end", pa.timestamp("us", tz="UTC")),
+        ("wall_s", pa.float64()),
+        ("error", pa.string()),  # traceback of a failed job
+    ]
+)
 
 
-INDEX_SCHEMA = pa.schema([*METADATA_SCHEMA, pa.field("_mtime_ns", pa.int64()),
-                          pa.field("_size", pa.int64()), pa.field("_inode", pa.int64())])
+INDEX_SCHEMA = pa.schema(
+    [
+        *METADATA_SCHEMA,
+        pa.field("_mtime_ns", pa.int64()),
+        pa.field("_size", pa.int64()),
+        pa.field("_inode", pa.int64()),
+    ]
+)
 _VIEW_SCHEMA = pa.schema([*METADATA_SCHEMA, pa.field("_part", pa.int64())])
 
 
@@ -117,7 +127,7 @@ def part_name(n: int) -> str:
 def part_number(name: str) -> int | None:
     """N for "part-N.parquet" (a compacted part), None for a per-job file's name."""
     if name.startswith("part-") and name.endswith(".parquet"):
-        digits = name[len("part-"):-len(".parquet")]
+        digits = name[len("part-") : -len(".parquet")]
         if digits.isdigit():
             return int(digits)
     return None
@@ -176,8 +186,9 @@ def read_parquet(path: str | os.PathLike[str], schema: pa.Schema | None = None) 
     return pq.read_table(path, schema=schema, page_checksum_verification=True)
 
 
-_VERIFIED = ds.ParquetFileFormat(default_fragment_scan_options=ds.ParquetFragmentScanOptions(
-    page_checksum_verification=True))
+_VERIFIED = ds.ParquetFileFormat(
+    default_fragment_scan_options=ds.ParquetFragmentScanOptions(page_checksum_verification=True)
+)
 
 
 def write_json_atomic(path: Path, obj: Any) -> None:
@@ -275,12 +286,19 @@ class Store:
             return [p for j in job_ids if (p := directory / f"{j}.parquet").is_file()]
         if not directory.is_dir():
             return []
-        return sorted(p for p in directory.glob("*.parquet")
-                      if not p.name.startswith((".", "_")) and part_number(p.name) is None)
+        return sorted(
+            p
+            for p in directory.glob("*.parquet")
+            if not p.name.startswith((".", "_")) and part_number(p.name) is None
+        )
 
-    def _read_files(self, files: list[Path], schema: pa.Schema | None = None,
-                    gone: list[Path] | None = None, bad: list[Path] | None = None
-                    ) -> pa.Table | None:
+    def _read_files(
+        self,
+        files: list[Path],
+        schema: pa.Schema | None = None,
+        gone: list[Path] | None = None,
+        bad: list[Path] | None = None,
+    ) -> pa.Table | None:
         """Read many parquet files as one table, ``READ_BATCH`` files per dataset scan (so
         memory does not grow with the file count beyond the rows themselves); unreadable
         files are reported and left out. Files that vanished meanwhile (a compaction moved
@@ -289,10 +307,11 @@ class Store:
             return None
         parts: list[pa.Table] = []
         for start in range(0, len(files), READ_BATCH):
-            batch = files[start:start + READ_BATCH]
+            batch = files[start : start + READ_BATCH]
             try:
-                parts.append(ds.dataset([str(f) for f in batch], format=_VERIFIED,
-                                        schema=schema).to_table())
+                parts.append(
+                    ds.dataset([str(f) for f in batch], format=_VERIFIED, schema=schema).to_table()
+                )
                 continue
             except (OSError, pa.ArrowException):
                 pass
@@ -311,11 +330,11 @@ class Store:
         parts = [p for p in parts if p.num_rows or len(parts) == 1]
         if not parts:
             return None
-        return pa.concat_tables(parts, promote_options="default") if len(parts) > 1 \
-            else parts[0]
+        return pa.concat_tables(parts, promote_options="default") if len(parts) > 1 else parts[0]
 
-    def _scan_metadata(self, experiment: str, profile: str
-                       ) -> tuple[dict[str, tuple[int, int, int]], dict[int, tuple[int, int, int]]]:
+    def _scan_metadata(
+        self, experiment: str, profile: str
+    ) -> tuple[dict[str, tuple[int, int, int]], dict[int, tuple[int, int, int]]]:
         """(per-job files: job -> (mtime, size, inode), parts: number -> the same)."""
         directory = self.exp_dir(experiment, profile) / METADATA
         try:
@@ -333,13 +352,12 @@ class Store:
                 key = (st.st_mtime_ns, st.st_size, st.st_ino)
                 n = part_number(name)
                 if n is None:
-                    loose[name[:-len(".parquet")]] = key
+                    loose[name[: -len(".parquet")]] = key
                 else:
                     parts[n] = key
         return loose, parts
 
-    def _metadata_stats(self, experiment: str, profile: str
-                        ) -> dict[str, tuple[int, int, int]]:
+    def _metadata_stats(self, experiment: str, profile: str) -> dict[str, tuple[int, int, int]]:
         return self._scan_metadata(experiment, profile)[0]
 
     def _read_index(self, experiment: str, profile: str) -> pa.Table | None:
@@ -349,16 +367,22 @@ class Store:
         except (OSError, pa.ArrowException):  # missing or damaged: it is only a cache
             return None
 
-    def _loose_rows(self, experiment: str, profile: str,
-                    stats: Mapping[str, tuple[int, int, int]]) -> tuple[pa.Table, bool]:
+    def _loose_rows(
+        self, experiment: str, profile: str, stats: Mapping[str, tuple[int, int, int]]
+    ) -> tuple[pa.Table, bool]:
         """The rows of the per-job metadata files in ``stats``, sorted by job id; the index
         caches them with each file's (mtime, size, inode), and only files that changed
         since are opened. Also whether some file vanished while it was read."""
         index = self._read_index(experiment, profile)
         parts, stale = [], dict(stats)
         if index is not None and index.num_rows and stats:
-            keys = zip(index["job_id"].to_pylist(), index["_mtime_ns"].to_pylist(),
-                       index["_size"].to_pylist(), index["_inode"].to_pylist(), strict=True)
+            keys = zip(
+                index["job_id"].to_pylist(),
+                index["_mtime_ns"].to_pylist(),
+                index["_size"].to_pylist(),
+                index["_inode"].to_pylist(),
+                strict=True,
+            )
             fresh = [stats.get(job) == (mtime, size, inode) for job, mtime, size, inode in keys]
             kept = index.filter(pa.array(fresh, pa.bool_())).select(METADATA_SCHEMA.names)
             for job in kept["job_id"].to_pylist():
@@ -366,8 +390,9 @@ class Store:
             parts.append(kept)
         directory = self.exp_dir(experiment, profile) / METADATA
         gone: list[Path] = []
-        read = self._read_files([directory / f"{j}.parquet" for j in sorted(stale)],
-                                METADATA_SCHEMA, gone=gone)
+        read = self._read_files(
+            [directory / f"{j}.parquet" for j in sorted(stale)], METADATA_SCHEMA, gone=gone
+        )
         if read is not None:
             parts.append(read)
         if not parts:
@@ -375,8 +400,9 @@ class Store:
         table = pa.concat_tables(parts) if len(parts) > 1 else parts[0]
         return table.sort_by("job_id") if len(parts) > 1 else table, bool(gone)
 
-    def _part_meta(self, experiment: str, profile: str, n: int,
-                   key: tuple[int, int, int] | None) -> pa.Table | None:
+    def _part_meta(
+        self, experiment: str, profile: str, n: int, key: tuple[int, int, int] | None
+    ) -> pa.Table | None:
         """The rows of metadata part ``n`` (cached while the file is unchanged)."""
         path = self.exp_dir(experiment, profile) / METADATA / part_name(n)
         cached = self._parts.get(path)
@@ -407,20 +433,21 @@ class Store:
             for n in sorted(parts):
                 table = self._part_meta(experiment, profile, n, parts[n])
                 if table is not None and table.num_rows:
-                    pieces.append(table.append_column(
-                        "_part", pa.array(np.full(table.num_rows, n, np.int64))))
+                    pieces.append(
+                        table.append_column("_part", pa.array(np.full(table.num_rows, n, np.int64)))
+                    )
             rows, vanished = self._loose_rows(experiment, profile, loose)
             if not vanished:
                 break  # else a compaction ran meanwhile: look again
         if rows.num_rows:
-            pieces.append(rows.append_column(
-                "_part", pa.array(np.full(rows.num_rows, LOOSE, np.int64))))
+            pieces.append(
+                rows.append_column("_part", pa.array(np.full(rows.num_rows, LOOSE, np.int64)))
+            )
         if not pieces:
             return _VIEW_SCHEMA.empty_table()
         if len(pieces) == 1:
             return pieces[0]
-        table = pa.concat_tables(pieces).sort_by([("job_id", "ascending"),
-                                                  ("_part", "descending")])
+        table = pa.concat_tables(pieces).sort_by([("job_id", "ascending"), ("_part", "descending")])
         ids = table["job_id"].combine_chunks()
         first = pc.not_equal(ids.slice(1), ids.slice(0, len(ids) - 1))
         keep = pa.concat_arrays([pa.array([True]), first.fill_null(True)])
@@ -436,10 +463,23 @@ class Store:
         after a run) when it is out of date. Compacted parts need no cache."""
         stats = self._metadata_stats(experiment, profile)  # before reading: see _loose_rows
         index = self._read_index(experiment, profile)
-        if index is not None and index.num_rows == len(stats) and all(
-                stats.get(j) == k for j, k in zip(index["job_id"].to_pylist(), zip(
-                    index["_mtime_ns"].to_pylist(), index["_size"].to_pylist(),
-                    index["_inode"].to_pylist(), strict=True), strict=True)):
+        if (
+            index is not None
+            and index.num_rows == len(stats)
+            and all(
+                stats.get(j) == k
+                for j, k in zip(
+                    index["job_id"].to_pylist(),
+                    zip(
+                        index["_mtime_ns"].to_pylist(),
+                        index["_size"].to_pylist(),
+                        index["_inode"].to_pylist(),
+                        strict=True,
+                    ),
+                    strict=True,
+                )
+            )
+        ):
             return  # up to date: nothing to write
         table, _ = self._loose_rows(experiment, profile, stats)
         jobs = table["job_id"].to_pylist()
@@ -454,8 +494,14 @@ class Store:
         """job_id -> metadata row as a dict (built when asked for)."""
         return Rows(self.metadata(experiment, profile))
 
-    def _tables_readable(self, experiment: str, profile: str, record: Mapping[str, Any],
-                         quarantine: bool, deep: bool = False) -> bool:
+    def _tables_readable(
+        self,
+        experiment: str,
+        profile: str,
+        record: Mapping[str, Any],
+        quarantine: bool,
+        deep: bool = False,
+    ) -> bool:
         ok = True
         for table in record["tables"] or []:
             path = self.table_path(experiment, profile, table, record["job_id"])
@@ -474,8 +520,16 @@ class Store:
                         self.quarantine(experiment, profile, path)
         return ok
 
-    def _part_readable(self, experiment: str, profile: str, n: int, tables: Iterable[str],
-                       quarantine: bool, deep: bool, jobs: int) -> bool:
+    def _part_readable(
+        self,
+        experiment: str,
+        profile: str,
+        n: int,
+        tables: Iterable[str],
+        quarantine: bool,
+        deep: bool,
+        jobs: int,
+    ) -> bool:
         """Whether every table file of part ``n`` is whole (``deep``: every page reads).
         A damaged part is moved aside whole (``quarantine``), so its jobs rerun and no
         reader, hebbx or a glob, sees their rows twice."""
@@ -484,8 +538,7 @@ class Store:
             path = base / table / part_name(n)
             try:
                 if deep:
-                    for _ in pq.ParquetFile(path, page_checksum_verification=True
-                                            ).iter_batches():
+                    for _ in pq.ParquetFile(path, page_checksum_verification=True).iter_batches():
                         pass
                 else:
                     _check_parquet_ends(path)
@@ -502,14 +555,23 @@ class Store:
     def _quarantine_part(self, experiment: str, profile: str, n: int) -> None:
         base = self.exp_dir(experiment, profile)
         # the metadata part first: from then on no table file of the part counts
-        for directory in [base / METADATA, *(base / t for t in self.table_names(
-                experiment, profile))]:
+        for directory in [
+            base / METADATA,
+            *(base / t for t in self.table_names(experiment, profile)),
+        ]:
             path = directory / part_name(n)
             if path.is_file():
                 self.quarantine(experiment, profile, path)
 
-    def _completed_view(self, experiment: str, profile: str, *, verify: bool = True,
-                        quarantine: bool = False, deep: bool = False) -> pa.Table:
+    def _completed_view(
+        self,
+        experiment: str,
+        profile: str,
+        *,
+        verify: bool = True,
+        quarantine: bool = False,
+        deep: bool = False,
+    ) -> pa.Table:
         if quarantine:
             self._quarantine_bad_metadata(experiment, profile)
         view = self._view(experiment, profile)
@@ -522,29 +584,40 @@ class Store:
             rows = np.flatnonzero(part == n)
             sub = view.take(pa.array(rows))
             if n == LOOSE:
-                for i, job, tables in zip(rows, sub["job_id"].to_pylist(),
-                                          sub["tables"].to_pylist(), strict=True):
+                for i, job, tables in zip(
+                    rows, sub["job_id"].to_pylist(), sub["tables"].to_pylist(), strict=True
+                ):
                     keep[i] = self._tables_readable(
-                        experiment, profile, {"job_id": job, "tables": tables}, quarantine,
-                        deep)
+                        experiment, profile, {"job_id": job, "tables": tables}, quarantine, deep
+                    )
             else:
                 names = pc.unique(pc.list_flatten(sub["tables"])).to_pylist()
-                if not self._part_readable(experiment, profile, int(n), names, quarantine,
-                                           deep, len(rows)):
+                if not self._part_readable(
+                    experiment, profile, int(n), names, quarantine, deep, len(rows)
+                ):
                     keep[rows] = False
         return view.filter(pa.array(keep))
 
-    def completed(self, experiment: str, profile: str, *, verify: bool = True,
-                  quarantine: bool = False, deep: bool = False) -> Rows:
+    def completed(
+        self,
+        experiment: str,
+        profile: str,
+        *,
+        verify: bool = True,
+        quarantine: bool = False,
+        deep: bool = False,
+    ) -> Rows:
         """Jobs stored with status ok (and, with ``verify``, readable table footers).
 
         ``quarantine`` moves unreadable files aside so the job reruns (used by `hebbx run`).
         ``deep`` reads every page of every table file (checksums included) instead of only
         checking that each file is whole (`hebbx run --verify`).
         """
-        return Rows(self._completed_view(experiment, profile, verify=verify,
-                                         quarantine=quarantine, deep=deep
-                                         ).select(METADATA_SCHEMA.names))
+        return Rows(
+            self._completed_view(
+                experiment, profile, verify=verify, quarantine=quarantine, deep=deep
+            ).select(METADATA_SCHEMA.names)
+        )
 
     def is_completed(self, experiment: str, profile: str, job_id: str) -> bool:
         path = self.exp_dir(experiment, profile) / METADATA / f"{job_id}.parquet"
@@ -555,8 +628,11 @@ class Store:
         except (OSError, pa.ArrowException) as exc:
             self._report(path, exc)
             return False
-        return bool(rows) and rows[0]["status"] == "ok" and self._tables_readable(
-            experiment, profile, rows[0], quarantine=False)
+        return (
+            bool(rows)
+            and rows[0]["status"] == "ok"
+            and self._tables_readable(experiment, profile, rows[0], quarantine=False)
+        )
 
     def _part_completed(self, experiment: str, profile: str, job_id: str) -> bool:
         """is_completed for a job with no per-job file: is it in a (whole) part? Parts are
@@ -564,8 +640,7 @@ class Store:
         directory = self.exp_dir(experiment, profile) / METADATA
         known = self._known_parts.get(directory)
         if known is None:
-            known = self._known_parts[directory] = set(
-                self._scan_metadata(experiment, profile)[1])
+            known = self._known_parts[directory] = set(self._scan_metadata(experiment, profile)[1])
         n = max(known, default=0) + 1
         while (directory / part_name(n)).is_file():
             known.add(n)
@@ -577,13 +652,15 @@ class Store:
             where = self._part_pos.get((directory, n))
             if where is None:
                 where = self._part_pos[(directory, n)] = {
-                    j: i for i, j in enumerate(table["job_id"].to_pylist())}
+                    j: i for i, j in enumerate(table["job_id"].to_pylist())
+                }
             i = where.get(job_id)
             if i is None:
                 continue
             row = table.slice(i, 1).to_pylist()[0]
             return row["status"] == "ok" and self._part_readable(
-                experiment, profile, n, row["tables"] or [], False, False, 1)
+                experiment, profile, n, row["tables"] or [], False, False, 1
+            )
         return False
 
     def _quarantine_bad_metadata(self, experiment: str, profile: str) -> None:
@@ -629,18 +706,28 @@ class Store:
         except FileNotFoundError:
             version = 1
         except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise StoreError(f"{path}: unreadable ({exc}); it says how the store is laid "
-                             "out, so it must be repaired by hand") from None
+            raise StoreError(
+                f"{path}: unreadable ({exc}); it says how the store is laid "
+                "out, so it must be repaired by hand"
+            ) from None
         if version > LAYOUT_VERSION:
-            raise StoreError(f"{path}: store layout {version} was written by a newer hebbx "
-                             f"(this one reads up to {LAYOUT_VERSION}); upgrade hebbx")
+            raise StoreError(
+                f"{path}: store layout {version} was written by a newer hebbx "
+                f"(this one reads up to {LAYOUT_VERSION}); upgrade hebbx"
+            )
         self._layouts[path] = version
 
     # ------------------------------------------------------------------ writing
 
-    def commit(self, experiment: str, profile: str, job_id: str,
-               tables: Mapping[str, pa.Table], meta: Mapping[str, Any],
-               label_columns: Mapping[str, str] | None = None) -> None:
+    def commit(
+        self,
+        experiment: str,
+        profile: str,
+        job_id: str,
+        tables: Mapping[str, pa.Table],
+        meta: Mapping[str, Any],
+        label_columns: Mapping[str, str] | None = None,
+    ) -> None:
         """Store a finished job: each table atomically, then its metadata row (the commit).
 
         ``label_columns`` (axis -> label) are added to every table as string columns beside
@@ -650,14 +737,22 @@ class Store:
             if name in RESERVED_DIRS or name.startswith((".", "_")) or "/" in name:
                 raise StoreError(f"table name {name!r} is reserved or not a plain name")
         for name, table in tables.items():
-            write_parquet_atomic(self.table_path(experiment, profile, name, job_id),
-                                 _with_labels(table, job_id, label_columns or {}))
-        row = dict(meta, job_id=job_id, status="ok", tables=sorted(tables),
-                   rows=json.dumps({k: t.num_rows for k, t in sorted(tables.items())}))
+            write_parquet_atomic(
+                self.table_path(experiment, profile, name, job_id),
+                _with_labels(table, job_id, label_columns or {}),
+            )
+        row = dict(
+            meta,
+            job_id=job_id,
+            status="ok",
+            tables=sorted(tables),
+            rows=json.dumps({k: t.num_rows for k, t in sorted(tables.items())}),
+        )
         self._write_metadata(experiment, profile, row)
 
-    def record_failure(self, experiment: str, profile: str, job_id: str,
-                       meta: Mapping[str, Any]) -> None:
+    def record_failure(
+        self, experiment: str, profile: str, job_id: str, meta: Mapping[str, Any]
+    ) -> None:
         row = dict(meta, job_id=job_id, status="failed", tables=[], rows="{}")
         self._write_metadata(experiment, profile, row)
 
@@ -665,16 +760,24 @@ class Store:
         full = {f.name: row.get(f.name) for f in METADATA_SCHEMA}
         table = pa.Table.from_pylist([full], schema=METADATA_SCHEMA)
         write_parquet_atomic(
-            self.exp_dir(experiment, profile) / METADATA / f"{row['job_id']}.parquet", table)
+            self.exp_dir(experiment, profile) / METADATA / f"{row['job_id']}.parquet", table
+        )
 
     def clear_checkpoint(self, experiment: str, profile: str, job_id: str) -> None:
         shutil.rmtree(self.checkpoint_dir(experiment, profile, job_id), ignore_errors=True)
 
     # ------------------------------------------------------------------ compaction
 
-    def compact(self, experiment: str, profile: str, *, part_jobs: int = PART_JOBS,
-                batch_jobs: int = READ_BATCH, min_jobs: int = 1,
-                step: Callable[[str], None] | None = None) -> CompactResult | None:
+    def compact(
+        self,
+        experiment: str,
+        profile: str,
+        *,
+        part_jobs: int = PART_JOBS,
+        batch_jobs: int = READ_BATCH,
+        min_jobs: int = 1,
+        step: Callable[[str], None] | None = None,
+    ) -> CompactResult | None:
         """Move the stored (ok) jobs' per-job files into parts: ``metadata/part-N.parquet``
         with their rows and ``<table>/part-N.parquet`` with their records, at most
         ``part_jobs`` jobs a part. None when another process is compacting this store.
@@ -723,14 +826,24 @@ class Store:
         orphan of a crashed compaction is never taken for a new part."""
         base = self.exp_dir(experiment, profile)
         top = 0
-        for directory in [base / METADATA, *(base / t for t in self.table_names(
-                experiment, profile)), *sorted((base / "corrupt").glob("*"))]:
+        for directory in [
+            base / METADATA,
+            *(base / t for t in self.table_names(experiment, profile)),
+            *sorted((base / "corrupt").glob("*")),
+        ]:
             for path in directory.glob("part-*.parquet*") if directory.is_dir() else []:
                 top = max(top, part_number(path.name.split(".parquet")[0] + ".parquet") or 0)
         return top + 1
 
-    def _write_part(self, experiment: str, profile: str, n: int, rows: pa.Table,
-                    batch_jobs: int, step: Callable[[str], None]) -> pa.Table | None:
+    def _write_part(
+        self,
+        experiment: str,
+        profile: str,
+        n: int,
+        rows: pa.Table,
+        batch_jobs: int,
+        step: Callable[[str], None],
+    ) -> pa.Table | None:
         """Write part ``n`` from the per-job files of the jobs in ``rows``; returns the
         rows it committed (jobs whose files could not be read stay per-job files)."""
         base = self.exp_dir(experiment, profile)
@@ -740,11 +853,15 @@ class Store:
         left_out: set[str] = set()
         writers: dict[str, pq.ParquetWriter] = {}
         with contextlib.ExitStack() as stack:
-            handles = {t: stack.enter_context(atomic_file(base / t / part_name(n)))
-                       for t in names}
+            handles = {t: stack.enter_context(atomic_file(base / t / part_name(n))) for t in names}
             for start in range(0, len(jobs), batch_jobs):
-                batch = list(zip(jobs[start:start + batch_jobs],
-                                 listed[start:start + batch_jobs], strict=True))
+                batch = list(
+                    zip(
+                        jobs[start : start + batch_jobs],
+                        listed[start : start + batch_jobs],
+                        strict=True,
+                    )
+                )
                 data: dict[str, pa.Table] = {}
                 for t in names:
                     files = [base / t / f"{j}.parquet" for j, ts in batch if t in (ts or [])]
@@ -757,25 +874,32 @@ class Store:
                         data[t] = table
                 for t, table in data.items():
                     if left_out:
-                        table = table.filter(pc.invert(pc.is_in(
-                            table["job_id"], pa.array(sorted(left_out), pa.string()))))
+                        table = table.filter(
+                            pc.invert(
+                                pc.is_in(table["job_id"], pa.array(sorted(left_out), pa.string()))
+                            )
+                        )
                     if t not in writers:
-                        writers[t] = stack.enter_context(pq.ParquetWriter(
-                            handles[t], table.schema, write_page_checksum=True))
+                        writers[t] = stack.enter_context(
+                            pq.ParquetWriter(handles[t], table.schema, write_page_checksum=True)
+                        )
                     writers[t].write_table(table)
                 step("batch")
             for t in names:  # a table no job of the part has rows in: an empty file
                 if t not in writers:
                     schema = pa.schema([("job_id", pa.string())])
-                    stack.enter_context(pq.ParquetWriter(handles[t], schema,
-                                                         write_page_checksum=True))
+                    stack.enter_context(
+                        pq.ParquetWriter(handles[t], schema, write_page_checksum=True)
+                    )
         step("tables")
         if left_out:
             for job in sorted(left_out):
-                self.problems.append(f"{base}: job {job}: a file could not be read; "
-                                     "left out of the compaction")
-            rows = rows.filter(pc.invert(pc.is_in(rows["job_id"],
-                                                  pa.array(sorted(left_out), pa.string()))))
+                self.problems.append(
+                    f"{base}: job {job}: a file could not be read; left out of the compaction"
+                )
+            rows = rows.filter(
+                pc.invert(pc.is_in(rows["job_id"], pa.array(sorted(left_out), pa.string())))
+            )
         if not rows.num_rows:
             for t in names:
                 (base / t / part_name(n)).unlink(missing_ok=True)
@@ -783,9 +907,14 @@ class Store:
         write_parquet_atomic(base / METADATA / part_name(n), rows)  # the commit
         return rows
 
-    def _remove_loose(self, experiment: str, profile: str, rows: pa.Table,
-                      loose: Mapping[str, tuple[int, int, int]],
-                      step: Callable[[str], None]) -> None:
+    def _remove_loose(
+        self,
+        experiment: str,
+        profile: str,
+        rows: pa.Table,
+        loose: Mapping[str, tuple[int, int, int]],
+        step: Callable[[str], None],
+    ) -> None:
         """The per-job files of jobs now in a part: metadata first (unless it changed since
         it was read: a runner stored the job again meanwhile), then their tables."""
         base = self.exp_dir(experiment, profile)
@@ -810,8 +939,7 @@ class Store:
         for t in {t for ts in rows["tables"].to_pylist() for t in ts or []}:
             fsync_dir(base / t)
 
-    def _tidy(self, experiment: str, profile: str, view: pa.Table,
-              result: CompactResult) -> None:
+    def _tidy(self, experiment: str, profile: str, view: pa.Table, result: CompactResult) -> None:
         """What a crashed compaction left: table parts without a metadata part (written
         before its commit) and per-job table files of jobs that are in a part now."""
         base = self.exp_dir(experiment, profile)
@@ -822,23 +950,47 @@ class Store:
         for n in sorted(parts):
             table = self._part_meta(experiment, profile, n, parts[n])
             if table is not None:
-                in_part.update(zip(table["job_id"].to_pylist(), zip(
-                    table["attempt"].to_pylist(), table["start"].to_pylist(),
-                    table["end"].to_pylist(), table["status"].to_pylist(), strict=True),
-                    strict=True))
+                in_part.update(
+                    zip(
+                        table["job_id"].to_pylist(),
+                        zip(
+                            table["attempt"].to_pylist(),
+                            table["start"].to_pylist(),
+                            table["end"].to_pylist(),
+                            table["status"].to_pylist(),
+                            strict=True,
+                        ),
+                        strict=True,
+                    )
+                )
         mine = view.filter(pc.equal(view["_part"], LOOSE))
-        left = [j for j, *row in zip(mine["job_id"].to_pylist(), mine["attempt"].to_pylist(),
-                                     mine["start"].to_pylist(), mine["end"].to_pylist(),
-                                     mine["status"].to_pylist(), strict=True)
-                if in_part.get(j) == tuple(row)]
+        left = [
+            j
+            for j, *row in zip(
+                mine["job_id"].to_pylist(),
+                mine["attempt"].to_pylist(),
+                mine["start"].to_pylist(),
+                mine["end"].to_pylist(),
+                mine["status"].to_pylist(),
+                strict=True,
+            )
+            if in_part.get(j) == tuple(row)
+        ]
         if left:
-            self._remove_loose(experiment, profile, mine.filter(pc.is_in(
-                mine["job_id"], pa.array(left, pa.string()))), loose, lambda _what: None)
+            self._remove_loose(
+                experiment,
+                profile,
+                mine.filter(pc.is_in(mine["job_id"], pa.array(left, pa.string()))),
+                loose,
+                lambda _what: None,
+            )
             result.tidied += len(left)
         in_parts = set(view.filter(pc.not_equal(view["_part"], LOOSE))["job_id"].to_pylist())
         in_parts.update(left)
-        for directory in [base / METADATA, *(base / t for t in self.table_names(
-                experiment, profile))]:  # temp files of a killed compaction (we hold its lock)
+        for directory in [
+            base / METADATA,
+            *(base / t for t in self.table_names(experiment, profile)),
+        ]:  # temp files of a killed compaction (we hold its lock)
             for path in directory.glob(".part-*.tmp") if directory.is_dir() else []:
                 path.unlink(missing_ok=True)
                 result.tidied += 1
@@ -854,8 +1006,9 @@ class Store:
 
     # ------------------------------------------------------------------ locks
 
-    def try_lock(self, experiment: str, profile: str, job_id: str,
-                 stale_s: float | None = None) -> JobLock | None:
+    def try_lock(
+        self, experiment: str, profile: str, job_id: str, stale_s: float | None = None
+    ) -> JobLock | None:
         """Take the job's lock without waiting; None when another process holds it.
 
         With ``stale_s``, a lock whose file has not been touched for that long (its holder
@@ -882,8 +1035,7 @@ class Store:
 
     def _take_over(self, path: Path, stale_s: float) -> JobLock | None:
         # One take-over at a time per folder, so two runners cannot both replace one lock.
-        mutex = os.open(path.parent / ".takeover", os.O_RDWR | os.O_CREAT | os.O_CLOEXEC,
-                        0o666)
+        mutex = os.open(path.parent / ".takeover", os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
         try:
             fcntl.flock(mutex, fcntl.LOCK_EX)
             try:
@@ -898,8 +1050,9 @@ class Store:
             os.fchmod(fd, 0o666 & ~current_umask())
             _stamp(fd)
             os.replace(tmp, path)
-            return JobLock(path, fd, took_over=f"pid/host {holder} (no sign of life for "
-                                               f"{age:.0f} s)")
+            return JobLock(
+                path, fd, took_over=f"pid/host {holder} (no sign of life for {age:.0f} s)"
+            )
         finally:
             os.close(mutex)
 
@@ -943,16 +1096,24 @@ class Store:
         base = self.exp_dir(experiment, profile)
         if not base.is_dir():
             return []
-        return sorted(p.name for p in base.iterdir()
-                      if p.is_dir() and p.name not in RESERVED_DIRS and not p.name.startswith("."))
+        return sorted(
+            p.name
+            for p in base.iterdir()
+            if p.is_dir() and p.name not in RESERVED_DIRS and not p.name.startswith(".")
+        )
 
     def planned_ids(self, experiment: str, profile: str) -> set[str] | None:
         plan = self.read_plan(experiment, profile)
         return None if plan is None else {j["id"] for j in plan["jobs"]}
 
-    def read_table(self, experiment: str, profile: str, table: str,
-                   job_ids: Iterable[str] | None = None,
-                   all_jobs: bool = False) -> pa.Table | None:
+    def read_table(
+        self,
+        experiment: str,
+        profile: str,
+        table: str,
+        job_ids: Iterable[str] | None = None,
+        all_jobs: bool = False,
+    ) -> pa.Table | None:
         """The rows of ``table`` from committed ok jobs of the current plan, in job id order.
 
         ``job_ids``: only these among them. ``all_jobs``: also jobs of earlier versions of the
@@ -962,15 +1123,15 @@ class Store:
         if table == METADATA:
             meta = self.metadata(experiment, profile)
             if planned is not None:
-                meta = meta.filter(pc.is_in(meta["job_id"], pa.array(sorted(planned),
-                                                                     pa.string())))
+                meta = meta.filter(pc.is_in(meta["job_id"], pa.array(sorted(planned), pa.string())))
             return meta if meta.num_rows else None
         for _attempt in range(5):
             view = self._completed_view(experiment, profile, verify=False)
             for wanted in (planned, None if job_ids is None else set(job_ids)):
                 if wanted is not None:
-                    view = view.filter(pc.is_in(view["job_id"],
-                                                pa.array(sorted(wanted), pa.string())))
+                    view = view.filter(
+                        pc.is_in(view["job_id"], pa.array(sorted(wanted), pa.string()))
+                    )
             directory = self.exp_dir(experiment, profile) / table
             part = view["_part"].to_numpy()
             ids = view["job_id"]
@@ -983,8 +1144,11 @@ class Store:
                     read = self._read_files(files, gone=gone)
                 else:
                     meta = self._parts.get(directory.parent / METADATA / part_name(int(n)))
-                    read = self._read_part(directory / part_name(int(n)), sub,
-                                           None if meta is None else meta[1].num_rows)
+                    read = self._read_part(
+                        directory / part_name(int(n)),
+                        sub,
+                        None if meta is None else meta[1].num_rows,
+                    )
                 if read is not None:
                     pieces.append(read)
             if not gone:

@@ -21,9 +21,14 @@ from hebbx.tables import markdown_table, md_escape
 AXES = ("variant", "swarm_size", "world")  # the retest spec's run, size and sight axes
 
 
-def per_run_values(store, experiment: str, profile: str, small: str = "20",
-                   large: str = "100", axes: tuple[str, str, str] = AXES
-                   ) -> dict[str, dict[str, dict[str, float]]]:
+def per_run_values(
+    store,
+    experiment: str,
+    profile: str,
+    small: str = "20",
+    large: str = "100",
+    axes: tuple[str, str, str] = AXES,
+) -> dict[str, dict[str, dict[str, float]]]:
     """{arm: {run: {"F20": .., "F100": .., "ratio": .., "blind_gain": ..}}} from the store
     (a missing cell gives nan in the values that need it)."""
     table = store.read_table(experiment, profile, "trials")
@@ -34,8 +39,10 @@ def per_run_values(store, experiment: str, profile: str, small: str = "20",
         raise ValueError(f"{experiment}[{profile}]: no axis {', '.join(missing)} in its trials")
     cells: dict[tuple[str, str, str], list[float]] = defaultdict(list)
     for variant, size, sight, fitness in zip(
-            *(table.column(a).to_pylist() for a in axes), table.column("fitness").to_pylist(),
-            strict=True):
+        *(table.column(a).to_pylist() for a in axes),
+        table.column("fitness").to_pylist(),
+        strict=True,
+    ):
         cells[(variant, size, sight)].append(fitness)
     out: dict[str, dict[str, dict[str, float]]] = defaultdict(dict)
     for variant in sorted({v for v, _, _ in cells}):
@@ -48,9 +55,12 @@ def per_run_values(store, experiment: str, profile: str, small: str = "20",
             return math.fsum(values) / len(values) if values else math.nan
 
         f_small, f_large = mean(small, "sighted"), mean(large, "sighted")
-        out[arm][run] = {"F20": f_small, "F100": f_large,
-                         "ratio": f_large / f_small,
-                         "blind_gain": mean(large, "blind") - f_large}
+        out[arm][run] = {
+            "F20": f_small,
+            "F100": f_large,
+            "ratio": f_large / f_small,
+            "blind_gain": mean(large, "blind") - f_large,
+        }
     return dict(out)
 
 
@@ -62,32 +72,57 @@ def _fmt(values: list[float]) -> str:
     return f"{arr.mean():.3f}{sd}"
 
 
-def summary_markdown(store, experiment: str, profile: str, reference: str = "text",
-                     axes: tuple[str, str, str] = AXES) -> str:
+def summary_markdown(
+    store, experiment: str, profile: str, reference: str = "text", axes: tuple[str, str, str] = AXES
+) -> str:
     """A Markdown table: per arm n runs, F(20), F(100), F(100)/F(20) and blind - sighted at
     100 (mean ± sd over runs), each run's ratio, and Welch p against the reference arm."""
     runs = per_run_values(store, experiment, profile, axes=axes)
     ref = runs.get(reference)
-    header = ["arm", "runs", "F(20)", "F(100)", "F(100)/F(20)", "per run",
-              "blind - sighted (100)", "p ratio vs ref (Welch)", "p blind gain vs ref (Welch)",
-              "Hedges' g ratio [95% CI]"]
+    header = [
+        "arm",
+        "runs",
+        "F(20)",
+        "F(100)",
+        "F(100)/F(20)",
+        "per run",
+        "blind - sighted (100)",
+        "p ratio vs ref (Welch)",
+        "p blind gain vs ref (Welch)",
+        "Hedges' g ratio [95% CI]",
+    ]
     rows = []
     for arm, by_run in runs.items():
-        vals = {k: [r[k] for r in by_run.values()] for k in ("F20", "F100", "ratio",
-                                                           "blind_gain")}
+        vals = {k: [r[k] for r in by_run.values()] for k in ("F20", "F100", "ratio", "blind_gain")}
         p_ratio = p_gain = g_text = "-"
         if ref is not None and arm != reference:
             ratio = compare(vals["ratio"], [r["ratio"] for r in ref.values()])
             gain = compare(vals["blind_gain"], [r["blind_gain"] for r in ref.values()])
             p_ratio, p_gain = f"{ratio.welch.pvalue:.3g}", f"{gain.welch.pvalue:.3g}"
-            g_text = (f"{ratio.hedges_g:.2f} [{ratio.g_ci_low:.2f}, {ratio.g_ci_high:.2f}]"
-                      if math.isfinite(ratio.hedges_g) else "-")
+            g_text = (
+                f"{ratio.hedges_g:.2f} [{ratio.g_ci_low:.2f}, {ratio.g_ci_high:.2f}]"
+                if math.isfinite(ratio.hedges_g)
+                else "-"
+            )
         each = ", ".join(f"{r['ratio']:.2f}" for r in by_run.values())
-        rows.append([md_escape(arm), str(len(by_run)), _fmt(vals["F20"]), _fmt(vals["F100"]),
-                     _fmt(vals["ratio"]), each, _fmt(vals["blind_gain"]), p_ratio, p_gain,
-                     g_text])
+        rows.append(
+            [
+                md_escape(arm),
+                str(len(by_run)),
+                _fmt(vals["F20"]),
+                _fmt(vals["F100"]),
+                _fmt(vals["ratio"]),
+                each,
+                _fmt(vals["blind_gain"]),
+                p_ratio,
+                p_gain,
+                g_text,
+            ]
+        )
     lines = [*markdown_table(header, rows), ""]
-    lines.append(f"Mean ± sd over runs (each run: the mean of its trials per cell); p: "
-                 f"Welch's two-sided t-test of the per-run values against arm "
-                 f"{reference!r}, uncorrected (n = runs).")
+    lines.append(
+        f"Mean ± sd over runs (each run: the mean of its trials per cell); p: "
+        f"Welch's two-sided t-test of the per-run values against arm "
+        f"{reference!r}, uncorrected (n = runs)."
+    )
     return "\n".join(lines)

@@ -23,10 +23,12 @@ class SwitchTableError(ValueError):
 
 def parse(text: str) -> str:
     """'from:EXPERIMENT' -> EXPERIMENT."""
-    if not text.startswith(PREFIX) or not text[len(PREFIX):] or "/" in text:
-        raise SwitchTableError(f"bad table reference {text!r}: use 'from:EXPERIMENT' "
-                               "(a ratio experiment such as 'from:ratios')")
-    return text[len(PREFIX):]
+    if not text.startswith(PREFIX) or not text[len(PREFIX) :] or "/" in text:
+        raise SwitchTableError(
+            f"bad table reference {text!r}: use 'from:EXPERIMENT' "
+            "(a ratio experiment such as 'from:ratios')"
+        )
+    return text[len(PREFIX) :]
 
 
 def start_light(world: dict) -> float:
@@ -40,15 +42,15 @@ def start_light(world: dict) -> float:
     return float(light(cfg, cx + cfg.spawn_radius, cy))
 
 
-def derive(cells: list[dict[str, Any]], thresholds: tuple[float, ...]) -> tuple[
-        tuple[float, ...], int, dict]:
+def derive(
+    cells: list[dict[str, Any]], thresholds: tuple[float, ...]
+) -> tuple[tuple[float, ...], int, dict]:
     """cells: {"split": share of network 0, "light": start light, "mean": mean fitness}.
     Returns (P(green) per band, green set, a record of the choice)."""
     by_light: dict[float, list[dict]] = defaultdict(list)
     for cell in cells:
         by_light[cell["light"]].append(cell)
-    best = {lt: max(group, key=lambda c: (c["mean"], c["split"])) for lt, group in
-            by_light.items()}
+    best = {lt: max(group, key=lambda c: (c["mean"], c["split"])) for lt, group in by_light.items()}
     brightest = max(best)
     green = 0 if best[brightest]["split"] >= 0.5 else 1
 
@@ -61,11 +63,16 @@ def derive(cells: list[dict[str, Any]], thresholds: tuple[float, ...]) -> tuple[
     n_bands = len(thresholds) + 1
     missing = [b for b in range(n_bands) if b not in bands]
     if missing:
-        raise SwitchTableError(f"no start reads in light band(s) {missing} "
-                               f"(starts read {sorted(round(x, 1) for x in best)})")
+        raise SwitchTableError(
+            f"no start reads in light band(s) {missing} "
+            f"(starts read {sorted(round(x, 1) for x in best)})"
+        )
     probs = tuple(float(sum(bands[b]) / len(bands[b])) for b in range(n_bands))
-    record = {"green_set": green, "switch_probs": list(probs),
-              "best_split_by_start_light": {f"{lt:.1f}": best[lt]["split"] for lt in best}}
+    record = {
+        "green_set": green,
+        "switch_probs": list(probs),
+        "best_split_by_start_light": {f"{lt:.1f}": best[lt]["split"] for lt in best},
+    }
     return probs, green, record
 
 
@@ -74,19 +81,23 @@ def from_store(store, experiment: str, profile: str, thresholds: tuple[float, ..
     where = f"switch table 'from:{experiment}' (profile {profile!r}, store {store.root})"
     manifest = store.read_plan(experiment, profile)
     if manifest is None:
-        raise SwitchTableError(f"{where}: experiment {experiment!r} has no results; run its "
-                               "spec first with the same profile")
+        raise SwitchTableError(
+            f"{where}: experiment {experiment!r} has no results; run its "
+            "spec first with the same profile"
+        )
     jobs = {j["id"]: j for j in manifest["jobs"]}
     done = store.completed(experiment, profile)
     if not jobs or any(j not in done for j in jobs):
-        raise SwitchTableError(f"{where}: not every job is finished; run that experiment to "
-                               "completion first")
+        raise SwitchTableError(
+            f"{where}: not every job is finished; run that experiment to completion first"
+        )
     table = store.read_table(experiment, profile, "trials", job_ids=list(jobs))
     if table is None:
         raise SwitchTableError(f"{where}: no trials stored")
     sums: dict[str, list[float]] = defaultdict(list)
-    for job_id, fitness in zip(table.column("job_id").to_pylist(),
-                               table.column("fitness").to_pylist(), strict=True):
+    for job_id, fitness in zip(
+        table.column("job_id").to_pylist(), table.column("fitness").to_pylist(), strict=True
+    ):
         sums[job_id].append(fitness)
     cells = []
     for job_id, values in sums.items():
@@ -94,7 +105,12 @@ def from_store(store, experiment: str, profile: str, thresholds: tuple[float, ..
         split = config["controller"].get("group_split", 0.5)
         if not isinstance(split, int | float) or not values:
             raise SwitchTableError(f"{where}: job {job_id} has no group_split")
-        cells.append({"split": float(split), "light": start_light(config.get("world", {})),
-                      "mean": math.fsum(values) / len(values)})
+        cells.append(
+            {
+                "split": float(split),
+                "light": start_light(config.get("world", {})),
+                "mean": math.fsum(values) / len(values),
+            }
+        )
     probs, green, record = derive(cells, thresholds)
     return probs, green, {"experiment": experiment, "profile": profile, **record}

@@ -66,7 +66,8 @@ class _Layout:
 
 def _family_layout(result: FamilyResult, fmt: TableFormat) -> _Layout:
     cols: list[tuple[FamilyResult, str, str]] = [
-        (result, c, fmt.condition_labels.get(c, c)) for c in result.conditions]
+        (result, c, fmt.condition_labels.get(c, c)) for c in result.conditions
+    ]
     if fmt.show_aggregate and result.aggregate is not None:
         cols.append((result.aggregate, result.aggregate.conditions[0], fmt.aggregate_label))
     rows = []
@@ -75,8 +76,10 @@ def _family_layout(result: FamilyResult, fmt: TableFormat) -> _Layout:
         for res, cond, _label in cols:
             top = res.best[cond]
             is_best = top == method
-            bold = is_best or (top is not None and _shown_equal(
-                res.summaries[cond][method], res.summaries[cond][top], fmt))
+            bold = is_best or (
+                top is not None
+                and _shown_equal(res.summaries[cond][method], res.summaries[cond][top], fmt)
+            )
             mark = fmt.marker if is_best and res.best_is_significant(cond) else ""
             cells.append(_Cell(res.summaries[cond][method], bold, mark))
         rows.append((fmt.method_labels.get(method, method), tuple(cells)))
@@ -94,13 +97,13 @@ def _grid_layout(result: GridResult, fmt: TableFormat) -> _Layout:
             is_best = cell in result.best or any(
                 _same_scope(result, b, cell)
                 and _shown_equal(result.summaries[cell], result.summaries[b], fmt)
-                for b in result.best)
+                for b in result.best
+            )
             mark = NOT_WORSE_MARK if cell in result.marked and not is_best else ""
             cells.append(_Cell(result.summaries[cell], is_best, mark))
         rows.append((fmt.method_labels.get(r, r), tuple(cells)))
     corner = result.name if fmt.corner is None else fmt.corner
-    return _Layout(corner, tuple(fmt.condition_labels.get(c, c) for c in result.cols),
-                   tuple(rows))
+    return _Layout(corner, tuple(fmt.condition_labels.get(c, c) for c in result.cols), tuple(rows))
 
 
 def _shown_equal(a: Summary, b: Summary, fmt: TableFormat) -> bool:
@@ -142,8 +145,7 @@ def _side(alternative: str, a: str = "a", b: str = "b") -> str:
 
 
 def _best_side(result: TableResult) -> str:
-    return _side(best_alternative(result.alternative, result.higher_is_better),
-                 "best", "other")
+    return _side(best_alternative(result.alternative, result.higher_is_better), "best", "other")
 
 
 def family_text(tests: Sequence[PairTest]) -> str:
@@ -151,8 +153,13 @@ def family_text(tests: Sequence[PairTest]) -> str:
     sizes: dict[str, tuple[int, bool]] = {}
     for t in tests:
         sizes.setdefault(t.family, (t.m, t.alone))
-    return ", ".join(f"m={m} {'for each test ' if alone else ''}({name})"
-                     for name, (m, alone) in sizes.items()) or "m=0"
+    return (
+        ", ".join(
+            f"m={m} {'for each test ' if alone else ''}({name})"
+            for name, (m, alone) in sizes.items()
+        )
+        or "m=0"
+    )
 
 
 def _family_note(result: FamilyResult, fmt: TableFormat, pm: str, alpha: str) -> str:
@@ -171,10 +178,15 @@ def _family_note(result: FamilyResult, fmt: TableFormat, pm: str, alpha: str) ->
     if fmt.show_aggregate and agg is not None:
         pooled = ", ".join(fmt.condition_labels.get(c, c) for c in agg.pooled_conditions)
         agg_cells = [s for c in agg.conditions for s in agg.summaries[c].values()]
-        rule = (" (the paper's rule: m = the number of pooled conditions, each test alone)"
-                if agg.family_rule == "paper" else "")
-        parts.append(f"{fmt.aggregate_label}: conditions {pooled} pooled per method "
-                     f"({_n_text(agg_cells)}), {family_text(agg.best_tests)}{rule}.")
+        rule = (
+            " (the paper's rule: m = the number of pooled conditions, each test alone)"
+            if agg.family_rule == "paper"
+            else ""
+        )
+        parts.append(
+            f"{fmt.aggregate_label}: conditions {pooled} pooled per method "
+            f"({_n_text(agg_cells)}), {family_text(agg.best_tests)}{rule}."
+        )
     return " ".join(parts)
 
 
@@ -182,12 +194,14 @@ def _grid_note(result: GridResult, fmt: TableFormat, pm: str, alpha: str) -> str
     where = {"grid": "of the grid", "row": "of each row", "column": "of each column"}
     direction = "highest" if result.higher_is_better else "lowest"
     stat = f"Mean {pm} STD" if fmt.show_std else "Mean"
-    return (f"{stat} over {_n_text(list(result.summaries.values()))} {fmt.unit} per cell. "
-            f"Bold: {direction} mean {where[result.scope]}. "
-            f"{NOT_WORSE_MARK}: not significantly worse than that best cell "
-            f"({_best_side(result)} {_test_name(result.welch)} t-test, "
-            f"{_correction_name(result.correction)}-corrected, "
-            f"m={result.m}, {alpha}={result.alpha:g}).")
+    return (
+        f"{stat} over {_n_text(list(result.summaries.values()))} {fmt.unit} per cell. "
+        f"Bold: {direction} mean {where[result.scope]}. "
+        f"{NOT_WORSE_MARK}: not significantly worse than that best cell "
+        f"({_best_side(result)} {_test_name(result.welch)} t-test, "
+        f"{_correction_name(result.correction)}-corrected, "
+        f"m={result.m}, {alpha}={result.alpha:g})."
+    )
 
 
 def _note(result: TableResult, fmt: TableFormat, pm: str, alpha: str) -> str:
@@ -230,11 +244,15 @@ def _ci(low: float, high: float) -> str:
 def test_groups(result: TableResult) -> list[tuple[str, tuple[PairTest, ...]]]:
     """(name, tests) of every set of tests behind a table, in print order."""
     if isinstance(result, FamilyResult):
-        groups = [("reference vs others", result.reference_tests),
-                  ("best vs others", result.best_tests)]
+        groups = [
+            ("reference vs others", result.reference_tests),
+            ("best vs others", result.best_tests),
+        ]
         if result.aggregate is not None:
-            groups += [("aggregate: reference vs others", result.aggregate.reference_tests),
-                       ("aggregate: best vs others", result.aggregate.best_tests)]
+            groups += [
+                ("aggregate: reference vs others", result.aggregate.reference_tests),
+                ("aggregate: best vs others", result.aggregate.best_tests),
+            ]
         return [(name, tests) for name, tests in groups if tests]
     tests = tuple(result.tests.values())
     return [("each cell vs the best of its scope", tests)] if tests else []
@@ -242,8 +260,7 @@ def test_groups(result: TableResult) -> list[tuple[str, tuple[PairTest, ...]]]:
 
 def _cells(result: TableResult) -> list[tuple[str, str, Summary]]:
     if isinstance(result, FamilyResult):
-        cells = [(m, c, result.summaries[c][m]) for c in result.conditions
-                 for m in result.methods]
+        cells = [(m, c, result.summaries[c][m]) for c in result.conditions for m in result.methods]
         if result.aggregate is not None:
             agg = result.aggregate
             cells += [(m, c, agg.summaries[c][m]) for c in agg.conditions for m in agg.methods]
@@ -251,8 +268,7 @@ def _cells(result: TableResult) -> list[tuple[str, str, Summary]]:
     return [(r, c, result.summaries[(r, c)]) for r in result.rows for c in result.cols]
 
 
-def detail_sections(result: TableResult, fmt: TableFormat | None = None
-                    ) -> list[DetailSection]:
+def detail_sections(result: TableResult, fmt: TableFormat | None = None) -> list[DetailSection]:
     """The cells (n, mean, std, t CI) and every set of tests, each titled with its test,
     its alternative and the m of each of its families."""
     fmt = fmt or TableFormat()
@@ -260,31 +276,68 @@ def detail_sections(result: TableResult, fmt: TableFormat | None = None
     second = "condition" if isinstance(result, FamilyResult) else "col"
     confidence = next((s.confidence for _a, _b, s in _cells(result)), 0.95)
     level = f"{confidence * 100:g}%"
-    sections = [DetailSection(
-        f"{result.name}: cells (n = {fmt.unit}; {level} CI from the t distribution)",
-        (first, second, f"n ({fmt.unit})", "mean", "std", "CI low", "CI high"),
-        tuple((a, b, str(s.n), _g4(s.mean), _g4(s.std), _g4(s.ci_low), _g4(s.ci_high))
-              for a, b, s in _cells(result)))]
+    sections = [
+        DetailSection(
+            f"{result.name}: cells (n = {fmt.unit}; {level} CI from the t distribution)",
+            (first, second, f"n ({fmt.unit})", "mean", "std", "CI low", "CI high"),
+            tuple(
+                (a, b, str(s.n), _g4(s.mean), _g4(s.std), _g4(s.ci_low), _g4(s.ci_high))
+                for a, b, s in _cells(result)
+            ),
+        )
+    ]
     adj = {"bonferroni": "bonf", "holm": "holm"}[result.correction]
     for name, tests in test_groups(result):
         comp = tests[0].comparison
-        title = (f"{result.name}: {name} ({_side(comp.alternative)} t-tests, Student and "
-                 f"Welch; p adjusted ({result.correction}) over {family_text(tests)}; "
-                 f"significance from {_test_name(result.welch)} p; {level} CIs: a - b "
-                 f"(Student, Welch), Hedges' g ({comp.g_ci_method or 'noncentral t'}))")
+        title = (
+            f"{result.name}: {name} ({_side(comp.alternative)} t-tests, Student and "
+            f"Welch; p adjusted ({result.correction}) over {family_text(tests)}; "
+            f"significance from {_test_name(result.welch)} p; {level} CIs: a - b "
+            f"(Student, Welch), Hedges' g ({comp.g_ci_method or 'noncentral t'}))"
+        )
         rows = []
         for t in tests:
             c = t.comparison
-            rows.append((t.condition, f"{t.a} vs {t.b}", _g4(c.mean_diff),
-                         _ci(c.student.ci_low, c.student.ci_high),
-                         f"{c.student.statistic:.3g}", f"{c.student.df:.0f}",
-                         _p(c.student.pvalue), _p(t.adjusted(result.correction)),
-                         _ci(c.welch.ci_low, c.welch.ci_high), f"{c.welch.df:.1f}",
-                         _p(c.welch.pvalue), _p(t.adjusted(result.correction, welch=True)),
-                         f"{c.hedges_g:.3g}", _ci(c.g_ci_low, c.g_ci_high)))
-        sections.append(DetailSection(title, (
-            "cond", "a vs b", "a - b", "CI Student", "t", "df", "p", f"p {adj}",
-            "CI Welch", "Welch df", "Welch p", f"W {adj}", "g", "g CI"), tuple(rows)))
+            rows.append(
+                (
+                    t.condition,
+                    f"{t.a} vs {t.b}",
+                    _g4(c.mean_diff),
+                    _ci(c.student.ci_low, c.student.ci_high),
+                    f"{c.student.statistic:.3g}",
+                    f"{c.student.df:.0f}",
+                    _p(c.student.pvalue),
+                    _p(t.adjusted(result.correction)),
+                    _ci(c.welch.ci_low, c.welch.ci_high),
+                    f"{c.welch.df:.1f}",
+                    _p(c.welch.pvalue),
+                    _p(t.adjusted(result.correction, welch=True)),
+                    f"{c.hedges_g:.3g}",
+                    _ci(c.g_ci_low, c.g_ci_high),
+                )
+            )
+        sections.append(
+            DetailSection(
+                title,
+                (
+                    "cond",
+                    "a vs b",
+                    "a - b",
+                    "CI Student",
+                    "t",
+                    "df",
+                    "p",
+                    f"p {adj}",
+                    "CI Welch",
+                    "Welch df",
+                    "Welch p",
+                    f"W {adj}",
+                    "g",
+                    "g CI",
+                ),
+                tuple(rows),
+            )
+        )
     return sections
 
 
@@ -293,9 +346,11 @@ def to_markdown_details(result: TableResult, fmt: TableFormat | None = None) -> 
     out = []
     for sec in detail_sections(result, fmt):
         out += [f"**{_md_escape(sec.title)}**", ""]
-        out += markdown_table([_md_escape(h) for h in sec.header],
-                              [[_md_escape(v) for v in row] for row in sec.rows],
-                              [":---" if i < 2 else "---:" for i in range(len(sec.header))])
+        out += markdown_table(
+            [_md_escape(h) for h in sec.header],
+            [[_md_escape(v) for v in row] for row in sec.rows],
+            [":---" if i < 2 else "---:" for i in range(len(sec.header))],
+        )
         out.append("")
     return "\n".join(out)
 
@@ -304,9 +359,13 @@ def to_latex_details(result: TableResult, fmt: TableFormat | None = None) -> str
     """The details as plain ``tabular``s, each after its title."""
     out = []
     for sec in detail_sections(result, fmt):
-        out += [r"\par{\footnotesize " + latex_escape(sec.title) + "}",
-                r"\begin{tabular}{ll" + "r" * (len(sec.header) - 2) + "}", r"\hline",
-                " & ".join(latex_escape(h) for h in sec.header) + r" \\", r"\hline"]
+        out += [
+            r"\par{\footnotesize " + latex_escape(sec.title) + "}",
+            r"\begin{tabular}{ll" + "r" * (len(sec.header) - 2) + "}",
+            r"\hline",
+            " & ".join(latex_escape(h) for h in sec.header) + r" \\",
+            r"\hline",
+        ]
         out += [" & ".join(latex_escape(v) for v in row) + r" \\" for row in sec.rows]
         out += [r"\hline", r"\end{tabular}", ""]
     return "\n".join(out)
@@ -325,8 +384,7 @@ def to_rich(result: TableResult, fmt: TableFormat | None = None) -> Table:
     """A rich Table for the terminal (caption = footnote)."""
     fmt = fmt or TableFormat()
     lay = _layout(result, fmt)
-    table = Table(caption=_note(result, fmt, "±", "alpha"),
-                  caption_justify="left")
+    table = Table(caption=_note(result, fmt, "±", "alpha"), caption_justify="left")
     table.add_column(Text(lay.corner), justify="left")
     for col in lay.columns:
         table.add_column(Text(col), justify="right")
@@ -351,8 +409,7 @@ def details_to_rich(result: TableResult, fmt: TableFormat | None = None) -> list
 
     out = []
     for section in detail_sections(result, fmt):
-        table = Table(title=section.title, title_justify="left", box=box.SIMPLE,
-                      pad_edge=False)
+        table = Table(title=section.title, title_justify="left", box=box.SIMPLE, pad_edge=False)
         for i, col in enumerate(section.header):
             table.add_column(col, justify="left" if i < 2 else "right")
         for row in section.rows:
@@ -375,14 +432,18 @@ def md_escape(text: str) -> str:
 _md_escape = md_escape
 
 
-def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]],
-                   align: Sequence[str] | None = None) -> list[str]:
+def markdown_table(
+    header: Sequence[str], rows: Sequence[Sequence[str]], align: Sequence[str] | None = None
+) -> list[str]:
     """The lines of a GitHub-flavoured Markdown table; the one writer of them in hebbx.
     Cells are Markdown already (pass plain text through md_escape); ``align`` gives each
     column's ":---", "---:" or "---" (default "---")."""
     align = align or ["---"] * len(header)
-    return ["| " + " | ".join(header) + " |", "|" + "|".join(align) + "|",
-            *("| " + " | ".join(row) + " |" for row in rows)]
+    return [
+        "| " + " | ".join(header) + " |",
+        "|" + "|".join(align) + "|",
+        *("| " + " | ".join(row) + " |" for row in rows),
+    ]
 
 
 def to_markdown(result: TableResult, fmt: TableFormat | None = None) -> str:
@@ -408,9 +469,20 @@ def to_markdown(result: TableResult, fmt: TableFormat | None = None) -> str:
 # ----------------------------------------------------------------------------- latex
 
 _LATEX_SPECIAL = {
-    "\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
-    "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}",
-    "±": r"$\pm$", "†": r"$^{\dagger}$", "<": r"$<$", ">": r"$>$",
+    "\\": r"\textbackslash{}",
+    "&": r"\&",
+    "%": r"\%",
+    "$": r"\$",
+    "#": r"\#",
+    "_": r"\_",
+    "{": r"\{",
+    "}": r"\}",
+    "~": r"\textasciitilde{}",
+    "^": r"\textasciicircum{}",
+    "±": r"$\pm$",
+    "†": r"$^{\dagger}$",
+    "<": r"$<$",
+    ">": r"$>$",
 }
 
 
@@ -457,8 +529,9 @@ def _write_atomic(path: Path, text: str) -> None:
     atomic_write_text(path, text)
 
 
-def write_tables(result: TableResult, out_dir: str | os.PathLike[str], stem: str,
-                 fmt: TableFormat | None = None) -> tuple[Path, Path]:
+def write_tables(
+    result: TableResult, out_dir: str | os.PathLike[str], stem: str, fmt: TableFormat | None = None
+) -> tuple[Path, Path]:
     """Write ``<stem>.md`` and ``<stem>.tex`` into out_dir (created), each atomically."""
     _check_stem(stem)
     directory = Path(out_dir)
@@ -474,8 +547,9 @@ def _check_stem(stem: str) -> None:
         raise ValueError(f"stem must be a plain file name, got '{stem}'")
 
 
-def write_details(result: TableResult, out_dir: str | os.PathLike[str], stem: str,
-                  fmt: TableFormat | None = None) -> tuple[Path, Path]:
+def write_details(
+    result: TableResult, out_dir: str | os.PathLike[str], stem: str, fmt: TableFormat | None = None
+) -> tuple[Path, Path]:
     """Write ``<stem>.details.md`` and ``<stem>.details.tex`` (cells and every test)."""
     _check_stem(stem)
     directory = Path(out_dir)

@@ -52,8 +52,9 @@ def fake(config: dict, seed: np.random.SeedSequence, ctx: JobContext) -> dict[st
         step += 1
         if state_file is not None:
             tmp = state_file.with_suffix(".tmp")
-            tmp.write_text(json.dumps({"step": step, "values": values,
-                                       "rng": rng.bit_generator.state}))
+            tmp.write_text(
+                json.dumps({"step": step, "values": values, "rng": rng.bit_generator.state})
+            )
             os.replace(tmp, state_file)
         ctx.report({"step": step, "steps": config.get("steps", 3)})
         die = config.get("die_if_exists")
@@ -64,11 +65,15 @@ def fake(config: dict, seed: np.random.SeedSequence, ctx: JobContext) -> dict[st
         raise RuntimeError(f"fake failure in {tag}")
     _log(f"done {tag}")
     rows = config.get("rows", 2)
-    return {"samples": pa.table({
-        "step": pa.array([i // rows for i in range(len(values))], pa.int64()),
-        "value": pa.array(values, pa.float64()),
-        "genome": pa.array([[v, -v] for v in values], pa.list_(pa.float64())),
-    })}
+    return {
+        "samples": pa.table(
+            {
+                "step": pa.array([i // rows for i in range(len(values))], pa.int64()),
+                "value": pa.array(values, pa.float64()),
+                "genome": pa.array([[v, -v] for v in values], pa.list_(pa.float64())),
+            }
+        )
+    }
 
 
 def _die(how: str) -> None:
@@ -92,5 +97,8 @@ def normal(config: dict, seed: np.random.SeedSequence, ctx: JobContext) -> dict[
     rng = np.random.default_rng(seed)
     mu = config["means"][config["method"]] + config.get("shift", {}).get(config["condition"], 0)
     n = config["n"]
-    return {"trials": pa.table({"rep": pa.array(range(n), pa.int64()),
-                                "fitness": rng.normal(mu, 1.0, size=n)})}
+    return {
+        "trials": pa.table(
+            {"rep": pa.array(range(n), pa.int64()), "fitness": rng.normal(mu, 1.0, size=n)}
+        )
+    }

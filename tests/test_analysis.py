@@ -16,8 +16,9 @@ def test_mean_swarm_light_is_the_mean_over_robots():
     light = np.random.default_rng(1).uniform(0, 255, size=(6, 5))
     expected = [sum(light[t, n] for n in range(5)) / 5 for t in range(6)]
     np.testing.assert_allclose(analysis.mean_swarm_light(light), expected)
-    np.testing.assert_allclose(analysis.mean_swarm_light(light, normalise=True),
-                               np.array(expected) / 255)
+    np.testing.assert_allclose(
+        analysis.mean_swarm_light(light, normalise=True), np.array(expected) / 255
+    )
 
 
 @pytest.mark.parametrize("shape", [(1, 2, 3), (2, 1, 1), (9, 3, 4), (33, 2, 5)])
@@ -31,16 +32,19 @@ def test_autocorrelation_matches_the_sum_definition(shape):
             for k in range(p):
                 total += sum(w[t + tau, robot, k] * w[t, robot, k] for t in range(t_len - tau))
         expected[tau] = total / (n * p)
-    np.testing.assert_allclose(analysis.weight_autocorrelation(w), expected, rtol=1e-10,
-                               atol=1e-10 * abs(expected[0]))
+    np.testing.assert_allclose(
+        analysis.weight_autocorrelation(w), expected, rtol=1e-10, atol=1e-10 * abs(expected[0])
+    )
 
 
 def test_autocorrelation_equals_numpy_correlate_positive_lags():
     w = _weights(12, 2, 3, seed=4)
-    per_series = [np.correlate(w[:, r, k], w[:, r, k], "full")[11:]
-                  for r in range(2) for k in range(3)]
-    np.testing.assert_allclose(analysis.weight_autocorrelation(w), np.mean(per_series, axis=0),
-                               rtol=1e-10, atol=1e-9)
+    per_series = [
+        np.correlate(w[:, r, k], w[:, r, k], "full")[11:] for r in range(2) for k in range(3)
+    ]
+    np.testing.assert_allclose(
+        analysis.weight_autocorrelation(w), np.mean(per_series, axis=0), rtol=1e-10, atol=1e-9
+    )
 
 
 def test_normalised_autocorrelation_averages_per_series_ratios_and_skips_zero_series():
@@ -53,8 +57,7 @@ def test_normalised_autocorrelation_averages_per_series_ratios_and_skips_zero_se
             c0 = sum(x * x for x in s)
             if c0 == 0:
                 continue
-            ratios.append([sum(s[t + tau] * s[t] for t in range(8 - tau)) / c0
-                           for tau in range(8)])
+            ratios.append([sum(s[t + tau] * s[t] for t in range(8 - tau)) / c0 for tau in range(8)])
     got = analysis.weight_autocorrelation(w, normalise=True)
     np.testing.assert_allclose(got, np.mean(ratios, axis=0), rtol=1e-10, atol=1e-12)
     assert got[0] == pytest.approx(1.0)

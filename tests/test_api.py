@@ -91,17 +91,25 @@ def test_best_is_the_stored_genome_with_the_highest_best_fitness(ran):
 def test_retest_gives_the_stored_trials_of_a_retest_job_bit_for_bit(ran):
     root, store, _ = ran
     (status,) = [s for s in hebbx.plan(root / "scal.toml", store=store, follow=False)]
-    job = next(j.job for j in status.jobs if j.job.labels == {"controller": "hebbian",
-                                                              "swarm_size": "5"})
+    job = next(
+        j.job for j in status.jobs if j.job.labels == {"controller": "hebbian", "swarm_size": "5"}
+    )
     controller, genome = hebbx.best(store, "best:evo/hebbian")
     world = hebbx.preset("linear", trial_s=2.0)
-    fitness = hebbx.retest(controller, genome, world, swarm_size=5, repetitions=4,
-                           seed=job.seed_sequence())
+    fitness = hebbx.retest(
+        controller, genome, world, swarm_size=5, repetitions=4, seed=job.seed_sequence()
+    )
     stored = pq.read_table(store.table_path("scal", "default", "trials", job.id))
     np.testing.assert_array_equal(fitness, stored.column("fitness").to_numpy())
     # the same from a controller table and a world table, as a spec writes them
-    again = hebbx.retest(job.config["controller"], genome, job.config["world"], swarm_size=5,
-                         repetitions=4, seed=job.seed_sequence())
+    again = hebbx.retest(
+        job.config["controller"],
+        genome,
+        job.config["world"],
+        swarm_size=5,
+        repetitions=4,
+        seed=job.seed_sequence(),
+    )
     np.testing.assert_array_equal(again, fitness)
 
 
@@ -113,8 +121,12 @@ def test_analyse_gives_the_tables_of_a_stored_experiment(ran, tmp_path):
     assert "| hebbian" in markdown.replace("**", "") and "baseline" in markdown
     assert "trials" in table.details_markdown()
     written = table.write(tmp_path / "tables")
-    assert sorted(p.name for p in written) == ["scal.details.md", "scal.details.tex",
-                                               "scal.md", "scal.tex"]
+    assert sorted(p.name for p in written) == [
+        "scal.details.md",
+        "scal.details.tex",
+        "scal.md",
+        "scal.tex",
+    ]
     assert (tmp_path / "tables" / "scal.md").read_text() == markdown
 
 
@@ -126,7 +138,9 @@ def test_a_bad_spec_raises_a_spec_error_naming_file_and_key(tmp_path):
 
 
 def test_import_hebbx_is_cheap_and_the_api_never_loads_the_cli():
-    code = ("import sys, hebbx; assert 'hebbx.api' not in sys.modules; "
-            "hebbx.preset('linear'); hebbx.analyse, hebbx.run, hebbx.best; "
-            "assert 'hebbx.cli' not in sys.modules, sorted(sys.modules)")
+    code = (
+        "import sys, hebbx; assert 'hebbx.api' not in sys.modules; "
+        "hebbx.preset('linear'); hebbx.analyse, hebbx.run, hebbx.best; "
+        "assert 'hebbx.cli' not in sys.modules, sorted(sys.modules)"
+    )
     subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).parent)

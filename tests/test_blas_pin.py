@@ -6,8 +6,11 @@ from hebbx.runner import pin_blas
 
 
 def _blas_threads():
-    return {info["num_threads"] for info in threadpoolctl.threadpool_info()
-            if info["user_api"] == "blas"}
+    return {
+        info["num_threads"]
+        for info in threadpoolctl.threadpool_info()
+        if info["user_api"] == "blas"
+    }
 
 
 def test_pin_blas_sets_and_restores_the_thread_count():

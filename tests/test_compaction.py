@@ -68,9 +68,11 @@ def snapshot(store: Store) -> dict:
     for row in trials.to_pylist():
         rows.setdefault(row["job_id"], []).append(row)
     meta = store.metadata("normals", "default")
-    return {"meta": sorted(json.dumps(r, default=str) for r in meta.to_pylist()),
-            "done": sorted(store.completed("normals", "default")),
-            "trials": rows}
+    return {
+        "meta": sorted(json.dumps(r, default=str) for r in meta.to_pylist()),
+        "done": sorted(store.completed("normals", "default")),
+        "trials": rows,
+    }
 
 
 def files(base: Path, folder: str) -> list[str]:
@@ -113,8 +115,14 @@ def test_a_per_job_store_and_a_mixture_read_alike_and_a_per_job_file_wins(tmp_pa
     job = plan.jobs[3]
     meta = dict(store.records("normals", "default")[job.id])
     meta["start"] = meta["end"] = datetime.now(UTC)  # a rerun: its own times
-    store.commit("normals", "default", job.id,
-                 {"trials": pa.table({"rep": [0], "fitness": [42.0]})}, meta, job.labels)
+    store.commit(
+        "normals",
+        "default",
+        job.id,
+        {"trials": pa.table({"rep": [0], "fitness": [42.0]})},
+        meta,
+        job.labels,
+    )
     mixed = snapshot(Store(store.root))
     assert mixed["done"] == before["done"]
     assert [r["fitness"] for r in mixed["trials"][job.id]] == [42.0]  # once, the new rows
@@ -148,16 +156,29 @@ Store(sys.argv[1]).compact("normals", "default", part_jobs=5, batch_jobs=2, step
 """
 
 
-@pytest.mark.parametrize("what,nth", [("batch", 1), ("tables", 2), ("committed", 1),
-                                      ("metadata removed", 3), ("table removed", 2),
-                                      ("table removed", 12)])
+@pytest.mark.parametrize(
+    "what,nth",
+    [
+        ("batch", 1),
+        ("tables", 2),
+        ("committed", 1),
+        ("metadata removed", 3),
+        ("table removed", 2),
+        ("table removed", 12),
+    ],
+)
 def test_a_compaction_killed_at_any_step_leaves_every_job_readable_exactly_once(
-        tmp_path, what, nth):
+    tmp_path, what, nth
+):
     _spec, plan, store = stored(tmp_path)
     before = snapshot(store)
     env = {**os.environ, "PYTHONPATH": f"{TESTS}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
-    proc = subprocess.run([sys.executable, "-c", KILL.format(what=what, nth=nth),
-                           str(store.root)], env=env, capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-c", KILL.format(what=what, nth=nth), str(store.root)],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == -signal.SIGKILL, proc.stderr
     assert snapshot(Store(store.root)) == before  # hebbx readers: each job once, same rows
     assert run_plan(plan, Store(store.root), RunOptions(workers=0)).completed == 0

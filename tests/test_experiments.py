@@ -67,8 +67,9 @@ def test_quick_profile_keeps_the_paper_budget(path):
 
 @pytest.mark.parametrize("profile", ["ci", "quick", "paper"])
 def test_plan_command_on_the_whole_folder(tmp_path, profile):
-    res = CliRunner().invoke(app, ["plan", str(EXPERIMENTS), "--profile", profile,
-                                   "--results", str(tmp_path)])
+    res = CliRunner().invoke(
+        app, ["plan", str(EXPERIMENTS), "--profile", profile, "--results", str(tmp_path)]
+    )
     assert res.exit_code == 0, res.output
     for name in PAPER_JOBS:
         assert name in res.output

@@ -60,8 +60,10 @@ def finish(proc: subprocess.Popen, timeout: float = 90) -> tuple[int, str, str]:
 
 def status_by_tag(store: Store, plan) -> dict[str, str]:
     records = store.records(plan.spec.name, plan.profile)
-    return {j.config["tag"]: records[j.id]["status"] if j.id in records else "missing"
-            for j in plan.jobs}
+    return {
+        j.config["tag"]: records[j.id]["status"] if j.id in records else "missing"
+        for j in plan.jobs
+    }
 
 
 def error_lines(err: str) -> list[str]:
@@ -71,17 +73,25 @@ def error_lines(err: str) -> list[str]:
 # ----------------------------------------------------------------------------- dead workers
 
 
-@pytest.mark.parametrize(("how", "cause"), [
-    ("sigkill", "worker killed by SIGKILL (out of memory?)"),
-    ("exit", "worker exited with code 3"),
-    ("segv", "worker killed by SIGSEGV (segmentation fault)"),
-])
-def test_a_worker_that_dies_fails_its_job_with_the_cause_and_the_rest_finish(tmp_path, how,
-                                                                            cause):
+@pytest.mark.parametrize(
+    ("how", "cause"),
+    [
+        ("sigkill", "worker killed by SIGKILL (out of memory?)"),
+        ("exit", "worker exited with code 3"),
+        ("segv", "worker killed by SIGSEGV (segmentation fault)"),
+    ],
+)
+def test_a_worker_that_dies_fails_its_job_with_the_cause_and_the_rest_finish(tmp_path, how, cause):
     marker = tmp_path / "die-{tag}"
     Path(str(marker).format(tag="b")).touch()
-    spec = fake_spec(tmp_path, tags=["a", "b", "c", "d", "e"], runs=None, steps=4, sleep=0.1,
-                     extra=f'die_if_exists = "{marker}"\ndie = "{how}"')
+    spec = fake_spec(
+        tmp_path,
+        tags=["a", "b", "c", "d", "e"],
+        runs=None,
+        steps=4,
+        sleep=0.1,
+        extra=f'die_if_exists = "{marker}"\ndie = "{how}"',
+    )
     plan = build_plan(load_spec(spec))
     results, log = tmp_path / "results", tmp_path / "log"
     code, out, err = finish(start_run(spec, results, log, "-j", "2"))
@@ -90,8 +100,7 @@ def test_a_worker_that_dies_fails_its_job_with_the_cause_and_the_rest_finish(tmp
     assert "Traceback" not in out + err
     store = Store(results)
     # the innocent jobs, including the one sharing the pool when it broke, are stored
-    assert status_by_tag(store, plan) == {"a": "ok", "b": "failed", "c": "ok", "d": "ok",
-                                          "e": "ok"}
+    assert status_by_tag(store, plan) == {"a": "ok", "b": "failed", "c": "ok", "d": "ok", "e": "ok"}
     records = store.records("fakeexp", "default")
     assert cause in records[next(j.id for j in plan.jobs if j.config["tag"] == "b")]["error"]
     assert {r["attempt"] for r in records.values()} == {1}
@@ -119,8 +128,9 @@ def test_sigterm_to_the_whole_process_group_stops_at_once_and_a_rerun_resumes(tm
     assert code == 130, out + err
     assert "Traceback" not in out + err
     wait_for(lambda: group_gone(proc.pid), 10)
-    assert not any(r["status"] == "failed" for r in Store(results).records(
-        "fakeexp", "default").values())  # stopped jobs are pending, not failed
+    assert not any(
+        r["status"] == "failed" for r in Store(results).records("fakeexp", "default").values()
+    )  # stopped jobs are pending, not failed
     code, out, err = finish(start_run(spec, results, log, "-j", "2"), timeout=120)
     assert code == 0, err
     assert_stored_exactly_once(Store(results), plan)
@@ -134,8 +144,14 @@ def test_sigterm_to_the_whole_process_group_stops_at_once_and_a_rerun_resumes(tm
 def test_a_job_over_its_timeout_is_stopped_and_recorded_failed(tmp_path, where):
     marker = tmp_path / "hang-{tag}"
     Path(str(marker).format(tag="b")).touch()
-    spec = fake_spec(tmp_path, tags=["a", "b", "c"], runs=None, steps=2, sleep=0.05,
-                     extra=f'die_if_exists = "{marker}"\ndie = "hang"')
+    spec = fake_spec(
+        tmp_path,
+        tags=["a", "b", "c"],
+        runs=None,
+        steps=2,
+        sleep=0.05,
+        extra=f'die_if_exists = "{marker}"\ndie = "hang"',
+    )
     args = ["-j", "2"]
     if where == "spec":
         with_experiment_keys(spec, "timeout_s = 4")
@@ -145,8 +161,7 @@ def test_a_job_over_its_timeout_is_stopped_and_recorded_failed(tmp_path, where):
     code, out, err = finish(start_run(spec, tmp_path / "results", tmp_path / "log", *args))
     assert code == 1, out + err
     assert "failed: fakeexp[default] tag=b: timed out after 4 s" in err, err
-    assert status_by_tag(Store(tmp_path / "results"), plan) == {"a": "ok", "b": "failed",
-                                                                 "c": "ok"}
+    assert status_by_tag(Store(tmp_path / "results"), plan) == {"a": "ok", "b": "failed", "c": "ok"}
 
 
 def test_a_stopped_runner_s_locks_are_taken_over_by_another(tmp_path):
@@ -158,8 +173,9 @@ def test_a_stopped_runner_s_locks_are_taken_over_by_another(tmp_path):
     try:
         wait_for(lambda: mid_job_checkpoints(base, set()))
         os.killpg(frozen.pid, signal.SIGSTOP)  # a frozen runner: alive, holding a lock
-        code, out, err = finish(start_run(spec, results, log, "-j", "2", "--stale-lock-s",
-                                          "3"), timeout=60)
+        code, out, err = finish(
+            start_run(spec, results, log, "-j", "2", "--stale-lock-s", "3"), timeout=60
+        )
     finally:
         os.killpg(frozen.pid, signal.SIGKILL)
         frozen.communicate()
@@ -213,16 +229,29 @@ def test_bit_flips_inside_a_table_file_are_reported_and_run_verify_reruns_the_jo
     table = fresh.read_table("fakeexp", "default", "samples")
     assert set(table["job_id"].to_pylist()) == {plan.jobs[0].id}  # the damaged job left out
     assert any(str(bad) in p and "unreadable" in p for p in fresh.problems), fresh.problems
-    code, out, err = finish(subprocess.Popen(
-        [str(HEBBX), "export", "fakeexp", "--results", str(store.root), "--out",
-         str(tmp_path / "x")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        env=env_for(tmp_path / "log")))
+    code, out, err = finish(
+        subprocess.Popen(
+            [
+                str(HEBBX),
+                "export",
+                "fakeexp",
+                "--results",
+                str(store.root),
+                "--out",
+                str(tmp_path / "x"),
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env_for(tmp_path / "log"),
+        )
+    )
     assert code == 0 and f"warning: {bad}: unreadable" in err, err
-    code, out, err = finish(start_run(spec, store.root, tmp_path / "log", "-j", "1",
-                                      "--verify"))
+    code, out, err = finish(start_run(spec, store.root, tmp_path / "log", "-j", "1", "--verify"))
     assert code == 0, err
-    assert (store.exp_dir("fakeexp", "default") / "corrupt" / "samples" /
-            f"{job.id}.parquet").is_file()
+    assert (
+        store.exp_dir("fakeexp", "default") / "corrupt" / "samples" / f"{job.id}.parquet"
+    ).is_file()
     assert stored_values(Store(store.root), plan) == expected_values(plan)
 
 
@@ -246,8 +275,9 @@ def test_a_damaged_evolution_checkpoint_is_set_aside_and_the_run_restarts(tmp_pa
     # an intact checkpoint still resumes to the uninterrupted numbers
     other = tmp_path / "other"
     run_cmaes(sphere, 4, None, cfg, seed, other, stop_after=2)
-    assert [r.best for r in run_cmaes(sphere, 4, None, cfg, seed, other)] \
-        == [r.best for r in reference]
+    assert [r.best for r in run_cmaes(sphere, 4, None, cfg, seed, other)] == [
+        r.best for r in reference
+    ]
 
 
 # ----------------------------------------------------------------------------- the filesystem
@@ -259,24 +289,30 @@ def private_mounts_available() -> bool:
     return subprocess.run(["unshare", "-m", "true"], capture_output=True).returncode == 0
 
 
-needs_mounts = pytest.mark.skipif(not private_mounts_available(),
-                                  reason="needs `unshare -m` (root) for a real full disk or "
-                                         "read-only filesystem")
+needs_mounts = pytest.mark.skipif(
+    not private_mounts_available(),
+    reason="needs `unshare -m` (root) for a real full disk or read-only filesystem",
+)
 
 
 def in_private_mounts(script: str, log: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(["unshare", "-m", "sh", "-c", script], capture_output=True,
-                          text=True, env=env_for(log), timeout=120)
+    return subprocess.run(
+        ["unshare", "-m", "sh", "-c", script],
+        capture_output=True,
+        text=True,
+        env=env_for(log),
+        timeout=120,
+    )
 
 
 def tree(root: Path) -> dict[str, tuple[int, int]]:
-    return {str(p.relative_to(root)): (p.stat().st_mtime_ns, p.stat().st_size)
-            for p in root.rglob("*")}
+    return {
+        str(p.relative_to(root)): (p.stat().st_mtime_ns, p.stat().st_size) for p in root.rglob("*")
+    }
 
 
 @needs_mounts
-def test_run_on_a_read_only_complete_store_succeeds_and_an_incomplete_one_fails_cleanly(
-        tmp_path):
+def test_run_on_a_read_only_complete_store_succeeds_and_an_incomplete_one_fails_cleanly(tmp_path):
     spec = fake_spec(tmp_path, tags=["a", "b"], runs=None)
     plan = build_plan(load_spec(spec))
     results = tmp_path / "results"
@@ -290,20 +326,22 @@ def test_run_on_a_read_only_complete_store_succeeds_and_an_incomplete_one_fails_
     todo = in_private_mounts(ro + f"{HEBBX} run {spec} --results {results}", tmp_path / "l")
     assert todo.returncode == 1, todo.stdout + todo.stderr
     assert error_lines(todo.stderr) == [
-        f"{results / 'fakeexp' / 'default'}: cannot write (Read-only file system)"], todo.stderr
+        f"{results / 'fakeexp' / 'default'}: cannot write (Read-only file system)"
+    ], todo.stderr
     assert tree(results) == before
 
 
 @needs_mounts
 def test_a_full_disk_stops_the_run_in_one_line_and_leaves_the_store_consistent(tmp_path):
-    spec = fake_spec(tmp_path, tags=[f"t{i}" for i in range(12)], runs=None, rows=3000,
-                     steps=1)
+    spec = fake_spec(tmp_path, tags=[f"t{i}" for i in range(12)], runs=None, rows=3000, steps=1)
     plan = build_plan(load_spec(spec))
     results, copy = tmp_path / "results", tmp_path / "copy"
     results.mkdir()
     run = in_private_mounts(
         f"mount -t tmpfs -o size=600k tmpfs {results} && {HEBBX} run {spec} -j 1 "
-        f"--results {results}; code=$?; cp -a {results} {copy}; exit $code", tmp_path / "l")
+        f"--results {results}; code=$?; cp -a {results} {copy}; exit $code",
+        tmp_path / "l",
+    )
     assert run.returncode == 1, run.stdout + run.stderr
     lines = error_lines(run.stderr)
     assert lines[-1].endswith("cannot write (No space left on device)"), run.stderr
@@ -328,9 +366,23 @@ def test_an_unreachable_dask_scheduler_is_one_line_exit_1_and_nothing_written(tm
     spec = fake_spec(tmp_path, tags=["a"], runs=None)
     results = tmp_path / "results"
     env = {**env_for(tmp_path / "log"), "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "2s"}
-    proc = subprocess.run([str(HEBBX), "run", str(spec), "--results", str(results),
-                           "--backend", "dask", "--scheduler", f"tcp://127.0.0.1:{free_port()}"],
-                          capture_output=True, text=True, env=env, timeout=120)
+    proc = subprocess.run(
+        [
+            str(HEBBX),
+            "run",
+            str(spec),
+            "--results",
+            str(results),
+            "--backend",
+            "dask",
+            "--scheduler",
+            f"tcp://127.0.0.1:{free_port()}",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
     assert proc.returncode == 1, proc.stdout + proc.stderr
     lines = error_lines(proc.stderr)
     assert len(lines) == 1 and lines[0].startswith("--scheduler: cannot reach tcp://"), lines
@@ -340,9 +392,13 @@ def test_an_unreachable_dask_scheduler_is_one_line_exit_1_and_nothing_written(tm
 def test_store_files_respect_the_umask(tmp_path):
     spec = fake_spec(tmp_path, tags=["a"], runs=None)
     results = tmp_path / "results"
-    proc = subprocess.run(["sh", "-c", f"umask 002 && {HEBBX} run {spec} -j 1 --results "
-                                       f"{results}"], capture_output=True, text=True,
-                          env=env_for(tmp_path / "log"), timeout=120)
+    proc = subprocess.run(
+        ["sh", "-c", f"umask 002 && {HEBBX} run {spec} -j 1 --results {results}"],
+        capture_output=True,
+        text=True,
+        env=env_for(tmp_path / "log"),
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     files = [p for p in results.rglob("*") if p.is_file()]
     assert {p.name for p in files} >= {"plan.json", "metadata-index.parquet"}

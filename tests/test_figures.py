@@ -39,6 +39,7 @@ def assert_written(paths, stem):
 
 # --- curve statistics -------------------------------------------------------------------
 
+
 def test_mean_ci_matches_scipy_t_interval_per_column():
     rng = np.random.default_rng(0)
     values = rng.normal(size=(6, 4))
@@ -80,15 +81,19 @@ def test_generation_curves_are_mean_and_max_over_runs_per_generation():
 
 
 def test_generation_curves_reject_duplicate_rows():
-    table = pa.table({"method": ["a", "a"], "run": [0, 0], "generation": [1, 1],
-                      "best": [0.1, 0.2]})
+    table = pa.table(
+        {"method": ["a", "a"], "run": [0, 0], "generation": [1, 1], "best": [0.1, 0.2]}
+    )
     with pytest.raises(ValueError, match="two rows"):
         generation_curves(table)
 
 
 def test_step_curves_interpolate_each_run_and_pick_the_best_final_run():
-    table = {"run": [0, 0, 0, 1, 1, 1], "step": [0, 50, 100, 0, 40, 80],
-             "episode_return": [-10.0, -5.0, -1.0, -8.0, 0.0, 2.0]}
+    table = {
+        "run": [0, 0, 0, 1, 1, 1],
+        "step": [0, 50, 100, 0, 40, 80],
+        "episode_return": [-10.0, -5.0, -1.0, -8.0, 0.0, 2.0],
+    }
     c = step_curves(table, points=11)
     assert np.allclose(c.x, np.linspace(0, 100, 11))
     run0 = np.interp(c.x, [0, 50, 100], [-10, -5, -1])
@@ -101,6 +106,7 @@ def test_step_curves_interpolate_each_run_and_pick_the_best_final_run():
 
 
 # --- figure functions -------------------------------------------------------------------
+
 
 def test_learning_curves_png(tmp_path):
     assert_written(figures.plot_learning_curves(_generation_table(), tmp_path), "learning_curves")
@@ -115,8 +121,11 @@ def test_architecture_grid_png(tmp_path):
     parts = []
     for depth, width in [(1, 3), (1, 9), (2, 9), (3, 3)]:
         t = _generation_table(methods=("mlp",), runs=2, gens=4, seed=depth * 10 + width)
-        parts.append(t.append_column("depth", pa.array([depth] * t.num_rows))
-                     .append_column("width", pa.array([width] * t.num_rows)))
+        parts.append(
+            t.append_column("depth", pa.array([depth] * t.num_rows)).append_column(
+                "width", pa.array([width] * t.num_rows)
+            )
+        )
     paths = figures.plot_architecture_grid(pa.concat_tables(parts), tmp_path)
     assert_written(paths, "architecture_grid")
 
@@ -137,11 +146,14 @@ def test_marl_curves_png(tmp_path):
 
 
 def test_reality_gap_png(tmp_path):
-    table = {"method": ["baseline"] * 5 + ["baseline_a"] * 5 + ["hebbian"] * 5,
-             "fitness": np.random.default_rng(2).uniform(0.4, 0.8, 15)}
+    table = {
+        "method": ["baseline"] * 5 + ["baseline_a"] * 5 + ["hebbian"] * 5,
+        "fitness": np.random.default_rng(2).uniform(0.4, 0.8, 15),
+    }
     assert_written(figures.plot_reality_gap(table, tmp_path), "reality_gap")
-    paths = figures.plot_reality_gap(table, tmp_path, name="gap_real",
-                                     real={"hebbian": [0.7, 0.72, 0.69]})
+    paths = figures.plot_reality_gap(
+        table, tmp_path, name="gap_real", real={"hebbian": [0.7, 0.72, 0.69]}
+    )
     assert_written(paths, "gap_real")
 
 
@@ -155,16 +167,20 @@ def hebbian_trials():
     ctrl = make_controller("hebbian")
     genome = np.random.default_rng(3).uniform(-1, 1, ctrl.genome_size)
     out = {}
-    for name, cfg in (("static", preset("circular", trial_s=20.0)),
-                      ("dynamic", preset("dynamic", trial_s=20.0, switch_time_s=10.0))):
+    for name, cfg in (
+        ("static", preset("circular", trial_s=20.0)),
+        ("dynamic", preset("dynamic", trial_s=20.0, switch_time_s=10.0)),
+    ):
         state, rec = record_trial(ctrl, genome, cfg, 5, swarm_size=6, every=10, weights=True)
         out[name] = (cfg, state, rec)
     return out
 
 
 def test_trajectories_png_with_a_dynamic_switch(tmp_path, hebbian_trials):
-    row = [figures.Trajectory(name, rec["pos"][0], rec["step"] * cfg.dt, cfg)
-           for name, (cfg, _, rec) in hebbian_trials.items()]
+    row = [
+        figures.Trajectory(name, rec["pos"][0], rec["step"] * cfg.dt, cfg)
+        for name, (cfg, _, rec) in hebbian_trials.items()
+    ]
     assert_written(figures.plot_trajectories([row, row[:1]], tmp_path), "trajectories")
 
 
@@ -178,8 +194,10 @@ def test_trial_from_records_appends_the_final_weights(hebbian_trials):
 
 
 def test_weight_dynamics_png(tmp_path, hebbian_trials):
-    trials = [figures.trial_from_records(rec, cfg.dt, state.weights[0].T, state.t)
-              for cfg, state, rec in hebbian_trials.values()]
+    trials = [
+        figures.trial_from_records(rec, cfg.dt, state.weights[0].T, state.t)
+        for cfg, state, rec in hebbian_trials.values()
+    ]
     assert_written(figures.plot_weight_dynamics(*trials, 10.0, tmp_path), "weight_dynamics")
 
 
@@ -194,14 +212,34 @@ def test_replay_gif(tmp_path, hebbian_trials):
 
 # --- commands, from a small stored run --------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def stored_runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("runs")
     runs = {}
     for controller, seed in (("hebbian", 0), ("hebbian", 1), ("baseline", 0)):
-        result = runner.invoke(app, ["evolve", "--controller", controller, "--generations", "2",
-                                     "--population", "4", "--repeats", "1", "--swarm-size", "4",
-                                     "--trial-s", "5", "--seed", str(seed), "--out", str(root)])
+        result = runner.invoke(
+            app,
+            [
+                "evolve",
+                "--controller",
+                controller,
+                "--generations",
+                "2",
+                "--population",
+                "4",
+                "--repeats",
+                "1",
+                "--swarm-size",
+                "4",
+                "--trial-s",
+                "5",
+                "--seed",
+                str(seed),
+                "--out",
+                str(root),
+            ],
+        )
         assert result.exit_code == 0, result.output
         runs[(controller, seed)] = root / "adhoc" / "evolve" / f"{controller}-circular-s{seed}"
     return runs
@@ -219,36 +257,91 @@ def test_figures_maps_command(tmp_path):
 
 
 def test_figures_trajectories_command(tmp_path, stored_runs):
-    _invoke(["figures", "trajectories", str(stored_runs[("hebbian", 0)]),
-             str(stored_runs[("baseline", 0)]), "--arena", "linear", "--arena", "dynamic",
-             "--switch-s", "10", "--trial-s", "20", "--swarm-size", "5", "--out", str(tmp_path)])
+    _invoke(
+        [
+            "figures",
+            "trajectories",
+            str(stored_runs[("hebbian", 0)]),
+            str(stored_runs[("baseline", 0)]),
+            "--arena",
+            "linear",
+            "--arena",
+            "dynamic",
+            "--switch-s",
+            "10",
+            "--trial-s",
+            "20",
+            "--swarm-size",
+            "5",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     assert_valid_png(tmp_path / "trajectories.png")
 
 
 def test_figures_dynamics_command(tmp_path, stored_runs):
-    _invoke(["figures", "dynamics", str(stored_runs[("hebbian", 0)]), "--trial-s", "20",
-             "--switch-s", "10", "--swarm-size", "5", "--out", str(tmp_path)])
+    _invoke(
+        [
+            "figures",
+            "dynamics",
+            str(stored_runs[("hebbian", 0)]),
+            "--trial-s",
+            "20",
+            "--switch-s",
+            "10",
+            "--swarm-size",
+            "5",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     assert_valid_png(tmp_path / "weight_dynamics.png")
 
 
 def test_figures_dynamics_refuses_a_fixed_weight_controller(tmp_path, stored_runs):
-    result = runner.invoke(app, ["figures", "dynamics", str(stored_runs[("baseline", 0)]),
-                                 "--trial-s", "20", "--switch-s", "10", "--out", str(tmp_path)])
+    result = runner.invoke(
+        app,
+        [
+            "figures",
+            "dynamics",
+            str(stored_runs[("baseline", 0)]),
+            "--trial-s",
+            "20",
+            "--switch-s",
+            "10",
+            "--out",
+            str(tmp_path),
+        ],
+    )
     assert result.exit_code == 2
     assert "plastic" in result.output
 
 
 def test_figures_curves_command_pools_runs_per_controller(tmp_path, stored_runs):
-    result = _invoke(["figures", "curves", *map(str, stored_runs.values()), "--out",
-                      str(tmp_path)])
+    result = _invoke(["figures", "curves", *map(str, stored_runs.values()), "--out", str(tmp_path)])
     assert "learning_curves.png" in result.output
     assert_valid_png(tmp_path / "learning_curves.png")
 
 
 def test_replay_command_writes_a_gif(tmp_path, stored_runs):
     out = tmp_path / "trial.gif"
-    _invoke(["replay", str(stored_runs[("hebbian", 1)]), "--arena", "bimodal", "--trial-s", "20",
-             "--swarm-size", "5", "--every", "10", "--out", str(out)])
+    _invoke(
+        [
+            "replay",
+            str(stored_runs[("hebbian", 1)]),
+            "--arena",
+            "bimodal",
+            "--trial-s",
+            "20",
+            "--swarm-size",
+            "5",
+            "--every",
+            "10",
+            "--out",
+            str(out),
+        ]
+    )
     assert out.read_bytes()[:6] == b"GIF89a"
 
 
@@ -258,4 +351,3 @@ def test_replay_of_a_genome_file_needs_a_controller(tmp_path):
     result = runner.invoke(app, ["replay", str(genome), "--out", str(tmp_path / "x.gif")])
     assert result.exit_code == 2
     assert "--controller" in result.output
-

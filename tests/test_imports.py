@@ -36,8 +36,10 @@ def _top_level_imports(name: str, path: Path, known: set[str]) -> set[str]:
         elif isinstance(node, ast.ImportFrom):
             base = node.module or ""
             if node.level:
-                base = ".".join(package.split(".")[: len(package.split(".")) - node.level + 1]
-                                + ([base] if base else []))
+                base = ".".join(
+                    package.split(".")[: len(package.split(".")) - node.level + 1]
+                    + ([base] if base else [])
+                )
             for alias in node.names:  # a submodule, else a name that base must define
                 sub = f"{base}.{alias.name}"
                 found.add(sub if sub in known else base)
@@ -63,7 +65,7 @@ def test_the_module_level_import_graph_has_no_cycle():
         state[node] = 1
         for dep in sorted(graph[node]):
             if state.get(dep) == 1:
-                cycle = path[path.index(dep):] + [dep]
+                cycle = path[path.index(dep) :] + [dep]
                 raise AssertionError("import circle: " + " -> ".join(cycle))
             if dep not in state:
                 visit(dep, [*path, dep])
@@ -83,6 +85,12 @@ def test_every_module_imports_in_a_fresh_interpreter_in_either_order():
 
 def test_spec_and_tasks_import_first_each_alone():
     # the old circle: spec -> tasks -> marl_task -> spec
-    for name in ("hebbx.spec", "hebbx.tasks.marl_task", "hebbx.tasks.retest_task",
-                 "hebbx.tasks.evolve_task", "hebbx.spec.plan", "hebbx.api"):
+    for name in (
+        "hebbx.spec",
+        "hebbx.tasks.marl_task",
+        "hebbx.tasks.retest_task",
+        "hebbx.tasks.evolve_task",
+        "hebbx.spec.plan",
+        "hebbx.api",
+    ):
         subprocess.run([sys.executable, "-c", f"import {name}"], check=True, cwd=ROOT.parent)

@@ -53,11 +53,11 @@ def test_paper_figures_from_a_small_store(tmp_path: Path):
     runner = CliRunner()
     results = _store(tmp_path, {"evolution": EVOLUTION, "reality_gap": REALITY})
     out = tmp_path / "figs"
-    res = runner.invoke(app, ["figures", "paper", "--results", str(results), "--out", str(out),
-                              "--trial-s", "10"])
+    res = runner.invoke(
+        app, ["figures", "paper", "--results", str(results), "--out", str(out), "--trial-s", "10"]
+    )
     assert res.exit_code == 0, res.output
-    for name in ("light_maps", "learning_curves", "trajectories", "weight_dynamics",
-                 "reality_gap"):
+    for name in ("light_maps", "learning_curves", "trajectories", "weight_dynamics", "reality_gap"):
         png = out / f"{name}.png"
         data = png.read_bytes()
         assert data[:8] == PNG and len(data) > 10_000, name
@@ -89,10 +89,12 @@ def test_report_sets_stored_numbers_beside_the_papers(tmp_path: Path):
     runner = CliRunner()
     results = _store(tmp_path, {"evolution": EVOLUTION, "scalability": SCALABILITY})
     readme = tmp_path / "README.md"
-    readme.write_text("intro\n<!-- paper-vs-hebbx:start -->\nold\n<!-- paper-vs-hebbx:end -->\n"
-                      "rest\n")
-    res = runner.invoke(app, ["report", "--profile", "default", "--results", str(results),
-                              "--readme", str(readme)])
+    readme.write_text(
+        "intro\n<!-- paper-vs-hebbx:start -->\nold\n<!-- paper-vs-hebbx:end -->\nrest\n"
+    )
+    res = runner.invoke(
+        app, ["report", "--profile", "default", "--results", str(results), "--readme", str(readme)]
+    )
     assert res.exit_code == 0, res.output
     text = readme.read_text()
     assert text.startswith("intro\n") and text.endswith("rest\n") and "old" not in text

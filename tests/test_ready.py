@@ -46,8 +46,9 @@ def test_ready_runs_what_resolves_and_a_later_run_finishes(tmp_path: Path):
     retest = tmp_path / "retests" / "each.toml"
     retest.write_text(RETEST)
     results = tmp_path / "results"
-    res = runner.invoke(app, ["run", str(tmp_path / "evo.toml"), "--results", str(results),
-                              "-j", "0"])
+    res = runner.invoke(
+        app, ["run", str(tmp_path / "evo.toml"), "--results", str(results), "-j", "0"]
+    )
     assert res.exit_code == 0, res.output
     # run 1 "not finished": its commit (the metadata row) removed
     evo = build_plan(load_spec(tmp_path / "evo.toml"), "default", Store(results))
@@ -57,14 +58,14 @@ def test_ready_runs_what_resolves_and_a_later_run_finishes(tmp_path: Path):
     assert strict.exit_code == 2 and "run:evo/1" in strict.output
     assert not (results / "each").exists()
     # --ready: the retest of run 0 runs; run 1's waits (and its evolution is not rerun)
-    res = runner.invoke(app, ["run", str(retest), "--results", str(results), "-j", "0",
-                              "--ready"])
+    res = runner.invoke(app, ["run", str(retest), "--results", str(results), "-j", "0", "--ready"])
     assert res.exit_code == 0, res.output
     assert "1 jobs wait" in res.output
     done = Store(results).completed("each", "default")
     assert len(done) == 1
     # once run 1 is finished, a plain run completes the rest
-    res = runner.invoke(app, ["run", str(tmp_path / "evo.toml"), str(retest), "--results",
-                              str(results), "-j", "0"])
+    res = runner.invoke(
+        app, ["run", str(tmp_path / "evo.toml"), str(retest), "--results", str(results), "-j", "0"]
+    )
     assert res.exit_code == 0, res.output
     assert len(Store(results).completed("each", "default")) == 2

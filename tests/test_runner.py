@@ -31,9 +31,17 @@ TESTS = Path(__file__).parent
 HEBBX = Path(sys.executable).parent / "hebbx"
 
 
-def fake_spec(tmp_path: Path, *, tags=("a", "b", "c"), runs: int | None = 2, steps: int = 3,
-              sleep: float = 0.0, rows: int = 2, extra: str = "", name: str = "fakeexp"
-              ) -> Path:
+def fake_spec(
+    tmp_path: Path,
+    *,
+    tags=("a", "b", "c"),
+    runs: int | None = 2,
+    steps: int = 3,
+    sleep: float = 0.0,
+    rows: int = 2,
+    extra: str = "",
+    name: str = "fakeexp",
+) -> Path:
     matrix = f"tag = {json.dumps(list(tags))}\n" + (f"run = {runs}\n" if runs else "")
     text = f"""
 [experiment]
@@ -71,8 +79,7 @@ def expected_values(plan) -> dict[str, list[float]]:
 def stored_values(store: Store, plan) -> dict[str, list[float]]:
     table = store.read_table(plan.spec.name, plan.profile, "samples")
     out: dict[str, list[float]] = {}
-    for job_id, value in zip(table["job_id"].to_pylist(), table["value"].to_pylist(),
-                             strict=True):
+    for job_id, value in zip(table["job_id"].to_pylist(), table["value"].to_pylist(), strict=True):
         out.setdefault(job_id, []).append(value)
     return out
 
@@ -94,8 +101,11 @@ def assert_stored_exactly_once(store: Store, plan) -> None:
 
 
 def env_for(log: Path) -> dict[str, str]:
-    return {**os.environ, "PYTHONPATH": f"{TESTS}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
-            "HEBBX_FAKE_LOG": str(log)}
+    return {
+        **os.environ,
+        "PYTHONPATH": f"{TESTS}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
+        "HEBBX_FAKE_LOG": str(log),
+    }
 
 
 def log_lines(log: Path) -> list[str]:
@@ -108,8 +118,11 @@ def log_lines(log: Path) -> list[str]:
 def test_same_records_with_1_and_2_workers_inline_and_on_dask(tmp_path, monkeypatch):
     plan = build_plan(load_spec(fake_spec(tmp_path, rows=3)))
     expected = expected_values(plan)
-    for label, options in [("one", RunOptions(workers=1)), ("two", RunOptions(workers=2)),
-                           ("inline", RunOptions(workers=0))]:
+    for label, options in [
+        ("one", RunOptions(workers=1)),
+        ("two", RunOptions(workers=2)),
+        ("inline", RunOptions(workers=0)),
+    ]:
         store = Store(tmp_path / label)
         summary = run_plan(plan, store, options)
         assert summary.ok and summary.completed == len(plan.jobs)
@@ -120,11 +133,13 @@ def test_same_records_with_1_and_2_workers_inline_and_on_dask(tmp_path, monkeypa
 
     # dask workers import the test plugin from tests/ like any installed module
     monkeypatch.setenv("PYTHONPATH", f"{TESTS}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None) as cluster:
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
         store = Store(tmp_path / "dask")
-        summary = run_plan(plan, store, RunOptions(backend="dask",
-                                                   scheduler=cluster.scheduler_address))
+        summary = run_plan(
+            plan, store, RunOptions(backend="dask", scheduler=cluster.scheduler_address)
+        )
     assert summary.ok
     assert stored_values(store, plan) == expected
     meta = store.metadata(plan.spec.name, plan.profile).to_pylist()
@@ -152,8 +167,7 @@ def test_metadata_says_what_made_each_record(tmp_path):
 # ----------------------------------------------------------------------------- failures
 
 
-def test_a_failing_job_is_recorded_the_others_finish_and_a_rerun_retries_it(tmp_path,
-                                                                          monkeypatch):
+def test_a_failing_job_is_recorded_the_others_finish_and_a_rerun_retries_it(tmp_path, monkeypatch):
     marker = tmp_path / "fail-{tag}"
     spec = fake_spec(tmp_path, extra=f'fail_if_exists = "{marker}"')
     Path(str(marker).format(tag="b")).touch()
@@ -163,14 +177,19 @@ def test_a_failing_job_is_recorded_the_others_finish_and_a_rerun_retries_it(tmp_
     runner = CliRunner()
     result = runner.invoke(app, ["run", str(spec), "-j", "2", "--results", str(results)])
     assert result.exit_code == 1, result.output
-    assert "failed: fakeexp[default] tag=b run=0: RuntimeError: fake failure in b" \
-        in result.output
+    assert "failed: fakeexp[default] tag=b run=0: RuntimeError: fake failure in b" in result.output
     store = Store(results)
     plan = build_plan(load_spec(spec))
     records = store.records("fakeexp", "default")
     status = {j.labels["tag"] + j.labels["run"]: records[j.id]["status"] for j in plan.jobs}
-    assert status == {"a0": "ok", "a1": "ok", "b0": "failed", "b1": "failed", "c0": "ok",
-                      "c1": "ok"}
+    assert status == {
+        "a0": "ok",
+        "a1": "ok",
+        "b0": "failed",
+        "b1": "failed",
+        "c0": "ok",
+        "c1": "ok",
+    }
     failed = [records[j.id] for j in plan.jobs if j.labels["tag"] == "b"]
     assert all("RuntimeError: fake failure in b" in r["error"] for r in failed)
     assert all("Traceback" in r["error"] for r in failed)
@@ -181,8 +200,10 @@ def test_a_failing_job_is_recorded_the_others_finish_and_a_rerun_retries_it(tmp_
     log.unlink()
     result = runner.invoke(app, ["run", str(spec), "-j", "2", "--results", str(results)])
     assert result.exit_code == 0, result.output
-    assert sorted(line.split()[1] for line in log_lines(log) if line.startswith("start")) \
-        == ["b", "b"]
+    assert sorted(line.split()[1] for line in log_lines(log) if line.startswith("start")) == [
+        "b",
+        "b",
+    ]
     records = store.records("fakeexp", "default")
     assert [records[j.id]["attempt"] for j in plan.jobs if j.labels["tag"] == "b"] == [2, 2]
     assert stored_values(store, plan) == expected_values(plan)
@@ -196,8 +217,9 @@ def test_fail_fast_stops_at_the_first_failure(tmp_path):
     store = Store(tmp_path / "results")
     summary = run_plan(plan, store, RunOptions(workers=1, fail_fast=True))
     assert (summary.failed, summary.completed, summary.left) == (1, 0, len(plan.jobs) - 1)
-    result = CliRunner().invoke(app, ["run", str(spec), "-j", "1", "--fail-fast", "--results",
-                                      str(tmp_path / "other")])
+    result = CliRunner().invoke(
+        app, ["run", str(spec), "-j", "1", "--fail-fast", "--results", str(tmp_path / "other")]
+    )
     assert result.exit_code == 1
     assert len(Store(tmp_path / "other").records("fakeexp", "default")) == 1
 
@@ -238,9 +260,14 @@ def group_gone(pgid: int) -> bool:
 
 
 def start_run(spec: Path, results: Path, log: Path, *args: str) -> subprocess.Popen:
-    return subprocess.Popen([str(HEBBX), "run", str(spec), "--results", str(results), *args],
-                            env=env_for(log), start_new_session=True, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [str(HEBBX), "run", str(spec), "--results", str(results), *args],
+        env=env_for(log),
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def test_sigkill_part_way_then_rerun_stores_each_job_once_with_the_same_records(tmp_path):
@@ -267,8 +294,9 @@ def test_sigkill_part_way_then_rerun_stores_each_job_once_with_the_same_records(
     assert stored_values(store, plan) == stored_values(reference, plan)
     # the jobs caught mid-way resumed from their checkpoints instead of starting over
     tags = {j.id: j.config["tag"] for j in plan.jobs}
-    resumed = [line for line in log_lines(log) if line.startswith("start")
-               and int(line.split()[2]) > 0]
+    resumed = [
+        line for line in log_lines(log) if line.startswith("start") and int(line.split()[2]) > 0
+    ]
     assert {tags[j] for j in interrupted} & {line.split()[1] for line in resumed}
 
 
@@ -340,8 +368,10 @@ run = 2
 """
 
 
-@pytest.mark.skipif(importlib.util.find_spec("hebbx.tasks.evolve_task") is None,
-                    reason="the evolve task (hebbx.tasks.evolve_task) has not landed yet")
+@pytest.mark.skipif(
+    importlib.util.find_spec("hebbx.tasks.evolve_task") is None,
+    reason="the evolve task (hebbx.tasks.evolve_task) has not landed yet",
+)
 def test_sigkill_of_a_real_evolution_resumes_to_the_uninterrupted_numbers(tmp_path):
     spec = tmp_path / "tiny.toml"
     spec.write_text(EVOLVE_SMALL)
@@ -352,8 +382,13 @@ def test_sigkill_of_a_real_evolution_resumes_to_the_uninterrupted_numbers(tmp_pa
     results, log = tmp_path / "results", tmp_path / "log"
     base = results / "tiny_evolution" / "default"
     proc = start_run(spec, results, log, "-j", "1")
-    wait_for(lambda: any(p.is_file() for p in base.glob("checkpoints/*/*"))
-             or len(committed(base)) == len(plan.jobs), 120)
+    wait_for(
+        lambda: (
+            any(p.is_file() for p in base.glob("checkpoints/*/*"))
+            or len(committed(base)) == len(plan.jobs)
+        ),
+        120,
+    )
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     rerun = start_run(spec, results, log, "-j", "1")
@@ -361,11 +396,16 @@ def test_sigkill_of_a_real_evolution_resumes_to_the_uninterrupted_numbers(tmp_pa
     assert rerun.returncode == 0, err
     store = Store(results)
     for job in plan.jobs:
-        got = pq.read_table(store.table_path("tiny_evolution", "default", "generations",
-                                             job.id)).drop_columns(["wall_s"]).to_pylist()
-        want = pq.read_table(reference.table_path("tiny_evolution", "default",
-                                                  "generations", job.id)
-                             ).drop_columns(["wall_s"]).to_pylist()
+        got = (
+            pq.read_table(store.table_path("tiny_evolution", "default", "generations", job.id))
+            .drop_columns(["wall_s"])
+            .to_pylist()
+        )
+        want = (
+            pq.read_table(reference.table_path("tiny_evolution", "default", "generations", job.id))
+            .drop_columns(["wall_s"])
+            .to_pylist()
+        )
         assert got == want
     assert sorted(committed(base)) == sorted(j.id for j in plan.jobs)
 
@@ -375,8 +415,9 @@ def test_sigkill_of_a_real_evolution_resumes_to_the_uninterrupted_numbers(tmp_pa
 
 def test_plain_log_lines_when_not_a_terminal_with_worker_reports(tmp_path):
     spec = fake_spec(tmp_path, runs=None, tags=["a", "b"])
-    result = CliRunner().invoke(app, ["run", str(spec), "-j", "2", "--results",
-                                      str(tmp_path / "results")])
+    result = CliRunner().invoke(
+        app, ["run", str(spec), "-j", "2", "--results", str(tmp_path / "results")]
+    )
     assert result.exit_code == 0, result.output
     lines = result.output.splitlines()
     assert any("fakeexp[default] 2 jobs: 0 already stored, 2 to run" in ln for ln in lines)
@@ -389,8 +430,9 @@ def test_plain_log_lines_when_not_a_terminal_with_worker_reports(tmp_path):
 
 def test_rich_display_shows_counts_and_running_jobs():
     buf = io.StringIO()
-    progress = RichProgress(Console(file=buf, force_terminal=True, width=100, no_color=True,
-                                    highlight=False))
+    progress = RichProgress(
+        Console(file=buf, force_terminal=True, width=100, no_color=True, highlight=False)
+    )
     progress.begin("exp[ci]", total=3, already=1, to_run=2)
     progress.submitted("j1", "controller=hebbian run=0")
     progress.started("j1")
@@ -434,7 +476,16 @@ def test_plan_and_ls_count_stored_and_pending_jobs(tmp_path):
     assert listing.exit_code == 0
     row = next(ln for ln in listing.output.splitlines() if ln.startswith("│ fakeexp "))
     assert [c.strip() for c in row.split("│")[1:-1]] == [
-        "fakeexp", "default", "fake", "4", "4", "0", "0", "0", "0"]
+        "fakeexp",
+        "default",
+        "fake",
+        "4",
+        "4",
+        "0",
+        "0",
+        "0",
+        "0",
+    ]
 
 
 # ----------------------------------------------------------------------------- stats
@@ -478,8 +529,9 @@ def test_stats_use_the_stored_samples_and_match_scipy(tmp_path):
     samples: dict[tuple[str, str], np.ndarray] = {}
     for job in plan.jobs:
         table = pq.read_table(store.table_path("normals", "default", "trials", job.id))
-        samples[(job.labels["method"], job.labels["condition"])] = \
-            np.asarray(table["fitness"].to_pylist())
+        samples[(job.labels["method"], job.labels["condition"])] = np.asarray(
+            table["fitness"].to_pylist()
+        )
     manifest = store.read_plan("normals", "default")
     result, fmt, notes = run_analysis(store, manifest, manifest["analysis"][0])
     assert notes == []
@@ -489,9 +541,12 @@ def test_stats_use_the_stored_samples_and_match_scipy(tmp_path):
         assert s.n == 25
         assert s.mean == pytest.approx(np.mean(x))
         assert s.std == pytest.approx(np.std(x, ddof=1))
-    raw = {(t.condition, t.b): scipy.stats.ttest_ind(samples[("B", t.condition)],
-                                                      samples[(t.b, t.condition)]).pvalue
-           for t in result.reference_tests}
+    raw = {
+        (t.condition, t.b): scipy.stats.ttest_ind(
+            samples[("B", t.condition)], samples[(t.b, t.condition)]
+        ).pvalue
+        for t in result.reference_tests
+    }
     assert len(raw) == 4
     for t in result.reference_tests:
         assert t.comparison.student.pvalue == pytest.approx(raw[(t.condition, t.b)])
@@ -515,8 +570,9 @@ def test_stats_use_the_stored_samples_and_match_scipy(tmp_path):
     shown = runner.invoke(app, ["stats", "normals", "--results", str(store.root)])
     assert shown.exit_code == 0, shown.output
     assert "Bee" in shown.output and "c2" in shown.output
-    written = runner.invoke(app, ["tables", "--results", str(store.root),
-                                  "--out", str(tmp_path / "tables")])
+    written = runner.invoke(
+        app, ["tables", "--results", str(store.root), "--out", str(tmp_path / "tables")]
+    )
     assert written.exit_code == 0, written.output
     md = (tmp_path / "tables" / "normal_table.md").read_text()
     tex = (tmp_path / "tables" / "normal_table.tex").read_text()
@@ -525,8 +581,9 @@ def test_stats_use_the_stored_samples_and_match_scipy(tmp_path):
     assert "Bee" in md and "\\begin{tabular}" in tex
     by_spec = runner.invoke(app, ["stats", str(spec), "--results", str(store.root)])
     assert by_spec.exit_code == 0 and by_spec.output == shown.output
-    details = runner.invoke(app, ["stats", "normals", "--details", "--results",
-                                  str(store.root)], env={"COLUMNS": "160"})
+    details = runner.invoke(
+        app, ["stats", "normals", "--details", "--results", str(store.root)], env={"COLUMNS": "160"}
+    )
     assert details.exit_code == 0, details.output
     assert "Welch p" in details.output and " 98 " in details.output  # the pooled df
 
@@ -587,8 +644,9 @@ def test_run_follows_references_to_specs_beside_it_within_one_profile(tmp_path):
     retest.write_text(TINY_RETEST)
     results = tmp_path / "results"
     runner = CliRunner()
-    result = runner.invoke(app, ["run", str(retest), "-p", "ci", "-j", "0", "--results",
-                                 str(results)])
+    result = runner.invoke(
+        app, ["run", str(retest), "-p", "ci", "-j", "0", "--results", str(results)]
+    )
     assert result.exit_code == 0, result.output
     out = result.output
     assert out.index("evolution[ci]") < out.index("retest_small[ci]")
@@ -596,9 +654,10 @@ def test_run_follows_references_to_specs_beside_it_within_one_profile(tmp_path):
     gens = store.read_table("evolution", "ci", "generations").to_pylist()
     assert len(gens) == 4  # 2 controllers x 2 runs x 1 generation (the ci profile)
     evo_plan = {j["id"]: j for j in store.read_plan("evolution", "ci")["jobs"]}
-    best_hebbian = max((g for g in gens
-                        if evo_plan[g["job_id"]]["point"]["controller"] == "hebbian"),
-                       key=lambda g: g["best"])
+    best_hebbian = max(
+        (g for g in gens if evo_plan[g["job_id"]]["point"]["controller"] == "hebbian"),
+        key=lambda g: g["best"],
+    )
     for job in store.read_plan("retest_small", "ci")["jobs"]:
         if job["point"]["controller"] == "hebbian":
             assert job["config"]["genome"] == best_hebbian["best_genome"]
@@ -608,6 +667,5 @@ def test_run_follows_references_to_specs_beside_it_within_one_profile(tmp_path):
     result = runner.invoke(app, ["plan", str(retest), "--results", str(results)])
     assert result.exit_code == 0 and "waiting" in result.output
     assert store.read_plan("evolution", "default") is None
-    shown = runner.invoke(app, ["stats", "retest_small", "-p", "ci", "--results",
-                                str(results)])
+    shown = runner.invoke(app, ["stats", "retest_small", "-p", "ci", "--results", str(results)])
     assert shown.exit_code == 0, shown.output

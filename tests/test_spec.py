@@ -52,17 +52,30 @@ def write(tmp_path: Path, text: str, name: str = "spec.toml") -> Path:
 
 def test_matrix_is_the_cross_product_with_settings_and_defaults(tmp_path):
     plan = build_plan(load_spec(write(tmp_path, EVOLVE)))
-    controllers = {"hebbian": {"kind": "hebbian"}, "baseline": {"kind": "baseline"},
-                   "deep": {"kind": "mlp", "depth": 3, "width": 36}}
+    controllers = {
+        "hebbian": {"kind": "hebbian"},
+        "baseline": {"kind": "baseline"},
+        "deep": {"kind": "mlp", "depth": 3, "width": 36},
+    }
     expected = []
     for c in ["hebbian", "baseline", "deep"]:
         for size in [10, 50]:
             for run in ["0", "1"]:
-                expected.append(({"controller": c, "swarm_size": str(size), "run": run}, {
-                    "controller": controllers[c], "world": {"arena": "circular",
-                                                            "trial_s": 600.0},
-                    "swarm_size": size, "repeats": 3, "population": 30, "generations": 100,
-                    "sigma0": 1.0, "separable": False}))
+                expected.append(
+                    (
+                        {"controller": c, "swarm_size": str(size), "run": run},
+                        {
+                            "controller": controllers[c],
+                            "world": {"arena": "circular", "trial_s": 600.0},
+                            "swarm_size": size,
+                            "repeats": 3,
+                            "population": 30,
+                            "generations": 100,
+                            "sigma0": 1.0,
+                            "separable": False,
+                        },
+                    )
+                )
     assert [(j.labels, j.config) for j in plan.jobs] == expected
     assert [j.index for j in plan.jobs] == list(range(12))
     assert len({j.id for j in plan.jobs}) == 12
@@ -99,38 +112,53 @@ def test_seeds_come_from_the_matrix_position(tmp_path):
 def test_job_ids_are_stable_across_processes(tmp_path):
     path = write(tmp_path, EVOLVE)
     ids = [j.id for j in build_plan(load_spec(path), "ci").jobs]
-    code = ("import json, sys; from hebbx.spec import load_spec, build_plan; "
-            "print(json.dumps([j.id for j in build_plan(load_spec(sys.argv[1]), 'ci').jobs]))")
+    code = (
+        "import json, sys; from hebbx.spec import load_spec, build_plan; "
+        "print(json.dumps([j.id for j in build_plan(load_spec(sys.argv[1]), 'ci').jobs]))"
+    )
     for hash_seed in ("1", "2"):
-        out = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True,
-                             text=True, check=True,
-                             env={**os.environ, "PYTHONHASHSEED": hash_seed})
+        out = subprocess.run(
+            [sys.executable, "-c", code, str(path)],
+            capture_output=True,
+            text=True,
+            check=True,
+            env={**os.environ, "PYTHONHASHSEED": hash_seed},
+        )
         assert json.loads(out.stdout) == ids
 
 
 def test_formatting_and_key_order_do_not_change_ids(tmp_path):
     a = write(tmp_path, EVOLVE, "a.toml")
     # same meaning: keys reordered, 30 -> 30, 600.0 written as 600, sigma0 spelled out
-    b = write(tmp_path, EVOLVE.replace(
-        "population = 30\ngenerations = 100\nworld = {arena = \"circular\", trial_s = 600.0}",
-        "world = {trial_s = 600, arena = \"circular\"}\ngenerations = 100\nsigma0 = 1\n"
-        "population = 30"), "b.toml")
-    assert [j.id for j in build_plan(load_spec(a)).jobs] == \
-        [j.id for j in build_plan(load_spec(b)).jobs]
+    b = write(
+        tmp_path,
+        EVOLVE.replace(
+            'population = 30\ngenerations = 100\nworld = {arena = "circular", trial_s = 600.0}',
+            'world = {trial_s = 600, arena = "circular"}\ngenerations = 100\nsigma0 = 1\n'
+            "population = 30",
+        ),
+        "b.toml",
+    )
+    assert [j.id for j in build_plan(load_spec(a)).jobs] == [
+        j.id for j in build_plan(load_spec(b)).jobs
+    ]
 
 
-@pytest.mark.parametrize("old, new", [
-    ("population = 30", "population = 31"),
-    ("generations = 100", "generations = 99"),
-    ("trial_s = 600.0", "trial_s = 601.0"),
-    ("arena = \"circular\"", "arena = \"bimodal\""),
-    ("seed = 42", "seed = 43"),
-    ("[settings]", "[settings]\nrepeats = 5"),
-    ("[settings]", "[settings]\nsigma0 = 0.5"),
-    ("trial_s = 600.0}", "trial_s = 600.0, noise = false}"),
-    ("depth = 3", "depth = 4"),
-    ("[settings]", "[settings]\ncontroller = {mu = 0.2}"),
-])
+@pytest.mark.parametrize(
+    "old, new",
+    [
+        ("population = 30", "population = 31"),
+        ("generations = 100", "generations = 99"),
+        ("trial_s = 600.0", "trial_s = 601.0"),
+        ('arena = "circular"', 'arena = "bimodal"'),
+        ("seed = 42", "seed = 43"),
+        ("[settings]", "[settings]\nrepeats = 5"),
+        ("[settings]", "[settings]\nsigma0 = 0.5"),
+        ("trial_s = 600.0}", "trial_s = 600.0, noise = false}"),
+        ("depth = 3", "depth = 4"),
+        ("[settings]", "[settings]\ncontroller = {mu = 0.2}"),
+    ],
+)
 def test_any_changed_setting_changes_every_affected_id(tmp_path, old, new):
     base = build_plan(load_spec(write(tmp_path, EVOLVE, "a.toml")))
     assert old in EVOLVE
@@ -145,8 +173,11 @@ def test_any_changed_setting_changes_every_affected_id(tmp_path, old, new):
 
 def test_ids_differ_between_runs_and_matrix_positions(tmp_path):
     plan = build_plan(load_spec(write(tmp_path, EVOLVE)))
-    same_config = [j for j in plan.jobs if j.labels["controller"] == "hebbian"
-                   and j.labels["swarm_size"] == "10"]
+    same_config = [
+        j
+        for j in plan.jobs
+        if j.labels["controller"] == "hebbian" and j.labels["swarm_size"] == "10"
+    ]
     assert same_config[0].config == same_config[1].config
     assert same_config[0].id != same_config[1].id
 
@@ -180,8 +211,7 @@ def test_missing_file_and_unknown_profile_on_the_command_line(tmp_path):
     assert result.exit_code == 2
     assert result.output.strip() == f"{missing}: file: No such file or directory"
     spec = write(tmp_path, EVOLVE)
-    result = runner.invoke(app, ["run", str(spec), "-p", "paper", "--results",
-                                 str(tmp_path / "r")])
+    result = runner.invoke(app, ["run", str(spec), "-p", "paper", "--results", str(tmp_path / "r")])
     assert result.exit_code == 2
     assert result.output.startswith(f"{spec}: profile: unknown profile 'paper'")
     assert not (tmp_path / "r").exists()
@@ -209,8 +239,9 @@ def fake_evolution(tmp_path: Path, finished: bool = True):
     """A stored 'evolution' whose genomes we choose: run 1 of hebbian holds the best one."""
     # its spec lives elsewhere, so `hebbx run` of a retest cannot find and run it
     (tmp_path / "elsewhere").mkdir(exist_ok=True)
-    spec = load_spec(write(tmp_path / "elsewhere", EVOLVE.replace("deep", "unused"),
-                           "evolution.toml"))
+    spec = load_spec(
+        write(tmp_path / "elsewhere", EVOLVE.replace("deep", "unused"), "evolution.toml")
+    )
     plan = build_plan(spec)
     store = Store(tmp_path / "results")
     store.write_plan("evolution", "default", plan.manifest())
@@ -226,11 +257,16 @@ def fake_evolution(tmp_path: Path, finished: bool = True):
         if key == ("hebbian", "50", "1"):
             best[2] = 0.9  # the best of all hebbian runs and generations
         chosen[key] = (best, genomes)
-        table = pa.table({"generation": pa.array(range(4), pa.int64()), "best": best,
-                          "best_genome": pa.array(genomes.tolist(),
-                                                  pa.list_(pa.float64()))})
-        store.commit("evolution", "default", job.id, {"generations": table},
-                     {"kind": "evolve"}, job.labels)
+        table = pa.table(
+            {
+                "generation": pa.array(range(4), pa.int64()),
+                "best": best,
+                "best_genome": pa.array(genomes.tolist(), pa.list_(pa.float64())),
+            }
+        )
+        store.commit(
+            "evolution", "default", job.id, {"generations": table}, {"kind": "evolve"}, job.labels
+        )
     return store, plan, chosen
 
 
@@ -246,11 +282,19 @@ def test_references_resolve_to_the_best_and_to_a_given_run(tmp_path):
     source = by_label["hebbian"].sources["controller"]
     assert source["generation"] == 2 and source["fitness"] == 0.9
     # run:evolution/baseline/1: that run's best generation; both swarm sizes of run 1 match
-    candidates = [(best[g], genomes[g].tolist()) for (c, _s, r), (best, genomes)
-                  in chosen.items() if c == "baseline" and r == "1" for g in range(4)]
+    candidates = [
+        (best[g], genomes[g].tolist())
+        for (c, _s, r), (best, genomes) in chosen.items()
+        if c == "baseline" and r == "1"
+        for g in range(4)
+    ]
     assert by_label["baseline.1"].config["genome"] == max(candidates)[1]
-    all_baseline = [(best[g], genomes[g].tolist()) for (c, _s, _r), (best, genomes)
-                    in chosen.items() if c == "baseline" for g in range(4)]
+    all_baseline = [
+        (best[g], genomes[g].tolist())
+        for (c, _s, _r), (best, genomes) in chosen.items()
+        if c == "baseline"
+        for g in range(4)
+    ]
     switching = by_label["switching"].config
     assert switching["genome"] == max(all_baseline)[1]
     assert switching["controller"] == {"kind": "baseline", "weight_init": "normal"}
@@ -308,13 +352,17 @@ def test_a_variant_sets_several_paths_and_labels_its_jobs(tmp_path):
     text, code = jobs["text", "0"].config, jobs["code", "0"].config
     assert text["world"] == {"arena": "circular", "trial_s": 30.0}
     assert text["controller"] == {"kind": "hebbian"}
-    assert code["world"] == {"arena": "circular", "trial_s": 30.0, "preset": "authors-code",
-                             "dt": 0.05}
+    assert code["world"] == {
+        "arena": "circular",
+        "trial_s": 30.0,
+        "preset": "authors-code",
+        "dt": 0.05,
+    }
     assert code["controller"] == {"kind": "hebbian", "preset": "authors-code"}
     # the same config written as plain settings gives the same config: the axis is a route
-    plain = VARIANTS.replace('world = {arena = "circular", trial_s = 30.0}',
-                             'world = {arena = "circular", trial_s = 30.0, '
-                             'preset = "authors-code", dt = 0.05}').replace(
-        'controller = "hebbian"', 'controller = {kind = "hebbian", preset = "authors-code"}')
+    plain = VARIANTS.replace(
+        'world = {arena = "circular", trial_s = 30.0}',
+        'world = {arena = "circular", trial_s = 30.0, preset = "authors-code", dt = 0.05}',
+    ).replace('controller = "hebbian"', 'controller = {kind = "hebbian", preset = "authors-code"}')
     other = build_plan(load_spec(write(tmp_path, plain, "plain.toml")))
     assert all(j.config == code for j in other.jobs)

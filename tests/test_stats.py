@@ -112,8 +112,11 @@ def test_cohen_d_and_hedges_g_formulas(na, nb, sa, sb):
     df = na + nb - 2
     sp = math.sqrt(((na - 1) * a.var(ddof=1) + (nb - 1) * b.var(ddof=1)) / df)
     d = (a.mean() - b.mean()) / sp
-    j = math.gamma(df / 2) / (math.sqrt(df / 2) * math.gamma((df - 1) / 2)) if df < 300 else (
-        1 - 3 / (4 * df - 1))
+    j = (
+        math.gamma(df / 2) / (math.sqrt(df / 2) * math.gamma((df - 1) / 2))
+        if df < 300
+        else (1 - 3 / (4 * df - 1))
+    )
     assert c.cohen_d == pytest.approx(d, rel=1e-10)
     assert c.hedges_g == pytest.approx(d * j, rel=1e-6 if df < 300 else 1e-5)
     assert abs(c.hedges_g) < abs(c.cohen_d)
@@ -196,8 +199,10 @@ def test_corrections_keep_nan_and_count_it_in_m():
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.lists(st.floats(min_value=0.0, max_value=1.0), min_size=1, max_size=25),
-       st.integers(min_value=0, max_value=5))
+@given(
+    st.lists(st.floats(min_value=0.0, max_value=1.0), min_size=1, max_size=25),
+    st.integers(min_value=0, max_value=5),
+)
 def test_holm_properties(p, extra):
     m = len(p) + extra
     h, b = stats.holm(p, m=m), stats.bonferroni(p, m=m)
@@ -218,13 +223,22 @@ MEANS = {"Baseline": 0.50, "Baseline-A": 0.55, "Hebbian": 0.75}
 
 def _records(conditions, n=60, seed=0, means=MEANS, sd=0.03):
     rng = _rng(seed)
-    return [{"method": m, "condition": c, "value": float(v)}
-            for c in conditions for m in means for v in rng.normal(means[m], sd, n)]
+    return [
+        {"method": m, "condition": c, "value": float(v)}
+        for c in conditions
+        for m in means
+        for v in rng.normal(means[m], sd, n)
+    ]
 
 
 def _samples(records, condition, method):
-    return np.array([r["value"] for r in records
-                     if str(r["condition"]) == str(condition) and r["method"] == method])
+    return np.array(
+        [
+            r["value"]
+            for r in records
+            if str(r["condition"]) == str(condition) and r["method"] == method
+        ]
+    )
 
 
 def test_family_default_m_is_conditions_times_others_and_bonferroni_matches():
@@ -234,13 +248,15 @@ def test_family_default_m_is_conditions_times_others_and_bonferroni_matches():
     assert res.conditions == ("10", "50", "100") and res.methods == tuple(METHODS)
     assert len(res.reference_tests) == 6
     for t in res.reference_tests:
-        raw = scipy.stats.ttest_ind(_samples(rows, t.condition, "Hebbian"),
-                                    _samples(rows, t.condition, t.b)).pvalue
+        raw = scipy.stats.ttest_ind(
+            _samples(rows, t.condition, "Hebbian"), _samples(rows, t.condition, t.b)
+        ).pvalue
         assert t.m == 6 and t.a == "Hebbian"
         assert t.comparison.student.pvalue == pytest.approx(raw, rel=1e-10)
         assert t.p_bonferroni == pytest.approx(min(1.0, 6 * raw))
-    holm_expected = _holm_by_definition([t.comparison.student.pvalue
-                                         for t in res.reference_tests], 6)
+    holm_expected = _holm_by_definition(
+        [t.comparison.student.pvalue for t in res.reference_tests], 6
+    )
     assert [t.p_holm for t in res.reference_tests] == pytest.approx(holm_expected)
 
 
@@ -260,17 +276,20 @@ def test_family_summaries_and_best():
 
 def test_family_explicit_size_and_groups():
     rows = _records([10, 50, 100, 20])
-    res = stats.analyse_family(rows, reference="Hebbian", others=["Baseline"],
-                               conditions=[10, 50, 100], family_size=3)
+    res = stats.analyse_family(
+        rows, reference="Hebbian", others=["Baseline"], conditions=[10, 50, 100], family_size=3
+    )
     assert [t.b for t in res.reference_tests] == ["Baseline"] * 3
     assert all(t.m == 3 for t in res.reference_tests)
-    split = stats.analyse_family(rows, reference="Hebbian", others=["Baseline"],
-                                 families={"20": "original"})
+    split = stats.analyse_family(
+        rows, reference="Hebbian", others=["Baseline"], families={"20": "original"}
+    )
     sizes = {t.condition: t.m for t in split.reference_tests}
     assert sizes == {"10": 3, "50": 3, "100": 3, "20": 1}
     with pytest.raises(ValueError, match="declared size m=2"):
-        stats.analyse_family(rows, reference="Hebbian", others=["Baseline"],
-                             conditions=[10, 50, 100], family_size=2)
+        stats.analyse_family(
+            rows, reference="Hebbian", others=["Baseline"], conditions=[10, 50, 100], family_size=2
+        )
 
 
 def test_family_best_not_significant_when_methods_tie():
@@ -293,10 +312,13 @@ def test_family_accepts_pyarrow_dict_of_columns_and_records_alike():
 
 
 def test_family_custom_column_names():
-    rows = [{"ctrl": r["method"], "arena": r["condition"], "fitness": r["value"]}
-            for r in _records(["x"], n=5)]
-    res = stats.analyse_family(rows, method_col="ctrl", condition_col="arena",
-                               value_col="fitness", reference="Hebbian")
+    rows = [
+        {"ctrl": r["method"], "arena": r["condition"], "fitness": r["value"]}
+        for r in _records(["x"], n=5)
+    ]
+    res = stats.analyse_family(
+        rows, method_col="ctrl", condition_col="arena", value_col="fitness", reference="Hebbian"
+    )
     assert res.conditions == ("x",)
 
 
@@ -332,15 +354,21 @@ def test_aggregate_pools_conditions_per_method(n_conditions, df):
     base = np.concatenate([_samples(rows, c, "Baseline") for c in conds])
     assert heb.size == base.size == 60 * n_conditions
     assert t.comparison.student.pvalue == pytest.approx(
-        scipy.stats.ttest_ind(heb, base).pvalue, rel=1e-10, abs=1e-300)
+        scipy.stats.ttest_ind(heb, base).pvalue, rel=1e-10, abs=1e-300
+    )
     assert agg.summaries[stats.AGGREGATE]["Hebbian"].mean == pytest.approx(heb.mean())
     assert agg.pooled_conditions == tuple(conds)
 
 
 def test_family_aggregate_column_uses_chosen_conditions_and_its_own_family():
     rows = _records([10, 50, 100, 20], n=60)
-    res = stats.analyse_family(rows, reference="Hebbian", others=["Baseline"],
-                               aggregate_conditions=[10, 50, 100], aggregate_family_size=6)
+    res = stats.analyse_family(
+        rows,
+        reference="Hebbian",
+        others=["Baseline"],
+        aggregate_conditions=[10, 50, 100],
+        aggregate_family_size=6,
+    )
     agg = res.aggregate
     assert agg is not None and agg.pooled_conditions == ("10", "50", "100")
     (t,) = agg.reference_tests
@@ -353,8 +381,14 @@ def test_family_aggregate_column_uses_chosen_conditions_and_its_own_family():
 
 def test_grid_marks_best_and_not_significantly_worse():
     rng = _rng(21)
-    mu = {("0.00", "4:0"): 0.60, ("0.00", "3:1"): 0.70, ("0.00", "2:2"): 0.72,
-          ("0.25", "4:0"): 0.50, ("0.25", "3:1"): 0.71, ("0.25", "2:2"): 0.40}
+    mu = {
+        ("0.00", "4:0"): 0.60,
+        ("0.00", "3:1"): 0.70,
+        ("0.00", "2:2"): 0.72,
+        ("0.25", "4:0"): 0.50,
+        ("0.25", "3:1"): 0.71,
+        ("0.25", "2:2"): 0.40,
+    }
     data = {cell: rng.normal(m, 0.05, 60) for cell, m in mu.items()}
     res = stats.analyse_grid(data)
     best = max(data, key=lambda c: data[c].mean())
@@ -374,11 +408,15 @@ def test_grid_marks_best_and_not_significantly_worse():
 
 def test_grid_row_scope_has_one_best_per_row():
     rng = _rng(4)
-    rows = [{"r_dist": r, "ratio": q, "fitness": float(v)}
-            for r in (0.0, 0.5) for q in ("4:0", "0:4") for v in rng.normal(
-                0.5 + (0.2 if (q == "0:4") == (r == 0.0) else 0.0), 0.02, 30)]
-    res = stats.analyse_grid(rows, row_col="r_dist", col_col="ratio", value_col="fitness",
-                             scope="row")
+    rows = [
+        {"r_dist": r, "ratio": q, "fitness": float(v)}
+        for r in (0.0, 0.5)
+        for q in ("4:0", "0:4")
+        for v in rng.normal(0.5 + (0.2 if (q == "0:4") == (r == 0.0) else 0.0), 0.02, 30)
+    ]
+    res = stats.analyse_grid(
+        rows, row_col="r_dist", col_col="ratio", value_col="fitness", scope="row"
+    )
     assert res.best == frozenset({("0.0", "0:4"), ("0.5", "4:0")})
     assert res.marked == res.best
     assert res.m == 2
@@ -422,8 +460,9 @@ def test_mean_difference_intervals_match_scipy(confidence, na, nb, sa, sb):
         assert (got.ci_low, got.ci_high) == (pytest.approx(ci.low), pytest.approx(ci.high))
 
 
-@pytest.mark.parametrize("na,nb,shift", [(3, 3, 1.0), (5, 8, 2.5), (60, 60, 0.4),
-                                         (60, 60, 12.0), (180, 180, 0.1)])
+@pytest.mark.parametrize(
+    "na,nb,shift", [(3, 3, 1.0), (5, 8, 2.5), (60, 60, 0.4), (60, 60, 12.0), (180, 180, 0.1)]
+)
 def test_hedges_g_interval_is_the_noncentral_t_interval_times_j(na, nb, shift):
     # Independent statement: the limits L, U of delta satisfy
     # P(T <= t_obs | df, L / s) = 0.975 and P(T <= t_obs | df, U / s) = 0.025 (s =
@@ -469,18 +508,20 @@ def _two_method_rows(seed, conditions, n=60, mu=None, sd=None):
     rng = _rng(seed)
     mu = mu or {"Hebbian": 0.6, "Baseline": 0.58, "Other": 0.5}
     sd = sd or {}
-    return {c: {m: rng.normal(v, sd.get(m, 0.05), n) for m, v in mu.items()}
-            for c in conditions}
+    return {c: {m: rng.normal(v, sd.get(m, 0.05), n) for m, v in mu.items()} for c in conditions}
 
 
 def test_paper_family_rule_adjusts_each_aggregate_test_by_the_pooled_conditions():
     grouped = _two_method_rows(1, ["10", "50", "100", "20"])
-    res = stats.analyse_family(grouped, reference="Hebbian",
-                               aggregate_conditions=["10", "50", "100"], family_rule="paper")
+    res = stats.analyse_family(
+        grouped, reference="Hebbian", aggregate_conditions=["10", "50", "100"], family_rule="paper"
+    )
     agg = res.aggregate
     assert agg.family_rule == "paper" and res.family_rule == "paper"
-    pooled = {m: np.concatenate([grouped[c][m] for c in ("10", "50", "100")])
-              for m in ("Hebbian", "Baseline", "Other")}
+    pooled = {
+        m: np.concatenate([grouped[c][m] for c in ("10", "50", "100")])
+        for m in ("Hebbian", "Baseline", "Other")
+    }
     assert len(agg.reference_tests) == 2  # two comparisons, each with m = 3
     for t in agg.reference_tests:
         ref = scipy.stats.ttest_ind(pooled["Hebbian"], pooled[t.b])
@@ -495,13 +536,16 @@ def test_paper_family_rule_adjusts_each_aggregate_test_by_the_pooled_conditions(
 
 
 def test_paper_family_rule_over_six_pooled_conditions_gives_df_718_and_m_6():
-    grouped = _two_method_rows(2, ["10", "50", "100", "linear", "bimodal", "rosenbrock"],
-                               mu={"Hebbian": 0.6, "Baseline": 0.59})
-    res = stats.analyse_family(grouped, reference="Hebbian", aggregate_conditions="all",
-                               family_rule="paper")
+    grouped = _two_method_rows(
+        2,
+        ["10", "50", "100", "linear", "bimodal", "rosenbrock"],
+        mu={"Hebbian": 0.6, "Baseline": 0.59},
+    )
+    res = stats.analyse_family(
+        grouped, reference="Hebbian", aggregate_conditions="all", family_rule="paper"
+    )
     (t,) = res.aggregate.reference_tests
-    pooled = {m: np.concatenate([grouped[c][m] for c in grouped]) for m in ("Hebbian",
-                                                                            "Baseline")}
+    pooled = {m: np.concatenate([grouped[c][m] for c in grouped]) for m in ("Hebbian", "Baseline")}
     ref = scipy.stats.ttest_ind(pooled["Hebbian"], pooled["Baseline"])
     assert t.comparison.student.df == 718 and t.m == 6
     assert t.p_bonferroni == pytest.approx(min(1.0, 6 * ref.pvalue))
@@ -512,8 +556,13 @@ def test_paper_family_rule_needs_an_aggregate_and_excludes_declared_sizes():
     with pytest.raises(ValueError, match="aggregate"):
         stats.analyse_family(grouped, reference="Hebbian", family_rule="paper")
     with pytest.raises(ValueError, match="paper"):
-        stats.analyse_family(grouped, reference="Hebbian", aggregate_conditions="all",
-                             family_rule="paper", aggregate_family_size=6)
+        stats.analyse_family(
+            grouped,
+            reference="Hebbian",
+            aggregate_conditions="all",
+            family_rule="paper",
+            aggregate_family_size=6,
+        )
 
 
 def test_welch_decides_the_marker_when_asked():
@@ -536,26 +585,31 @@ def test_welch_decides_the_marker_when_asked():
 
 @pytest.mark.parametrize("higher_is_better", [True, False])
 def test_one_sided_reference_tests_and_best_tests_towards_better(higher_is_better):
-    grouped = _two_method_rows(6, ["x", "y"], n=20, mu={"Hebbian": 0.55, "Baseline": 0.54,
-                                                       "Other": 0.5})
-    res = stats.analyse_family(grouped, reference="Hebbian", alternative="less",
-                               higher_is_better=higher_is_better)
+    grouped = _two_method_rows(
+        6, ["x", "y"], n=20, mu={"Hebbian": 0.55, "Baseline": 0.54, "Other": 0.5}
+    )
+    res = stats.analyse_family(
+        grouped, reference="Hebbian", alternative="less", higher_is_better=higher_is_better
+    )
     for t in res.reference_tests:
-        ref = scipy.stats.ttest_ind(grouped[t.condition]["Hebbian"], grouped[t.condition][t.b],
-                                    alternative="less")
+        ref = scipy.stats.ttest_ind(
+            grouped[t.condition]["Hebbian"], grouped[t.condition][t.b], alternative="less"
+        )
         assert t.comparison.student.pvalue == pytest.approx(ref.pvalue)
     towards = "greater" if higher_is_better else "less"
     for t in res.best_tests:
-        ref = scipy.stats.ttest_ind(grouped[t.condition][t.a], grouped[t.condition][t.b],
-                                    alternative=towards)
+        ref = scipy.stats.ttest_ind(
+            grouped[t.condition][t.a], grouped[t.condition][t.b], alternative=towards
+        )
         assert t.comparison.alternative == towards
         assert t.comparison.student.pvalue == pytest.approx(ref.pvalue)
         assert t.p_bonferroni == pytest.approx(min(1.0, len(res.best_tests) * ref.pvalue))
 
 
 def test_tied_best_means_are_all_reported():
-    grouped = {"c": {"A": np.array([0.1, 0.3]), "B": np.array([0.3, 0.1]),
-                     "C": np.array([0.0, 0.1])}}
+    grouped = {
+        "c": {"A": np.array([0.1, 0.3]), "B": np.array([0.3, 0.1]), "C": np.array([0.0, 0.1])}
+    }
     res = stats.analyse_family(grouped)
     assert res.best["c"] == "A" and res.best_tied["c"] == ("A", "B")
     low = stats.analyse_family(grouped, higher_is_better=False)
@@ -565,8 +619,12 @@ def test_tied_best_means_are_all_reported():
 def test_grid_ties_are_all_best_and_welch_and_one_sided_apply():
     rng = _rng(9)
     same = rng.normal(0.5, 0.05, 30)
-    data = {("r1", "a"): same, ("r1", "b"): same[::-1].copy(),
-            ("r2", "a"): rng.normal(0.3, 0.05, 30), ("r2", "b"): rng.normal(0.49, 0.05, 30)}
+    data = {
+        ("r1", "a"): same,
+        ("r1", "b"): same[::-1].copy(),
+        ("r2", "a"): rng.normal(0.3, 0.05, 30),
+        ("r2", "b"): rng.normal(0.49, 0.05, 30),
+    }
     res = stats.analyse_grid(data, alternative="greater", test="welch")
     assert {("r1", "a"), ("r1", "b")} <= res.best
     t = res.tests[("r2", "b")]

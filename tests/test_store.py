@@ -18,12 +18,17 @@ from hebbx.store import METADATA_SCHEMA, Store
 
 
 def _manifest(ids: list[str]) -> dict:
-    return {"experiment": "exp", "profile": "ci", "kind": "fake",
-            "axes": [{"name": "run", "labels": [str(i) for i in range(len(ids))],
-                      "replicate": True}],
-            "analysis": [],
-            "jobs": [{"id": j, "index": i, "position": [i], "point": {"run": str(i)},
-                      "config": {}} for i, j in enumerate(ids)]}
+    return {
+        "experiment": "exp",
+        "profile": "ci",
+        "kind": "fake",
+        "axes": [{"name": "run", "labels": [str(i) for i in range(len(ids))], "replicate": True}],
+        "analysis": [],
+        "jobs": [
+            {"id": j, "index": i, "position": [i], "point": {"run": str(i)}, "config": {}}
+            for i, j in enumerate(ids)
+        ],
+    }
 
 
 def _filled(tmp_path: Path, n: int = 3) -> tuple[Store, list[str]]:
@@ -31,11 +36,15 @@ def _filled(tmp_path: Path, n: int = 3) -> tuple[Store, list[str]]:
     ids = [f"job{i:02d}" for i in range(n)]
     store.write_plan("exp", "ci", _manifest(ids))
     for i, job in enumerate(ids):
-        table = pa.table({"x": pa.array([i, i + 10], pa.int64()),
-                          "genome": pa.array([[float(i), 0.5], [1.0, 2.0]],
-                                             pa.list_(pa.float64()))})
-        store.commit("exp", "ci", job, {"samples": table},
-                     {"kind": "fake", "wall_s": 0.1}, {"run": str(i)})
+        table = pa.table(
+            {
+                "x": pa.array([i, i + 10], pa.int64()),
+                "genome": pa.array([[float(i), 0.5], [1.0, 2.0]], pa.list_(pa.float64())),
+            }
+        )
+        store.commit(
+            "exp", "ci", job, {"samples": table}, {"kind": "fake", "wall_s": 0.1}, {"run": str(i)}
+        )
     return store, ids
 
 
@@ -54,27 +63,32 @@ def test_commit_writes_one_file_per_job_per_table_and_a_metadata_row(tmp_path):
 
 def test_plain_pyarrow_reads_the_store_without_hebbx(tmp_path):
     _filled(tmp_path)
-    table = ds.dataset(tmp_path / "results" / "exp" / "ci" / "samples",
-                       format="parquet").to_table()
+    table = ds.dataset(tmp_path / "results" / "exp" / "ci" / "samples", format="parquet").to_table()
     assert table.num_rows == 6
     assert table.schema.field("genome").type == pa.list_(pa.float64())
-    rows = sorted(zip(table["job_id"].to_pylist(), table["run"].to_pylist(),
-                      table["x"].to_pylist(), strict=True))
+    rows = sorted(
+        zip(
+            table["job_id"].to_pylist(),
+            table["run"].to_pylist(),
+            table["x"].to_pylist(),
+            strict=True,
+        )
+    )
     assert rows == sorted((f"job{i:02d}", str(i), x) for i in range(3) for x in (i, i + 10))
 
 
 def test_read_table_returns_committed_jobs_only(tmp_path):
     store, ids = _filled(tmp_path)
     # a table file whose metadata never got written (a crash between the two writes)
-    orphan = pa.table({"x": pa.array([99], pa.int64()),
-                       "genome": pa.array([[9.0]], pa.list_(pa.float64()))})
+    orphan = pa.table(
+        {"x": pa.array([99], pa.int64()), "genome": pa.array([[9.0]], pa.list_(pa.float64()))}
+    )
     path = store.table_path("exp", "ci", "samples", "orphan")
     pq.write_table(orphan.add_column(0, "job_id", pa.array(["orphan"])), path)
     table = store.read_table("exp", "ci", "samples")
     assert sorted(set(table["job_id"].to_pylist())) == ids
     assert 99 not in table["x"].to_pylist()
-    assert store.read_table("exp", "ci", "samples", job_ids=["job01"])["x"].to_pylist() \
-        == [1, 11]
+    assert store.read_table("exp", "ci", "samples", job_ids=["job01"])["x"].to_pylist() == [1, 11]
 
 
 def test_failed_job_is_recorded_but_not_completed(tmp_path):
@@ -94,8 +108,19 @@ def test_truncated_table_file_is_reported_and_skipped(tmp_path):
     assert sorted(set(table["job_id"].to_pylist())) == ["job00", "job02"]
     assert any(str(bad) in p and "unreadable" in p for p in store.problems)
     # the export command says so on stderr and still writes the good rows
-    result = CliRunner().invoke(app, ["export", "exp", "-p", "ci", "--results",
-                                      str(tmp_path / "results"), "--out", str(tmp_path / "x")])
+    result = CliRunner().invoke(
+        app,
+        [
+            "export",
+            "exp",
+            "-p",
+            "ci",
+            "--results",
+            str(tmp_path / "results"),
+            "--out",
+            str(tmp_path / "x"),
+        ],
+    )
     assert result.exit_code == 0
     assert f"warning: {bad}: unreadable" in result.output
     csv_lines = (tmp_path / "x" / "samples.csv").read_text().strip().splitlines()
@@ -132,8 +157,9 @@ time.sleep(60)
 
 def test_a_job_lock_excludes_other_processes_until_the_holder_dies(tmp_path):
     store = Store(tmp_path / "results")
-    holder = subprocess.Popen([sys.executable, "-c", LOCK_HOLDER, str(store.root)],
-                              stdout=subprocess.PIPE, text=True)
+    holder = subprocess.Popen(
+        [sys.executable, "-c", LOCK_HOLDER, str(store.root)], stdout=subprocess.PIPE, text=True
+    )
     try:
         assert holder.stdout.readline().strip() == "held"
         assert store.try_lock("exp", "ci", "job00") is None
@@ -169,8 +195,14 @@ def test_the_metadata_index_is_only_a_cache(tmp_path):
     index = tmp_path / "results" / "exp" / "ci" / "metadata-index.parquet"
     assert pq.read_table(index).num_rows == 4
     # a job rewritten after the index was made: its file wins
-    store.commit("exp", "ci", "job03", {"samples": pa.table({"x": pa.array([7])})},
-                 {"kind": "fake"}, {"run": "3"})
+    store.commit(
+        "exp",
+        "ci",
+        "job03",
+        {"samples": pa.table({"x": pa.array([7])})},
+        {"kind": "fake"},
+        {"run": "3"},
+    )
     assert store.records("exp", "ci")["job03"]["status"] == "ok"
     # a job gone from metadata/ is gone, whatever the index says
     (tmp_path / "results" / "exp" / "ci" / "metadata" / "job00.parquet").unlink()
@@ -184,15 +216,17 @@ def test_the_metadata_index_is_only_a_cache(tmp_path):
 
 def test_jobs_of_an_earlier_spec_version_stay_out_unless_asked_for(tmp_path):
     store, ids = _filled(tmp_path)
-    old = pa.table({"x": pa.array([-1], pa.int64()),
-                    "genome": pa.array([[0.0]], pa.list_(pa.float64()))})
+    old = pa.table(
+        {"x": pa.array([-1], pa.int64()), "genome": pa.array([[0.0]], pa.list_(pa.float64()))}
+    )
     store.commit("exp", "ci", "oldjob", {"samples": old}, {"kind": "fake"}, {"run": "0"})
     current = store.read_table("exp", "ci", "samples")
     assert sorted(set(current["job_id"].to_pylist())) == ids
     everything = store.read_table("exp", "ci", "samples", all_jobs=True)
     assert sorted(set(everything["job_id"].to_pylist())) == sorted([*ids, "oldjob"])
     assert store.read_table("exp", "ci", "metadata").num_rows == 3
-    listing = CliRunner().invoke(app, ["ls", "--results", str(tmp_path / "results")],
-                                 env={"COLUMNS": "200"})
+    listing = CliRunner().invoke(
+        app, ["ls", "--results", str(tmp_path / "results")], env={"COLUMNS": "200"}
+    )
     row = next(ln for ln in listing.output.splitlines() if ln.startswith("│ exp "))
     assert [c.strip() for c in row.split("│")[1:-1]][-1] == "1"  # stored, not planned

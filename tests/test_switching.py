@@ -31,9 +31,17 @@ def test_each_band_takes_the_share_of_its_best_cell():
 
 def test_green_is_the_network_favoured_at_the_brightest_start():
     # network 1 wins near the light: 0:4 best at 255, so P(green) there is 1 with green = 1
-    cells = [cell(0.0, 255.0, 0.9), cell(1.0, 255.0, 0.2), cell(0.75, 204.0, 0.8),
-             cell(0.25, 204.0, 0.1), cell(0.5, 153.0, 0.5), cell(1.0, 102.0, 0.6),
-             cell(0.0, 102.0, 0.4), cell(0.25, 51.0, 0.7), cell(1.0, 51.0, 0.3)]
+    cells = [
+        cell(0.0, 255.0, 0.9),
+        cell(1.0, 255.0, 0.2),
+        cell(0.75, 204.0, 0.8),
+        cell(0.25, 204.0, 0.1),
+        cell(0.5, 153.0, 0.5),
+        cell(1.0, 102.0, 0.6),
+        cell(0.0, 102.0, 0.4),
+        cell(0.25, 51.0, 0.7),
+        cell(1.0, 51.0, 0.3),
+    ]
     probs, green, _ = derive(cells, THRESHOLDS)
     assert green == 1
     # band <= 127: starts 102 (best split 1.0 -> green share 0) and 51 (0.25 -> 0.75): mean
@@ -102,13 +110,15 @@ def test_a_deployed_pair_reads_its_probabilities_from_the_stored_ratio_table(tmp
     runner = CliRunner()
     for name, text in (("evolution", EVOLUTION), ("deployed", DEPLOYED)):
         (tmp_path / f"{name}.toml").write_text(text)
-    res = runner.invoke(app, ["run", str(tmp_path / "deployed.toml"), "--results",
-                              str(results), "-j", "0"])
+    res = runner.invoke(
+        app, ["run", str(tmp_path / "deployed.toml"), "--results", str(results), "-j", "0"]
+    )
     assert res.exit_code != 0 and "from:ratios" in res.output  # ratios not run: refused
     assert not (results / "deployed").exists()
     (tmp_path / "ratios.toml").write_text(RATIOS)
-    res = runner.invoke(app, ["run", str(tmp_path / "deployed.toml"), "--results",
-                              str(results), "-j", "0"])
+    res = runner.invoke(
+        app, ["run", str(tmp_path / "deployed.toml"), "--results", str(results), "-j", "0"]
+    )
     assert res.exit_code == 0, res.output
     # the rule written out: mean fitness per (split, start), best split per start light
     trials = pq.read_table(results / "ratios" / "default" / "trials").to_pylist()

@@ -76,8 +76,9 @@ def test_marker_documented_in_footnote_with_test_correction_m_and_alpha():
 
 def test_latex_ampersands_bold_and_escaping():
     data = _grouped()
-    res = stats.analyse_family(data, reference="Hebbian", methods=ORDER,
-                               aggregate_conditions="all", name="Scal_ability")
+    res = stats.analyse_family(
+        data, reference="Hebbian", methods=ORDER, aggregate_conditions="all", name="Scal_ability"
+    )
     tex = tables.to_latex(res)
     lines = tex.splitlines()
     assert lines[0] == r"\begin{tabular}{l" + "c" * 3 + "}"
@@ -103,8 +104,11 @@ def test_decimals_are_configurable():
 
 def test_labels_are_mapped():
     res = stats.analyse_family(_grouped(), reference="Hebbian")
-    fmt = tables.TableFormat(method_labels={"Baseline_A": "Baseline-A"},
-                             condition_labels={"10": "N=10"}, corner="Scalability")
+    fmt = tables.TableFormat(
+        method_labels={"Baseline_A": "Baseline-A"},
+        condition_labels={"10": "N=10"},
+        corner="Scalability",
+    )
     md = tables.to_markdown(res, fmt)
     assert md.startswith("| Scalability | N=10 | 50 |")
     assert "| Baseline-A |" in md
@@ -115,7 +119,8 @@ def test_rich_table_renders_best_bold():
     res = stats.analyse_family(data, reference="Hebbian")
     buf = io.StringIO()
     Console(file=buf, force_terminal=True, color_system="standard", width=200).print(
-        tables.to_rich(res))
+        tables.to_rich(res)
+    )
     out = buf.getvalue()
     best = _cell_text(data["10"]["Hebbian"])
     assert re.search(r"\x1b\[1m" + re.escape(best), out)
@@ -125,8 +130,12 @@ def test_rich_table_renders_best_bold():
 
 def test_grid_tables_mark_not_significantly_worse_cells():
     rng = np.random.default_rng(np.random.SeedSequence(8))
-    mu = {("0.00", "4:0"): 0.70, ("0.00", "0:4"): 0.82, ("0.25", "4:0"): 0.819,
-          ("0.25", "0:4"): 0.30}
+    mu = {
+        ("0.00", "4:0"): 0.70,
+        ("0.00", "0:4"): 0.82,
+        ("0.25", "4:0"): 0.819,
+        ("0.25", "0:4"): 0.30,
+    }
     data = {cell: rng.normal(m, 0.01, 60) for cell, m in mu.items()}
     res = stats.analyse_grid(data, name="r_dist")
     md = tables.to_markdown(res)
@@ -164,17 +173,21 @@ def test_write_tables_atomically(tmp_path):
 
 
 def test_tied_best_means_are_all_bold():
-    data = {"c": {"A": np.array([0.1, 0.3]), "B": np.array([0.3, 0.1]),
-                  "C": np.array([0.0, 0.1])}}
+    data = {"c": {"A": np.array([0.1, 0.3]), "B": np.array([0.3, 0.1]), "C": np.array([0.0, 0.1])}}
     md = tables.to_markdown(stats.analyse_family(data))
     rows = {r.split("|")[1].strip(): r for r in _md_rows(md)[2:]}
     assert "**" in rows["A"] and "**" in rows["B"] and "**" not in rows["C"]
 
 
 def test_footnote_names_welch_one_sided_the_paper_rule_and_the_unit():
-    res = stats.analyse_family(_grouped(), reference="Hebbian", test="welch",
-                               alternative="greater", aggregate_conditions="all",
-                               family_rule="paper")
+    res = stats.analyse_family(
+        _grouped(),
+        reference="Hebbian",
+        test="welch",
+        alternative="greater",
+        aggregate_conditions="all",
+        family_rule="paper",
+    )
     note = tables.to_markdown(res, tables.TableFormat(unit="runs")).strip().splitlines()[-1]
     assert "Welch's t-test" in note and "one-sided, best > other" in note
     assert "N=60 runs per cell" in note
@@ -190,8 +203,7 @@ def _g4(x: float) -> str:
 
 def test_details_show_each_family_m_and_intervals_that_match_scipy():
     data = _grouped(seed=3)
-    res = stats.analyse_family(data, reference="Hebbian", families={"10": "small",
-                                                                    "50": "large"})
+    res = stats.analyse_family(data, reference="Hebbian", families={"10": "small", "50": "large"})
     sections = tables.detail_sections(res)
     ref_section = next(s for s in sections if "reference vs others" in s.title)
     assert "m=2 (small), m=2 (large)" in ref_section.title
@@ -215,8 +227,12 @@ def test_remove_tables_deletes_only_that_stem(tmp_path):
     tables.write_details(res, tmp_path, "one")
     tables.write_tables(res, tmp_path, "two")
     removed = tables.remove_tables(tmp_path, "one")
-    assert sorted(p.name for p in removed) == ["one.details.md", "one.details.tex", "one.md",
-                                               "one.tex"]
+    assert sorted(p.name for p in removed) == [
+        "one.details.md",
+        "one.details.tex",
+        "one.md",
+        "one.tex",
+    ]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["two.md", "two.tex"]
 
 
@@ -318,9 +334,14 @@ def _run_spec(tmp_path, text, name):
 def _job_samples(store, plan, experiment):
     import pyarrow.parquet as pq
 
-    return {(j.labels["method"], j.labels["condition"]): np.asarray(pq.read_table(
-        store.table_path(experiment, "default", "trials", j.id))["fitness"].to_pylist())
-        for j in plan.jobs}
+    return {
+        (j.labels["method"], j.labels["condition"]): np.asarray(
+            pq.read_table(store.table_path(experiment, "default", "trials", j.id))[
+                "fitness"
+            ].to_pylist()
+        )
+        for j in plan.jobs
+    }
 
 
 def test_unit_run_tests_per_run_means_with_n_runs(tmp_path):
@@ -336,8 +357,10 @@ def test_unit_run_tests_per_run_means_with_n_runs(tmp_path):
     assert result.methods == ("text", "code")
     assert any("text = text.0, text.1, text.2" in n for n in notes)
     for cond in ("c1", "c2"):
-        runs = {m: np.array([samples[(f"{m}.{r}", cond)].mean() for r in range(3)])
-                for m in ("text", "code")}
+        runs = {
+            m: np.array([samples[(f"{m}.{r}", cond)].mean() for r in range(3)])
+            for m in ("text", "code")
+        }
         for m, x in runs.items():
             s = result.summaries[cond][m]
             assert s.n == 3 and s.mean == pytest.approx(x.mean())
@@ -348,19 +371,25 @@ def test_unit_run_tests_per_run_means_with_n_runs(tmp_path):
         assert t.comparison.student.pvalue == pytest.approx(ref.pvalue)
         assert t.p_bonferroni == pytest.approx(min(1.0, 2 * ref.pvalue))
     out = tmp_path / "tables"
-    written = CliRunner().invoke(app, ["tables", "arms", "--results", str(store.root),
-                                       "--out", str(out)])
+    written = CliRunner().invoke(
+        app, ["tables", "arms", "--results", str(store.root), "--out", str(out)]
+    )
     assert written.exit_code == 0, written.output
-    assert "N=3 runs (each the mean of its job's trials) per cell" in (
-        out / "arms_by_run.md").read_text()
+    assert (
+        "N=3 runs (each the mean of its job's trials) per cell"
+        in (out / "arms_by_run.md").read_text()
+    )
     assert "n (runs" in (out / "arms_by_run.details.md").read_text()
 
 
 def test_unit_run_refuses_labels_without_a_run_suffix(tmp_path):
     from hebbx.experiment_tables import AnalysisError, run_analysis
 
-    text = RUNS_SPEC.format(extra="").replace('"text.0", "text.1"', '"text.0", "text1"') \
+    text = (
+        RUNS_SPEC.format(extra="")
+        .replace('"text.0", "text.1"', '"text.0", "text1"')
         .replace('"text.1" = 0.4', '"text1" = 0.4')
+    )
     assert '"text1" = 0.4' in text
     store, _plan = _run_spec(tmp_path, text, "arms")
     manifest = store.read_plan("arms", "default")
@@ -382,14 +411,19 @@ def test_pooled_test_across_two_experiments_uses_the_papers_m(tmp_path):
     result, _fmt, notes = run_analysis(store, manifest, manifest["analysis"][0])
     assert notes == []
     assert result.conditions == ("one/c1", "one/c2", "one/c3", "two/d1", "two/d2", "two/d3")
-    pooled = {m: np.concatenate([one[(m, c)] for c in ("c1", "c2", "c3")]
-                                + [two[(m, d)] for d in ("d1", "d2", "d3")]) for m in "AB"}
+    pooled = {
+        m: np.concatenate(
+            [one[(m, c)] for c in ("c1", "c2", "c3")] + [two[(m, d)] for d in ("d1", "d2", "d3")]
+        )
+        for m in "AB"
+    }
     (t,) = result.aggregate.reference_tests
     ref = scipy.stats.ttest_ind(pooled["B"], pooled["A"])
     assert t.comparison.student.df == 6 * 20 * 2 - 2
     assert t.m == 6 and t.p_bonferroni == pytest.approx(min(1.0, 6 * ref.pvalue))
-    shown = CliRunner().invoke(app, ["stats", "two", "--details", "--results",
-                                     str(store.root)], env={"COLUMNS": "250"})
+    shown = CliRunner().invoke(
+        app, ["stats", "two", "--details", "--results", str(store.root)], env={"COLUMNS": "250"}
+    )
     assert shown.exit_code == 0, shown.output
     assert "m=6 for each test (aggregate)" in shown.output
 
@@ -410,8 +444,12 @@ def test_a_stored_null_is_refused_and_the_stale_tables_are_removed(tmp_path):
     table = pq.read_table(path)
     values = table["fitness"].to_pylist()
     values[2] = None
-    pq.write_table(table.set_column(table.column_names.index("fitness"), "fitness",
-                                    pa.array(values, pa.float64())), path)
+    pq.write_table(
+        table.set_column(
+            table.column_names.index("fitness"), "fitness", pa.array(values, pa.float64())
+        ),
+        path,
+    )
     refused = CliRunner().invoke(app, args)
     assert refused.exit_code == 1
     assert "1 null value(s)" in refused.output and "refused like NaN" in refused.output

@@ -108,7 +108,7 @@ def world(spec: dict):
     except (ValueError, TypeError) as exc:
         text = str(exc)
         if text.startswith("trial_s: "):  # the option's name, as the user typed it
-            text = "--trial-s: " + text[len("trial_s: "):]
+            text = "--trial-s: " + text[len("trial_s: ") :]
         fail(text)
 
 
@@ -119,5 +119,7 @@ def stored_profile(results: Path, profile: str) -> None:
     results_dir(results)
     have = sorted({p for _e, p in Store(results).experiments()})
     if profile not in have:
-        fail(f"--profile: no stored experiments in profile {profile!r} in {results} "
-             f"(have: {', '.join(have) or 'none'})")
+        fail(
+            f"--profile: no stored experiments in profile {profile!r} in {results} "
+            f"(have: {', '.join(have) or 'none'})"
+        )

@@ -13,11 +13,14 @@ from hebbx.cli import checks
 from hebbx.cli.app import app
 
 
-@app.command(epilog="Example: hebbx evolve --controller hebbian --generations 5 "
-                    "--population 6 --swarm-size 20 --seed 0")
+@app.command(
+    epilog="Example: hebbx evolve --controller hebbian --generations 5 "
+    "--population 6 --swarm-size 20 --seed 0"
+)
 def evolve(
-    controller: Annotated[str, typer.Option(help="Controller kind (hebbian, baseline, "
-                                                 "baseline_a, recurrent, mlp).")] = "hebbian",
+    controller: Annotated[
+        str, typer.Option(help="Controller kind (hebbian, baseline, baseline_a, recurrent, mlp).")
+    ] = "hebbian",
     generations: Annotated[int, typer.Option(min=1)] = 100,
     population: Annotated[int, typer.Option(min=2)] = 30,
     swarm_size: Annotated[int, typer.Option(min=1)] = 20,
@@ -43,31 +46,50 @@ def evolve(
     checks.out_dir(out)
     options = {"depth": depth, "width": width} if controller == "mlp" else {}
     try:
-        run_evolve(controller, options, generations, population, swarm_size, repeats, arena,
-                   trial_s, seed, out)
+        run_evolve(
+            controller,
+            options,
+            generations,
+            population,
+            swarm_size,
+            repeats,
+            arena,
+            trial_s,
+            seed,
+            out,
+        )
     except ValueError as exc:
         checks.fail(f"error: {exc}")
 
 
-@app.command(epilog="Example: hebbx simulate best:evolution/hebbian --profile ci "
-                    "--arena linear --swarm-size 50 --reps 3")
+@app.command(
+    epilog="Example: hebbx simulate best:evolution/hebbian --profile ci "
+    "--arena linear --swarm-size 50 --reps 3"
+)
 def simulate(
-    source: Annotated[str, typer.Argument(help="A stored best or run (best:EXPERIMENT/LABEL, "
-                                               "run:EXPERIMENT/LABEL/RUN), a `hebbx evolve` "
-                                               "run folder or generations.parquet, or a "
-                                               ".json/.npy genome file.")],
-    controller: Annotated[str | None, typer.Option(
-        help="Controller kind; read from the run's metadata when omitted.")] = None,
+    source: Annotated[
+        str,
+        typer.Argument(
+            help="A stored best or run (best:EXPERIMENT/LABEL, "
+            "run:EXPERIMENT/LABEL/RUN), a `hebbx evolve` "
+            "run folder or generations.parquet, or a "
+            ".json/.npy genome file."
+        ),
+    ],
+    controller: Annotated[
+        str | None, typer.Option(help="Controller kind; read from the run's metadata when omitted.")
+    ] = None,
     arena: Annotated[str, typer.Option()] = "circular",
-    preset: Annotated[str, typer.Option(help="How the world is read: paper-text or "
-                                             "authors-code.")] = "paper-text",
+    preset: Annotated[
+        str, typer.Option(help="How the world is read: paper-text or authors-code.")
+    ] = "paper-text",
     swarm_size: Annotated[int, typer.Option(min=1)] = 20,
     reps: Annotated[int, typer.Option(min=1)] = 3,
     trial_s: Annotated[float, typer.Option()] = 600.0,
     seed: Annotated[int, typer.Option()] = 0,
-    profile: Annotated[str, typer.Option("--profile", "-p",
-                                         help="Store profile for best:/run: sources.")]
-    = "default",
+    profile: Annotated[
+        str, typer.Option("--profile", "-p", help="Store profile for best:/run: sources.")
+    ] = "default",
     results: Annotated[Path, typer.Option(help="The results store.")] = Path("results"),
 ) -> None:
     """Retest a controller: fitness of `reps` fresh trials in an arena."""
@@ -82,21 +104,25 @@ def simulate(
     genome, ctrl = checks.load(source, controller, profile, results)
     started = time.perf_counter()
     fit = trial_fitness(ctrl, genome[None, :], world, seed, swarm_size, reps)[0]
-    typer.echo(f"{ctrl.kind} in {arena} ({preset}), {swarm_size} robots, {reps} trials "
-               f"({time.perf_counter() - started:.1f} s)")
+    typer.echo(
+        f"{ctrl.kind} in {arena} ({preset}), {swarm_size} robots, {reps} trials "
+        f"({time.perf_counter() - started:.1f} s)"
+    )
     typer.echo("fitness: " + " ".join(f"{f:.4f}" for f in fit))
-    typer.echo(f"mean {np.mean(fit):.4f}  std {np.std(fit, ddof=1) if reps > 1 else 0:.4f}"
-               f"  median {np.median(fit):.4f}")
+    typer.echo(
+        f"mean {np.mean(fit):.4f}  std {np.std(fit, ddof=1) if reps > 1 else 0:.4f}"
+        f"  median {np.median(fit):.4f}"
+    )
 
 
 @app.command(epilog="Example: hebbx bench --steps 300")
 def bench(
     steps: Annotated[int, typer.Option(min=10, help="Steps per measurement.")] = 600,
     threads: Annotated[int | None, typer.Option(help="Numba threads (default: all).")] = None,
-    json_out: Annotated[Path | None, typer.Option("--json", help="Also write figures here.")]
-    = None,
-    generation: Annotated[bool, typer.Option(help="Also time one full paper generation.")]
-    = True,
+    json_out: Annotated[
+        Path | None, typer.Option("--json", help="Also write figures here.")
+    ] = None,
+    generation: Annotated[bool, typer.Option(help="Also time one full paper generation.")] = True,
 ) -> None:
     """Measure simulator speed: robot-steps/s for the evolution batch (90 worlds x 20 robots,
     Hebbian, noise and faults on), one world of 20, 100 and 1000 robots, and one generation."""

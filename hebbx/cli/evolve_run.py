@@ -16,14 +16,27 @@ from hebbx.tasks import JobContext
 from hebbx.tasks.evolve_task import evolve_task
 
 
-def run_evolve(controller: str, options: dict, generations: int, population: int,
-               swarm_size: int, repeats: int, arena: str, trial_s: float, seed: int,
-               out: Path) -> Path:
+def run_evolve(
+    controller: str,
+    options: dict,
+    generations: int,
+    population: int,
+    swarm_size: int,
+    repeats: int,
+    arena: str,
+    trial_s: float,
+    seed: int,
+    out: Path,
+) -> Path:
     config = {
         "controller": {"kind": controller, **options},
         "world": {"arena": arena, "trial_s": trial_s},
-        "swarm_size": swarm_size, "repeats": repeats, "population": population,
-        "generations": generations, "sigma0": 1.0, "seed": seed,
+        "swarm_size": swarm_size,
+        "repeats": repeats,
+        "population": population,
+        "generations": generations,
+        "sigma0": 1.0,
+        "seed": seed,
     }
     # Validate everything before any work or any file.
     from hebbx.tasks.evolve_task import cma_config
@@ -43,15 +56,20 @@ def run_evolve(controller: str, options: dict, generations: int, population: int
     pin_blas(1)  # pycma's eigendecompositions vary with the BLAS thread count; as `hebbx run`
     started = time.perf_counter()
     with _progress(generations) as report:
-        ctx = JobContext(checkpoint_dir=run_dir / "checkpoint", report=report,
-                         note=lambda text: typer.echo(f"warning: {text}", err=True))
+        ctx = JobContext(
+            checkpoint_dir=run_dir / "checkpoint",
+            report=report,
+            note=lambda text: typer.echo(f"warning: {text}", err=True),
+        )
         tables = evolve_task(config, np.random.SeedSequence(seed), ctx)
     table = tables["generations"]
     meta = {CONFIG_KEY: json.dumps(config, sort_keys=True).encode()}
     write_parquet_atomic(target, table.replace_schema_metadata(meta))
     best = table.column("best_so_far").to_pylist()[-1]
-    typer.echo(f"{controller}: best fitness {best:.4f} after {generations} generations "
-               f"({time.perf_counter() - started:.1f} s) -> {target}")
+    typer.echo(
+        f"{controller}: best fitness {best:.4f} after {generations} generations "
+        f"({time.perf_counter() - started:.1f} s) -> {target}"
+    )
     return target
 
 
@@ -72,8 +90,13 @@ class _progress:
                 TimeRemainingColumn,
             )
 
-            self.bar = Progress(TextColumn("generation"), MofNCompleteColumn(), BarColumn(),
-                                TextColumn("best {task.fields[best]}"), TimeRemainingColumn())
+            self.bar = Progress(
+                TextColumn("generation"),
+                MofNCompleteColumn(),
+                BarColumn(),
+                TextColumn("best {task.fields[best]}"),
+                TimeRemainingColumn(),
+            )
             self.bar.__enter__()
             self.task = self.bar.add_task("evolve", total=self.total, best="-")
         return self.report
@@ -82,11 +105,13 @@ class _progress:
         if "generation" not in message:
             return
         if self.tty:
-            self.bar.update(self.task, completed=message["generation"],
-                            best=f"{message['best']:.4f}")
+            self.bar.update(
+                self.task, completed=message["generation"], best=f"{message['best']:.4f}"
+            )
         else:
-            typer.echo(f"generation {message['generation']}/{self.total} "
-                       f"best {message['best']:.4f}")
+            typer.echo(
+                f"generation {message['generation']}/{self.total} best {message['best']:.4f}"
+            )
 
     def __exit__(self, *exc) -> None:
         if self.tty:

@@ -20,20 +20,27 @@ app.add_typer(figures_app, name="figures")
 
 OUT_HELP = "Folder for the PNG and PDF files."
 DEFAULT_FIG_DIR = Path("results/figures")
-SourceArg = Annotated[str, typer.Argument(
-    help="A stored best or run (best:EXPERIMENT/LABEL, run:EXPERIMENT/LABEL/RUN), a run "
-         "folder or generations.parquet (best genome), or a .json/.npy genome file.")]
-ControllerOpt = Annotated[str | None, typer.Option(
-    help="Controller kind; read from the run's metadata when omitted.")]
+SourceArg = Annotated[
+    str,
+    typer.Argument(
+        help="A stored best or run (best:EXPERIMENT/LABEL, run:EXPERIMENT/LABEL/RUN), a run "
+        "folder or generations.parquet (best genome), or a .json/.npy genome file."
+    ),
+]
+ControllerOpt = Annotated[
+    str | None, typer.Option(help="Controller kind; read from the run's metadata when omitted.")
+]
 
 
-ProfileOpt = Annotated[str, typer.Option("--profile", "-p",
-                                          help="Store profile for best:/run: sources.")]
+ProfileOpt = Annotated[
+    str, typer.Option("--profile", "-p", help="Store profile for best:/run: sources.")
+]
 ResultsOpt = Annotated[Path, typer.Option(help="The results store for best:/run: sources.")]
 
 
-def _load(source: str, controller: str | None, profile: str = "default",
-          results: Path = Path("results")):
+def _load(
+    source: str, controller: str | None, profile: str = "default", results: Path = Path("results")
+):
     return checks.load(source, controller, profile, results)
 
 
@@ -63,22 +70,32 @@ def maps(out: Annotated[Path, typer.Option(help=OUT_HELP)] = DEFAULT_FIG_DIR) ->
     _written(plot_light_maps(out))
 
 
-@figures_app.command(epilog="Example: hebbx figures trajectories results/adhoc/evolve/"
-                            "hebbian-circular-s0 --arena circular --arena dynamic")
+@figures_app.command(
+    epilog="Example: hebbx figures trajectories results/adhoc/evolve/"
+    "hebbian-circular-s0 --arena circular --arena dynamic"
+)
 def trajectories(
-    sources: Annotated[list[str], typer.Argument(
-        help="One or more run folders / genome files (one row of panels each).")],
-    arena: Annotated[list[str] | None, typer.Option(
-        help="Arena preset (repeat for several): circular, linear, bimodal, rosenbrock, "
-             "dynamic, reality_gap.")] = None,
+    sources: Annotated[
+        list[str],
+        typer.Argument(help="One or more run folders / genome files (one row of panels each)."),
+    ],
+    arena: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="Arena preset (repeat for several): circular, linear, bimodal, rosenbrock, "
+            "dynamic, reality_gap."
+        ),
+    ] = None,
     controller: ControllerOpt = None,
     profile: ProfileOpt = "default",
     results: ResultsOpt = Path("results"),
     swarm_size: Annotated[int, typer.Option(min=1)] = 20,
     seed: Annotated[int, typer.Option()] = 0,
     trial_s: Annotated[float, typer.Option(help="Trial length in seconds.")] = 600.0,
-    switch_s: Annotated[float | None, typer.Option(
-        help="Dynamic arena: time of the light switch (default: the preset's 300 s).")] = None,
+    switch_s: Annotated[
+        float | None,
+        typer.Option(help="Dynamic arena: time of the light switch (default: the preset's 300 s)."),
+    ] = None,
     every_s: Annotated[float, typer.Option(help="Seconds between path points.")] = 1.0,
     out: Annotated[Path, typer.Option(help=OUT_HELP)] = DEFAULT_FIG_DIR,
     name: Annotated[str, typer.Option(help="File name without extension.")] = "trajectories",
@@ -100,30 +117,34 @@ def trajectories(
             cfg = _world(a, trial_s, switch_s if a == "dynamic" else None)
             every = _steps_per(every_s, cfg.dt)
             _, rec = record_trial(ctrl, genome, cfg, seed, swarm_size, every)
-            row.append(Trajectory(f"{method_label(ctrl.kind)}, {a}", rec["pos"][0],
-                                  rec["step"] * cfg.dt, cfg))
+            row.append(
+                Trajectory(
+                    f"{method_label(ctrl.kind)}, {a}", rec["pos"][0], rec["step"] * cfg.dt, cfg
+                )
+            )
         rows.append(row)
     _written(plot_trajectories(rows, out, name))
 
 
-@figures_app.command(epilog="Example: hebbx figures dynamics results/adhoc/evolve/"
-                            "hebbian-circular-s0")
+@figures_app.command(
+    epilog="Example: hebbx figures dynamics results/adhoc/evolve/hebbian-circular-s0"
+)
 def dynamics(
     source: SourceArg,
     controller: ControllerOpt = None,
     profile: ProfileOpt = "default",
     results: ResultsOpt = Path("results"),
     swarm_size: Annotated[int, typer.Option(min=1)] = 20,
-    seed: Annotated[int, typer.Option(help="One seed for both trials: identical until the "
-                                           "switch.")] = 0,
+    seed: Annotated[
+        int, typer.Option(help="One seed for both trials: identical until the switch.")
+    ] = 0,
     trial_s: Annotated[float, typer.Option(help="Trial length in seconds.")] = 600.0,
-    switch_s: Annotated[float, typer.Option(help="Light switch time (dynamic trial).")]
-    = 300.0,
-    normalise: Annotated[bool, typer.Option(help="Plot c(tau)/c(0) instead of raw c(tau).")]
-    = False,
+    switch_s: Annotated[float, typer.Option(help="Light switch time (dynamic trial).")] = 300.0,
+    normalise: Annotated[
+        bool, typer.Option(help="Plot c(tau)/c(0) instead of raw c(tau).")
+    ] = False,
     out: Annotated[Path, typer.Option(help=OUT_HELP)] = DEFAULT_FIG_DIR,
-    name: Annotated[str, typer.Option(help="File name without extension.")]
-    = "weight_dynamics",
+    name: Annotated[str, typer.Option(help="File name without extension.")] = "weight_dynamics",
 ) -> None:
     """Weight dynamics of a Hebbian controller, static vs dynamic light.
 
@@ -134,19 +155,26 @@ def dynamics(
 
     genome, ctrl = _load(source, controller, profile, results)
     if not ctrl.plastic:
-        checks.fail(f"error: {source}: weight dynamics need a plastic (Hebbian) controller, "
-                    f"got {ctrl.kind!r}")
+        checks.fail(
+            f"error: {source}: weight dynamics need a plastic (Hebbian) controller, "
+            f"got {ctrl.kind!r}"
+        )
     if not 0 < switch_s < trial_s:
-        checks.fail(f"error: --switch-s: must lie inside the trial (0, {trial_s:g}), "
-                    f"got {switch_s:g}")
+        checks.fail(
+            f"error: --switch-s: must lie inside the trial (0, {trial_s:g}), got {switch_s:g}"
+        )
     trials = []
     for arena, switch in (("circular", None), ("dynamic", switch_s)):
         cfg = _world(arena, trial_s, switch)
-        state, rec = record_trial(ctrl, genome, cfg, seed, swarm_size,
-                                  _steps_per(1.0, cfg.dt), weights=True)
+        state, rec = record_trial(
+            ctrl, genome, cfg, seed, swarm_size, _steps_per(1.0, cfg.dt), weights=True
+        )
         trials.append(trial_from_records(rec, cfg.dt, state.weights[0].T, state.t))
-    _written(plot_weight_dynamics(trials[0], trials[1], switch_s, out, name,
-                                  normalise_autocorrelation=normalise))
+    _written(
+        plot_weight_dynamics(
+            trials[0], trials[1], switch_s, out, name, normalise_autocorrelation=normalise
+        )
+    )
 
 
 def _run_label(meta: dict, path: Path) -> str:
@@ -159,14 +187,18 @@ def _run_label(meta: dict, path: Path) -> str:
 
 @figures_app.command(epilog="Example: hebbx figures curves results/adhoc/evolve/*-circular-s*")
 def curves(
-    runs: Annotated[list[Path], typer.Argument(
-        help="Run folders or generations.parquet files; runs of the same controller are "
-             "pooled into one curve.")],
-    value: Annotated[str, typer.Option(help="Column to plot (best, median, mean, "
-                                            "best_so_far).")] = "best",
+    runs: Annotated[
+        list[Path],
+        typer.Argument(
+            help="Run folders or generations.parquet files; runs of the same controller are "
+            "pooled into one curve."
+        ),
+    ],
+    value: Annotated[
+        str, typer.Option(help="Column to plot (best, median, mean, best_so_far).")
+    ] = "best",
     out: Annotated[Path, typer.Option(help=OUT_HELP)] = DEFAULT_FIG_DIR,
-    name: Annotated[str, typer.Option(help="File name without extension.")]
-    = "learning_curves",
+    name: Annotated[str, typer.Option(help="File name without extension.")] = "learning_curves",
 ) -> None:
     """Learning curves over generations from stored `hebbx evolve` runs.
 
@@ -190,14 +222,23 @@ def curves(
             checks.fail(f"error: {path}: {exc}")
         method = _run_label(meta, path)
         counts[method] = counts.get(method, 0) + 1
-        parts.append(pa.table({
-            "method": [method] * table.num_rows, "run": [f"{method}#{counts[method]}"]
-            * table.num_rows, "generation": table.column("generation"), value: column}))
+        parts.append(
+            pa.table(
+                {
+                    "method": [method] * table.num_rows,
+                    "run": [f"{method}#{counts[method]}"] * table.num_rows,
+                    "generation": table.column("generation"),
+                    value: column,
+                }
+            )
+        )
     _written(plot_learning_curves(pa.concat_tables(parts), out, name, value=value))
 
 
-@app.command(epilog="Example: hebbx replay results/adhoc/evolve/hebbian-circular-s0 "
-                    "--arena dynamic --out trial.gif")
+@app.command(
+    epilog="Example: hebbx replay results/adhoc/evolve/hebbian-circular-s0 "
+    "--arena dynamic --out trial.gif"
+)
 def replay(
     source: SourceArg,
     arena: Annotated[str, typer.Option(help="Arena preset.")] = "circular",
@@ -207,8 +248,10 @@ def replay(
     swarm_size: Annotated[int, typer.Option(min=1)] = 20,
     seed: Annotated[int, typer.Option()] = 0,
     trial_s: Annotated[float, typer.Option(help="Trial length in seconds.")] = 600.0,
-    switch_s: Annotated[float | None, typer.Option(
-        help="Dynamic arena: time of the light switch (default: the preset's 300 s).")] = None,
+    switch_s: Annotated[
+        float | None,
+        typer.Option(help="Dynamic arena: time of the light switch (default: the preset's 300 s)."),
+    ] = None,
     every: Annotated[int, typer.Option(min=1, help="Control steps per frame.")] = 30,
     fps: Annotated[int, typer.Option(min=1, help="Frames per second of the GIF.")] = 15,
     out: Annotated[Path, typer.Option(help="GIF file to write.")] = Path("trial.gif"),
@@ -224,6 +267,8 @@ def replay(
     cfg = _world(arena, trial_s, switch_s if arena == "dynamic" else None)
     genome, ctrl = _load(source, controller, profile, results)
     state, rec = record_trial(ctrl, genome, cfg, seed, swarm_size, every)
-    title = (f"{method_label(ctrl.kind)}, {arena}, {swarm_size} robots, seed {seed}\n"
-             f"fitness {state.fitness()[0]:.3f}")
+    title = (
+        f"{method_label(ctrl.kind)}, {arena}, {swarm_size} robots, seed {seed}\n"
+        f"fitness {state.fitness()[0]:.3f}"
+    )
     typer.echo(f"wrote {animate_trial(rec, cfg, out, fps=fps, title=title)}")

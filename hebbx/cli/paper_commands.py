@@ -14,14 +14,19 @@ from hebbx.cli.figure_commands import figures_app
 
 @figures_app.command(epilog="Example: hebbx figures paper --profile ci")
 def paper(
-    profile: Annotated[str, typer.Option("--profile", "-p", help="Store profile to read.")]
-    = "default",
+    profile: Annotated[
+        str, typer.Option("--profile", "-p", help="Store profile to read.")
+    ] = "default",
     results: Annotated[Path, typer.Option(help="The results store.")] = Path("results"),
-    out: Annotated[Path | None, typer.Option(
-        help="Output directory (default: RESULTS/figures/PROFILE).")] = None,
-    trial_s: Annotated[float | None, typer.Option(
-        help="Length of the re-simulated trials (trajectories, dynamics); default 600 s.")]
-    = None,
+    out: Annotated[
+        Path | None, typer.Option(help="Output directory (default: RESULTS/figures/PROFILE).")
+    ] = None,
+    trial_s: Annotated[
+        float | None,
+        typer.Option(
+            help="Length of the re-simulated trials (trajectories, dynamics); default 600 s."
+        ),
+    ] = None,
 ) -> None:
     """Learning curves, architecture grid, trajectories of the best controllers, weight
     dynamics, light maps, reality-gap bars and MARL curves, from the stored experiments."""
@@ -38,13 +43,17 @@ def paper(
 
 @app.command(epilog="Example: hebbx report --profile paper --readme README.md")
 def report(
-    profile: Annotated[str, typer.Option("--profile", "-p", help="Store profile to read.")]
-    = "paper",
+    profile: Annotated[
+        str, typer.Option("--profile", "-p", help="Store profile to read.")
+    ] = "paper",
     results: Annotated[Path, typer.Option(help="The results store.")] = Path("results"),
-    values: Annotated[Path | None, typer.Option(
-        help="The paper's numbers (default: hebbx/paper_values.toml).")] = None,
-    readme: Annotated[Path | None, typer.Option(
-        help="Rewrite this file's paper-vs-hebbx section (else print it).")] = None,
+    values: Annotated[
+        Path | None, typer.Option(help="The paper's numbers (default: hebbx/paper_values.toml).")
+    ] = None,
+    readme: Annotated[
+        Path | None,
+        typer.Option(help="Rewrite this file's paper-vs-hebbx section (else print it)."),
+    ] = None,
 ) -> None:
     """The paper's swarm tables beside hebbx's numbers from the store, for the README."""
     checks.stored_profile(results, profile)  # else a table of dashes would be written
@@ -66,13 +75,14 @@ def report(
 
 @app.command(epilog="Example: hebbx study --profile paper --results results/published")
 def study(
-    experiment: Annotated[str, typer.Argument(help="The study's retest experiment.")]
-    = "reproduction_retest",
-    profile: Annotated[str, typer.Option("--profile", "-p", help="Store profile to read.")]
-    = "paper",
+    experiment: Annotated[
+        str, typer.Argument(help="The study's retest experiment.")
+    ] = "reproduction_retest",
+    profile: Annotated[
+        str, typer.Option("--profile", "-p", help="Store profile to read.")
+    ] = "paper",
     results: Annotated[Path, typer.Option(help="The results store.")] = Path("results"),
-    reference: Annotated[str, typer.Option(help="The arm the others are tested against.")]
-    = "text",
+    reference: Annotated[str, typer.Option(help="The arm the others are tested against.")] = "text",
 ) -> None:
     """The reproduction study per arm: F(20), F(100), F(100)/F(20) and blind - sighted at 100
     robots, each run's best controller as the unit, tested against the reference arm."""

@@ -19,9 +19,16 @@ from hebbx.cli import checks
 from hebbx.cli.app import app
 
 RESULTS_HELP = "The results store (a directory)."
-ProfileOpt = Annotated[str, typer.Option("--profile", "-p", help="Profile to use: a "
-                                         "[profiles.NAME] table of the spec, or 'default' "
-                                         "for the spec as written.")]
+ProfileOpt = Annotated[
+    str,
+    typer.Option(
+        "--profile",
+        "-p",
+        help="Profile to use: a "
+        "[profiles.NAME] table of the spec, or 'default' "
+        "for the spec as written.",
+    ),
+]
 ResultsOpt = Annotated[Path, typer.Option("--results", help=RESULTS_HELP)]
 
 
@@ -67,10 +74,12 @@ def plan(
     specs: Annotated[list[Path], typer.Argument(help="Spec files (or directories of them).")],
     profile: ProfileOpt = "default",
     results: ResultsOpt = Path("results"),
-    workers: Annotated[int | None, typer.Option(help="Workers assumed for the time "
-                                                     "estimate (default: cores).")] = None,
-    all_jobs: Annotated[bool, typer.Option("--all", help="List every job, not only the "
-                                                         "first 40.")] = False,
+    workers: Annotated[
+        int | None, typer.Option(help="Workers assumed for the time estimate (default: cores).")
+    ] = None,
+    all_jobs: Annotated[
+        bool, typer.Option("--all", help="List every job, not only the first 40.")
+    ] = False,
 ) -> None:
     """Show the jobs of each spec, which are stored already, and what the rest will cost.
 
@@ -100,27 +109,40 @@ def plan(
         for col in ("#", "job id", *[a.name for a in the_plan.axes], "status", "cost"):
             table.add_column(col, no_wrap=col == "job id")
         for js in status.jobs if all_jobs else status.jobs[:40]:
-            table.add_row(str(js.job.index), js.job.id or "?", *[lab for _, lab in js.job.point],
-                          _STATUS_TEXT[js.status], f"{js.cost:.3g}")
+            table.add_row(
+                str(js.job.index),
+                js.job.id or "?",
+                *[lab for _, lab in js.job.point],
+                _STATUS_TEXT[js.status],
+                f"{js.cost:.3g}",
+            )
         console.print(table)
         if len(the_plan.jobs) > len(table.rows):
             console.print(f"... {len(the_plan.jobs) - len(table.rows)} more jobs (--all)")
         for message in status.waiting:
             console.print(f"waiting: {message}")
         summary = ", ".join(f"{n} {k}" for k, n in status.counts.items() if n)
-        line = (f"{len(the_plan.jobs)} jobs: {summary}; to run: {status.pending_cost:.3g} "
-                f"{the_plan.cost_unit}")
+        line = (
+            f"{len(the_plan.jobs)} jobs: {summary}; to run: {status.pending_cost:.3g} "
+            f"{the_plan.cost_unit}"
+        )
         estimate = status.estimate(workers or cores())
         if estimate is not None:
-            line += (f", about {_human(estimate[0])} on {estimate[1]} workers (from the wall "
-                     "time of stored jobs)")
+            line += (
+                f", about {_human(estimate[0])} on {estimate[1]} workers (from the wall "
+                "time of stored jobs)"
+            )
         elif status.pending_cost:
             line += " (no stored jobs yet to estimate time from)"
         console.print(line)
 
 
-_STATUS_TEXT = {"stored": "stored", "failed": "failed (will retry)", "pending": "pending",
-                "waiting": "waiting for a reference"}
+_STATUS_TEXT = {
+    "stored": "stored",
+    "failed": "failed (will retry)",
+    "pending": "pending",
+    "waiting": "waiting for a reference",
+}
 
 
 def _human(seconds: float) -> str:
@@ -134,46 +156,88 @@ def _human(seconds: float) -> str:
 # ----------------------------------------------------------------------------- run
 
 
-@app.command(epilog="Example: hebbx run experiments/scalability.toml --profile ci --workers 2"
-                    "\n\nOn a dask cluster: hebbx run SPEC --backend dask --scheduler "
-                    "tcp://host:8786")
+@app.command(
+    epilog="Example: hebbx run experiments/scalability.toml --profile ci --workers 2"
+    "\n\nOn a dask cluster: hebbx run SPEC --backend dask --scheduler "
+    "tcp://host:8786"
+)
 def run(
-    specs: Annotated[list[Path], typer.Argument(help="Spec files (or directories of them). "
-                                                     "The specs of referenced experiments "
-                                                     "(found beside them) run first.")],
+    specs: Annotated[
+        list[Path],
+        typer.Argument(
+            help="Spec files (or directories of them). "
+            "The specs of referenced experiments "
+            "(found beside them) run first."
+        ),
+    ],
     profile: ProfileOpt = "default",
     results: ResultsOpt = Path("results"),
-    workers: Annotated[int | None, typer.Option(
-        "--workers", "-j", min=0, help="Local worker processes (default: cores; 0: run in "
-                                       "this process). With dask and no --scheduler: the "
-                                       "LocalCluster's size.")] = None,
-    backend: Annotated[str, typer.Option(help="process (local workers) or dask.")] = "process",
-    scheduler: Annotated[str | None, typer.Option(help="dask scheduler address, e.g. "
-                                                       "tcp://10.0.0.1:8786.")] = None,
-    fail_fast: Annotated[bool, typer.Option("--fail-fast", help="Stop at the first failed "
-                                                               "job.")] = False,
-    restart: Annotated[bool, typer.Option("--restart", help="Discard the checkpoints of the "
-                                                           "jobs that run.")] = False,
-    threads_per_worker: Annotated[int | None, typer.Option(
-        min=1, help="numba threads per worker (default: cores // workers).")] = None,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress output.")] = False,
-    timeout: Annotated[float | None, typer.Option(
-        "--timeout", help="Stop a job that runs longer than this many seconds and record it "
-                          "as failed (default: the spec's experiment.timeout_s, or none).")
+    workers: Annotated[
+        int | None,
+        typer.Option(
+            "--workers",
+            "-j",
+            min=0,
+            help="Local worker processes (default: cores; 0: run in "
+            "this process). With dask and no --scheduler: the "
+            "LocalCluster's size.",
+        ),
     ] = None,
-    stale_lock_s: Annotated[float, typer.Option(
-        help="Take over a job lock whose holder (a stopped or frozen runner) has shown no "
-             "sign of life for this many seconds.")] = 120.0,
-    verify: Annotated[bool, typer.Option(
-        "--verify", help="Read every stored table page (checksums) first; damaged files are "
-                         "moved aside and their jobs rerun.")] = False,
-    ready: Annotated[bool, typer.Option(
-        "--ready", help="Run only the jobs whose references resolve now (e.g. the retests of "
-                        "the evolution runs that have finished); the others wait.")] = False,
-    compact_every: Annotated[int, typer.Option(
-        min=0, help="Compact the stored jobs' per-job files into a few part files whenever "
-                    "this many are loose, during the run and at its end (0: never; see "
-                    "`hebbx compact`).")] = 1000,
+    backend: Annotated[str, typer.Option(help="process (local workers) or dask.")] = "process",
+    scheduler: Annotated[
+        str | None, typer.Option(help="dask scheduler address, e.g. tcp://10.0.0.1:8786.")
+    ] = None,
+    fail_fast: Annotated[
+        bool, typer.Option("--fail-fast", help="Stop at the first failed job.")
+    ] = False,
+    restart: Annotated[
+        bool, typer.Option("--restart", help="Discard the checkpoints of the jobs that run.")
+    ] = False,
+    threads_per_worker: Annotated[
+        int | None,
+        typer.Option(min=1, help="numba threads per worker (default: cores // workers)."),
+    ] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress output.")] = False,
+    timeout: Annotated[
+        float | None,
+        typer.Option(
+            "--timeout",
+            help="Stop a job that runs longer than this many seconds and record it "
+            "as failed (default: the spec's experiment.timeout_s, or none).",
+        ),
+    ] = None,
+    stale_lock_s: Annotated[
+        float,
+        typer.Option(
+            help="Take over a job lock whose holder (a stopped or frozen runner) has shown no "
+            "sign of life for this many seconds."
+        ),
+    ] = 120.0,
+    verify: Annotated[
+        bool,
+        typer.Option(
+            "--verify",
+            help="Read every stored table page (checksums) first; damaged files are "
+            "moved aside and their jobs rerun.",
+        ),
+    ] = False,
+    ready: Annotated[
+        bool,
+        typer.Option(
+            "--ready",
+            help="Run only the jobs whose references resolve now (e.g. the retests of "
+            "the evolution runs that have finished); the others wait.",
+        ),
+    ] = False,
+    compact_every: Annotated[
+        int,
+        typer.Option(
+            min=0,
+            help="Compact the stored jobs' per-job files into a few part files whenever "
+            "this many are loose, during the run and at its end (0: never; see "
+            "`hebbx compact`).",
+        ),
+    ] = 1000,
 ) -> None:
     """Run every job of the specs that is not stored yet, and store the results.
 
@@ -193,20 +257,36 @@ def run(
     if timeout is not None and not 0 < timeout < float("inf"):
         _fail(f"--timeout: must be a positive number of seconds, not {timeout}")
     if not 3 <= stale_lock_s < float("inf"):
-        _fail(f"--stale-lock-s: must be at least 3 s (locks are touched every second), "
-              f"not {stale_lock_s}")
+        _fail(
+            f"--stale-lock-s: must be at least 3 s (locks are touched every second), "
+            f"not {stale_lock_s}"
+        )
     _check_results_dir(results)
     loaded = _load_specs(specs, profile, follow=True)
-    options = RunOptions(workers=workers, backend=backend, scheduler=scheduler,  # type: ignore[arg-type]
-                         fail_fast=fail_fast, restart=restart,
-                         threads_per_worker=threads_per_worker, timeout_s=timeout,
-                         lock_stale_s=stale_lock_s, verify=verify,
-                         compact_every=compact_every)
+    options = RunOptions(
+        workers=workers,
+        backend=backend,
+        scheduler=scheduler,  # type: ignore[arg-type]
+        fail_fast=fail_fast,
+        restart=restart,
+        threads_per_worker=threads_per_worker,
+        timeout_s=timeout,
+        lock_stale_s=stale_lock_s,
+        verify=verify,
+        compact_every=compact_every,
+    )
     summaries: list = []
     try:
         with _sigterm_as_interrupt():
-            for summary in run_specs(loaded, profile, Store(results), options,
-                                     make_progress(quiet), ready=ready, note=typer.echo):
+            for summary in run_specs(
+                loaded,
+                profile,
+                Store(results),
+                options,
+                make_progress(quiet),
+                ready=ready,
+                note=typer.echo,
+            ):
                 summaries.append(summary)
     except KeyboardInterrupt:  # between jobs (while planning): nothing is half-done
         _report(summaries)
@@ -226,22 +306,24 @@ def _report(summaries: list) -> None:
         for name, error in s.failures:
             typer.echo(f"failed: {s.experiment}[{s.profile}] {name}: {error}", err=True)
         if s.failures:
-            typer.echo(f"  tracebacks: hebbx ls {s.experiment} --profile {s.profile} --errors",
-                       err=True)
+            typer.echo(
+                f"  tracebacks: hebbx ls {s.experiment} --profile {s.profile} --errors", err=True
+            )
 
 
 # ----------------------------------------------------------------------------- ls
 
 
-@app.command(name="ls", epilog="Example: hebbx ls   |   hebbx ls evolution --profile ci "
-                               "--errors")
+@app.command(name="ls", epilog="Example: hebbx ls   |   hebbx ls evolution --profile ci --errors")
 def ls(
     experiment: Annotated[str | None, typer.Argument(help="Show this experiment's jobs.")] = None,
-    profile: Annotated[str | None, typer.Option("--profile", "-p", help="Only this profile.")
-                       ] = None,
+    profile: Annotated[
+        str | None, typer.Option("--profile", "-p", help="Only this profile.")
+    ] = None,
     results: ResultsOpt = Path("results"),
-    errors: Annotated[bool, typer.Option("--errors", help="Print the tracebacks of failed "
-                                                         "jobs.")] = False,
+    errors: Annotated[
+        bool, typer.Option("--errors", help="Print the tracebacks of failed jobs.")
+    ] = False,
 ) -> None:
     """List experiments (jobs stored, failed, running, pending) or one experiment's jobs."""
     from rich.console import Console
@@ -252,23 +334,46 @@ def ls(
     _check_results_dir(results)
     store = Store(results)
     console = Console()
-    pairs = [(e, p) for e, p in store.experiments()
-             if (experiment is None or e == experiment) and (profile is None or p == profile)]
+    pairs = [
+        (e, p)
+        for e, p in store.experiments()
+        if (experiment is None or e == experiment) and (profile is None or p == profile)
+    ]
     if experiment is not None and not pairs:
-        _fail(f"{results}: {experiment}: no such experiment"
-              + (f" in profile {profile!r}" if profile else ""))
+        _fail(
+            f"{results}: {experiment}: no such experiment"
+            + (f" in profile {profile!r}" if profile else "")
+        )
     if experiment is None:
         table = Table(title=f"experiments in {results}")
-        for col in ("experiment", "profile", "kind", "jobs", "stored", "failed", "running",
-                    "pending", "unplanned"):
+        for col in (
+            "experiment",
+            "profile",
+            "kind",
+            "jobs",
+            "stored",
+            "failed",
+            "running",
+            "pending",
+            "unplanned",
+        ):
             table.add_column(col)
         for exp, prof in pairs:
             counts = _counts(store, exp, prof)
-            table.add_row(exp, prof, counts["kind"], *(str(counts[k]) for k in
-                          ("jobs", "stored", "failed", "running", "pending", "unplanned")))
+            table.add_row(
+                exp,
+                prof,
+                counts["kind"],
+                *(
+                    str(counts[k])
+                    for k in ("jobs", "stored", "failed", "running", "pending", "unplanned")
+                ),
+            )
         console.print(table)
-        console.print("unplanned: stored jobs of an earlier version of the spec, left out of "
-                      "stats and exports")
+        console.print(
+            "unplanned: stored jobs of an earlier version of the spec, left out of "
+            "stats and exports"
+        )
     for exp, prof in pairs if experiment is not None else []:
         manifest = store.read_plan(exp, prof) or {"jobs": [], "axes": []}
         records = store.records(exp, prof)
@@ -276,16 +381,34 @@ def ls(
         running = store.running(exp, prof)
         status_of, attempt, wall = (records.column(c) for c in ("status", "attempt", "wall_s"))
         table = Table(title=f"{exp} [{prof}]")
-        for col in ("#", "job id", *[a["name"] for a in manifest["axes"]], "status",
-                    "attempt", "wall s"):
+        for col in (
+            "#",
+            "job id",
+            *[a["name"] for a in manifest["axes"]],
+            "status",
+            "attempt",
+            "wall s",
+        ):
             table.add_column(col, no_wrap=col == "job id")
         for job in manifest["jobs"]:
             known = job["id"] in records
-            status = ("running" if job["id"] in running else "stored" if job["id"] in done
-                      else status_of[job["id"]] if known else "pending")
-            table.add_row(str(job["index"]), job["id"], *job["point"].values(), status,
-                          str(attempt[job["id"]]) if known else "",
-                          f"{wall[job['id']]:.1f}" if known and wall[job["id"]] else "")
+            status = (
+                "running"
+                if job["id"] in running
+                else "stored"
+                if job["id"] in done
+                else status_of[job["id"]]
+                if known
+                else "pending"
+            )
+            table.add_row(
+                str(job["index"]),
+                job["id"],
+                *job["point"].values(),
+                status,
+                str(attempt[job["id"]]) if known else "",
+                f"{wall[job['id']]:.1f}" if known and wall[job["id"]] else "",
+            )
         console.print(table)
         if errors:
             for job in manifest["jobs"]:
@@ -305,10 +428,15 @@ def _counts(store, exp: str, prof: str) -> dict[str, Any]:
     stored = sum(i in done for i in ids)
     failed = sum(i in records and i not in done and i not in running for i in ids)
     run_now = sum(i in running for i in ids)
-    return {"kind": manifest.get("kind", "?"), "jobs": len(ids), "stored": stored,
-            "failed": failed, "running": run_now,
-            "pending": len(ids) - stored - failed - run_now,
-            "unplanned": len(set(done) - set(ids))}
+    return {
+        "kind": manifest.get("kind", "?"),
+        "jobs": len(ids),
+        "stored": stored,
+        "failed": failed,
+        "running": run_now,
+        "pending": len(ids) - stored - failed - run_now,
+        "unplanned": len(set(done) - set(ids)),
+    }
 
 
 def _warn(store) -> None:
@@ -322,8 +450,9 @@ def _warn(store) -> None:
 @app.command(epilog="Example: hebbx compact   |   hebbx compact evolution --profile ci")
 def compact(
     experiment: Annotated[str | None, typer.Argument(help="Only this experiment.")] = None,
-    profile: Annotated[str | None, typer.Option("--profile", "-p", help="Only this profile.")
-                       ] = None,
+    profile: Annotated[
+        str | None, typer.Option("--profile", "-p", help="Only this profile.")
+    ] = None,
     results: ResultsOpt = Path("results"),
 ) -> None:
     """Move stored jobs' per-job files into a few part files per table.
@@ -336,11 +465,16 @@ def compact(
 
     _check_results_dir(results)
     store = Store(results)
-    pairs = [(e, p) for e, p in store.experiments()
-             if (experiment is None or e == experiment) and (profile is None or p == profile)]
+    pairs = [
+        (e, p)
+        for e, p in store.experiments()
+        if (experiment is None or e == experiment) and (profile is None or p == profile)
+    ]
     if experiment is not None and not pairs:
-        _fail(f"{results}: {experiment}: no such experiment"
-              + (f" in profile {profile!r}" if profile else ""))
+        _fail(
+            f"{results}: {experiment}: no such experiment"
+            + (f" in profile {profile!r}" if profile else "")
+        )
     for exp, prof in pairs:
         try:
             result = store.compact(exp, prof)
@@ -350,8 +484,7 @@ def compact(
         if result is None:
             typer.echo(f"{exp}[{prof}]: another process is compacting it; skipped")
         elif result.jobs:
-            typer.echo(f"{exp}[{prof}]: {result.jobs} jobs moved into "
-                       f"{', '.join(result.parts)}")
+            typer.echo(f"{exp}[{prof}]: {result.jobs} jobs moved into {', '.join(result.parts)}")
         else:
             typer.echo(f"{exp}[{prof}]: nothing to compact")
     _warn(store)
@@ -360,19 +493,20 @@ def compact(
 # ----------------------------------------------------------------------------- export
 
 
-@app.command(epilog="Example: hebbx export scalability --profile ci --format csv "
-                    "--out exports/")
+@app.command(epilog="Example: hebbx export scalability --profile ci --format csv --out exports/")
 def export(
     experiment: Annotated[str, typer.Argument(help="Experiment name.")],
     profile: ProfileOpt = "default",
     results: ResultsOpt = Path("results"),
     format: Annotated[str, typer.Option("--format", "-f", help="csv or parquet.")] = "csv",
-    table: Annotated[list[str] | None, typer.Option("--table", "-t", help="Only these tables "
-                                                    "(repeat; default: all + metadata).")
-                     ] = None,
-    out: Annotated[Path | None, typer.Option(help="Output directory (default: "
-                                                  "RESULTS/exports/EXPERIMENT/PROFILE).")
-                   ] = None,
+    table: Annotated[
+        list[str] | None,
+        typer.Option("--table", "-t", help="Only these tables (repeat; default: all + metadata)."),
+    ] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option(help="Output directory (default: RESULTS/exports/EXPERIMENT/PROFILE)."),
+    ] = None,
 ) -> None:
     """Write an experiment's stored tables as one file per table (only committed jobs).
 
@@ -392,8 +526,9 @@ def export(
     have = [*store.table_names(experiment, profile), "metadata"]
     for name in table or []:
         if name not in have:  # also keeps names like ../../x from leaving the store
-            _fail(f"--table: {experiment}[{profile}] has no table {name!r} "
-                  f"(have: {', '.join(have)})")
+            _fail(
+                f"--table: {experiment}[{profile}] has no table {name!r} (have: {', '.join(have)})"
+            )
     names = table or have
     target = out or results / "exports" / experiment / profile
     target.mkdir(parents=True, exist_ok=True)
@@ -407,10 +542,15 @@ def export(
             write_parquet_atomic(path, data)
         else:
             for i, field in enumerate(data.schema):
-                if pa.types.is_list(field.type) or pa.types.is_large_list(field.type) \
-                        or pa.types.is_struct(field.type):
-                    text = pa.array([None if v is None else json.dumps(v)
-                                     for v in data.column(i).to_pylist()], pa.string())
+                if (
+                    pa.types.is_list(field.type)
+                    or pa.types.is_large_list(field.type)
+                    or pa.types.is_struct(field.type)
+                ):
+                    text = pa.array(
+                        [None if v is None else json.dumps(v) for v in data.column(i).to_pylist()],
+                        pa.string(),
+                    )
                     data = data.set_column(i, field.name, text)
             pacsv.write_csv(data, path)
         typer.echo(f"{path}: {data.num_rows} rows")
@@ -430,19 +570,25 @@ def _analyses(targets: Sequence[str], profile: str, store, only: str | None = No
         _fail(str(exc))
 
 
-@app.command(epilog="Example: hebbx stats experiments/scalability.toml --profile ci   |   "
-                    "hebbx stats scalability -p ci --details")
+@app.command(
+    epilog="Example: hebbx stats experiments/scalability.toml --profile ci   |   "
+    "hebbx stats scalability -p ci --details"
+)
 def stats(
-    target: Annotated[str, typer.Argument(help="A spec file, or the name of a stored "
-                                               "experiment.")],
+    target: Annotated[str, typer.Argument(help="A spec file, or the name of a stored experiment.")],
     profile: ProfileOpt = "default",
     results: ResultsOpt = Path("results"),
-    analysis: Annotated[str | None, typer.Option(help="Only the analysis with this name.")
-                        ] = None,
-    details: Annotated[bool, typer.Option("--details", help="Also every cell's n, mean, std "
-                                                           "and CI, and every test: Student "
-                                                           "and Welch, corrected p, Hedges "
-                                                           "g.")] = False,
+    analysis: Annotated[str | None, typer.Option(help="Only the analysis with this name.")] = None,
+    details: Annotated[
+        bool,
+        typer.Option(
+            "--details",
+            help="Also every cell's n, mean, std "
+            "and CI, and every test: Student "
+            "and Welch, corrected p, Hedges "
+            "g.",
+        ),
+    ] = False,
 ) -> None:
     """Print an experiment's analysis tables in the terminal.
 
@@ -470,16 +616,20 @@ def stats(
     _warn(store)
 
 
-@app.command(epilog="Example: hebbx tables --profile ci   (every stored experiment)   |   "
-                    "hebbx tables experiments/scalability.toml -p ci")
+@app.command(
+    epilog="Example: hebbx tables --profile ci   (every stored experiment)   |   "
+    "hebbx tables experiments/scalability.toml -p ci"
+)
 def tables(
-    targets: Annotated[list[str] | None, typer.Argument(help="Spec files or experiment "
-                                                             "names (default: all stored).")
-                       ] = None,
+    targets: Annotated[
+        list[str] | None,
+        typer.Argument(help="Spec files or experiment names (default: all stored)."),
+    ] = None,
     profile: ProfileOpt = "default",
     results: ResultsOpt = Path("results"),
-    out: Annotated[Path | None, typer.Option(help="Output directory (default: "
-                                                  "RESULTS/tables/PROFILE).")] = None,
+    out: Annotated[
+        Path | None, typer.Option(help="Output directory (default: RESULTS/tables/PROFILE).")
+    ] = None,
 ) -> None:
     """Write the analysis tables as Markdown and LaTeX files.
 

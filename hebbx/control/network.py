@@ -18,8 +18,12 @@ from hebbx._jit import jit
 
 # Activation of a layer (codes travel to the kernel as an int array, one per layer).
 TANH, SOFTPLUS, SIGMOID, SIGMOID_SIGNED = 0, 1, 2, 3
-ACTIVATIONS = {"tanh": TANH, "softplus": SOFTPLUS, "sigmoid": SIGMOID,
-               "sigmoid_signed": SIGMOID_SIGNED}
+ACTIVATIONS = {
+    "tanh": TANH,
+    "softplus": SOFTPLUS,
+    "sigmoid": SIGMOID,
+    "sigmoid_signed": SIGMOID_SIGNED,
+}
 
 
 @jit(inline="always")

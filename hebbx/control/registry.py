@@ -66,28 +66,32 @@ class Controller:
         if len(self.sizes) < 2 or min(self.sizes) < 1:
             raise ValueError(f"sizes: need >= 2 positive layer sizes, got {self.sizes}")
         if self.weight_init == "normal_shared":
-            raise ValueError("weight_init: 'normal_shared' is now weight_init = 'normal' with "
-                             "weight_share = 'trial' (or 'genome', the authors' code)")
+            raise ValueError(
+                "weight_init: 'normal_shared' is now weight_init = 'normal' with "
+                "weight_share = 'trial' (or 'genome', the authors' code)"
+            )
         if self.weight_init not in WEIGHT_INITS:
             raise ValueError(f"weight_init: unknown {self.weight_init!r} (known {WEIGHT_INITS})")
         if self.weight_share not in WEIGHT_SHARES:
-            raise ValueError(f"weight_share: unknown {self.weight_share!r} "
-                             f"(known {WEIGHT_SHARES})")
+            raise ValueError(f"weight_share: unknown {self.weight_share!r} (known {WEIGHT_SHARES})")
         n_layers = len(self.sizes) - 1
         if self.activations is not None:
             if len(self.activations) != n_layers:
-                raise ValueError(f"activations: need one per layer ({n_layers}), "
-                                 f"got {len(self.activations)}")
+                raise ValueError(
+                    f"activations: need one per layer ({n_layers}), got {len(self.activations)}"
+                )
             for name in self.activations:
                 if name not in ACTIVATIONS:
                     raise ValueError(f"activations: unknown {name!r} (known {sorted(ACTIVATIONS)})")
         if not 0 <= self.reservoir_layers < n_layers:
-            raise ValueError(f"reservoir_layers: must be in [0, {n_layers - 1}], "
-                             f"got {self.reservoir_layers}")
+            raise ValueError(
+                f"reservoir_layers: must be in [0, {n_layers - 1}], got {self.reservoir_layers}"
+            )
         if self.plastic and self.reservoir_layers:
             raise ValueError("reservoir_layers: plastic controllers evolve rules, not weights")
         if self.switch_interval_s is not None and not (
-                self.switch_interval_s >= 0 and math.isfinite(self.switch_interval_s)):
+            self.switch_interval_s >= 0 and math.isfinite(self.switch_interval_s)
+        ):
             raise ValueError(f"switch_interval_s: must be >= 0, got {self.switch_interval_s}")
         if any(not 0.0 <= p <= 1.0 for p in self.switch_probs):
             raise ValueError(f"switch_probs: must be in [0, 1], got {self.switch_probs}")
@@ -120,9 +124,14 @@ class Controller:
     @property
     def evolved_index(self) -> np.ndarray:
         """Positions of the genome that evolution changes (all but a reservoir's)."""
-        fixed = sum(a * b for a, b in zip(self.sizes[:self.reservoir_layers],
-                                           self.sizes[1:self.reservoir_layers + 1],
-                                           strict=True))
+        fixed = sum(
+            a * b
+            for a, b in zip(
+                self.sizes[: self.reservoir_layers],
+                self.sizes[1 : self.reservoir_layers + 1],
+                strict=True,
+            )
+        )
         per_set = np.arange(fixed, self.n_weights)
         if self.plastic:
             return np.arange(self.genome_size)
@@ -150,12 +159,17 @@ class Controller:
         """Split one flat weight vector (..., n_weights) into the layers' W[post, pre]."""
         mats, off = [], 0
         for rows, cols in self.layer_shapes():
-            mats.append(flat[..., off:off + rows * cols].reshape(*flat.shape[:-1], rows, cols))
+            mats.append(flat[..., off : off + rows * cols].reshape(*flat.shape[:-1], rows, cols))
             off += rows * cols
         return mats
 
-    def init_robots(self, genome: np.ndarray, n_robots: int, rng: np.random.Generator,
-                    genome_rng: np.random.Generator | None = None):
+    def init_robots(
+        self,
+        genome: np.ndarray,
+        n_robots: int,
+        rng: np.random.Generator,
+        genome_rng: np.random.Generator | None = None,
+    ):
         """Per-robot starting state for one trial of one genome. genome_rng draws what all
         trials of the genome share (weight_share = "genome"); without it, the trial's rng.
 
@@ -163,8 +177,10 @@ class Controller:
         group (N,) int8)."""
         genome = np.asarray(genome, dtype=np.float64)
         if genome.shape != (self.genome_size,):
-            raise ValueError(f"genome: expected {self.genome_size} values for {self.kind}, "
-                             f"got shape {genome.shape}")
+            raise ValueError(
+                f"genome: expected {self.genome_size} values for {self.kind}, "
+                f"got shape {genome.shape}"
+            )
         p = self.n_weights
         group = np.zeros(n_robots, dtype=np.int8)
         if self.plastic:
@@ -202,19 +218,30 @@ def _baseline_a(sizes=(N_SENSORS, 9, 9, N_OUTPUTS), **opts) -> Controller:
 def _baseline_reservoir(**opts) -> Controller:
     # authors' Baseline (Controllers.NumpyNetwork, reservoir=True): 9 -> 9 softplus hidden
     # (fixed random) -> 2 sigmoid outputs, the second stretched to (-1, 1); 18 evolved weights
-    return Controller("baseline_reservoir", (N_SENSORS, 9, N_OUTPUTS),
-                      activations=("softplus", "sigmoid_signed"), reservoir_layers=1, **opts)
+    return Controller(
+        "baseline_reservoir",
+        (N_SENSORS, 9, N_OUTPUTS),
+        activations=("softplus", "sigmoid_signed"),
+        reservoir_layers=1,
+        **opts,
+    )
 
 
 def _baseline_a_reservoir(**opts) -> Controller:
-    return Controller("baseline_a_reservoir", (N_SENSORS, 9, N_OUTPUTS),
-                      activations=("softplus", "sigmoid_signed"), reservoir_layers=1, groups=2,
-                      **opts)
+    return Controller(
+        "baseline_a_reservoir",
+        (N_SENSORS, 9, N_OUTPUTS),
+        activations=("softplus", "sigmoid_signed"),
+        reservoir_layers=1,
+        groups=2,
+        **opts,
+    )
 
 
 def _recurrent(hidden=(9, 9), **opts) -> Controller:
-    return Controller("recurrent", (N_SENSORS + N_OUTPUTS, *hidden, N_OUTPUTS), recurrent=True,
-                      **opts)
+    return Controller(
+        "recurrent", (N_SENSORS + N_OUTPUTS, *hidden, N_OUTPUTS), recurrent=True, **opts
+    )
 
 
 def _mlp(depth: int = 2, width: int = 9, plastic: bool = False, **opts) -> Controller:

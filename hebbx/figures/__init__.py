@@ -17,8 +17,20 @@ from hebbx.figures.dynamics import DynamicsTrial, plot_weight_dynamics, trial_fr
 from hebbx.figures.replay import animate_trial
 
 __all__ = [
-    "DEFAULT_OUT", "DynamicsTrial", "Trajectory", "animate_trial", "draw_light_map",
-    "generation_curves", "plot_architecture_grid", "plot_learning_curves", "plot_light_maps",
-    "plot_marl_curves", "plot_reality_gap", "plot_trajectories", "plot_weight_dynamics",
-    "save", "step_curves", "trial_from_records",
+    "DEFAULT_OUT",
+    "DynamicsTrial",
+    "Trajectory",
+    "animate_trial",
+    "draw_light_map",
+    "generation_curves",
+    "plot_architecture_grid",
+    "plot_learning_curves",
+    "plot_light_maps",
+    "plot_marl_curves",
+    "plot_reality_gap",
+    "plot_trajectories",
+    "plot_weight_dynamics",
+    "save",
+    "step_curves",
+    "trial_from_records",
 ]

@@ -17,8 +17,12 @@ from hebbx.sim.config import WorldConfig, preset
 from hebbx.sim.maps import light_grid
 
 LIGHT_CMAP = "inferno"
-MAP_TITLES = {"circular": "Circular", "linear": "Linear", "bimodal": "Bi-modal",
-              "rosenbrock": "Rosenbrock"}
+MAP_TITLES = {
+    "circular": "Circular",
+    "linear": "Linear",
+    "bimodal": "Bi-modal",
+    "rosenbrock": "Rosenbrock",
+}
 START_STYLE = {"marker": "^", "s": 22, "c": "#2ca02c", "edgecolors": "k", "linewidths": 0.4}
 END_STYLE = {"marker": "*", "s": 40, "c": "#ffd700", "edgecolors": "k", "linewidths": 0.4}
 SWITCH_STYLE = {"marker": "X", "s": 22, "c": "#00bfff", "edgecolors": "k", "linewidths": 0.4}
@@ -29,9 +33,15 @@ def draw_light_map(ax, cfg: WorldConfig, t_step: int = 0, resolution: float | No
     res = resolution or cfg.arena_size / 300
     xs, ys, values = light_grid(cfg, res, t_step)
     half = res / 2
-    image = ax.imshow(values, origin="lower", cmap=LIGHT_CMAP, vmin=0, vmax=255,
-                      extent=(xs[0] - half, xs[-1] + half, ys[0] - half, ys[-1] + half),
-                      interpolation="nearest")
+    image = ax.imshow(
+        values,
+        origin="lower",
+        cmap=LIGHT_CMAP,
+        vmin=0,
+        vmax=255,
+        extent=(xs[0] - half, xs[-1] + half, ys[0] - half, ys[-1] + half),
+        interpolation="nearest",
+    )
     ax.set_xlim(0, cfg.arena_size)
     ax.set_ylim(0, cfg.arena_size)
     ax.set_aspect("equal")
@@ -53,16 +63,20 @@ def draw_start_region(ax, cfg: WorldConfig, colour: str = "#7fdbff") -> None:
             if r > 0:
                 ax.plot(cx + r * np.cos(t), cy + r * np.sin(t), **style)
         return
-    x0, x1 = ((arena - margin - half, arena - margin + half) if cfg.spawn_mode == "edge"
-              else (margin - half, arena - margin + half))
+    x0, x1 = (
+        (arena - margin - half, arena - margin + half)
+        if cfg.spawn_mode == "edge"
+        else (margin - half, arena - margin + half)
+    )
     y0, y1 = margin - half, arena - margin + half
     ax.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], **style)
 
 
-def plot_light_maps(out_dir: str | Path = DEFAULT_OUT, name: str = "light_maps",
-                    arenas: Sequence[str] = ("circular", "linear", "bimodal", "rosenbrock",
-                                             "dynamic"),
-                    ) -> list[Path]:
+def plot_light_maps(
+    out_dir: str | Path = DEFAULT_OUT,
+    name: str = "light_maps",
+    arenas: Sequence[str] = ("circular", "linear", "bimodal", "rosenbrock", "dynamic"),
+) -> list[Path]:
     """The light maps side by side with one shared colour bar, each with its start region
     (dashed); "dynamic" shows the moved light (after the switch)."""
     fig = new_figure(3.0 * len(arenas) + 0.8, 3.2)
@@ -74,8 +88,11 @@ def plot_light_maps(out_dir: str | Path = DEFAULT_OUT, name: str = "light_maps",
         image = draw_light_map(ax, cfg, cfg.switch_step if moved else 0)
         if not moved:
             draw_start_region(ax, cfg)
-        title = (f"Moved light (after {cfg.switch_time_s:g} s)" if moved
-                 else MAP_TITLES.get(cfg.light_map, arena))
+        title = (
+            f"Moved light (after {cfg.switch_time_s:g} s)"
+            if moved
+            else MAP_TITLES.get(cfg.light_map, arena)
+        )
         ax.set_title(title, fontsize=10)
     fig.colorbar(image, ax=list(axes), label="light (0..255)", shrink=0.85)
     return save(fig, out_dir, name)
@@ -98,8 +115,9 @@ class Trajectory:
             raise ValueError(f"{self.label}: times_s must have {pos.shape[0]} entries")
 
 
-def _draw_paths(ax, pos: np.ndarray, start_style: dict, end_style: dict,
-                line_colour: str = "#e0f3ff") -> None:
+def _draw_paths(
+    ax, pos: np.ndarray, start_style: dict, end_style: dict, line_colour: str = "#e0f3ff"
+) -> None:
     for robot in range(pos.shape[1]):
         ax.plot(pos[:, robot, 0], pos[:, robot, 1], color=line_colour, lw=0.6, alpha=0.75)
     ax.scatter(pos[0, :, 0], pos[0, :, 1], zorder=3, **start_style)
@@ -113,21 +131,33 @@ def _panels(tr: Trajectory) -> list[tuple[str, np.ndarray, int, dict, dict]]:
     if switch_s is None or not (tr.times_s[0] < switch_s <= tr.times_s[-1]):
         return [(tr.label, tr.pos, 0, START_STYLE, END_STYLE)]
     cut = int(np.searchsorted(tr.times_s, switch_s))  # first record at or after the switch
-    before = tr.pos[:cut + 1] if cut < len(tr.times_s) else tr.pos
+    before = tr.pos[: cut + 1] if cut < len(tr.times_s) else tr.pos
     after = tr.pos[cut:]
-    return [(f"{tr.label}: 0-{switch_s:g} s", before, 0, START_STYLE, SWITCH_STYLE),
-            (f"{tr.label}: {switch_s:g}-{cfg.trial_s:g} s", after, cfg.switch_step,
-             SWITCH_STYLE, END_STYLE)]
+    return [
+        (f"{tr.label}: 0-{switch_s:g} s", before, 0, START_STYLE, SWITCH_STYLE),
+        (
+            f"{tr.label}: {switch_s:g}-{cfg.trial_s:g} s",
+            after,
+            cfg.switch_step,
+            SWITCH_STYLE,
+            END_STYLE,
+        ),
+    ]
 
 
-def plot_trajectories(trials: Sequence[Trajectory] | Sequence[Sequence[Trajectory]],
-                      out_dir: str | Path = DEFAULT_OUT, name: str = "trajectories",
-                      ) -> list[Path]:
+def plot_trajectories(
+    trials: Sequence[Trajectory] | Sequence[Sequence[Trajectory]],
+    out_dir: str | Path = DEFAULT_OUT,
+    name: str = "trajectories",
+) -> list[Path]:
     """Each trial over its light map (two panels for a dynamic world): start as green
     triangles, end as yellow stars, positions at the switch as blue crosses. A flat list is
     one row; a list of lists gives one row per inner list (e.g. a row per method)."""
-    rows = [list(trials)] if trials and isinstance(trials[0], Trajectory) else \
-        [list(row) for row in trials]
+    rows = (
+        [list(trials)]
+        if trials and isinstance(trials[0], Trajectory)
+        else [list(row) for row in trials]
+    )
     if not rows or not all(rows):
         raise ValueError("trajectories: no trials to draw")
     panel_rows = [[(tr, q) for tr in row for q in _panels(tr)] for row in rows]
@@ -146,8 +176,10 @@ def plot_trajectories(trials: Sequence[Trajectory] | Sequence[Sequence[Trajector
             _draw_paths(ax, pos, start, end)
             ax.set_title(title, fontsize=9)
     first = axes[0, 0]
-    handles = [first.scatter([], [], label="start", **START_STYLE),
-               first.scatter([], [], label="end", **END_STYLE)]
+    handles = [
+        first.scatter([], [], label="start", **START_STYLE),
+        first.scatter([], [], label="end", **END_STYLE),
+    ]
     if any(len(_panels(tr)) > 1 for row in rows for tr in row):
         handles.append(first.scatter([], [], label="at switch", **SWITCH_STYLE))
     fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=8)

@@ -23,8 +23,9 @@ from hebbx.figures.common import (
 )
 
 
-def group_values(table, value: str = "fitness", method_col: str = "method",
-                 methods: Sequence[str] | None = None) -> dict[str, np.ndarray]:
+def group_values(
+    table, value: str = "fitness", method_col: str = "method", methods: Sequence[str] | None = None
+) -> dict[str, np.ndarray]:
     """{method: values} from a long-form table, in `methods` order or first appearance."""
     meths, vals = column(table, method_col), column(table, value).astype(np.float64)
     order = list(methods) if methods else unique_in_order(meths.tolist())
@@ -37,10 +38,15 @@ def group_values(table, value: str = "fitness", method_col: str = "method",
     return out
 
 
-def plot_reality_gap(table, out_dir: str | Path = DEFAULT_OUT, name: str = "reality_gap",
-                     value: str = "fitness", method_col: str = "method",
-                     methods: Sequence[str] | None = None,
-                     real: Mapping[str, Sequence[float]] | None = None) -> list[Path]:
+def plot_reality_gap(
+    table,
+    out_dir: str | Path = DEFAULT_OUT,
+    name: str = "reality_gap",
+    value: str = "fitness",
+    method_col: str = "method",
+    methods: Sequence[str] | None = None,
+    real: Mapping[str, Sequence[float]] | None = None,
+) -> list[Path]:
     """Bars of mean fitness +- std (ddof 1) per method over the simulated repetitions
     (table: method, `value`), and beside them the real-robot runs if `real` gives them."""
     sim = group_values(table, value, method_col, methods)
@@ -52,13 +58,30 @@ def plot_reality_gap(table, out_dir: str | Path = DEFAULT_OUT, name: str = "real
     n_real = 0
     for i, (m, v) in enumerate(sim.items()):
         sd = v.std(ddof=1) if v.size > 1 else 0.0
-        ax.bar(x[i] - (width / 2 if real else 0), v.mean(), width, yerr=sd, capsize=3,
-               color=colours[m], alpha=0.45, hatch="//", edgecolor=colours[m])
+        ax.bar(
+            x[i] - (width / 2 if real else 0),
+            v.mean(),
+            width,
+            yerr=sd,
+            capsize=3,
+            color=colours[m],
+            alpha=0.45,
+            hatch="//",
+            edgecolor=colours[m],
+        )
         if real and m in real:
             r = np.asarray(real[m], dtype=np.float64)
             rsd = r.std(ddof=1) if r.size > 1 else 0.0
-            ax.bar(x[i] + width / 2, r.mean(), width, yerr=rsd, capsize=3, color=colours[m],
-                   edgecolor="k", linewidth=0.5)
+            ax.bar(
+                x[i] + width / 2,
+                r.mean(),
+                width,
+                yerr=rsd,
+                capsize=3,
+                color=colours[m],
+                edgecolor="k",
+                linewidth=0.5,
+            )
             n_real = max(n_real, r.size)
     ax.set_xticks(x, [method_label(m) for m in sim])
     ax.set_ylabel("fitness (mean ± std)")
@@ -66,10 +89,14 @@ def plot_reality_gap(table, out_dir: str | Path = DEFAULT_OUT, name: str = "real
     ax.grid(axis="y", alpha=0.3)
     # neutral legend patches: the bars' colours are the methods'
     n_sim = max(v.size for v in sim.values())
-    handles = [Patch(facecolor="#bbbbbb", edgecolor="#777777", hatch="//",
-                     label=f"simulation (N = {n_sim})")]
+    handles = [
+        Patch(
+            facecolor="#bbbbbb", edgecolor="#777777", hatch="//", label=f"simulation (N = {n_sim})"
+        )
+    ]
     if n_real:
-        handles.append(Patch(facecolor="#555555", edgecolor="k",
-                             label=f"real robots (N = {n_real})"))
+        handles.append(
+            Patch(facecolor="#555555", edgecolor="k", label=f"real robots (N = {n_real})")
+        )
     ax.legend(handles=handles, fontsize=8)
     return save(fig, out_dir, name)

@@ -57,8 +57,9 @@ def new_figure(width: float, height: float) -> Figure:
     return Figure(figsize=(width, height), layout="constrained")
 
 
-def save(fig: Figure, out_dir: str | Path, name: str,
-         formats: Sequence[str] = FORMATS, dpi: int = 150) -> list[Path]:
+def save(
+    fig: Figure, out_dir: str | Path, name: str, formats: Sequence[str] = FORMATS, dpi: int = 150
+) -> list[Path]:
     """Write fig as out_dir/name.<fmt> for each format; returns the paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

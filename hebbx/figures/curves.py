@@ -47,7 +47,7 @@ def mean_ci(values: np.ndarray, confidence: float = 0.95):
     with np.errstate(invalid="ignore", divide="ignore"):
         mean = np.where(n > 0, np.nansum(values, axis=0) / np.maximum(n, 1), np.nan)
         dev = np.where(present, values - mean, 0.0)
-        sd = np.sqrt((dev ** 2).sum(axis=0) / (n - 1))
+        sd = np.sqrt((dev**2).sum(axis=0) / (n - 1))
         half = stats.t.ppf(0.5 + confidence / 2, n - 1) * sd / np.sqrt(n)
     half = np.where(n >= 2, half, np.nan)
     return mean, mean - half, mean + half, n
@@ -70,9 +70,14 @@ def _pivot(runs: np.ndarray, xs: np.ndarray, ys: np.ndarray, what: str):
     return run_ids, grid, out
 
 
-def generation_curves(table, value: str = "best", group_col: str = "method",
-                      run_col: str = "run", x_col: str = "generation",
-                      confidence: float = 0.95) -> dict[str, CurveStats]:
+def generation_curves(
+    table,
+    value: str = "best",
+    group_col: str = "method",
+    run_col: str = "run",
+    x_col: str = "generation",
+    confidence: float = 0.95,
+) -> dict[str, CurveStats]:
     """Per group: mean over runs of `value` per generation with its CI, and the max over runs
     per generation (the paper's dots)."""
     groups, runs = column(table, group_col), column(table, run_col)
@@ -86,8 +91,13 @@ def generation_curves(table, value: str = "best", group_col: str = "method",
     return curves
 
 
-def draw_curves(ax, curves: dict[str, CurveStats], colours: dict[str, str],
-                labels: dict[str, str] | None = None, best: str = "dots") -> None:
+def draw_curves(
+    ax,
+    curves: dict[str, CurveStats],
+    colours: dict[str, str],
+    labels: dict[str, str] | None = None,
+    best: str = "dots",
+) -> None:
     """Mean lines, CI bands, and best as dots (generations) or a dotted line (MARL)."""
     for name, c in curves.items():
         colour = colours[name]
@@ -110,12 +120,17 @@ def _ordered(curves: dict, order: Sequence[str] | None) -> dict:
     return {m: curves[m] for m in order}
 
 
-def plot_learning_curves(table, out_dir: str | Path = DEFAULT_OUT,
-                         name: str = "learning_curves", value: str = "best",
-                         method_col: str = "method", run_col: str = "run",
-                         methods: Sequence[str] | None = None,
-                         title: str | None = None,
-                         ylim: tuple[float, float] | None = None) -> list[Path]:
+def plot_learning_curves(
+    table,
+    out_dir: str | Path = DEFAULT_OUT,
+    name: str = "learning_curves",
+    value: str = "best",
+    method_col: str = "method",
+    run_col: str = "run",
+    methods: Sequence[str] | None = None,
+    title: str | None = None,
+    ylim: tuple[float, float] | None = None,
+) -> list[Path]:
     """Fitness over generations per method: mean over runs (line) with 95% CI (band), max
     over runs per generation (dots). Table columns: method, run, generation, `value`.
     `ylim` bounds the axis (swarm fitness lives in [0, 1]; with few runs the t band is wide)."""
@@ -127,19 +142,25 @@ def plot_learning_curves(table, out_dir: str | Path = DEFAULT_OUT,
     ax.set_xlabel("generation")
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel("fitness")
-    ax.set_title(title or f"Learning curves (mean, 95% CI, N_runs = {n_runs}; dots: best)",
-                 fontsize=9)
+    ax.set_title(
+        title or f"Learning curves (mean, 95% CI, N_runs = {n_runs}; dots: best)", fontsize=9
+    )
     ax.legend(fontsize=8, loc="lower right")
     if ylim is not None:
         ax.set_ylim(*ylim)
     return save(fig, out_dir, name)
 
 
-def plot_architecture_grid(table, out_dir: str | Path = DEFAULT_OUT,
-                           name: str = "architecture_grid", value: str = "best",
-                           depth_col: str = "depth", width_col: str = "width",
-                           run_col: str = "run",
-                           ylim: tuple[float, float] | None = None) -> list[Path]:
+def plot_architecture_grid(
+    table,
+    out_dir: str | Path = DEFAULT_OUT,
+    name: str = "architecture_grid",
+    value: str = "best",
+    depth_col: str = "depth",
+    width_col: str = "width",
+    run_col: str = "run",
+    ylim: tuple[float, float] | None = None,
+) -> list[Path]:
     """One panel per depth (hidden layers), a curve per width (paper Appendix "Neural
     architecture design"). Table columns: depth, width, run, generation, `value`."""
     depths = column(table, depth_col)
@@ -147,18 +168,31 @@ def plot_architecture_grid(table, out_dir: str | Path = DEFAULT_OUT,
     runs = column(table, run_col)
     depth_values = sorted(unique_in_order(depths.tolist()))
     width_values = sorted(unique_in_order(widths.tolist()))
-    palette = dict(zip(width_values, ("#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e",
-                                      "#e6ab02") * 4, strict=False))
+    palette = dict(
+        zip(
+            width_values,
+            ("#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e", "#e6ab02") * 4,
+            strict=False,
+        )
+    )
     fig = new_figure(3.3 * len(depth_values), 3.3)
     axes = fig.subplots(1, len(depth_values), sharey=True, squeeze=False)[0]
     for ax, depth in zip(axes, depth_values, strict=True):
         sel = depths == depth
-        sub = {"group": widths[sel].astype(str), "run": runs[sel],
-               "generation": column(table, "generation")[sel], value: column(table, value)[sel]}
+        sub = {
+            "group": widths[sel].astype(str),
+            "run": runs[sel],
+            "generation": column(table, "generation")[sel],
+            value: column(table, value)[sel],
+        }
         curves = generation_curves(sub, value, "group", "run")
         curves = {str(w): curves[str(w)] for w in width_values if str(w) in curves}
-        draw_curves(ax, curves, {str(w): palette[w] for w in width_values},
-                    {str(w): f"width {w}" for w in width_values})
+        draw_curves(
+            ax,
+            curves,
+            {str(w): palette[w] for w in width_values},
+            {str(w): f"width {w}" for w in width_values},
+        )
         ax.set_title(f"{depth}-Layer", fontsize=10)
         ax.set_xlabel("generation")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
@@ -173,13 +207,19 @@ def _rolling_mean(y: np.ndarray, window: int) -> np.ndarray:
     if window <= 1 or y.size < window:
         return y
     kernel = np.ones(window) / window
-    head = np.cumsum(y[:window - 1]) / np.arange(1, window)  # partial windows at the start
+    head = np.cumsum(y[: window - 1]) / np.arange(1, window)  # partial windows at the start
     return np.concatenate([head, np.convolve(y, kernel, mode="valid")])
 
 
-def step_curves(table, value: str = "episode_return", x_col: str = "step",
-                run_col: str = "run", points: int = 200, smooth: int = 1,
-                confidence: float = 0.95) -> CurveStats:
+def step_curves(
+    table,
+    value: str = "episode_return",
+    x_col: str = "step",
+    run_col: str = "run",
+    points: int = 200,
+    smooth: int = 1,
+    confidence: float = 0.95,
+) -> CurveStats:
     """Mean over runs of `value` against `x_col` on a common grid of `points` steps.
 
     Each run is linearly interpolated within its own first..last step (NaN outside), after an
@@ -202,10 +242,18 @@ def step_curves(table, value: str = "episode_return", x_col: str = "step",
     return CurveStats(grid, mean, lo, hi, n, vals[int(np.argmax(finals))])
 
 
-def plot_marl_curves(table, out_dir: str | Path = DEFAULT_OUT, name: str = "marl_curves",
-                     value: str = "episode_return", x_col: str = "step",
-                     method_col: str = "method", env_col: str = "env", run_col: str = "run",
-                     methods: Sequence[str] | None = None, smooth: int = 1) -> list[Path]:
+def plot_marl_curves(
+    table,
+    out_dir: str | Path = DEFAULT_OUT,
+    name: str = "marl_curves",
+    value: str = "episode_return",
+    x_col: str = "step",
+    method_col: str = "method",
+    env_col: str = "env",
+    run_col: str = "run",
+    methods: Sequence[str] | None = None,
+    smooth: int = 1,
+) -> list[Path]:
     """One panel per environment: mean return over runs (line) with 95% CI (band), the best
     run dotted. Table columns: method, env, run, step, episode_return."""
     envs, meths = column(table, env_col), column(table, method_col)
@@ -220,8 +268,13 @@ def plot_marl_curves(table, out_dir: str | Path = DEFAULT_OUT, name: str = "marl
         for m in all_methods:
             sel = (envs == env) & (meths == m)
             if sel.any():
-                curves[m] = step_curves({run_col: runs[sel], x_col: xs[sel], value: ys[sel]},
-                                        value, x_col, run_col, smooth=smooth)
+                curves[m] = step_curves(
+                    {run_col: runs[sel], x_col: xs[sel], value: ys[sel]},
+                    value,
+                    x_col,
+                    run_col,
+                    smooth=smooth,
+                )
         draw_curves(ax, curves, colours, {m: method_label(m) for m in curves}, best="line")
         ax.set_title(str(env), fontsize=10)
         ax.set_xlabel("timesteps")

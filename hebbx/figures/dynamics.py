@@ -29,12 +29,18 @@ class DynamicsTrial:
         if np.shape(self.light)[:1] != np.shape(self.light_times_s):
             raise ValueError("light: one row per light time expected")
         if np.ndim(self.weights) != 3 or np.shape(self.weights)[:1] != np.shape(
-                self.weight_times_s):
+            self.weight_times_s
+        ):
             raise ValueError("weights: (Tw, N, P) with one row per weight time expected")
 
 
-def trial_from_records(records: dict, dt: float, final_weights: np.ndarray | None = None,
-                       final_step: int | None = None, world: int = 0) -> DynamicsTrial:
+def trial_from_records(
+    records: dict,
+    dt: float,
+    final_weights: np.ndarray | None = None,
+    final_step: int | None = None,
+    world: int = 0,
+) -> DynamicsTrial:
     """From `rollout` records (with weights) of world `world`. Records are taken at the start
     of their steps, so the weights after the last step (the state's, (N, P)) can be appended
     at `final_step` to get a snapshot at the trial's end (t = 600 s)."""
@@ -56,10 +62,16 @@ def _shared_ranges(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     return (lo, hi) if hi > lo else (lo - 0.5, hi + 0.5)
 
 
-def plot_weight_dynamics(static: DynamicsTrial, dynamic: DynamicsTrial, switch_time_s: float,
-                         out_dir: str | Path = DEFAULT_OUT, name: str = "weight_dynamics",
-                         hist_times_s: Sequence[float] | None = None, bins: int = 40,
-                         normalise_autocorrelation: bool = False) -> list[Path]:
+def plot_weight_dynamics(
+    static: DynamicsTrial,
+    dynamic: DynamicsTrial,
+    switch_time_s: float,
+    out_dir: str | Path = DEFAULT_OUT,
+    name: str = "weight_dynamics",
+    hist_times_s: Sequence[float] | None = None,
+    bins: int = 40,
+    normalise_autocorrelation: bool = False,
+) -> list[Path]:
     """Top: (c) mean swarm light, (d) mean weight autocorrelation c(tau), (e) mean
     across-robot weight std; bottom: weight histograms at `hist_times_s` (default five equally
     spaced times over the trial: 0, 150, 300, 450, 600 s for 600 s)."""
@@ -71,29 +83,37 @@ def plot_weight_dynamics(static: DynamicsTrial, dynamic: DynamicsTrial, switch_t
     grid = GridSpec(2, 3 * len(hist_times_s), figure=fig, height_ratios=(1.15, 1.0))
     third = len(hist_times_s)
     ax_light = fig.add_subplot(grid[0, :third])
-    ax_auto = fig.add_subplot(grid[0, third:2 * third])
-    ax_std = fig.add_subplot(grid[0, 2 * third:])
+    ax_auto = fig.add_subplot(grid[0, third : 2 * third])
+    ax_std = fig.add_subplot(grid[0, 2 * third :])
     for label, tr, colour, lw in trials:
-        ax_light.plot(tr.light_times_s, analysis.mean_swarm_light(tr.light), color=colour,
-                      lw=lw, label=label)
-        spacing = float(np.median(np.diff(tr.weight_times_s))) if len(tr.weight_times_s) > 1 \
-            else 1.0
+        ax_light.plot(
+            tr.light_times_s, analysis.mean_swarm_light(tr.light), color=colour, lw=lw, label=label
+        )
+        spacing = (
+            float(np.median(np.diff(tr.weight_times_s))) if len(tr.weight_times_s) > 1 else 1.0
+        )
         c = analysis.weight_autocorrelation(tr.weights, normalise=normalise_autocorrelation)
         ax_auto.plot(np.arange(c.size) * spacing, c, color=colour, lw=lw, label=label)
-        ax_std.plot(tr.weight_times_s, analysis.across_robot_std(tr.weights), color=colour,
-                    lw=lw, label=label)
+        ax_std.plot(
+            tr.weight_times_s,
+            analysis.across_robot_std(tr.weights),
+            color=colour,
+            lw=lw,
+            label=label,
+        )
     for ax in (ax_light, ax_auto, ax_std):
         ax.axvline(switch_time_s, color=SWITCH_COLOUR, lw=1.5, ls="--", label="light switch")
         ax.grid(alpha=0.3)
-    ax_light.set(title="(c) Swarm light intensity", xlabel="time [s]",
-                 ylabel="mean light (0..255)")
-    ax_auto.set(title="(d) Weight autocorrelation", xlabel="time lag τ [s]",
-                ylabel="c(τ) / c(0)" if normalise_autocorrelation else "mean c(τ)")
-    ax_std.set(title="(e) Weight variability", xlabel="time [s]",
-               ylabel="mean std across robots")
+    ax_light.set(title="(c) Swarm light intensity", xlabel="time [s]", ylabel="mean light (0..255)")
+    ax_auto.set(
+        title="(d) Weight autocorrelation",
+        xlabel="time lag τ [s]",
+        ylabel="c(τ) / c(0)" if normalise_autocorrelation else "mean c(τ)",
+    )
+    ax_std.set(title="(e) Weight variability", xlabel="time [s]", ylabel="mean std across robots")
     ax_light.legend(fontsize=8)
     for k, at in enumerate(hist_times_s):
-        ax = fig.add_subplot(grid[1, 3 * k:3 * k + 3])
+        ax = fig.add_subplot(grid[1, 3 * k : 3 * k + 3])
         i_s = analysis.snapshot_indices(static.weight_times_s, [at])[0]
         i_d = analysis.snapshot_indices(dynamic.weight_times_s, [at])[0]
         span = _shared_ranges(static.weights[i_s], dynamic.weights[i_d])

@@ -22,8 +22,15 @@ from hebbx.figures.common import method_label
 from hebbx.figures.curves import plot_architecture_grid, plot_learning_curves, plot_marl_curves
 from hebbx.figures.dynamics import plot_weight_dynamics, trial_from_records
 
-METHOD_ORDER = ["baseline", "baseline_a", "baseline_reservoir", "baseline_a_reservoir",
-                "hebbian_1", "recurrent", "hebbian"]
+METHOD_ORDER = [
+    "baseline",
+    "baseline_a",
+    "baseline_reservoir",
+    "baseline_a_reservoir",
+    "hebbian_1",
+    "recurrent",
+    "hebbian",
+]
 # method label -> the reference of its best controller
 BEST = {
     "baseline": "best:evolution/baseline",
@@ -62,8 +69,9 @@ def _derived_switch(store, profile: str, label: str) -> dict:
     from hebbx.control.registry import Controller
 
     try:
-        probs, green, _ = switching.from_store(store, RATIO_TABLE[label], profile,
-                                               Controller.switch_thresholds)
+        probs, green, _ = switching.from_store(
+            store, RATIO_TABLE[label], profile, Controller.switch_thresholds
+        )
     except switching.SwitchTableError:
         return {}
     return {"switch_probs": list(probs), "green_set": green}
@@ -81,14 +89,20 @@ def _evolution_curves(store, profile, out):
     single = _table(store, "evolution_single", profile, "generations")
     if single is not None:
         single = single.select(["controller", "run", "generation", "best"])
-        single = single.set_column(0, "controller",
-                                   pa.array(["hebbian_1"] * single.num_rows, pa.string()))
+        single = single.set_column(
+            0, "controller", pa.array(["hebbian_1"] * single.num_rows, pa.string())
+        )
         parts.append(single)
     table = pa.concat_tables(parts)
     present = set(table.column("controller").to_pylist())
-    return plot_learning_curves(table, out, "learning_curves", method_col="controller",
-                                methods=[m for m in METHOD_ORDER if m in present],
-                                ylim=(0.0, 1.0))
+    return plot_learning_curves(
+        table,
+        out,
+        "learning_curves",
+        method_col="controller",
+        methods=[m for m in METHOD_ORDER if m in present],
+        ylim=(0.0, 1.0),
+    )
 
 
 def _architecture(store, profile, out):
@@ -96,17 +110,29 @@ def _architecture(store, profile, out):
     if gens is None:
         return None
     labels = gens.column("controller").to_pylist()
-    depth, width = zip(*[tuple(int(v) for v in _ARCH.match(lab).groups()) for lab in labels],
-                       strict=True)
-    table = {"depth": np.array(depth), "width": np.array(width),
-             "run": np.array(gens.column("run").to_pylist()),
-             "generation": gens.column("generation").to_numpy(),
-             "best": gens.column("best").to_numpy()}
+    depth, width = zip(
+        *[tuple(int(v) for v in _ARCH.match(lab).groups()) for lab in labels], strict=True
+    )
+    table = {
+        "depth": np.array(depth),
+        "width": np.array(width),
+        "run": np.array(gens.column("run").to_pylist()),
+        "generation": gens.column("generation").to_numpy(),
+        "best": gens.column("best").to_numpy(),
+    }
     return plot_architecture_grid(table, out, "architecture_grid", ylim=(0.0, 1.0))
 
 
-def _record(controller, genome, arena: str, trial_s: float | None, seed: int, every_s: float,
-            weights: bool = False, swarm_size: int = 20):
+def _record(
+    controller,
+    genome,
+    arena: str,
+    trial_s: float | None,
+    seed: int,
+    every_s: float,
+    weights: bool = False,
+    swarm_size: int = 20,
+):
     from hebbx.tasks.swarm import record_trial, world_from
 
     spec: dict = {"arena": arena}
@@ -129,8 +155,11 @@ def _trajectories(store, profile, out, trial_s):
         row = []
         for arena in TRAJECTORY_ARENAS:
             cfg, _, rec = _record(*best, arena, trial_s, seed=0, every_s=1.0)
-            row.append(Trajectory(f"{method_label(label)}, {arena}", rec["pos"][0],
-                                  rec["step"] * cfg.dt, cfg))
+            row.append(
+                Trajectory(
+                    f"{method_label(label)}, {arena}", rec["pos"][0], rec["step"] * cfg.dt, cfg
+                )
+            )
         rows.append(row)
     return plot_trajectories(rows, out, "trajectories") if rows else None
 
@@ -154,8 +183,13 @@ def _reality_gap(store, profile, out):
     if trials is None:
         return None
     present = set(trials.column("controller").to_pylist())
-    return plot_reality_gap(trials, out, "reality_gap", method_col="controller",
-                            methods=[m for m in METHOD_ORDER if m in present])
+    return plot_reality_gap(
+        trials,
+        out,
+        "reality_gap",
+        method_col="controller",
+        methods=[m for m in METHOD_ORDER if m in present],
+    )
 
 
 def _marl(store, profile, out):
@@ -170,8 +204,13 @@ def _marl(store, profile, out):
     return plot_marl_curves(curve.select(needed), out, "marl_curves")
 
 
-def paper_figures(store, profile: str, out_dir: Path, trial_s: float | None = None,
-                  echo: Callable[[str], None] = print) -> list[Path]:
+def paper_figures(
+    store,
+    profile: str,
+    out_dir: Path,
+    trial_s: float | None = None,
+    echo: Callable[[str], None] = print,
+) -> list[Path]:
     """Draw every figure whose experiment is stored. trial_s shortens the re-simulated
     trials (trajectories, weight dynamics); None keeps each arena's 600 s."""
     out_dir = Path(out_dir)
@@ -187,8 +226,7 @@ def paper_figures(store, profile: str, out_dir: Path, trial_s: float | None = No
     for what, experiment, draw in steps:
         paths = draw()
         if paths is None:
-            echo(f"skipped {what}: experiment {experiment!r} has no results in profile "
-                 f"{profile!r}")
+            echo(f"skipped {what}: experiment {experiment!r} has no results in profile {profile!r}")
             continue
         written.extend(paths)
     return written

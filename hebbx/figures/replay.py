@@ -24,9 +24,17 @@ def _ticks(pos: np.ndarray, heading: np.ndarray, length: float) -> np.ndarray:
     return np.stack([pos, tips], axis=1)  # (N, 2 points, xy)
 
 
-def animate_trial(records: dict, cfg: WorldConfig, out_path: str | Path, fps: int = 15,
-                  frame_stride: int = 1, title: str = "", world: int = 0, dpi: int = 80,
-                  tick_m: float | None = None) -> Path:
+def animate_trial(
+    records: dict,
+    cfg: WorldConfig,
+    out_path: str | Path,
+    fps: int = 15,
+    frame_stride: int = 1,
+    title: str = "",
+    world: int = 0,
+    dpi: int = 80,
+    tick_m: float | None = None,
+) -> Path:
     """Write an animated GIF of `rollout` records (pos, heading, step) of world `world`,
     one frame per `frame_stride` records. Returns the path."""
     for key in ("pos", "heading", "step"):
@@ -46,18 +54,34 @@ def animate_trial(records: dict, cfg: WorldConfig, out_path: str | Path, fps: in
     ax = fig.add_subplot()
     image = draw_light_map(ax, cfg, int(steps[0]), resolution=cfg.arena_size / 150)
     ax.set_title(title, fontsize=9)
-    discs = ax.scatter(pos[0, :, 0], pos[0, :, 1], s=marker_size, c="#4fc3f7",
-                       edgecolors="k", linewidths=0.5, zorder=3)
-    ticks = LineCollection(_ticks(pos[0], heading[0], tick), colors="white", linewidths=1.0,
-                           zorder=4)
+    discs = ax.scatter(
+        pos[0, :, 0],
+        pos[0, :, 1],
+        s=marker_size,
+        c="#4fc3f7",
+        edgecolors="k",
+        linewidths=0.5,
+        zorder=3,
+    )
+    ticks = LineCollection(
+        _ticks(pos[0], heading[0], tick), colors="white", linewidths=1.0, zorder=4
+    )
     ax.add_collection(ticks)
-    stamp = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", ha="left",
-                    color="white", fontsize=9, family="monospace")
+    stamp = ax.text(
+        0.02,
+        0.97,
+        "",
+        transform=ax.transAxes,
+        va="top",
+        ha="left",
+        color="white",
+        fontsize=9,
+        family="monospace",
+    )
     switched = {"done": False}
 
     def draw(frame: int):
-        if (cfg.switch_step >= 0 and not switched["done"]
-                and steps[frame] >= cfg.switch_step):
+        if cfg.switch_step >= 0 and not switched["done"] and steps[frame] >= cfg.switch_step:
             image.set_data(light_grid(cfg, cfg.arena_size / 150, int(steps[frame]))[2])
             switched["done"] = True
         discs.set_offsets(pos[frame])

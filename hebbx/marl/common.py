@@ -22,8 +22,19 @@ from torch import nn
 
 from hebbx.marl.config import Algorithm, MARLConfig, NoiseKind
 
-__all__ = ["Algorithm", "MARLConfig", "NoiseKind", "ReplayBuffer", "ActionNoise", "mlp",
-           "make_actor", "make_critic", "critic_input", "soft_update", "init_seed"]
+__all__ = [
+    "Algorithm",
+    "MARLConfig",
+    "NoiseKind",
+    "ReplayBuffer",
+    "ActionNoise",
+    "mlp",
+    "make_actor",
+    "make_critic",
+    "critic_input",
+    "soft_update",
+    "init_seed",
+]
 
 
 def mlp(sizes: Sequence[int], output_tanh: bool) -> nn.Sequential:

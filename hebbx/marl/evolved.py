@@ -166,8 +166,9 @@ class PopulationEvaluator:
         if len(seeds) != len(genomes):
             raise ValueError(f"episodes: {len(genomes)} genomes but {len(seeds)} seeds")
         if self._pool is None:
-            return _play(EpisodeJob(self.controller, self.max_steps, genomes, tuple(seeds)),
-                         self._env)
+            return _play(
+                EpisodeJob(self.controller, self.max_steps, genomes, tuple(seeds)), self._env
+            )
         # contiguous chunks, about two per worker; order of results = order of episodes
         n_chunks = min(len(genomes), 2 * self.workers)
         bounds = np.linspace(0, len(genomes), n_chunks + 1).astype(int)

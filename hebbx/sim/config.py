@@ -150,8 +150,9 @@ def preset(name: str, world_preset: str = "paper-text", **overrides) -> WorldCon
     if name not in ARENA_PRESETS:
         raise ValueError(f"arena: unknown arena {name!r} (known: {sorted(ARENA_PRESETS)})")
     if world_preset not in WORLD_PRESETS:
-        raise ValueError(f"preset: unknown preset {world_preset!r} "
-                         f"(known: {sorted(WORLD_PRESETS)})")
+        raise ValueError(
+            f"preset: unknown preset {world_preset!r} (known: {sorted(WORLD_PRESETS)})"
+        )
     return WorldConfig(**{**WORLD_PRESETS[world_preset], **ARENA_PRESETS[name], **overrides})
 
 
@@ -161,4 +162,3 @@ ARENAS = tuple(ARENA_PRESETS)
 def config_dict(cfg: WorldConfig) -> dict:
     """Plain dict of every field, for records and job hashing."""
     return {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)}
-

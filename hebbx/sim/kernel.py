@@ -32,13 +32,48 @@ from hebbx.sim.neighbours import SENSE_REACH, build_grid, nearest_grid, nearest_
 from hebbx.sim.rng import normal, uniform
 
 # float parameters
-(F_ARENA, F_CX, F_CY, F_RADIUS, F_SW_CX, F_SW_CY, F_DT, F_ROBOT_R, F_HALF_TRACK, F_WHEEL_MAX,
- F_V_GAIN, F_V_BIAS, F_OMEGA_GAIN, F_RANGE, F_EMPTY_D, F_LIGHT_STD, F_HEAD_STD, F_DIST_STD,
- F_FAULT_P, F_MU, F_SW_RADIUS, N_FP) = range(22)
+(
+    F_ARENA,
+    F_CX,
+    F_CY,
+    F_RADIUS,
+    F_SW_CX,
+    F_SW_CY,
+    F_DT,
+    F_ROBOT_R,
+    F_HALF_TRACK,
+    F_WHEEL_MAX,
+    F_V_GAIN,
+    F_V_BIAS,
+    F_OMEGA_GAIN,
+    F_RANGE,
+    F_EMPTY_D,
+    F_LIGHT_STD,
+    F_HEAD_STD,
+    F_DIST_STD,
+    F_FAULT_P,
+    F_MU,
+    F_SW_RADIUS,
+    N_FP,
+) = range(22)
 # int parameters
-(I_MAP, I_SWITCH_STEP, I_COLLISIONS, I_COLL_ITERS, I_NOISE, I_NOISE_EMPTY, I_GRID_THRESHOLD,
- I_PLASTIC, I_RECURRENT, I_SWITCH_INTERVAL, I_RECORD_EVERY, I_GREEN, I_OFFMAP, I_QUANTISE,
- N_IP) = range(15)
+(
+    I_MAP,
+    I_SWITCH_STEP,
+    I_COLLISIONS,
+    I_COLL_ITERS,
+    I_NOISE,
+    I_NOISE_EMPTY,
+    I_GRID_THRESHOLD,
+    I_PLASTIC,
+    I_RECURRENT,
+    I_SWITCH_INTERVAL,
+    I_RECORD_EVERY,
+    I_GREEN,
+    I_OFFMAP,
+    I_QUANTISE,
+    N_IP,
+) = range(15)
 
 N_SENSORS = 9
 _TWO_PI = 2.0 * math.pi
@@ -65,8 +100,6 @@ def _quantised(value, full_range):
     return np.round(value / full_range * 255.0) / 255.0 * full_range
 
 
-
-
 @jit(inline="always")
 def _light_params(step, fp, ip):
     """(map code, centre x, centre y, radius) in force at `step` (the moved light after it)."""
@@ -79,19 +112,30 @@ def _light_params(step, fp, ip):
 def _scratch(n, n_layers, max_width, n_in, n_scan):
     """Per-world buffers; n_scan rows of candidate scratch (one per thread that scans)."""
     f = np.empty((5, n))  # cos, sin, light, px, py
-    return (f, np.empty((n, 4)), np.empty((n, 4), dtype=np.int64), np.empty((n_in, n)),
-            np.zeros((n_layers + 1, max_width, n)), np.empty(n), np.empty((2, n)),
-            np.empty(4 * n + 2, dtype=np.int64), np.empty((2, n), dtype=np.int64),
-            np.empty(2, dtype=np.int64), np.empty((n_scan, 2, n), dtype=np.int64),
-            np.arange(n), np.empty((n, 2)))
+    return (
+        f,
+        np.empty((n, 4)),
+        np.empty((n, 4), dtype=np.int64),
+        np.empty((n_in, n)),
+        np.zeros((n_layers + 1, max_width, n)),
+        np.empty(n),
+        np.empty((2, n)),
+        np.empty(4 * n + 2, dtype=np.int64),
+        np.empty((2, n), dtype=np.int64),
+        np.empty(2, dtype=np.int64),
+        np.empty((n_scan, 2, n), dtype=np.int64),
+        np.arange(n),
+        np.empty((n, 2)),
+    )
 
 
 @jit()
 def _prepare(p, n, use_grid, sensor_range, f, cell_start, cell_ids, dims):
     """Serial, O(n): the grid (cell order: ids, x, y into f[3], f[4]) or contiguous x, y."""
     if use_grid:
-        build_grid(p, n, sensor_range / SENSE_REACH, cell_start, cell_ids[0], f[3], f[4],
-                   cell_ids[1], dims)
+        build_grid(
+            p, n, sensor_range / SENSE_REACH, cell_start, cell_ids[0], f[3], f[4], cell_ids[1], dims
+        )
     else:
         for i in range(n):
             f[3, i] = p[i, 0]
@@ -99,25 +143,79 @@ def _prepare(p, n, use_grid, sensor_range, f, cell_start, cell_ids, dims):
 
 
 @jit()
-def _geometry(lo, hi, n, p, h, use_grid, range2, f, best_d2, best_j, cell_start, cell_ids,
-              dims, ident, scan, kind, arena, lcx, lcy, lradius, offmap):
+def _geometry(
+    lo,
+    hi,
+    n,
+    p,
+    h,
+    use_grid,
+    range2,
+    f,
+    best_d2,
+    best_j,
+    cell_start,
+    cell_ids,
+    dims,
+    ident,
+    scan,
+    kind,
+    arena,
+    lcx,
+    lcy,
+    lradius,
+    offmap,
+):
     """Robots lo..hi, each on its own: heading's sin / cos, nearest neighbour per quadrant,
     true light."""
     for i in range(lo, hi):
         f[1, i], f[0, i] = fast_sincos(h[i])
     if use_grid:
-        nearest_grid(lo, hi, p, f[0], f[1], range2, best_d2, best_j, cell_start, cell_ids[0],
-                     f[3], f[4], cell_ids[1], dims, scan[0], scan[1])
+        nearest_grid(
+            lo,
+            hi,
+            p,
+            f[0],
+            f[1],
+            range2,
+            best_d2,
+            best_j,
+            cell_start,
+            cell_ids[0],
+            f[3],
+            f[4],
+            cell_ids[1],
+            dims,
+            scan[0],
+            scan[1],
+        )
     else:
-        nearest_pairs(lo, hi, n, f[3], f[4], ident, f[0], f[1], range2, best_d2, best_j,
-                      scan[0], scan[1])
+        nearest_pairs(
+            lo, hi, n, f[3], f[4], ident, f[0], f[1], range2, best_d2, best_j, scan[0], scan[1]
+        )
     for i in range(lo, hi):
         f[2, i] = light_at(kind, p[i, 0], p[i, 1], arena, lcx, lcy, lradius, offmap)
 
 
 @jit()
-def _readings(step, n, h, f, best_d2, best_j, inputs, prev_out_w, group_w, wts, sets_w, s, fp,
-              ip, switch_thresholds, switch_probs):
+def _readings(
+    step,
+    n,
+    h,
+    f,
+    best_d2,
+    best_j,
+    inputs,
+    prev_out_w,
+    group_w,
+    wts,
+    sets_w,
+    s,
+    fp,
+    ip,
+    switch_thresholds,
+    switch_probs,
+):
     """Serial over robots, in index order, because every random draw of the world comes from
     its one stream: the draw order is that of the per-robot loop, whatever the threads.
     Returns the swarm's summed true light."""
@@ -181,8 +279,9 @@ def _readings(step, n, h, f, best_d2, best_j, inputs, prev_out_w, group_w, wts, 
 
 
 @jit()
-def _record(w, r, n, p, h, f, inputs, wts, rec_pos, rec_heading, rec_light, rec_weights,
-            rec_inputs):
+def _record(
+    w, r, n, p, h, f, inputs, wts, rec_pos, rec_heading, rec_light, rec_weights, rec_inputs
+):
     for i in range(n):
         rec_pos[w, r, i, 0] = p[i, 0]
         rec_pos[w, r, i, 1] = p[i, 1]
@@ -224,8 +323,19 @@ def _collide(p, n, use_grid, fp, ip, cell_start, cell_ids, dims, f, anchor):
         return
     min_d = 2.0 * fp[F_ROBOT_R]
     if use_grid:
-        collide_grid(p, n, min_d, ip[I_COLL_ITERS], cell_start, cell_ids[0], f[3], f[4],
-                     cell_ids[1], dims, anchor)
+        collide_grid(
+            p,
+            n,
+            min_d,
+            ip[I_COLL_ITERS],
+            cell_start,
+            cell_ids[0],
+            f[3],
+            f[4],
+            cell_ids[1],
+            dims,
+            anchor,
+        )
     else:
         collide_pairs(p, n, min_d, ip[I_COLL_ITERS])
 
@@ -244,9 +354,30 @@ CHUNK = 128
 
 
 @jit(parallel=True)
-def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng,
-              fitness_sum, t0, n_steps, fp, ip, sizes, acts, switch_thresholds, switch_probs,
-              rec_pos, rec_heading, rec_light, rec_weights, rec_inputs):
+def run_steps(
+    pos,
+    heading,
+    prev_out,
+    weights,
+    rules,
+    weight_sets,
+    group,
+    rng,
+    fitness_sum,
+    t0,
+    n_steps,
+    fp,
+    ip,
+    sizes,
+    acts,
+    switch_thresholds,
+    switch_probs,
+    rec_pos,
+    rec_heading,
+    rec_light,
+    rec_weights,
+    rec_inputs,
+):
     """Advance all worlds n_steps from step index t0, in place; worlds in parallel.
 
     Shapes: pos (W, N, 2), heading (W, N), prev_out (W, 2, N), weights (W, P, N) (robot
@@ -263,35 +394,118 @@ def run_steps(pos, heading, prev_out, weights, rules, weight_sets, group, rng,
     record_every = ip[I_RECORD_EVERY]
     recording = rec_pos.shape[1] > 0
     for w in prange(pos.shape[0]):
-        (f, best_d2, best_j, inputs, act, acc, out, cell_start, cell_ids, dims, scan, ident,
-         anchor) = _scratch(n, sizes.size - 1, _max_width(sizes), sizes[0], 1)
+        (
+            f,
+            best_d2,
+            best_j,
+            inputs,
+            act,
+            acc,
+            out,
+            cell_start,
+            cell_ids,
+            dims,
+            scan,
+            ident,
+            anchor,
+        ) = _scratch(n, sizes.size - 1, _max_width(sizes), sizes[0], 1)
         p = pos[w]
         h = heading[w]
         for step in range(t0, t0 + n_steps):
             kind, lcx, lcy, lradius = _light_params(step, fp, ip)
             # --- 1. sense, 2. Baseline-A re-draw ---
             _prepare(p, n, use_grid, fp[F_RANGE], f, cell_start, cell_ids, dims)
-            _geometry(0, n, n, p, h, use_grid, range2, f, best_d2, best_j, cell_start,
-                      cell_ids, dims, ident, scan[0], kind, fp[F_ARENA], lcx, lcy, lradius,
-                      ip[I_OFFMAP])
-            total = _readings(step, n, h, f, best_d2, best_j, inputs, prev_out[w], group[w],
-                              weights[w], weight_sets[w], rng[w], fp, ip, switch_thresholds,
-                              switch_probs)
+            _geometry(
+                0,
+                n,
+                n,
+                p,
+                h,
+                use_grid,
+                range2,
+                f,
+                best_d2,
+                best_j,
+                cell_start,
+                cell_ids,
+                dims,
+                ident,
+                scan[0],
+                kind,
+                fp[F_ARENA],
+                lcx,
+                lcy,
+                lradius,
+                ip[I_OFFMAP],
+            )
+            total = _readings(
+                step,
+                n,
+                h,
+                f,
+                best_d2,
+                best_j,
+                inputs,
+                prev_out[w],
+                group[w],
+                weights[w],
+                weight_sets[w],
+                rng[w],
+                fp,
+                ip,
+                switch_thresholds,
+                switch_probs,
+            )
             fitness_sum[w] += total / (255.0 * n)
             if recording and (step - t0) % record_every == 0:
-                _record(w, (step - t0) // record_every, n, p, h, f, inputs, weights[w],
-                        rec_pos, rec_heading, rec_light, rec_weights, rec_inputs)
+                _record(
+                    w,
+                    (step - t0) // record_every,
+                    n,
+                    p,
+                    h,
+                    f,
+                    inputs,
+                    weights[w],
+                    rec_pos,
+                    rec_heading,
+                    rec_light,
+                    rec_weights,
+                    rec_inputs,
+                )
             # --- 3. act (and learn), 4. move, push apart ---
-            forward_range(inputs, weights[w], rules[w], sizes, acts, plastic, fp[F_MU], act,
-                          acc, out, 0, n)
+            forward_range(
+                inputs, weights[w], rules[w], sizes, acts, plastic, fp[F_MU], act, acc, out, 0, n
+            )
             _move(0, n, p, h, f, out, prev_out[w], fp)
             _collide(p, n, use_grid, fp, ip, cell_start, cell_ids, dims, f, anchor)
 
 
 @jit(parallel=True)
-def run_steps_wide(pos, heading, prev_out, weights, rules, weight_sets, group, rng,
-                   fitness_sum, t0, n_steps, fp, ip, sizes, acts, switch_thresholds,
-                   switch_probs, rec_pos, rec_heading, rec_light, rec_weights, rec_inputs):
+def run_steps_wide(
+    pos,
+    heading,
+    prev_out,
+    weights,
+    rules,
+    weight_sets,
+    group,
+    rng,
+    fitness_sum,
+    t0,
+    n_steps,
+    fp,
+    ip,
+    sizes,
+    acts,
+    switch_thresholds,
+    switch_probs,
+    rec_pos,
+    rec_heading,
+    rec_light,
+    rec_weights,
+    rec_inputs,
+):
     """run_steps for fewer worlds than threads: worlds one after another, and within a step
     the per-robot phases (geometry, network, movement) in parallel chunks of CHUNK robots.
     Every robot's numbers are computed the same way in any chunk and the serial phases
@@ -307,28 +521,101 @@ def run_steps_wide(pos, heading, prev_out, weights, rules, weight_sets, group, r
     chunk = CHUNK * max(1, (n + 32 * CHUNK - 1) // (32 * CHUNK))  # at most ~32 chunks
     n_chunks = (n + chunk - 1) // chunk
     for w in range(pos.shape[0]):
-        (f, best_d2, best_j, inputs, act, acc, out, cell_start, cell_ids, dims, scan, ident,
-         anchor) = _scratch(n, sizes.size - 1, _max_width(sizes), sizes[0], n_chunks)
+        (
+            f,
+            best_d2,
+            best_j,
+            inputs,
+            act,
+            acc,
+            out,
+            cell_start,
+            cell_ids,
+            dims,
+            scan,
+            ident,
+            anchor,
+        ) = _scratch(n, sizes.size - 1, _max_width(sizes), sizes[0], n_chunks)
         p = pos[w]
         h = heading[w]
         for step in range(t0, t0 + n_steps):
             kind, lcx, lcy, lradius = _light_params(step, fp, ip)
             _prepare(p, n, use_grid, fp[F_RANGE], f, cell_start, cell_ids, dims)
             for c in prange(n_chunks):
-                _geometry(c * chunk, min(n, (c + 1) * chunk), n, p, h, use_grid, range2, f,
-                          best_d2, best_j, cell_start, cell_ids, dims, ident, scan[c], kind,
-                          fp[F_ARENA], lcx, lcy, lradius, ip[I_OFFMAP])
-            total = _readings(step, n, h, f, best_d2, best_j, inputs, prev_out[w], group[w],
-                              weights[w], weight_sets[w], rng[w], fp, ip, switch_thresholds,
-                              switch_probs)
+                _geometry(
+                    c * chunk,
+                    min(n, (c + 1) * chunk),
+                    n,
+                    p,
+                    h,
+                    use_grid,
+                    range2,
+                    f,
+                    best_d2,
+                    best_j,
+                    cell_start,
+                    cell_ids,
+                    dims,
+                    ident,
+                    scan[c],
+                    kind,
+                    fp[F_ARENA],
+                    lcx,
+                    lcy,
+                    lradius,
+                    ip[I_OFFMAP],
+                )
+            total = _readings(
+                step,
+                n,
+                h,
+                f,
+                best_d2,
+                best_j,
+                inputs,
+                prev_out[w],
+                group[w],
+                weights[w],
+                weight_sets[w],
+                rng[w],
+                fp,
+                ip,
+                switch_thresholds,
+                switch_probs,
+            )
             fitness_sum[w] += total / (255.0 * n)
             if recording and (step - t0) % record_every == 0:
-                _record(w, (step - t0) // record_every, n, p, h, f, inputs, weights[w],
-                        rec_pos, rec_heading, rec_light, rec_weights, rec_inputs)
+                _record(
+                    w,
+                    (step - t0) // record_every,
+                    n,
+                    p,
+                    h,
+                    f,
+                    inputs,
+                    weights[w],
+                    rec_pos,
+                    rec_heading,
+                    rec_light,
+                    rec_weights,
+                    rec_inputs,
+                )
             for c in prange(n_chunks):
                 lo = c * chunk
                 hi = min(n, lo + chunk)
-                forward_range(inputs, weights[w], rules[w], sizes, acts, plastic, fp[F_MU],
-                              act, acc, out, lo, hi)
+                forward_range(
+                    inputs,
+                    weights[w],
+                    rules[w],
+                    sizes,
+                    acts,
+                    plastic,
+                    fp[F_MU],
+                    act,
+                    acc,
+                    out,
+                    lo,
+                    hi,
+                )
                 _move(lo, hi, p, h, f, out, prev_out[w], fp)
             _collide(p, n, use_grid, fp, ip, cell_start, cell_ids, dims, f, anchor)

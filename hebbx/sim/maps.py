@@ -37,9 +37,14 @@ import numpy as np
 from hebbx._jit import jit
 
 CIRCULAR, LINEAR, BIMODAL, ROSENBROCK, BIMODAL_GAUSS, ROSENBROCK_LOG = range(6)
-MAP_CODES = {"circular": CIRCULAR, "linear": LINEAR, "bimodal": BIMODAL,
-             "rosenbrock": ROSENBROCK, "bimodal_gauss": BIMODAL_GAUSS,
-             "rosenbrock_log": ROSENBROCK_LOG}
+MAP_CODES = {
+    "circular": CIRCULAR,
+    "linear": LINEAR,
+    "bimodal": BIMODAL,
+    "rosenbrock": ROSENBROCK,
+    "bimodal_gauss": BIMODAL_GAUSS,
+    "rosenbrock_log": ROSENBROCK_LOG,
+}
 OFFMAP_CODES = {"zero": 0, "wrap": 1}
 
 _BIMODAL_SCALE = 7.52 / 30.0  # decay length per metre of arena side (fitted at L = 30)
@@ -62,8 +67,16 @@ def _rosen(x, y, arena):
 
 
 @jit(inline="always")
-def light_at(kind: int, x: float, y: float, arena: float, cx: float, cy: float, radius: float,
-             offmap: int = 0):
+def light_at(
+    kind: int,
+    x: float,
+    y: float,
+    arena: float,
+    cx: float,
+    cy: float,
+    radius: float,
+    offmap: int = 0,
+):
     if x < 0.0 or x > arena:
         if offmap == 0:
             return 0.0
@@ -106,16 +119,21 @@ def light(cfg, x, y, t_step: int = 0) -> np.ndarray:
     xs, ys = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
     kind, cx, cy, radius = map_params(cfg, t_step)
     out = np.empty(xs.size)
-    _light_many(kind, xs.ravel(), ys.ravel(), cfg.arena_size, cx, cy, radius,
-                OFFMAP_CODES[cfg.offmap], out)
+    _light_many(
+        kind, xs.ravel(), ys.ravel(), cfg.arena_size, cx, cy, radius, OFFMAP_CODES[cfg.offmap], out
+    )
     return out.reshape(xs.shape)
 
 
 def map_params(cfg, t_step: int) -> tuple[int, float, float, float]:
     """(map code, centre x, centre y, radius) in force at control step t_step."""
     if cfg.switch_step >= 0 and t_step >= cfg.switch_step:
-        return (CIRCULAR, float(cfg.switch_centre[0]), float(cfg.switch_centre[1]),
-                float(cfg.switch_radius))
+        return (
+            CIRCULAR,
+            float(cfg.switch_centre[0]),
+            float(cfg.switch_centre[1]),
+            float(cfg.switch_radius),
+        )
     cx, cy = cfg.centre
     return MAP_CODES[cfg.light_map], float(cx), float(cy), float(cfg.light_radius)
 

@@ -129,10 +129,29 @@ def _store(i, m0, m1, m2, m3, j0, j1, j2, j3, best_d2, best_j):
 def nearest_pairs(lo, hi, n, px, py, ids, cos_h, sin_h, range2, best_d2, best_j, key, quad):
     """Robots lo..hi against all n (px, py: coordinates, ids: 0..n-1)."""
     for i in range(lo, hi):
-        m0, m1, m2, m3 = _scan(i, px[i], py[i], cos_h[i], sin_h[i], px, py, ids, 0, n,
-                               range2, key, quad, 0, NONE, NONE, NONE, NONE)
-        j0, j1, j2, j3 = _smallest_j(ids, 0, n, key, quad, 0, m0, m1, m2, m3,
-                                     NONE, NONE, NONE, NONE)
+        m0, m1, m2, m3 = _scan(
+            i,
+            px[i],
+            py[i],
+            cos_h[i],
+            sin_h[i],
+            px,
+            py,
+            ids,
+            0,
+            n,
+            range2,
+            key,
+            quad,
+            0,
+            NONE,
+            NONE,
+            NONE,
+            NONE,
+        )
+        j0, j1, j2, j3 = _smallest_j(
+            ids, 0, n, key, quad, 0, m0, m1, m2, m3, NONE, NONE, NONE, NONE
+        )
         _store(i, m0, m1, m2, m3, j0, j1, j2, j3, best_d2, best_j)
 
 
@@ -142,8 +161,24 @@ SENSE_REACH = 2
 
 
 @jit()
-def nearest_grid(lo, hi, pos, cos_h, sin_h, range2, best_d2, best_j, cell_start, ids, xs, ys,
-                 cell_of, dims, key, quad):
+def nearest_grid(
+    lo,
+    hi,
+    pos,
+    cos_h,
+    sin_h,
+    range2,
+    best_d2,
+    best_j,
+    cell_start,
+    ids,
+    xs,
+    ys,
+    cell_of,
+    dims,
+    key,
+    quad,
+):
     """Robots lo..hi against the robots of the cells within SENSE_REACH of their own (cells
     of side >= range / SENSE_REACH)."""
     nx = dims[0]
@@ -164,8 +199,26 @@ def nearest_grid(lo, hi, pos, cos_h, sin_h, range2, best_d2, best_j, cell_start,
         for gy in range(y0, y1):  # each grid row's run of cells is contiguous
             a = cell_start[gy * nx + x0]
             b = cell_start[gy * nx + x1 + 1]
-            m0, m1, m2, m3 = _scan(i, pos[i, 0], pos[i, 1], cos_h[i], sin_h[i], xs, ys, ids,
-                                   a, b, range2, key, quad, at, m0, m1, m2, m3)
+            m0, m1, m2, m3 = _scan(
+                i,
+                pos[i, 0],
+                pos[i, 1],
+                cos_h[i],
+                sin_h[i],
+                xs,
+                ys,
+                ids,
+                a,
+                b,
+                range2,
+                key,
+                quad,
+                at,
+                m0,
+                m1,
+                m2,
+                m3,
+            )
             at += b - a
         j0 = NONE
         j1 = NONE
@@ -175,7 +228,6 @@ def nearest_grid(lo, hi, pos, cos_h, sin_h, range2, best_d2, best_j, cell_start,
         for gy in range(y0, y1):
             a = cell_start[gy * nx + x0]
             b = cell_start[gy * nx + x1 + 1]
-            j0, j1, j2, j3 = _smallest_j(ids, a, b, key, quad, at, m0, m1, m2, m3,
-                                         j0, j1, j2, j3)
+            j0, j1, j2, j3 = _smallest_j(ids, a, b, key, quad, at, m0, m1, m2, m3, j0, j1, j2, j3)
             at += b - a
         _store(i, m0, m1, m2, m3, j0, j1, j2, j3, best_d2, best_j)

@@ -47,8 +47,13 @@ class SwarmState:
 
     def copy(self) -> SwarmState:
         return dataclasses.replace(
-            self, **{f.name: getattr(self, f.name).copy()
-                     for f in dataclasses.fields(self) if f.name != "t"})
+            self,
+            **{
+                f.name: getattr(self, f.name).copy()
+                for f in dataclasses.fields(self)
+                if f.name != "t"
+            },
+        )
 
     def fitness(self) -> np.ndarray:
         """Per-world fitness so far: time-averaged normalised swarm light."""
@@ -79,7 +84,7 @@ def spawn(cfg: WorldConfig, n_robots: int, rng: np.random.Generator):
     else:
         bx, by = rng.uniform(margin, arena - margin), rng.uniform(margin, arena - margin)
     half = cfg.spawn_box / 2
-    sep2 = cfg.spawn_min_separation ** 2
+    sep2 = cfg.spawn_min_separation**2
     pos = np.empty((n_robots, 2))
     placed = 0
     failures = 0
@@ -107,9 +112,14 @@ def spawn(cfg: WorldConfig, n_robots: int, rng: np.random.Generator):
     return pos, heading
 
 
-def reset(cfg: WorldConfig, controller: Controller, genomes: np.ndarray, n_robots: int,
-          seeds: list[np.random.SeedSequence], genome_of: np.ndarray | None = None
-          ) -> SwarmState:
+def reset(
+    cfg: WorldConfig,
+    controller: Controller,
+    genomes: np.ndarray,
+    n_robots: int,
+    seeds: list[np.random.SeedSequence],
+    genome_of: np.ndarray | None = None,
+) -> SwarmState:
     """One world per row of `genomes` (W, G), each seeded by its own SeedSequence.
 
     genome_of[w] names the first world of w's genome: worlds of one genome share what
@@ -135,13 +145,22 @@ def reset(cfg: WorldConfig, controller: Controller, genomes: np.ndarray, n_robot
         pos[w], heading[w] = spawn(cfg, n_robots, np.random.default_rng(spawn_ss))
         genome_rng = np.random.default_rng(child(seeds[int(genome_of[w])], 3))
         robot_weights, rules[w], weight_sets[w], group[w] = controller.init_robots(
-            genomes[w], n_robots, np.random.default_rng(weight_ss), genome_rng)
+            genomes[w], n_robots, np.random.default_rng(weight_ss), genome_rng
+        )
         weights[w] = robot_weights.T
         kernel_streams.append(kernel_ss)
     return SwarmState(
-        pos=pos, heading=heading, prev_out=np.zeros((n_worlds, 2, n_robots)), weights=weights,
-        rules=rules, weight_sets=weight_sets, group=group, rng=seed_states(kernel_streams),
-        fitness_sum=np.zeros(n_worlds), t=0)
+        pos=pos,
+        heading=heading,
+        prev_out=np.zeros((n_worlds, 2, n_robots)),
+        weights=weights,
+        rules=rules,
+        weight_sets=weight_sets,
+        group=group,
+        rng=seed_states(kernel_streams),
+        fitness_sum=np.zeros(n_worlds),
+        t=0,
+    )
 
 
 @dataclass(frozen=True)
@@ -160,10 +179,16 @@ def _kernel_params(cfg: WorldConfig, controller: Controller, record_every: int):
     fp[K.F_SW_CX], fp[K.F_SW_CY] = cfg.switch_centre
     fp[K.F_DT], fp[K.F_ROBOT_R], fp[K.F_HALF_TRACK] = cfg.dt, cfg.robot_radius, cfg.track / 2
     fp[K.F_WHEEL_MAX], fp[K.F_V_GAIN], fp[K.F_V_BIAS] = cfg.wheel_speed_max, cfg.v_gain, cfg.v_bias
-    fp[K.F_OMEGA_GAIN], fp[K.F_RANGE], fp[K.F_EMPTY_D] = (cfg.omega_gain, cfg.sensor_range,
-                                                          cfg.empty_distance)
+    fp[K.F_OMEGA_GAIN], fp[K.F_RANGE], fp[K.F_EMPTY_D] = (
+        cfg.omega_gain,
+        cfg.sensor_range,
+        cfg.empty_distance,
+    )
     fp[K.F_LIGHT_STD], fp[K.F_HEAD_STD], fp[K.F_DIST_STD] = (
-        cfg.light_noise_std, cfg.heading_noise_std, cfg.distance_noise_std)
+        cfg.light_noise_std,
+        cfg.heading_noise_std,
+        cfg.distance_noise_std,
+    )
     fp[K.F_FAULT_P], fp[K.F_MU] = cfg.fault_prob, controller.mu
     fp[K.F_SW_RADIUS] = cfg.switch_radius
     ip = np.zeros(K.N_IP, dtype=np.int64)
@@ -181,9 +206,14 @@ def _kernel_params(cfg: WorldConfig, controller: Controller, record_every: int):
     return fp, ip
 
 
-def rollout(cfg: WorldConfig, controller: Controller, state: SwarmState,
-            n_steps: int | None = None, record: Recording | None = None,
-            in_place: bool = False):
+def rollout(
+    cfg: WorldConfig,
+    controller: Controller,
+    state: SwarmState,
+    n_steps: int | None = None,
+    record: Recording | None = None,
+    in_place: bool = False,
+):
     """Run n_steps (default: to the end of the trial). Returns (state, records); records is
     None unless `record` asks for them: dict of arrays pos (W, R, N, 2), heading, light
     (W, R, N), step (R,), and if requested weights (W, R, N, P) and inputs
@@ -206,17 +236,38 @@ def rollout(cfg: WorldConfig, controller: Controller, state: SwarmState,
     # Fewer worlds than threads: parallel over robots instead (same numbers, see run_steps_wide)
     wide = w < numba.get_num_threads() and n > cfg.grid_threshold
     run = K.run_steps_wide if wide else K.run_steps
-    run(state.pos, state.heading, state.prev_out, state.weights, state.rules,
-        state.weight_sets, state.group, state.rng, state.fitness_sum,
-        state.t, n_steps, fp, ip, np.asarray(controller.sizes, dtype=np.int64),
+    run(
+        state.pos,
+        state.heading,
+        state.prev_out,
+        state.weights,
+        state.rules,
+        state.weight_sets,
+        state.group,
+        state.rng,
+        state.fitness_sum,
+        state.t,
+        n_steps,
+        fp,
+        ip,
+        np.asarray(controller.sizes, dtype=np.int64),
         np.asarray(controller.activation_codes, dtype=np.int64),
         np.asarray(controller.switch_thresholds, dtype=np.float64),
         np.asarray(controller.switch_probs, dtype=np.float64),
-        rec_pos, rec_heading, rec_light, rec_weights, rec_inputs)
+        rec_pos,
+        rec_heading,
+        rec_light,
+        rec_weights,
+        rec_inputs,
+    )
     records = None
     if record:
-        records = {"step": state.t + every * np.arange(n_rec), "pos": rec_pos,
-                   "heading": rec_heading, "light": rec_light}
+        records = {
+            "step": state.t + every * np.arange(n_rec),
+            "pos": rec_pos,
+            "heading": rec_heading,
+            "light": rec_light,
+        }
         if record.weights:
             records["weights"] = rec_weights
         if record.inputs:

@@ -32,9 +32,10 @@ def merge(base: Any, over: Any) -> Any:
 
 
 def expand_shorthands(table: dict, shorthands: Mapping[str, Callable[[str], dict]]) -> dict:
-    return {k: (shorthands[k](v) if k in shorthands and isinstance(v, str) else v)
-            for k, v in table.items()}
-
+    return {
+        k: (shorthands[k](v) if k in shorthands and isinstance(v, str) else v)
+        for k, v in table.items()
+    }
 
 
 def _label_of(value: Any) -> str:
@@ -52,9 +53,11 @@ def _axis(name: str, raw: Any, origin: str, schema: ConfigSchema) -> Axis:
             if raw < 1:
                 raise Problem(key, f"must be >= 1 (got {raw})")
             raw = list(range(raw))
-        if (not isinstance(raw, list) or not raw
-                or not all(isinstance(r, int) and not isinstance(r, bool) and r >= 0
-                           for r in raw)):
+        if (
+            not isinstance(raw, list)
+            or not raw
+            or not all(isinstance(r, int) and not isinstance(r, bool) and r >= 0 for r in raw)
+        ):
             raise Problem(key, "must be a count (run = 10) or a list of run numbers >= 0")
         if len(set(raw)) != len(raw):
             raise Problem(key, "has repeated run numbers")
@@ -97,12 +100,13 @@ def _axis(name: str, raw: Any, origin: str, schema: ConfigSchema) -> Axis:
 
 def _variant_axis(raw: Any, key: tuple, origin: str) -> Axis:
     if not isinstance(raw, list) or not raw:
-        raise Problem(key, "must be a non-empty list of tables {label = ..., "
-                            "\"dotted.path\" = value, ...}")
+        raise Problem(
+            key, 'must be a non-empty list of tables {label = ..., "dotted.path" = value, ...}'
+        )
     values, labels = [], []
     for i, value in enumerate(raw):
         if not isinstance(value, dict):
-            raise Problem((*key, i), "a variant is a table {label = ..., \"path\" = value}")
+            raise Problem((*key, i), 'a variant is a table {label = ..., "path" = value}')
         label = value.get("label")
         if not isinstance(label, str) or not label or "/" in label:
             raise Problem((*key, i, "label"), "must be a non-empty string without '/'")
@@ -145,15 +149,14 @@ class Draft:
     config: dict
 
 
-def origin_of(key: tuple, draft: Draft, axes: Sequence[Axis], profile: str,
-            overrides: dict) -> str:
+def origin_of(key: tuple, draft: Draft, axes: Sequence[Axis], profile: str, overrides: dict) -> str:
     """Which spec key a problem at config path ``key`` came from."""
     for axis, pos, value in zip(axes, draft.position, draft.values, strict=True):
         if axis.replicate:
             continue
         for p, v in axis.settings_of(value):
-            inside = key[len(p):]
-            if key[:len(p)] == p and (not inside or _has_path(v, inside)):
+            inside = key[len(p) :]
+            if key[: len(p)] == p and (not inside or _has_path(v, inside)):
                 where = (axis.name, pos, ".".join(p)) if axis.variant else (axis.name, pos)
                 return format_key((*axis.origin.split("."), *where, *inside))
     for n in range(len(key), 0, -1):
@@ -179,18 +182,25 @@ def expand(spec: Spec, profile: str) -> Expanded:
             raise spec.error(f"profiles.{profile}.matrix", "must be a table of axes")
         for name in matrix_over:
             if name not in spec.matrix:
-                raise spec.error(f"profiles.{profile}.matrix.{name}",
-                                 "not an axis of [matrix] (a profile can only re-value axes)")
+                raise spec.error(
+                    f"profiles.{profile}.matrix.{name}",
+                    "not an axis of [matrix] (a profile can only re-value axes)",
+                )
     else:
-        raise spec.error("profile", f"unknown profile {profile!r} (have: "
-                                    f"{', '.join(spec.profile_names)})")
+        raise spec.error(
+            "profile", f"unknown profile {profile!r} (have: {', '.join(spec.profile_names)})"
+        )
     try:
-        axes = tuple(_axis(n, matrix_over.get(n, raw), origin if n in matrix_over else "matrix",
-                           schema) for n, raw in spec.matrix.items())
+        axes = tuple(
+            _axis(n, matrix_over.get(n, raw), origin if n in matrix_over else "matrix", schema)
+            for n, raw in spec.matrix.items()
+        )
     except Problem as p:
         raise spec.error(format_key(p.key), p.message) from None
-    base = merge(expand_shorthands(spec.settings, schema.shorthands),
-                 expand_shorthands(overrides, schema.shorthands))
+    base = merge(
+        expand_shorthands(spec.settings, schema.shorthands),
+        expand_shorthands(overrides, schema.shorthands),
+    )
     drafts = []
     index_ranges = [range(len(a.values)) for a in axes]
     for index, position in enumerate(itertools.product(*index_ranges)):
@@ -205,7 +215,6 @@ def expand(spec: Spec, profile: str) -> Expanded:
                         _set_path(config, path, v)
             config = schema.validate(config)
         except Problem as p:
-            raise spec.error(origin_of(p.key, draft, axes, profile, overrides), p.message) \
-                from None
+            raise spec.error(origin_of(p.key, draft, axes, profile, overrides), p.message) from None
         drafts.append(dataclasses.replace(draft, config=config))
     return Expanded(axes, drafts, overrides)

@@ -12,13 +12,17 @@ from hebbx.store import SCHEMA_VERSION
 
 
 def canonical_json(obj: Any) -> str:
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False,
-                      ensure_ascii=True)
+    return json.dumps(
+        obj, sort_keys=True, separators=(",", ":"), allow_nan=False, ensure_ascii=True
+    )
 
 
-def job_id(kind: str, config: Mapping[str, Any], entropy: int,
-           spawn_key: Sequence[int]) -> str:
+def job_id(kind: str, config: Mapping[str, Any], entropy: int, spawn_key: Sequence[int]) -> str:
     """Content address of a job: its kind, canonical config, seed and the store schema."""
-    identity = {"schema": SCHEMA_VERSION, "kind": kind, "config": config,
-                "seed": {"entropy": entropy, "spawn_key": list(spawn_key)}}
+    identity = {
+        "schema": SCHEMA_VERSION,
+        "kind": kind,
+        "config": config,
+        "seed": {"entropy": entropy, "spawn_key": list(spawn_key)},
+    }
     return hashlib.sha256(canonical_json(identity).encode()).hexdigest()[:20]

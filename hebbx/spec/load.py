@@ -44,19 +44,35 @@ def load_spec(path: str | os.PathLike[str]) -> Spec:
             key = f"experiment.plugins[{i}]" if i < len(exp.plugins) else PLUGINS_ENV
             raise SpecError(path, key, f"cannot import {name!r}: {exc}") from None
     if not task_available(exp.kind):
-        raise SpecError(path, "experiment.kind", f"unknown task kind {exp.kind!r} "
-                                                 f"(known: {', '.join(sorted(known_kinds()))})")
+        raise SpecError(
+            path,
+            "experiment.kind",
+            f"unknown task kind {exp.kind!r} (known: {', '.join(sorted(known_kinds()))})",
+        )
     for name in model.profiles:
         if not re.match(NAME_PATTERN, name) or name == DEFAULT_PROFILE:
-            raise SpecError(path, f"profiles.{name}", "profile names are plain words and "
-                                                      f"{DEFAULT_PROFILE!r} is the spec itself")
+            raise SpecError(
+                path,
+                f"profiles.{name}",
+                f"profile names are plain words and {DEFAULT_PROFILE!r} is the spec itself",
+            )
     names = [a.name for a in model.analysis]
     if len(set(names)) != len(names):
         raise SpecError(path, "analysis", "two analyses share a name")
-    spec = Spec(path=path, name=exp.name, kind=exp.kind, seed=exp.seed,
-                description=exp.description, plugins=plugins, settings=model.settings,
-                matrix=model.matrix, profiles=model.profiles, analyses=tuple(model.analysis),
-                spec_hash=hashlib.sha256(data).hexdigest(), timeout_s=exp.timeout_s)
+    spec = Spec(
+        path=path,
+        name=exp.name,
+        kind=exp.kind,
+        seed=exp.seed,
+        description=exp.description,
+        plugins=plugins,
+        settings=model.settings,
+        matrix=model.matrix,
+        profiles=model.profiles,
+        analyses=tuple(model.analysis),
+        spec_hash=hashlib.sha256(data).hexdigest(),
+        timeout_s=exp.timeout_s,
+    )
     for profile in spec.profile_names:
         expand(spec, profile)
     return spec

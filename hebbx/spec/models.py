@@ -123,13 +123,18 @@ class AnalysisModel(Strict):
                 self.aggregate = "all"
         if self.family_rule == "paper":
             if self.aggregate is None:
-                raise ValueError("family_rule = 'paper' sets m of the aggregate tests: add "
-                                 "`aggregate`")
-            if (self.aggregate_family_size is not None
-                    or self.aggregate_best_family_size is not None):
-                raise ValueError("family_rule = 'paper' sets m to the number of pooled "
-                                 "conditions: drop aggregate_family_size / "
-                                 "aggregate_best_family_size")
+                raise ValueError(
+                    "family_rule = 'paper' sets m of the aggregate tests: add `aggregate`"
+                )
+            if (
+                self.aggregate_family_size is not None
+                or self.aggregate_best_family_size is not None
+            ):
+                raise ValueError(
+                    "family_rule = 'paper' sets m to the number of pooled "
+                    "conditions: drop aggregate_family_size / "
+                    "aggregate_best_family_size"
+                )
         return self
 
 

@@ -55,14 +55,28 @@ class Plan:
     def manifest(self) -> dict:
         """What the store keeps in plan.json: enough to list, reference and analyse."""
         return {
-            "experiment": self.spec.name, "profile": self.profile, "kind": self.spec.kind,
-            "schema_version": SCHEMA_VERSION, "spec_path": str(self.spec.path),
-            "spec_hash": self.spec.spec_hash, "seed": self.spec.seed,
-            "axes": [{"name": a.name, "labels": list(a.labels), "replicate": a.replicate}
-                     for a in self.axes],
+            "experiment": self.spec.name,
+            "profile": self.profile,
+            "kind": self.spec.kind,
+            "schema_version": SCHEMA_VERSION,
+            "spec_path": str(self.spec.path),
+            "spec_hash": self.spec.spec_hash,
+            "seed": self.spec.seed,
+            "axes": [
+                {"name": a.name, "labels": list(a.labels), "replicate": a.replicate}
+                for a in self.axes
+            ],
             "analysis": [a.model_dump() for a in self.spec.analyses],
-            "jobs": [{"id": j.id, "index": j.index, "position": list(j.position),
-                      "point": j.labels, "config": j.config} for j in self.jobs],
+            "jobs": [
+                {
+                    "id": j.id,
+                    "index": j.index,
+                    "position": list(j.position),
+                    "point": j.labels,
+                    "config": j.config,
+                }
+                for j in self.jobs
+            ],
         }
 
     def resolved_only(self) -> tuple[Plan, int]:
@@ -93,9 +107,9 @@ def references(spec: Spec, profile: str) -> set[str]:
     return found
 
 
-
-def _resolve_switch_table(config: dict, profile: str, store: Store | None,
-                          schema: ConfigSchema) -> tuple[dict, dict | None]:
+def _resolve_switch_table(
+    config: dict, profile: str, store: Store | None, schema: ConfigSchema
+) -> tuple[dict, dict | None]:
     """A controller's `switch_probs = "from:EXP"` -> the probabilities and green set derived
     from that ratio experiment's stored trials (hebbx.switching)."""
     ctrl = config.get("controller")
@@ -107,16 +121,18 @@ def _resolve_switch_table(config: dict, profile: str, store: Store | None,
         raise Problem(("controller", "switch_probs"), "a switch table needs a store")
     thresholds = tuple(ctrl.get("switch_thresholds", Controller.switch_thresholds))
     try:
-        probs, green, record = switching.from_store(store, switching.parse(ctrl["switch_probs"]),
-                                                    profile, thresholds)
+        probs, green, record = switching.from_store(
+            store, switching.parse(ctrl["switch_probs"]), profile, thresholds
+        )
     except switching.SwitchTableError as exc:
         raise Problem(("controller", "switch_probs"), str(exc)) from None
     config = dict(config, controller=dict(ctrl, switch_probs=list(probs), green_set=green))
     return schema.validate(config), record
 
 
-def build_plan(spec: Spec, profile: str = DEFAULT_PROFILE, store: Store | None = None,
-               strict: bool = True) -> Plan:
+def build_plan(
+    spec: Spec, profile: str = DEFAULT_PROFILE, store: Store | None = None, strict: bool = True
+) -> Plan:
     """The jobs of ``spec`` in ``profile``, references resolved against ``store``.
 
     With ``strict=False`` a job whose reference cannot be resolved yet gets an empty id and
@@ -146,8 +162,21 @@ def build_plan(spec: Spec, profile: str = DEFAULT_PROFILE, store: Store | None =
                 key = origin_of(p.key, d, expanded.axes, profile, expanded.overrides)
                 if strict:
                     raise spec.error(key, p.message) from None
-                jobs.append(Job(spec.name, profile, spec.kind, d.index, d.position, d.point,
-                                config, spec.seed, d.position, "", {"unresolved": p.message}))
+                jobs.append(
+                    Job(
+                        spec.name,
+                        profile,
+                        spec.kind,
+                        d.index,
+                        d.position,
+                        d.point,
+                        config,
+                        spec.seed,
+                        d.position,
+                        "",
+                        {"unresolved": p.message},
+                    )
+                )
                 continue
             sources = {"controller": record}
         try:
@@ -156,13 +185,38 @@ def build_plan(spec: Spec, profile: str = DEFAULT_PROFILE, store: Store | None =
             key = origin_of(p.key, d, expanded.axes, profile, expanded.overrides)
             if strict:
                 raise spec.error(key, p.message) from None
-            jobs.append(Job(spec.name, profile, spec.kind, d.index, d.position, d.point,
-                            config, spec.seed, d.position, "", {"unresolved": p.message}))
+            jobs.append(
+                Job(
+                    spec.name,
+                    profile,
+                    spec.kind,
+                    d.index,
+                    d.position,
+                    d.point,
+                    config,
+                    spec.seed,
+                    d.position,
+                    "",
+                    {"unresolved": p.message},
+                )
+            )
             continue
         if table_record is not None:
             sources = {**sources, "switch_probs": table_record}
         entropy, spawn_key = spec.seed, d.position
-        jobs.append(Job(spec.name, profile, spec.kind, d.index, d.position, d.point, config,
-                        entropy, spawn_key, job_id(spec.kind, config, entropy, spawn_key),
-                        sources))
+        jobs.append(
+            Job(
+                spec.name,
+                profile,
+                spec.kind,
+                d.index,
+                d.position,
+                d.point,
+                config,
+                entropy,
+                spawn_key,
+                job_id(spec.kind, config, entropy, spawn_key),
+                sources,
+            )
+        )
     return Plan(spec, profile, expanded.axes, tuple(jobs))

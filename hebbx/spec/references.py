@@ -26,7 +26,6 @@ REFERENCE_SOURCES: dict[str, ReferenceSource] = {
 }
 
 
-
 @dataclass(frozen=True)
 class Reference:
     text: str
@@ -47,8 +46,11 @@ def parse_reference(text: str) -> Reference:
     mode, sep, rest = text.partition(":")
     parts = rest.split("/")
     if not sep or mode not in ("best", "run") or not parts[0] or not all(parts):
-        raise Problem(("ref",), f"bad reference {text!r}: use 'best:EXPERIMENT/LABEL...' "
-                                 "or 'run:EXPERIMENT/LABEL.../RUN'")
+        raise Problem(
+            ("ref",),
+            f"bad reference {text!r}: use 'best:EXPERIMENT/LABEL...' "
+            "or 'run:EXPERIMENT/LABEL.../RUN'",
+        )
     if mode == "best":
         return Reference(text, "best", parts[0], tuple(parts[1:]), None)
     if len(parts) < 2 or not parts[-1].isdigit():
@@ -61,46 +63,69 @@ def resolve_reference(ref: Reference, profile: str, store: Store) -> tuple[dict,
     where = f"reference {ref.text!r} (profile {profile!r}, store {store.root})"
     manifest = store.read_plan(ref.experiment, profile)
     if manifest is None:
-        raise Problem((), f"{where}: experiment {ref.experiment!r} has no results; run its "
-                           "spec first with the same profile")
+        raise Problem(
+            (),
+            f"{where}: experiment {ref.experiment!r} has no results; run its "
+            "spec first with the same profile",
+        )
     source = REFERENCE_SOURCES.get(manifest["kind"])
     if source is None:
         raise Problem((), f"{where}: kind {manifest['kind']!r} stores no genomes")
     labelled = [a["name"] for a in manifest["axes"] if not a["replicate"]]
     if len(ref.labels) > len(labelled):
-        raise Problem((), f"{where}: {len(ref.labels)} labels given but the experiment has "
-                           f"{len(labelled)} axes ({', '.join(labelled) or 'none'})")
+        raise Problem(
+            (),
+            f"{where}: {len(ref.labels)} labels given but the experiment has "
+            f"{len(labelled)} axes ({', '.join(labelled) or 'none'})",
+        )
     has_run = any(a["replicate"] for a in manifest["axes"])
     if ref.run is not None and not has_run:
         raise Problem((), f"{where}: experiment {ref.experiment!r} has no run axis")
     wanted = dict(zip(labelled, ref.labels, strict=False))  # a prefix of the axes
-    matching = [j for j in manifest["jobs"]
-                if all(j["point"].get(a) == lab for a, lab in wanted.items())
-                and (ref.run is None or j["point"].get(REPLICATE_AXIS) == str(ref.run))]
+    matching = [
+        j
+        for j in manifest["jobs"]
+        if all(j["point"].get(a) == lab for a, lab in wanted.items())
+        and (ref.run is None or j["point"].get(REPLICATE_AXIS) == str(ref.run))
+    ]
     if not matching:
         known = sorted({"/".join(j["point"][a] for a in labelled) for j in manifest["jobs"]})
         raise Problem((), f"{where}: no job matches (known: {', '.join(known)})")
     done = store.completed(ref.experiment, profile)
     missing = [j for j in matching if j["id"] not in done]
     if missing:
-        raise Problem((), f"{where}: {len(missing)} of {len(matching)} matching jobs are not "
-                           "finished; run that experiment to completion first")
+        raise Problem(
+            (),
+            f"{where}: {len(missing)} of {len(matching)} matching jobs are not "
+            "finished; run that experiment to completion first",
+        )
     order = {j["id"]: i for i, j in enumerate(matching)}
     table = store.read_table(ref.experiment, profile, source.table, job_ids=list(order))
     if table is None or table.num_rows == 0:
         raise Problem((), f"{where}: table {source.table!r} is empty or unreadable")
-    rows = table.select([c for c in ("job_id", "generation", source.fitness, source.genome)
-                         if c in table.column_names]).to_pylist()
+    rows = table.select(
+        [
+            c
+            for c in ("job_id", "generation", source.fitness, source.genome)
+            if c in table.column_names
+        ]
+    ).to_pylist()
     rows = [r for r in rows if r.get(source.fitness) is not None and r.get(source.genome)]
     if not rows:
         raise Problem((), f"{where}: no stored genome in {source.table!r}")
     # Best fitness; ties go to the earliest job in plan order, then the earliest row.
-    best = max(enumerate(rows), key=lambda ir: (ir[1][source.fitness],
-                                               -order[ir[1]["job_id"]], -ir[0]))[1]
+    best = max(
+        enumerate(rows), key=lambda ir: (ir[1][source.fitness], -order[ir[1]["job_id"]], -ir[0])
+    )[1]
     job = next(j for j in matching if j["id"] == best["job_id"])
-    record = {"ref": ref.text, "experiment": ref.experiment, "profile": profile,
-              "job_id": best["job_id"], "point": job["point"],
-              "fitness": float(best[source.fitness])}
+    record = {
+        "ref": ref.text,
+        "experiment": ref.experiment,
+        "profile": profile,
+        "job_id": best["job_id"],
+        "point": job["point"],
+        "fitness": float(best[source.fitness]),
+    }
     if "generation" in best:
         record["generation"] = best["generation"]
     return dict(job["config"]["controller"]), [float(g) for g in best[source.genome]], record

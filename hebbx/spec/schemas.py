@@ -49,9 +49,12 @@ def conform(ann: str, value: Any) -> tuple[bool, Any]:
         if opt == "str" and isinstance(value, str):
             return True, value
         if opt.startswith("tuple[") and isinstance(value, list | tuple):
-            inner = opt[len("tuple["):-1]
-            elems = ([inner[:-4]] * len(value) if inner.endswith(",...")
-                     else _options(inner.replace(",", "|")))
+            inner = opt[len("tuple[") : -1]
+            elems = (
+                [inner[:-4]] * len(value)
+                if inner.endswith(",...")
+                else _options(inner.replace(",", "|"))
+            )
             if len(elems) != len(value):
                 continue
             pairs = [conform(e, v) for e, v in zip(elems, value, strict=True)]
@@ -77,13 +80,11 @@ def message_key(message: str, fields: Sequence[str]) -> tuple[tuple, str]:
     return ((head,), rest) if sep and head in fields else ((), message)
 
 
-
 def nested(key: str, check: Callable[[Any], dict], value: Any) -> dict:
     try:
         return check(value)
     except Problem as p:
         raise Problem((key, *p.key), p.message) from None
-
 
 
 def env_plugins() -> tuple[str, ...]:
@@ -107,7 +108,6 @@ def task_available(kind: str) -> bool:
     except Exception:  # the real task modules may not import yet; then the kind is unknown
         return False
     return True
-
 
 
 def _validate_plain(config: dict) -> dict:

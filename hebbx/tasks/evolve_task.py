@@ -17,12 +17,20 @@ from hebbx.tasks import ConfigSchema, JobContext, register
 from hebbx.tasks.swarm import controller_from, evaluate, world_from
 from hebbx.tasks.swarm_config import SHORTHANDS, check_controller, check_world, n_steps
 
-GENERATION_SCHEMA = pa.schema([
-    ("generation", pa.int64()), ("best", pa.float64()), ("median", pa.float64()),
-    ("mean", pa.float64()), ("std", pa.float64()), ("sigma", pa.float64()),
-    ("evaluations", pa.int64()), ("wall_s", pa.float64()), ("best_so_far", pa.float64()),
-    ("best_genome", pa.list_(pa.float64())),
-])
+GENERATION_SCHEMA = pa.schema(
+    [
+        ("generation", pa.int64()),
+        ("best", pa.float64()),
+        ("median", pa.float64()),
+        ("mean", pa.float64()),
+        ("std", pa.float64()),
+        ("sigma", pa.float64()),
+        ("evaluations", pa.int64()),
+        ("wall_s", pa.float64()),
+        ("best_so_far", pa.float64()),
+        ("best_genome", pa.list_(pa.float64())),
+    ]
+)
 
 
 class EvolveConfig(Strict):
@@ -36,34 +44,41 @@ class EvolveConfig(Strict):
     separable: bool = False  # diagonal CMA-ES, for genomes of thousands of dimensions
 
 
-
 def validate_evolve(config: dict) -> dict:
     try:
         out = EvolveConfig.model_validate(config).model_dump()
     except ValidationError as exc:
         raise from_pydantic(exc) from None
-    out["controller"] = nested("controller", lambda v: check_controller(v, False),
-                                out["controller"])
+    out["controller"] = nested(
+        "controller", lambda v: check_controller(v, False), out["controller"]
+    )
     out["world"] = nested("world", check_world, out["world"])
     return out
 
 
 SCHEMA = ConfigSchema(
-    validate_evolve, SHORTHANDS,
-    cost=lambda c: float(c["population"] * c["generations"] * c["repeats"] * c["swarm_size"]
-                         * n_steps(c["world"])), cost_unit="robot-steps")
+    validate_evolve,
+    SHORTHANDS,
+    cost=lambda c: float(
+        c["population"] * c["generations"] * c["repeats"] * c["swarm_size"] * n_steps(c["world"])
+    ),
+    cost_unit="robot-steps",
+)
 
 
 def cma_config(config: dict) -> CMAConfig:
-    return CMAConfig(population=int(config.get("population", 30)),
-                     generations=int(config.get("generations", 100)),
-                     sigma0=float(config.get("sigma0", 1.0)),
-                     separable=bool(config.get("separable", False)))
+    return CMAConfig(
+        population=int(config.get("population", 30)),
+        generations=int(config.get("generations", 100)),
+        sigma0=float(config.get("sigma0", 1.0)),
+        separable=bool(config.get("separable", False)),
+    )
 
 
 @register("evolve", schema=SCHEMA)
-def evolve_task(config: dict, seed: np.random.SeedSequence, ctx: JobContext,
-                stop_after: int | None = None) -> dict[str, pa.Table]:
+def evolve_task(
+    config: dict, seed: np.random.SeedSequence, ctx: JobContext, stop_after: int | None = None
+) -> dict[str, pa.Table]:
     controller = controller_from(config["controller"])
     world = world_from(config.get("world", {}))
     swarm_size = int(config.get("swarm_size", 20))
@@ -85,15 +100,31 @@ def evolve_task(config: dict, seed: np.random.SeedSequence, ctx: JobContext,
         return out
 
     def fitness(genomes, gen_seed):
-        return (evaluate(controller, full(genomes), world, gen_seed, swarm_size, repeats),
-                len(genomes))
+        return (
+            evaluate(controller, full(genomes), world, gen_seed, swarm_size, repeats),
+            len(genomes),
+        )
 
     def report(rec):
-        ctx.report({"generation": rec.generation + 1, "generations": cma_cfg.generations,
-                    "best": rec.best_so_far})
+        ctx.report(
+            {
+                "generation": rec.generation + 1,
+                "generations": cma_cfg.generations,
+                "best": rec.best_so_far,
+            }
+        )
 
-    records = run_cmaes(fitness, evolved.size, controller.bounds, cma_cfg, seed,
-                        ctx.checkpoint_dir, report, stop_after=stop_after, note=ctx.note)
+    records = run_cmaes(
+        fitness,
+        evolved.size,
+        controller.bounds,
+        cma_cfg,
+        seed,
+        ctx.checkpoint_dir,
+        report,
+        stop_after=stop_after,
+        note=ctx.note,
+    )
     columns = {name: [getattr(r, name) for r in records] for name in GENERATION_SCHEMA.names}
     columns["best_genome"] = [full([g])[0].tolist() for g in columns["best_genome"]]
     return {"generations": pa.table(columns, schema=GENERATION_SCHEMA)}

@@ -80,39 +80,74 @@ EVAL_SEED_KEY = 3  # run_cmaes uses children 0, 1 and 2 of the job seed
 EVALS_FILE = "evals.json"
 RL_CHECKPOINT = "marl.pt"
 
-CURVE_SCHEMA = pa.schema([
-    ("method", pa.string()), ("env", pa.string()), ("eval_at", pa.int64()),
-    ("step", pa.int64()), ("episode_return", pa.float64()), ("train_return", pa.float64()),
-    ("train_best", pa.float64()), ("generation", pa.int64()), ("n_updates", pa.int64()),
-    ("wall_s", pa.float64()),
-])
-FINAL_SCHEMA = pa.schema([
-    *CURVE_SCHEMA, ("budget_steps", pa.int64()), ("best_fitness", pa.float64()),
-    ("genome", pa.list_(pa.float64())), ("optimizer", pa.string()), ("n_params", pa.int64()),
-    ("env_version", pa.string()), ("pettingzoo_version", pa.string()),
-    ("n_agents", pa.int64()), ("env_kwargs", pa.string()),
-])
-GENERATIONS_SCHEMA = pa.schema([
-    ("generation", pa.int64()), ("step", pa.int64()), ("best", pa.float64()),
-    ("median", pa.float64()), ("mean", pa.float64()), ("std", pa.float64()),
-    ("sigma", pa.float64()), ("best_so_far", pa.float64()), ("wall_s", pa.float64()),
-])
+CURVE_SCHEMA = pa.schema(
+    [
+        ("method", pa.string()),
+        ("env", pa.string()),
+        ("eval_at", pa.int64()),
+        ("step", pa.int64()),
+        ("episode_return", pa.float64()),
+        ("train_return", pa.float64()),
+        ("train_best", pa.float64()),
+        ("generation", pa.int64()),
+        ("n_updates", pa.int64()),
+        ("wall_s", pa.float64()),
+    ]
+)
+FINAL_SCHEMA = pa.schema(
+    [
+        *CURVE_SCHEMA,
+        ("budget_steps", pa.int64()),
+        ("best_fitness", pa.float64()),
+        ("genome", pa.list_(pa.float64())),
+        ("optimizer", pa.string()),
+        ("n_params", pa.int64()),
+        ("env_version", pa.string()),
+        ("pettingzoo_version", pa.string()),
+        ("n_agents", pa.int64()),
+        ("env_kwargs", pa.string()),
+    ]
+)
+GENERATIONS_SCHEMA = pa.schema(
+    [
+        ("generation", pa.int64()),
+        ("step", pa.int64()),
+        ("best", pa.float64()),
+        ("median", pa.float64()),
+        ("mean", pa.float64()),
+        ("std", pa.float64()),
+        ("sigma", pa.float64()),
+        ("best_so_far", pa.float64()),
+        ("wall_s", pa.float64()),
+    ]
+)
 
 # ----------------------------------------------------------------------------- config
 
 _TOP: dict[str, tuple[str, Any]] = {
-    "env": ("str", None), "method": ("str", None), "env_overrides": ("dict", {}),
-    "budget_steps": ("int", 5_400_000), "eval_every_steps": ("int", 100_000),
-    "eval_episodes": ("int", 10), "episode_steps": ("int|None", None),
+    "env": ("str", None),
+    "method": ("str", None),
+    "env_overrides": ("dict", {}),
+    "budget_steps": ("int", 5_400_000),
+    "eval_every_steps": ("int", 100_000),
+    "eval_episodes": ("int", 10),
+    "episode_steps": ("int|None", None),
 }
 _EVOLVED: dict[str, tuple[str, Any]] = {
-    "population": ("int", 30), "sigma0": ("float", 1.0), "x0_low": ("float", -1.0),
-    "x0_high": ("float", 1.0), "hidden": ("ints", [16]), "episodes": ("int", 1),
-    "eval_workers": ("int", 1), "mu": ("float", 0.1), "rule_bound": ("float", 5.0),
+    "population": ("int", 30),
+    "sigma0": ("float", 1.0),
+    "x0_low": ("float", -1.0),
+    "x0_high": ("float", 1.0),
+    "hidden": ("ints", [16]),
+    "episodes": ("int", 1),
+    "eval_workers": ("int", 1),
+    "mu": ("float", 0.1),
+    "rule_bound": ("float", 5.0),
 }
 _HEBBIAN_ONLY = ("mu", "rule_bound")
 _TRAINER: dict[str, tuple[str, Any]] = {
-    "device": ("str", "cpu"), "keep_buffer": ("bool", True),
+    "device": ("str", "cpu"),
+    "keep_buffer": ("bool", True),
     "checkpoint_every_steps": ("int|None", None),
 }
 
@@ -148,7 +183,8 @@ def _conform(kind: str, value: Any) -> tuple[bool, Any]:
         return isinstance(value, dict), dict(value) if isinstance(value, dict) else value
     if kind == "ints":
         ok = isinstance(value, list | tuple) and all(
-            isinstance(v, int) and not isinstance(v, bool) for v in value)
+            isinstance(v, int) and not isinstance(v, bool) for v in value
+        )
         return ok, list(value) if ok else value
     raise AssertionError(kind)
 
@@ -181,8 +217,7 @@ def _positive(table: dict, names: tuple[str, ...], where: str) -> None:
 def validate_config(config: dict) -> dict:
     """The canonical config of a marl job; ValueError ``key: problem`` on the first problem."""
     method_tables = {"evolved": _EVOLVED, "maddpg": None, "matd3": None}
-    top = _table({k: v for k, v in config.items() if k not in method_tables},
-                 _TOP, "")
+    top = _table({k: v for k, v in config.items() if k not in method_tables}, _TOP, "")
     if top["env"] not in ENVS:
         raise ValueError(f"env: unknown env {top['env']!r} (known: {', '.join(ENVS)})")
     method = top["method"]
@@ -237,8 +272,7 @@ def _validate(config: dict) -> dict:
         raise Problem(key, rest if sep else str(exc)) from None
 
 
-SCHEMA = ConfigSchema(_validate, cost=lambda c: float(c["budget_steps"]),
-                      cost_unit="env steps")
+SCHEMA = ConfigSchema(_validate, cost=lambda c: float(c["budget_steps"]), cost_unit="env steps")
 
 
 # ----------------------------------------------------------------------------- task
@@ -259,24 +293,32 @@ def marl_task(config: dict, seed: np.random.SeedSequence, ctx: JobContext) -> di
     schema_meta = {"hebbx.marl": json.dumps(info, sort_keys=True)}
     last = rows[-1]
     final = {
-        **last, "budget_steps": cfg["budget_steps"], "best_fitness": extra["best_fitness"],
-        "genome": extra["genome"], "optimizer": extra["optimizer"],
-        "n_params": extra["n_params"], "env_version": meta["env_version"],
-        "pettingzoo_version": meta["pettingzoo_version"], "n_agents": meta["n_agents"],
+        **last,
+        "budget_steps": cfg["budget_steps"],
+        "best_fitness": extra["best_fitness"],
+        "genome": extra["genome"],
+        "optimizer": extra["optimizer"],
+        "n_params": extra["n_params"],
+        "env_version": meta["env_version"],
+        "pettingzoo_version": meta["pettingzoo_version"],
+        "n_agents": meta["n_agents"],
         "env_kwargs": json.dumps(meta["env_kwargs"], sort_keys=True),
     }
     out = {
         "curve": _rows_table(rows, CURVE_SCHEMA.with_metadata(schema_meta)),
         "final": _rows_table([final], FINAL_SCHEMA.with_metadata(schema_meta)),
     }
-    out.update({k: pa.Table.from_pylist(v, schema=GENERATIONS_SCHEMA.with_metadata(schema_meta))
-                for k, v in tables.items()})
+    out.update(
+        {
+            k: pa.Table.from_pylist(v, schema=GENERATIONS_SCHEMA.with_metadata(schema_meta))
+            for k, v in tables.items()
+        }
+    )
     return out
 
 
 def _rows_table(rows: list[dict], schema: pa.Schema) -> pa.Table:
-    return pa.Table.from_pylist([{k: r.get(k) for k in schema.names} for r in rows],
-                                schema=schema)
+    return pa.Table.from_pylist([{k: r.get(k) for k in schema.names} for r in rows], schema=schema)
 
 
 def _eval_grid(budget: int, every: int) -> list[int]:
@@ -301,9 +343,14 @@ def _run_evolved(cfg: dict, seed: np.random.SeedSequence, ctx: JobContext):
     controller = controller_for(method, spec, tuple(ev["hidden"]), **options)
     budget, per_gen_min = cfg["budget_steps"], ev["population"] * ev["episodes"]
     cma = CMAConfig(
-        population=ev["population"], generations=max(1, math.ceil(budget / per_gen_min)),
-        sigma0=ev["sigma0"], x0_low=ev["x0_low"], x0_high=ev["x0_high"], separable=True,
-        max_evaluations=budget)
+        population=ev["population"],
+        generations=max(1, math.ceil(budget / per_gen_min)),
+        sigma0=ev["sigma0"],
+        x0_low=ev["x0_low"],
+        x0_high=ev["x0_high"],
+        separable=True,
+        max_evaluations=budget,
+    )
     grid = _eval_grid(budget, cfg["eval_every_steps"])
     eval_seeds = [child(seed, EVAL_SEED_KEY, e) for e in range(cfg["eval_episodes"])]
     ckpt_dir = Path(ctx.checkpoint_dir) if ctx.checkpoint_dir is not None else None
@@ -312,8 +359,9 @@ def _run_evolved(cfg: dict, seed: np.random.SeedSequence, ctx: JobContext):
     # grid point, and evaluates whatever a killed session left out.
     evals, covered = _load_evals(ckpt_dir)
 
-    with PopulationEvaluator(cfg["env"], controller, ev["eval_workers"], cfg["episode_steps"],
-                             cfg["env_overrides"]) as evaluator:
+    with PopulationEvaluator(
+        cfg["env"], controller, ev["eval_workers"], cfg["episode_steps"], cfg["env_overrides"]
+    ) as evaluator:
 
         def evaluate_genome(genome: list[float]) -> float:
             rows = np.repeat(np.asarray(genome)[None, :], len(eval_seeds), axis=0)
@@ -331,14 +379,26 @@ def _run_evolved(cfg: dict, seed: np.random.SeedSequence, ctx: JobContext):
                     evals[rec.generation] = evaluate_genome(rec.best_genome)
                 covered = due[-1]
                 _save_evals(ckpt_dir, evals, covered)
-            message = {"step": rec.evaluations, "budget_steps": budget,
-                       "generation": rec.generation + 1, "best": rec.best_so_far}
+            message = {
+                "step": rec.evaluations,
+                "budget_steps": budget,
+                "generation": rec.generation + 1,
+                "best": rec.best_so_far,
+            }
             if rec.generation in evals:
                 message["episode_return"] = evals[rec.generation]
             ctx.report(message)
 
-        records = run_cmaes(fitness, controller.genome_size, controller.bounds, cma, seed,
-                            ckpt_dir, on_generation, note=ctx.note)
+        records = run_cmaes(
+            fitness,
+            controller.genome_size,
+            controller.bounds,
+            cma,
+            seed,
+            ckpt_dir,
+            on_generation,
+            note=ctx.note,
+        )
         rows = []
         wall = np.cumsum([r.wall_s for r in records])
         previous = 0
@@ -346,20 +406,40 @@ def _run_evolved(cfg: dict, seed: np.random.SeedSequence, ctx: JobContext):
             for b in (b for b in grid if previous < b <= rec.evaluations):
                 if rec.generation not in evals:  # evaluated in a session that was killed
                     evals[rec.generation] = evaluate_genome(rec.best_genome)
-                rows.append({
-                    "method": method, "env": cfg["env"], "eval_at": b,
-                    "step": rec.evaluations, "episode_return": evals[rec.generation],
-                    "train_return": rec.mean, "train_best": rec.best,
-                    "generation": rec.generation, "n_updates": None, "wall_s": float(wall_s)})
+                rows.append(
+                    {
+                        "method": method,
+                        "env": cfg["env"],
+                        "eval_at": b,
+                        "step": rec.evaluations,
+                        "episode_return": evals[rec.generation],
+                        "train_return": rec.mean,
+                        "train_best": rec.best,
+                        "generation": rec.generation,
+                        "n_updates": None,
+                        "wall_s": float(wall_s),
+                    }
+                )
             previous = rec.evaluations
     generations = [
-        {"generation": r.generation, "step": r.evaluations, "best": r.best, "median": r.median,
-         "mean": r.mean, "std": r.std, "sigma": r.sigma, "best_so_far": r.best_so_far,
-         "wall_s": r.wall_s} for r in records]
+        {
+            "generation": r.generation,
+            "step": r.evaluations,
+            "best": r.best,
+            "median": r.median,
+            "mean": r.mean,
+            "std": r.std,
+            "sigma": r.sigma,
+            "best_so_far": r.best_so_far,
+            "wall_s": r.wall_s,
+        }
+        for r in records
+    ]
     last = records[-1]
     extra = {
         "optimizer": "sep-CMA-ES (pycma CMA_diagonal)",
-        "best_fitness": last.best_so_far, "genome": list(last.best_genome),
+        "best_fitness": last.best_so_far,
+        "genome": list(last.best_genome),
         "n_params": controller.genome_size,
     }
     return rows, extra, {"generations": generations}
@@ -396,35 +476,66 @@ def _run_rl(cfg: dict, seed: np.random.SeedSequence, ctx: JobContext):
     ckpt = Path(ctx.checkpoint_dir) / RL_CHECKPOINT if ctx.checkpoint_dir is not None else None
     budget = cfg["budget_steps"]
     progress: Callable[[int, int], None] = lambda step, total: ctx.report(  # noqa: E731
-        {"step": step, "budget_steps": total})
+        {"step": step, "budget_steps": total}
+    )
     rec = train(
-        cfg["env"], marl_cfg, seed, budget, cfg["eval_every_steps"], cfg["eval_episodes"],
-        ckpt, progress, checkpoint_every_steps=table["checkpoint_every_steps"],
-        env_overrides=cfg["env_overrides"], device=table["device"],
-        keep_buffer=table["keep_buffer"], eval_max_steps=cfg["episode_steps"],
-        max_episode_steps=cfg["episode_steps"])
+        cfg["env"],
+        marl_cfg,
+        seed,
+        budget,
+        cfg["eval_every_steps"],
+        cfg["eval_episodes"],
+        ckpt,
+        progress,
+        checkpoint_every_steps=table["checkpoint_every_steps"],
+        env_overrides=cfg["env_overrides"],
+        device=table["device"],
+        keep_buffer=table["keep_buffer"],
+        eval_max_steps=cfg["episode_steps"],
+        max_episode_steps=cfg["episode_steps"],
+    )
     rows = [
-        {"method": method, "env": cfg["env"], "eval_at": int(s), "step": int(s),
-         "episode_return": float(r), "train_return": float(t), "train_best": None,
-         "generation": None, "n_updates": int(n), "wall_s": float(w)}
-        for s, r, t, n, w in zip(rec["step"], rec["episode_return"], rec["train_return"],
-                                 rec["n_updates"], rec["wall_time"], strict=True)]
+        {
+            "method": method,
+            "env": cfg["env"],
+            "eval_at": int(s),
+            "step": int(s),
+            "episode_return": float(r),
+            "train_return": float(t),
+            "train_best": None,
+            "generation": None,
+            "n_updates": int(n),
+            "wall_s": float(w),
+        }
+        for s, r, t, n, w in zip(
+            rec["step"],
+            rec["episode_return"],
+            rec["train_return"],
+            rec["n_updates"],
+            rec["wall_time"],
+            strict=True,
+        )
+    ]
     probe = make_env(cfg["env"], **cfg["env_overrides"])
     try:
         spec = env_spec(probe)
     finally:
         probe.close()
-    extra = {"optimizer": method, "best_fitness": None, "genome": None,
-             "n_params": _rl_param_count(marl_cfg, spec.n_agents, spec.obs_dim, spec.act_dim)}
+    extra = {
+        "optimizer": method,
+        "best_fitness": None,
+        "genome": None,
+        "n_params": _rl_param_count(marl_cfg, spec.n_agents, spec.obs_dim, spec.act_dim),
+    }
     return rows, extra, {}
 
 
 def _rl_param_count(cfg, n_agents: int, obs_dim: int, act_dim: int) -> int:
     """Actor and critic parameters of all agents, targets not counted (the paper's count)."""
+
     def mlp(sizes: list[int]) -> int:
         return sum((a + 1) * b for a, b in zip(sizes[:-1], sizes[1:], strict=True))
 
     actor = mlp([obs_dim, *cfg.actor_hidden, act_dim])
     critic = mlp([n_agents * (obs_dim + act_dim), *cfg.critic_hidden, 1])
     return n_agents * (actor + (2 if cfg.algorithm == "matd3" else 1) * critic)
-

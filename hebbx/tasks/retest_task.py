@@ -33,14 +33,12 @@ class RetestConfig(Strict):
     repetitions: int = Field(60, ge=1)
 
 
-
 def validate_retest(config: dict) -> dict:
     try:
         out = RetestConfig.model_validate(config).model_dump()
     except ValidationError as exc:
         raise from_pydantic(exc) from None
-    out["controller"] = nested("controller", lambda v: check_controller(v, True),
-                                out["controller"])
+    out["controller"] = nested("controller", lambda v: check_controller(v, True), out["controller"])
     out["world"] = nested("world", check_world, out["world"])
     genome = out["genome"]
     if "ref" in out["controller"]:
@@ -49,32 +47,40 @@ def validate_retest(config: dict) -> dict:
         del out["genome"]
         return out
     if genome is None:
-        raise Problem(("genome",), "required with an explicit controller (or use a "
-                                    "reference such as controller = 'best:evolution/hebbian')")
+        raise Problem(
+            ("genome",),
+            "required with an explicit controller (or use a "
+            "reference such as controller = 'best:evolution/hebbian')",
+        )
     if not all(math.isfinite(g) for g in genome):
         raise Problem(("genome",), "has non-finite values")
     size = controller_genome_size(out["controller"])
     if len(genome) != size:
-        raise Problem(("genome",), f"has {len(genome)} values; controller "
-                                    f"{out['controller']['kind']} needs {size}")
+        raise Problem(
+            ("genome",),
+            f"has {len(genome)} values; controller {out['controller']['kind']} needs {size}",
+        )
     out["genome"] = [float(g) for g in genome]
     return out
 
 
 SCHEMA = ConfigSchema(
-    validate_retest, SHORTHANDS,
+    validate_retest,
+    SHORTHANDS,
     cost=lambda c: float(c["repetitions"] * c["swarm_size"] * n_steps(c["world"])),
-    references=True, cost_unit="robot-steps")
+    references=True,
+    cost_unit="robot-steps",
+)
 
 
 @register("retest", schema=SCHEMA)
-def retest_task(config: dict, seed: np.random.SeedSequence, ctx: JobContext
-                ) -> dict[str, pa.Table]:
+def retest_task(config: dict, seed: np.random.SeedSequence, ctx: JobContext) -> dict[str, pa.Table]:
     controller = controller_from(config["controller"])
     world = world_from(config.get("world", {}))
     genome = np.asarray(config["genome"], dtype=np.float64)
     reps = int(config.get("repetitions", 60))
-    fit = trial_fitness(controller, genome[None, :], world, seed,
-                        int(config.get("swarm_size", 20)), reps)[0]
+    fit = trial_fitness(
+        controller, genome[None, :], world, seed, int(config.get("swarm_size", 20)), reps
+    )[0]
     ctx.report({"repetitions": reps})
     return {"trials": pa.table({"rep": np.arange(reps), "fitness": fit}, schema=TRIAL_SCHEMA)}

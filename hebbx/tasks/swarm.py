@@ -13,8 +13,14 @@ from hebbx.sim.config import WorldConfig, preset
 from hebbx.sim.world import Recording, reset, rollout
 
 
-def trial_fitness(controller: Controller, genomes: np.ndarray, cfg: WorldConfig, seed,
-                  swarm_size: int = 20, repeats: int = 3) -> np.ndarray:
+def trial_fitness(
+    controller: Controller,
+    genomes: np.ndarray,
+    cfg: WorldConfig,
+    seed,
+    swarm_size: int = 20,
+    repeats: int = 3,
+) -> np.ndarray:
     """Fitness (pop, repeats): every genome x repeat is one world with a fresh random start
     (spawn, initial weights, sensor noise), all simulated in one vectorised batch."""
     genomes = np.atleast_2d(np.asarray(genomes, dtype=np.float64))
@@ -28,17 +34,29 @@ def trial_fitness(controller: Controller, genomes: np.ndarray, cfg: WorldConfig,
     return state.fitness().reshape(genomes.shape[0], repeats)
 
 
-def evaluate(controller: Controller, genomes: np.ndarray, cfg: WorldConfig, seed,
-             swarm_size: int = 20, repeats: int = 3) -> np.ndarray:
+def evaluate(
+    controller: Controller,
+    genomes: np.ndarray,
+    cfg: WorldConfig,
+    seed,
+    swarm_size: int = 20,
+    repeats: int = 3,
+) -> np.ndarray:
     """F = median over `repeats` trials of each genome (METHOD section 4)."""
     return np.median(trial_fitness(controller, genomes, cfg, seed, swarm_size, repeats), axis=1)
 
 
-def record_trial(controller: Controller, genome: np.ndarray, cfg: WorldConfig, seed,
-                 swarm_size: int = 20, every: int = 1, weights: bool = False):
+def record_trial(
+    controller: Controller,
+    genome: np.ndarray,
+    cfg: WorldConfig,
+    seed,
+    swarm_size: int = 20,
+    every: int = 1,
+    weights: bool = False,
+):
     """One trial with per-step records (positions, headings, light, optionally weights)."""
-    state = reset(cfg, controller, np.atleast_2d(genome), swarm_size,
-                  [as_seed_sequence(seed)])
+    state = reset(cfg, controller, np.atleast_2d(genome), swarm_size, [as_seed_sequence(seed)])
     return rollout(cfg, controller, state, record=Recording(every=every, weights=weights))
 
 

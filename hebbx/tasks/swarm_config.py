@@ -25,14 +25,16 @@ def check_controller(value: Any, allow_ref: bool) -> dict:
     table_ref = value.get("switch_probs")
     if isinstance(table_ref, str):  # 'from:ratios', resolved against the store at plan time
         if not allow_ref:
-            raise Problem(("switch_probs",), "a switch table reference is only allowed in "
-                                              "retest specs")
+            raise Problem(
+                ("switch_probs",), "a switch table reference is only allowed in retest specs"
+            )
         try:
             switching.parse(table_ref)
         except switching.SwitchTableError as exc:
             raise Problem(("switch_probs",), str(exc)) from None
-        checked = check_controller({k: v for k, v in value.items() if k != "switch_probs"},
-                                   allow_ref)
+        checked = check_controller(
+            {k: v for k, v in value.items() if k != "switch_probs"}, allow_ref
+        )
         return {**checked, "switch_probs": table_ref}
     if "ref" in value:
         if not allow_ref:
@@ -47,8 +49,9 @@ def check_controller(value: Any, allow_ref: bool) -> dict:
     if kind is None:
         raise Problem(("kind",), "required key is missing")
     if not isinstance(kind, str) or kind not in KINDS:
-        raise Problem(("kind",), f"unknown controller kind {short(kind)} "
-                                  f"(known: {', '.join(sorted(KINDS))})")
+        raise Problem(
+            ("kind",), f"unknown controller kind {short(kind)} (known: {', '.join(sorted(KINDS))})"
+        )
     fields = {f.name: str(f.type) for f in dataclasses.fields(Controller) if f.name != "kind"}
     options = typed_options({k: v for k, v in value.items() if k != "kind"}, fields)
     try:
@@ -56,8 +59,7 @@ def check_controller(value: Any, allow_ref: bool) -> dict:
     except TypeError as exc:
         bad = re.search(r"unexpected keyword argument '(\w+)'", str(exc))
         if bad:
-            raise Problem((bad.group(1),), f"unknown option for controller kind {kind!r}") \
-                from None
+            raise Problem((bad.group(1),), f"unknown option for controller kind {kind!r}") from None
         raise Problem((), f"{kind}: {exc}") from None
     except ValueError as exc:
         key, msg = message_key(str(exc), list(fields) + ["depth", "width", "hidden", "preset"])
@@ -66,8 +68,11 @@ def check_controller(value: Any, allow_ref: bool) -> dict:
 
 
 def controller_genome_size(controller: dict) -> int:
-    options = {k: v for k, v in controller.items() if k != "kind"
-               and not (k == "switch_probs" and isinstance(v, str))}  # a table, not yet read
+    options = {
+        k: v
+        for k, v in controller.items()
+        if k != "kind" and not (k == "switch_probs" and isinstance(v, str))
+    }  # a table, not yet read
     return make_controller(controller["kind"], **options).genome_size
 
 
@@ -79,8 +84,9 @@ def check_world(value: Any) -> dict:
         raise Problem(("arena",), f"unknown arena {short(arena)} (known: {', '.join(ARENAS)})")
     world_preset = value.get("preset", "paper-text")
     if not isinstance(world_preset, str) or world_preset not in WORLD_PRESETS:
-        raise Problem(("preset",), f"unknown preset {short(world_preset)} "
-                                    f"(known: {', '.join(WORLD_PRESETS)})")
+        raise Problem(
+            ("preset",), f"unknown preset {short(world_preset)} (known: {', '.join(WORLD_PRESETS)})"
+        )
     fields = {f.name: str(f.type) for f in dataclasses.fields(WorldConfig)}
     overrides = {k: v for k, v in value.items() if k not in ("arena", "preset")}
     for name in overrides:
@@ -94,8 +100,7 @@ def check_world(value: Any) -> dict:
         raise Problem(key, msg) from None
     if (problem := world_problem(world)) is not None:
         raise Problem(("trial_s",), problem)
-    named = {"arena": arena} if "preset" not in value else {"arena": arena,
-                                                            "preset": world_preset}
+    named = {"arena": arena} if "preset" not in value else {"arena": arena, "preset": world_preset}
     return {**named, **overrides}
 
 

@@ -10,14 +10,17 @@ from hebbx.control import batch_forward_update, make_controller
 from hebbx.sim import Recording, WorldConfig, reset, rollout
 
 
-@pytest.mark.parametrize("kind, options, genome_size", [
-    ("hebbian", {}, 4 * (81 + 81 + 18)),
-    ("baseline", {}, 180),
-    ("baseline_a", {}, 360),
-    ("recurrent", {}, 11 * 9 + 81 + 18),
-    ("mlp", {"depth": 1, "width": 3}, 9 * 3 + 3 * 2),
-    ("mlp", {"depth": 3, "width": 36}, 9 * 36 + 36 * 36 * 2 + 36 * 2),
-])
+@pytest.mark.parametrize(
+    "kind, options, genome_size",
+    [
+        ("hebbian", {}, 4 * (81 + 81 + 18)),
+        ("baseline", {}, 180),
+        ("baseline_a", {}, 360),
+        ("recurrent", {}, 11 * 9 + 81 + 18),
+        ("mlp", {"depth": 1, "width": 3}, 9 * 3 + 3 * 2),
+        ("mlp", {"depth": 3, "width": 36}, 9 * 36 + 36 * 36 * 2 + 36 * 2),
+    ],
+)
 def test_genome_sizes(kind, options, genome_size):
     assert make_controller(kind, **options).genome_size == genome_size
 
@@ -35,7 +38,7 @@ def test_unknown_kind_is_a_clear_error():
 def _layers(flat, sizes):
     out, off = [], 0
     for a, b in zip(sizes[:-1], sizes[1:], strict=True):
-        out.append(flat[off:off + a * b].reshape(b, a).tolist())
+        out.append(flat[off : off + a * b].reshape(b, a).tolist())
         off += a * b
     return out
 
@@ -49,13 +52,15 @@ def test_batch_update_matches_formula_for_every_layer():
     x = rng.uniform(-1, 1, (3, 9))
     before = weights.copy()
     out = batch_forward_update(x, weights, rules, ctrl.sizes, True, 0.1)
-    a, b, c, d = (_layers(rules[k * p:(k + 1) * p], ctrl.sizes) for k in range(4))
+    a, b, c, d = (_layers(rules[k * p : (k + 1) * p], ctrl.sizes) for k in range(4))
     for m in range(3):
         layers = _layers(before[:, m], ctrl.sizes)
         acts = forward(layers, x[m])
         np.testing.assert_allclose(out[m], acts[-1], atol=1e-14)
-        want = [hebbian_layer_update(layers[l], acts[l], acts[l + 1], a[l], b[l], c[l], d[l])
-                for l in range(3)]
+        want = [
+            hebbian_layer_update(layers[l], acts[l], acts[l + 1], a[l], b[l], c[l], d[l])
+            for l in range(3)
+        ]
         flat = np.concatenate([np.ravel(w) for w in want])
         np.testing.assert_allclose(weights[:, m], flat, rtol=0, atol=1e-13)
 
@@ -69,14 +74,17 @@ def test_kernel_applies_the_update_after_the_action():
     state = reset(cfg, ctrl, genome[None], 5, [np.random.SeedSequence(2)])
     _, rec = rollout(cfg, ctrl, state, 2, Recording(weights=True, inputs=True))
     p = ctrl.n_weights
-    a, b, c, d = (_layers(genome[k * p:(k + 1) * p], ctrl.sizes) for k in range(4))
+    a, b, c, d = (_layers(genome[k * p : (k + 1) * p], ctrl.sizes) for k in range(4))
     for robot in range(5):
         layers = _layers(rec["weights"][0, 0, robot], ctrl.sizes)
         acts = forward(layers, rec["inputs"][0, 0, robot])
-        want = [hebbian_layer_update(layers[l], acts[l], acts[l + 1], a[l], b[l], c[l], d[l])
-                for l in range(3)]
-        np.testing.assert_allclose(rec["weights"][0, 1, robot],
-                                   np.concatenate([np.ravel(w) for w in want]), atol=1e-12)
+        want = [
+            hebbian_layer_update(layers[l], acts[l], acts[l + 1], a[l], b[l], c[l], d[l])
+            for l in range(3)
+        ]
+        np.testing.assert_allclose(
+            rec["weights"][0, 1, robot], np.concatenate([np.ravel(w) for w in want]), atol=1e-12
+        )
 
 
 def test_baseline_weights_stay_fixed_and_shared():
@@ -89,8 +97,9 @@ def test_baseline_weights_stay_fixed_and_shared():
 
 def test_hebbian_initial_weights_uniform_and_independent_per_robot():
     ctrl = make_controller("hebbian")
-    weights, rules, _, _ = ctrl.init_robots(np.zeros(ctrl.genome_size), 200,
-                                            np.random.default_rng(0))
+    weights, rules, _, _ = ctrl.init_robots(
+        np.zeros(ctrl.genome_size), 200, np.random.default_rng(0)
+    )
     assert weights.shape == (200, 180)
     assert weights.min() >= -1 and weights.max() <= 1
     assert abs(weights.mean()) < 0.01 and abs(weights.var() - 1 / 3) < 0.01
@@ -116,6 +125,7 @@ def test_genome_shared_initial_weights_are_one_draw_for_every_robot_and_repeat()
         return state
 
     import hebbx.tasks.swarm as swarm
+
     original = swarm.reset
     swarm.reset = spy
     try:
@@ -124,14 +134,15 @@ def test_genome_shared_initial_weights_are_one_draw_for_every_robot_and_repeat()
         swarm.reset = original
     w = seen["weights"]  # (9 worlds, P, 4 robots)
     for g in range(3):
-        block = w[3 * g:3 * g + 3]
+        block = w[3 * g : 3 * g + 3]
         assert np.all(block == block[0, :, :1])  # every robot of every repeat: one draw
         assert abs(block[0, :, 0].std() - 0.1) < 0.03
     assert not np.allclose(w[0], w[3])  # another genome, another draw
     # the per-robot default differs robot by robot and repeat by repeat
     per_robot = make_controller("hebbian")
-    state = reset(cfg, per_robot, genomes[[0, 0]], 4, np.random.SeedSequence(1).spawn(2),
-                  np.array([0, 0]))
+    state = reset(
+        cfg, per_robot, genomes[[0, 0]], 4, np.random.SeedSequence(1).spawn(2), np.array([0, 0])
+    )
     assert not np.allclose(state.weights[0], state.weights[1])
     assert not np.allclose(state.weights[0, :, 0], state.weights[0, :, 1])
 
@@ -154,12 +165,14 @@ def test_reservoir_baseline_is_the_authors_numpy_network():
     out = 1 / (1 + np.exp(-(hidden @ w_o.T)))
     out[:, 1] = out[:, 1] * 2 - 1
     weights = np.tile(genome[:, None], (1, 7))
-    got = batch_forward_update(x, weights, np.zeros(0), ctrl.sizes, False,
-                               acts=ctrl.activation_codes)
+    got = batch_forward_update(
+        x, weights, np.zeros(0), ctrl.sizes, False, acts=ctrl.activation_codes
+    )
     np.testing.assert_allclose(got, out, rtol=1e-12, atol=1e-14)
     pair = make_controller("baseline_a_reservoir")
-    np.testing.assert_array_equal(pair.evolved_index,
-                                  np.concatenate([np.arange(81, 99), np.arange(180, 198)]))
+    np.testing.assert_array_equal(
+        pair.evolved_index, np.concatenate([np.arange(81, 99), np.arange(180, 198)])
+    )
     two = pair.reservoir_genome(np.random.default_rng(0))
     assert not np.allclose(two[:81], two[99:180])  # each network its own reservoir
 
@@ -215,8 +228,13 @@ def test_baseline_a_switch_follows_the_light_bands():
     for light, p_first in ((240.0, 1.0), (200.0, 0.75), (150.0, 0.5), (100.0, 0.25)):
         r = 15.0 * (1 - light / 255.0)
         n_worlds = 2000
-        state = reset(cfg, ctrl, np.tile(genome, (n_worlds, 1)), 1,
-                      np.random.SeedSequence(int(light)).spawn(n_worlds))
+        state = reset(
+            cfg,
+            ctrl,
+            np.tile(genome, (n_worlds, 1)),
+            1,
+            np.random.SeedSequence(int(light)).spawn(n_worlds),
+        )
         state.pos[:] = (15.0 + r, 15.0)
         out, _ = rollout(cfg, ctrl, state, 1)
         share = (out.group == 0).mean()
@@ -247,8 +265,7 @@ def test_baseline_a_green_set_picks_the_near_light_network():
     cfg = WorldConfig(noise=False, fault_prob=0.0, v_bias=0.0, collisions=False)
     for green in (0, 1):
         ctrl = make_controller("baseline_a", switch_interval_s=0.1, green_set=green)
-        state = reset(cfg, ctrl, np.tile(genome, (50, 1)), 1,
-                      np.random.SeedSequence(9).spawn(50))
+        state = reset(cfg, ctrl, np.tile(genome, (50, 1)), 1, np.random.SeedSequence(9).spawn(50))
         state.pos[:] = (15.0, 15.0)  # light 255: P(green) = 1
         out, _ = rollout(cfg, ctrl, state, 1)
         assert np.all(out.group == green)

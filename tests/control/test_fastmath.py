@@ -22,9 +22,23 @@ def _run(xs):
 
 
 def test_sin_cos_over_headings_and_beyond():
-    xs = np.concatenate([np.linspace(-math.pi, math.pi, 100_001),
-                         [0.0, -0.0, math.pi / 4, -math.pi / 4, math.pi / 2, -math.pi / 2,
-                          3 * math.pi / 4, -3 * math.pi / 4, 7.0, -25.0]])
+    xs = np.concatenate(
+        [
+            np.linspace(-math.pi, math.pi, 100_001),
+            [
+                0.0,
+                -0.0,
+                math.pi / 4,
+                -math.pi / 4,
+                math.pi / 2,
+                -math.pi / 2,
+                3 * math.pi / 4,
+                -3 * math.pi / 4,
+                7.0,
+                -25.0,
+            ],
+        ]
+    )
     _, sin, cos = _run(xs)
     np.testing.assert_allclose(sin, [math.sin(x) for x in xs], rtol=0, atol=3e-16)
     np.testing.assert_allclose(cos, [math.cos(x) for x in xs], rtol=0, atol=3e-16)

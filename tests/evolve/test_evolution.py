@@ -36,8 +36,10 @@ def test_results_do_not_depend_on_thread_count_or_batching():
         two = rollout(SHORT, ctrl, reset(SHORT, ctrl, genomes, 8, seeds))[0].fitness()
     finally:
         numba.set_num_threads(before)
-    alone = [rollout(SHORT, ctrl, reset(SHORT, ctrl, genomes[k:k + 1], 8, [seeds[k]]))[0]
-             .fitness()[0] for k in range(6)]
+    alone = [
+        rollout(SHORT, ctrl, reset(SHORT, ctrl, genomes[k : k + 1], 8, [seeds[k]]))[0].fitness()[0]
+        for k in range(6)
+    ]
     np.testing.assert_array_equal(one, two)
     np.testing.assert_array_equal(one, alone)
 
@@ -60,8 +62,13 @@ def test_global_random_state_is_untouched():
     np.random.seed(123)
     before = np.random.get_state()[1].copy()
     ctrl = make_controller("hebbian")
-    run_cmaes(lambda g, s: (evaluate(ctrl, g, SHORT, s, 5, 1), len(g)), ctrl.genome_size,
-              ctrl.bounds, CMAConfig(population=4, generations=2), np.random.SeedSequence(0))
+    run_cmaes(
+        lambda g, s: (evaluate(ctrl, g, SHORT, s, 5, 1), len(g)),
+        ctrl.genome_size,
+        ctrl.bounds,
+        CMAConfig(population=4, generations=2),
+        np.random.SeedSequence(0),
+    )
     np.testing.assert_array_equal(np.random.get_state()[1], before)
 
 
@@ -80,15 +87,38 @@ def test_checkpoint_resume_equals_uninterrupted(tmp_path):
     resumed = run_cmaes(_toy, 10, (-5, 5), cfg, seed, tmp_path)
     assert len(resumed) == 12
     for a, b in zip(straight, resumed, strict=True):
-        assert (a.generation, a.best, a.median, a.mean, a.std, a.sigma, a.evaluations,
-                a.best_so_far, a.best_genome) == (b.generation, b.best, b.median, b.mean,
-                                                  b.std, b.sigma, b.evaluations, b.best_so_far,
-                                                  b.best_genome)
+        assert (
+            a.generation,
+            a.best,
+            a.median,
+            a.mean,
+            a.std,
+            a.sigma,
+            a.evaluations,
+            a.best_so_far,
+            a.best_genome,
+        ) == (
+            b.generation,
+            b.best,
+            b.median,
+            b.mean,
+            b.std,
+            b.sigma,
+            b.evaluations,
+            b.best_so_far,
+            b.best_genome,
+        )
 
 
 def test_evolve_task_resumes_mid_run_to_the_same_numbers(tmp_path):
-    config = {"controller": {"kind": "hebbian"}, "world": {"arena": "circular", "trial_s": 10},
-              "swarm_size": 5, "repeats": 2, "population": 6, "generations": 4}
+    config = {
+        "controller": {"kind": "hebbian"},
+        "world": {"arena": "circular", "trial_s": 10},
+        "swarm_size": 5,
+        "repeats": 2,
+        "population": 6,
+        "generations": 4,
+    }
     seed = np.random.SeedSequence(1)
     whole = evolve_task(config, seed, JobContext())["generations"]
     ctx = JobContext(checkpoint_dir=tmp_path)
@@ -103,18 +133,27 @@ def test_short_evolution_improves():
     the population worse, not better."""
     ctrl = make_controller("mlp", depth=1, width=3)
     cfg = WorldConfig(trial_s=60.0, spawn_radius=0.0, light_radius=4.0)
-    records = run_cmaes(lambda g, s: (evaluate(ctrl, g, cfg, s, 5, 2), len(g)),
-                        ctrl.genome_size, ctrl.bounds, CMAConfig(population=10, generations=15),
-                        np.random.SeedSequence(5))
+    records = run_cmaes(
+        lambda g, s: (evaluate(ctrl, g, cfg, s, 5, 2), len(g)),
+        ctrl.genome_size,
+        ctrl.bounds,
+        CMAConfig(population=10, generations=15),
+        np.random.SeedSequence(5),
+    )
     medians = [r.median for r in records]
     assert np.mean(medians[-3:]) > np.mean(medians[:3]) + 0.01
     assert records[-1].best_so_far == max(r.best for r in records)
 
 
 def test_reservoir_evolution_keeps_its_random_hidden_weights_and_stores_them(tmp_path):
-    config = {"controller": {"kind": "baseline_a_reservoir"},
-              "world": {"arena": "circular", "trial_s": 5}, "swarm_size": 4, "repeats": 1,
-              "population": 6, "generations": 3}
+    config = {
+        "controller": {"kind": "baseline_a_reservoir"},
+        "world": {"arena": "circular", "trial_s": 5},
+        "swarm_size": 4,
+        "repeats": 1,
+        "population": 6,
+        "generations": 3,
+    }
     seed = np.random.SeedSequence(11)
     table = evolve_task(config, seed, JobContext())["generations"]
     genomes = np.array(table.column("best_genome").to_pylist())
@@ -127,5 +166,6 @@ def test_reservoir_evolution_keeps_its_random_hidden_weights_and_stores_them(tmp
     assert np.all(np.abs(genomes[:, fixed]) <= 1) and genomes[0, fixed].std() > 0.3
     assert not np.allclose(genomes[0, ctrl.evolved_index], genomes[1, ctrl.evolved_index])
     other = evolve_task(config, np.random.SeedSequence(12), JobContext())["generations"]
-    assert not np.allclose(np.array(other.column("best_genome")[0].as_py())[fixed],
-                           genomes[0, fixed])  # another run, another reservoir
+    assert not np.allclose(
+        np.array(other.column("best_genome")[0].as_py())[fixed], genomes[0, fixed]
+    )  # another run, another reservoir

@@ -34,7 +34,7 @@ def layer_shapes(sizes):
 def split(flat, sizes):
     mats, off = [], 0
     for post, pre in layer_shapes(sizes):
-        mats.append(flat[off:off + post * pre].reshape(post, pre).copy())
+        mats.append(flat[off : off + post * pre].reshape(post, pre).copy())
         off += post * pre
     return mats
 
@@ -145,8 +145,11 @@ def test_adapter_equals_hand_controller_on_waterworld(envs, kind):
     n_weights = controller.n_weights
     rng = np.random.default_rng(seed)
     rng.integers(0, 2**31 - 1)  # the reset seed comes first
-    flat = (rng.uniform(-1.0, 1.0, size=(len(agents), n_weights)) if kind == "hebbian"
-            else np.tile(genome, (len(agents), 1)))
+    flat = (
+        rng.uniform(-1.0, 1.0, size=(len(agents), n_weights))
+        if kind == "hebbian"
+        else np.tile(genome, (len(agents), 1))
+    )
     weights = [split(flat[i], sizes) for i in range(len(agents))]
     rules = [split(r, sizes) for r in genome.reshape(4, -1)] if kind == "hebbian" else None
     for t in range(steps):
@@ -190,8 +193,9 @@ def test_a_plastic_policy_restarts_with_its_episode(envs):
     controller = controller_for("hebbian", env_spec(env))
     genome = np.random.default_rng(3).uniform(-1, 1, controller.genome_size)
     seed = np.random.SeedSequence(5)
-    assert play_episode(env, controller, genome, seed, 60) == \
-        play_episode(env, controller, genome, seed, 60)
+    assert play_episode(env, controller, genome, seed, 60) == play_episode(
+        env, controller, genome, seed, 60
+    )
 
 
 def test_population_fitness_is_mean_over_member_episodes_for_any_worker_count(envs):

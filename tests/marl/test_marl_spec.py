@@ -26,8 +26,11 @@ def test_the_papers_matrix(spec):
     plan = build_plan(spec, "default")
     assert len(plan.jobs) == 2 * 4 * 30
     points = {(j.labels["env"], j.labels["method"]) for j in plan.jobs}
-    assert points == {(e, m) for e in ("multiwalker", "waterworld")
-                      for m in ("hebbian", "baseline", "maddpg", "matd3")}
+    assert points == {
+        (e, m)
+        for e in ("multiwalker", "waterworld")
+        for m in ("hebbian", "baseline", "maddpg", "matd3")
+    }
     for job in plan.jobs:
         c = job.config
         assert c["budget_steps"] == 5_400_000 and c["episode_steps"] is None
@@ -51,14 +54,15 @@ def test_ci_profile_is_tiny(spec):
 def test_ci_jobs_run_into_the_store(spec, tmp_path):
     """One run of every method on multiwalker, through the runner, into a store."""
     plan = build_plan(spec, "ci")
-    picked = tuple(j for j in plan.jobs
-                   if j.labels["env"] == "multiwalker" and j.labels["run"] == "0")
-    summary = run_plan(dataclasses.replace(plan, jobs=picked), Store(tmp_path),
-                       RunOptions(workers=0))
+    picked = tuple(
+        j for j in plan.jobs if j.labels["env"] == "multiwalker" and j.labels["run"] == "0"
+    )
+    summary = run_plan(
+        dataclasses.replace(plan, jobs=picked), Store(tmp_path), RunOptions(workers=0)
+    )
     assert summary.completed == 4 and summary.ok
     final = Store(tmp_path).read_table("marl", "ci", "final")
-    assert sorted(final.column("method").to_pylist()) == ["baseline", "hebbian", "maddpg",
-                                                          "matd3"]
+    assert sorted(final.column("method").to_pylist()) == ["baseline", "hebbian", "maddpg", "matd3"]
     assert set(final.column("step").to_pylist()) >= {400}
     curve = Store(tmp_path).read_table("marl", "ci", "curve")
     assert {"run", "method", "env", "step", "episode_return"} <= set(curve.column_names)

@@ -16,25 +16,47 @@ from hebbx.seeding import child  # noqa: E402
 from hebbx.tasks import JobContext  # noqa: E402
 from hebbx.tasks.marl_task import marl_task, validate_config  # noqa: E402
 
-CURVE_COLUMNS = ["method", "env", "eval_at", "step", "episode_return", "train_return",
-                 "train_best", "generation", "n_updates", "wall_s"]
+CURVE_COLUMNS = [
+    "method",
+    "env",
+    "eval_at",
+    "step",
+    "episode_return",
+    "train_return",
+    "train_best",
+    "generation",
+    "n_updates",
+    "wall_s",
+]
 BUDGET, EVERY, CAP, POP = 300, 100, 20, 4
 
 
 def tiny(method: str, env: str = "multiwalker", **over) -> dict:
-    config = {"env": env, "method": method, "budget_steps": BUDGET, "eval_every_steps": EVERY,
-              "eval_episodes": 2, "episode_steps": CAP}
+    config = {
+        "env": env,
+        "method": method,
+        "budget_steps": BUDGET,
+        "eval_every_steps": EVERY,
+        "eval_episodes": 2,
+        "episode_steps": CAP,
+    }
     if method in ("hebbian", "baseline"):
         config["evolved"] = {"population": POP}
     else:
-        config[method] = {"batch_size": 8, "learn_step": 10, "actor_hidden": [16],
-                          "critic_hidden": [16], "checkpoint_every_steps": 40}
+        config[method] = {
+            "batch_size": 8,
+            "learn_step": 10,
+            "actor_hidden": [16],
+            "critic_hidden": [16],
+            "checkpoint_every_steps": 40,
+        }
     config.update(over)
     return config
 
 
 def without_wall(table) -> list[dict]:
     """Rows for comparison: wall-clock time dropped, NaN made comparable."""
+
     def same(v):
         return "nan" if isinstance(v, float) and np.isnan(v) else v
 
@@ -52,8 +74,11 @@ def test_each_method_end_to_end(method, tmp_path):
     assert all(np.isfinite(r["episode_return"]) for r in rows)
     last = final.to_pylist()[0]
     assert {k: last[k] for k in CURVE_COLUMNS} == rows[-1]
-    assert (last["env_version"], last["pettingzoo_version"], last["n_agents"]) == \
-        ("multiwalker_v9", "1.25.0", 3)
+    assert (last["env_version"], last["pettingzoo_version"], last["n_agents"]) == (
+        "multiwalker_v9",
+        "1.25.0",
+        3,
+    )
     meta = json.loads(curve.schema.metadata[b"hebbx.marl"])
     assert meta["env"]["env_version"] == "multiwalker_v9" and meta["method"] == method
 
@@ -82,8 +107,9 @@ def test_each_method_end_to_end(method, tmp_path):
     try:
         controller = controller_for(method, env_spec(env))
         genome = np.asarray(last["genome"])
-        expected = np.mean([play_episode(env, controller, genome, child(seed, 3, e), CAP)[0]
-                            for e in range(2)])
+        expected = np.mean(
+            [play_episode(env, controller, genome, child(seed, 3, e), CAP)[0] for e in range(2)]
+        )
     finally:
         env.close()
     assert last["episode_return"] == pytest.approx(expected, rel=1e-12)
@@ -124,24 +150,27 @@ def test_resumed_run_equals_uninterrupted(method, interrupt, tmp_path):
 
 
 def test_config_canonical_form():
-    canon = validate_config({"env": "waterworld", "method": "baseline",
-                             "evolved": {"population": 8, "sigma0": 1},
-                             "maddpg": {"lr_actor": 0.5}})
+    canon = validate_config(
+        {
+            "env": "waterworld",
+            "method": "baseline",
+            "evolved": {"population": 8, "sigma0": 1},
+            "maddpg": {"lr_actor": 0.5},
+        }
+    )
     assert "maddpg" not in canon and "matd3" not in canon
     assert canon["evolved"]["population"] == 8 and canon["evolved"]["sigma0"] == 1.0
     assert "mu" not in canon["evolved"]  # Hebbian-only settings leave a Baseline job alone
     assert canon["episode_steps"] is None and canon["budget_steps"] == 5_400_000
     rl = validate_config({"env": "multiwalker", "method": "matd3"})
     assert rl["matd3"]["policy_freq"] == 2 and "evolved" not in rl
-    for bad, key in [({"env": "pong", "method": "hebbian"}, "env"),
-                     ({"env": "multiwalker", "method": "ppo"}, "method"),
-                     ({"env": "multiwalker", "method": "hebbian", "budget_steps": 0},
-                      "budget_steps"),
-                     ({"env": "multiwalker", "method": "hebbian", "evolved": {"popsize": 3}},
-                      "evolved.popsize"),
-                     ({"env": "multiwalker", "method": "maddpg", "maddpg": {"tau": 2.0}},
-                      "maddpg.tau"),
-                     ({"env": "multiwalker", "method": "maddpg", "maddpg": {"gamma": "x"}},
-                      "maddpg.gamma")]:
+    for bad, key in [
+        ({"env": "pong", "method": "hebbian"}, "env"),
+        ({"env": "multiwalker", "method": "ppo"}, "method"),
+        ({"env": "multiwalker", "method": "hebbian", "budget_steps": 0}, "budget_steps"),
+        ({"env": "multiwalker", "method": "hebbian", "evolved": {"popsize": 3}}, "evolved.popsize"),
+        ({"env": "multiwalker", "method": "maddpg", "maddpg": {"tau": 2.0}}, "maddpg.tau"),
+        ({"env": "multiwalker", "method": "maddpg", "maddpg": {"gamma": "x"}}, "maddpg.gamma"),
+    ]:
         with pytest.raises(ValueError, match=f"^{key}: "):
             validate_config(bad)

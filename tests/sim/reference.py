@@ -58,8 +58,14 @@ def circular_light(x, y, arena=30.0, cx=15.0, cy=15.0, radius=15.0):
 
 def hebbian_layer_update(w, pre, post, a, b, c, d, mu=0.1):
     """dW[i][j] = mu (A post_i pre_j + B pre_j + C post_i + D), elementwise loops."""
-    return [[w[i][j] + mu * (a[i][j] * post[i] * pre[j] + b[i][j] * pre[j] + c[i][j] * post[i]
-                             + d[i][j]) for j in range(len(pre))] for i in range(len(post))]
+    return [
+        [
+            w[i][j]
+            + mu * (a[i][j] * post[i] * pre[j] + b[i][j] * pre[j] + c[i][j] * post[i] + d[i][j])
+            for j in range(len(pre))
+        ]
+        for i in range(len(post))
+    ]
 
 
 def forward(layers, x):
@@ -67,6 +73,7 @@ def forward(layers, x):
     acts = [list(x)]
     for w in layers:
         prev = acts[-1]
-        acts.append([math.tanh(sum(w[i][j] * prev[j] for j in range(len(prev))))
-                     for i in range(len(w))])
+        acts.append(
+            [math.tanh(sum(w[i][j] * prev[j] for j in range(len(prev)))) for i in range(len(w))]
+        )
     return acts

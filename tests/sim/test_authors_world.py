@@ -14,8 +14,10 @@ from hebbx.sim.maps import light
 
 def bimodal_formula(x, y, s=7.52):
     def g(px, py):
-        return (math.exp(-math.hypot(px - 15, py - 7.5) / s)
-                + math.exp(-math.hypot(px - 15, py - 22.5) / s))
+        return math.exp(-math.hypot(px - 15, py - 7.5) / s) + math.exp(
+            -math.hypot(px - 15, py - 22.5) / s
+        )
+
     return 255 * (g(x, y) - g(0, 0)) / (g(15, 7.5) - g(0, 0))
 
 
@@ -24,8 +26,17 @@ def rosenbrock_formula(x, y):
     return 255 * ((1 - u) ** 2 + 100 * (v - u * u) ** 2) / 2509
 
 
-POINTS = [(15.0, 15.0), (27.0, 15.0), (0.0, 0.0), (15.0, 7.5), (3.3, 28.1), (30.0, 30.0),
-          (22.5, 15.0), (0.0, 30.0), (11.1, 4.4)]
+POINTS = [
+    (15.0, 15.0),
+    (27.0, 15.0),
+    (0.0, 0.0),
+    (15.0, 7.5),
+    (3.3, 28.1),
+    (30.0, 30.0),
+    (22.5, 15.0),
+    (0.0, 30.0),
+    (11.1, 4.4),
+]
 
 
 @pytest.mark.parametrize(("x", "y"), POINTS)
@@ -43,8 +54,7 @@ def test_bimodal_landmarks():
 
 @pytest.mark.parametrize(("x", "y"), POINTS)
 def test_rosenbrock_reconstruction_is_the_written_formula(x, y):
-    assert light(preset("rosenbrock"), x, y) == pytest.approx(rosenbrock_formula(x, y),
-                                                             abs=1e-9)
+    assert light(preset("rosenbrock"), x, y) == pytest.approx(rosenbrock_formula(x, y), abs=1e-9)
 
 
 def test_rosenbrock_has_two_distant_maxima_and_a_dark_centre():
@@ -70,9 +80,16 @@ def test_moved_light_centre_and_radius_are_fields():
     assert light(text, 15.0, 15.0, t_step=step) == 0.0
 
 
-@pytest.mark.parametrize(("x", "y", "read_as"), [
-    (31.0, 10.0, (0.0, 10.0)), (-0.5, 10.0, (0.0, 10.0)), (10.0, 31.0, (10.0, 0.0)),
-    (-1.0, -1.0, (0.0, 0.0)), (5.0, 5.0, (5.0, 5.0))])
+@pytest.mark.parametrize(
+    ("x", "y", "read_as"),
+    [
+        (31.0, 10.0, (0.0, 10.0)),
+        (-0.5, 10.0, (0.0, 10.0)),
+        (10.0, 31.0, (10.0, 0.0)),
+        (-1.0, -1.0, (0.0, 0.0)),
+        (5.0, 5.0, (5.0, 5.0)),
+    ],
+)
 def test_offmap_wrap_reads_an_out_of_range_coordinate_as_index_0(x, y, read_as):
     for arena in ("linear", "circular", "bimodal"):
         wrap = preset(arena, offmap="wrap")
@@ -123,8 +140,13 @@ def test_reality_gap_starts_inside_the_arena_about_3_5_m_from_the_source():
 def test_presets_bundle_the_authors_code_and_default_to_the_text():
     assert preset("circular") == WorldConfig()
     code = preset("linear", "authors-code")
-    assert (code.fault_prob, code.noise_on_empty, code.empty_distance, code.quantise,
-            code.offmap) == (26 / 1339, True, 2.0, True, "wrap")
+    assert (
+        code.fault_prob,
+        code.noise_on_empty,
+        code.empty_distance,
+        code.quantise,
+        code.offmap,
+    ) == (26 / 1339, True, 2.0, True, "wrap")
     assert code.light_map == "linear" and code.spawn_mode == "edge"
     assert code.dt == 0.1  # 20 Hz is the separate option dt = 0.05
     with pytest.raises(ValueError, match="preset"):

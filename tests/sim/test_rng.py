@@ -19,7 +19,7 @@ def test_ziggurat_normals_follow_the_standard_normal():
 
 def test_ziggurat_layers_have_equal_area():
     x = _ZIG_X
-    f = np.exp(-0.5 * x ** 2)
+    f = np.exp(-0.5 * x**2)
     # each strip above the base: x[i] * (f(x[i+1]) - f(x[i])) equals v
     areas = x[1:-1] * (f[2:] - f[1:-1])
     np.testing.assert_allclose(areas, 9.91256303526217e-3, rtol=1e-6)

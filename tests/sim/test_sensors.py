@@ -42,9 +42,16 @@ def _near_degenerate(pos, heading):
 
 
 @settings(max_examples=150, deadline=None)
-@given(st.integers(1, 12).flatmap(lambda n: st.tuples(
-    st.lists(st.tuples(st.floats(12.0, 17.0), st.floats(12.0, 17.0)), min_size=n, max_size=n),
-    st.lists(st.floats(-math.pi, math.pi, exclude_max=True), min_size=n, max_size=n))))
+@given(
+    st.integers(1, 12).flatmap(
+        lambda n: st.tuples(
+            st.lists(
+                st.tuples(st.floats(12.0, 17.0), st.floats(12.0, 17.0)), min_size=n, max_size=n
+            ),
+            st.lists(st.floats(-math.pi, math.pi, exclude_max=True), min_size=n, max_size=n),
+        )
+    )
+)
 def test_sensors_match_per_robot_loop(config):
     pos, heading = config
     assume(not _near_degenerate(pos, heading))
@@ -54,12 +61,19 @@ def test_sensors_match_per_robot_loop(config):
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("offset, quadrant", [
-    ((1.0, 0.0), 0), ((1.0, -1.0), 0),  # bearing 0 and -45 deg: front
-    ((1.0, 1.0), 1), ((0.0, 1.0), 1),  # 45 and 90: left
-    ((-1.0, 1.0), 2), ((-1.0, 0.0), 2),  # 135 and 180: back
-    ((-1.0, -1.0), 3), ((0.0, -1.0), 3),  # -135 and -90: right
-])
+@pytest.mark.parametrize(
+    "offset, quadrant",
+    [
+        ((1.0, 0.0), 0),
+        ((1.0, -1.0), 0),  # bearing 0 and -45 deg: front
+        ((1.0, 1.0), 1),
+        ((0.0, 1.0), 1),  # 45 and 90: left
+        ((-1.0, 1.0), 2),
+        ((-1.0, 0.0), 2),  # 135 and 180: back
+        ((-1.0, -1.0), 3),
+        ((0.0, -1.0), 3),  # -135 and -90: right
+    ],
+)
 def test_quadrant_boundaries_follow_half_open_intervals(offset, quadrant):
     pos = [(15.0, 15.0), (15.0 + offset[0], 15.0 + offset[1])]
     inputs = first_inputs(QUIET, CTRL, pos, [0.0, 0.5])[0, 0]

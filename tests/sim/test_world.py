@@ -17,8 +17,12 @@ def test_circular_map_formula_and_zero_outside():
     cfg = WorldConfig()
     xs = np.array([15.0, 15.0 + 7.5, 15.0, 0.0, 30.0, -0.1, 30.1, 15.0])
     ys = np.array([15.0, 15.0, 3.0, 0.0, 15.0, 15.0, 15.0, 31.0])
-    want = [255.0 * max(0.0, 1 - math.hypot(x - 15, y - 15) / 15)
-            if 0 <= x <= 30 and 0 <= y <= 30 else 0.0 for x, y in zip(xs, ys, strict=True)]
+    want = [
+        255.0 * max(0.0, 1 - math.hypot(x - 15, y - 15) / 15)
+        if 0 <= x <= 30 and 0 <= y <= 30
+        else 0.0
+        for x, y in zip(xs, ys, strict=True)
+    ]
     np.testing.assert_allclose(light(cfg, xs, ys), want, atol=1e-12)
 
 
@@ -36,7 +40,8 @@ def test_dynamic_switch_moves_the_source_to_the_corner_at_300_s():
     assert after == pytest.approx(255.0 * (1 - math.hypot(1, 1) / 30)) and before < 50
     # the authors' circle_corner_30x30: 75 at the arena centre, a gradient everywhere
     assert light(cfg, 15.0, 15.0, t_step=cfg.switch_step) == pytest.approx(
-        255.0 * (1 - math.hypot(15, 15) / 30))
+        255.0 * (1 - math.hypot(15, 15) / 30)
+    )
     assert cfg.switch_step == 3000
 
 
@@ -67,8 +72,9 @@ def test_straight_line_and_turn_match_unicycle_kinematics():
     state = state_at(cfg, ctrl, [(10.0, 10.0)], [0.3])
     out, _ = rollout(cfg, ctrl, state, 100)
     dist = 100 * 0.1 * 0.025
-    np.testing.assert_allclose(out.pos[0, 0], [10 + dist * math.cos(0.3),
-                                               10 + dist * math.sin(0.3)], atol=1e-12)
+    np.testing.assert_allclose(
+        out.pos[0, 0], [10 + dist * math.cos(0.3), 10 + dist * math.sin(0.3)], atol=1e-12
+    )
     # full-turn output: o1 = tanh(w) from a 1-layer net reading the constant light input
     mlp = make_controller("mlp", depth=0)
     genome = np.zeros(mlp.genome_size)
@@ -151,6 +157,7 @@ def test_linear_map_spawns_on_the_dark_side():
 
 def test_pressed_pile_on_the_grid_ends_each_step_within_the_overlap_bound():
     from hebbx.sim.collide import OVERLAP_BOUND
+
     ctrl = make_controller("hebbian")
     genomes = np.random.default_rng(3).uniform(-1, 1, (1, ctrl.genome_size))
     cfg = WorldConfig(spawn_box=0.8, spawn_min_separation=0.0, grid_threshold=8)
