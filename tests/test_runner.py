@@ -313,8 +313,8 @@ def test_a_killed_runner_leaves_no_orphan_workers(tmp_path):
 
 
 def test_ctrl_c_stops_cleanly_and_a_rerun_finishes(tmp_path):
-    # 4 s jobs: on a loaded machine the whole run must not end before the signal is sent
-    spec = fake_spec(tmp_path, steps=40, sleep=0.1, tags=["a", "b"])
+    # 6 jobs of 6 s: on a loaded machine the run must not end before the signal is sent
+    spec = fake_spec(tmp_path, steps=60, sleep=0.1, tags=["a", "b", "c"])
     plan = build_plan(load_spec(spec))
     results, log = tmp_path / "results", tmp_path / "log"
     base = results / "fakeexp" / "default"
