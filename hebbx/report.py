@@ -16,21 +16,13 @@ from pathlib import Path
 import numpy as np
 
 from hebbx.atomic import atomic_write_text
+from hebbx.methods import method_label
 from hebbx.stats import describe
 from hebbx.tables import markdown_table, md_escape
 
 PAPER_VALUES = Path(__file__).with_name("paper_values.toml")
 START = "<!-- paper-vs-hebbx:start -->"
 END = "<!-- paper-vs-hebbx:end -->"
-LABELS = {
-    "baseline": "Baseline",
-    "baseline_a": "Baseline-A",
-    "baseline_reservoir": "Baseline (reservoir)",
-    "baseline_a_reservoir": "Baseline-A (reservoir)",
-    "hebbian_1": "Hebbian-1",
-    "recurrent": "Recurrent",
-    "hebbian": "Hebbian",
-}
 
 
 def _cells(store, experiment: str, profile: str, axis: str):
@@ -55,7 +47,7 @@ def paper_vs_hebbx(store, profile: str, values_file: Path) -> str:
         header = [md_escape(h) for h in ["method", *table["conditions"]]]
         rows = []
         for method, cells in table["values"].items():
-            row = [md_escape(LABELS.get(method, method))]
+            row = [md_escape(method_label(method))]
             for cond, (mean, std) in zip(table["conditions"], cells, strict=True):
                 ours = "not run"
                 if data is not None:

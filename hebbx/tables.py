@@ -26,6 +26,7 @@ from rich.table import Table
 from rich.text import Text
 
 from hebbx.atomic import atomic_write_text
+from hebbx.methods import BY_KEY
 from hebbx.stats import FamilyResult, GridResult, PairTest, Summary, best_alternative
 
 TableResult = FamilyResult | GridResult
@@ -82,7 +83,7 @@ def _family_layout(result: FamilyResult, fmt: TableFormat) -> _Layout:
             )
             mark = fmt.marker if is_best and res.best_is_significant(cond) else ""
             cells.append(_Cell(res.summaries[cond][method], bold, mark))
-        rows.append((fmt.method_labels.get(method, method), tuple(cells)))
+        rows.append((_method_label(fmt, method), tuple(cells)))
     corner = result.name if fmt.corner is None else fmt.corner
     return _Layout(corner, tuple(label for _r, _c, label in cols), tuple(rows))
 
@@ -101,9 +102,18 @@ def _grid_layout(result: GridResult, fmt: TableFormat) -> _Layout:
             )
             mark = NOT_WORSE_MARK if cell in result.marked and not is_best else ""
             cells.append(_Cell(result.summaries[cell], is_best, mark))
-        rows.append((fmt.method_labels.get(r, r), tuple(cells)))
+        rows.append((_method_label(fmt, r), tuple(cells)))
     corner = result.name if fmt.corner is None else fmt.corner
     return _Layout(corner, tuple(fmt.condition_labels.get(c, c) for c in result.cols), tuple(rows))
+
+
+def _method_label(fmt: TableFormat, name: str) -> str:
+    """The spec's label for a method; by default the table of methods' (hebbx/methods.py)
+    for a stored key as the specs spell it ('baseline_a'), any other name unchanged."""
+    if name in fmt.method_labels:
+        return fmt.method_labels[name]
+    entry = BY_KEY.get(name)
+    return entry.label if entry else name
 
 
 def _shown_equal(a: Summary, b: Summary, fmt: TableFormat) -> bool:

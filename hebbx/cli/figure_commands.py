@@ -105,7 +105,7 @@ def trajectories(
     Start: green triangles; end: yellow stars. The dynamic arena is split at the switch
     (blue crosses) into a panel per light map."""
     from hebbx.figures import Trajectory, plot_trajectories
-    from hebbx.figures.common import method_label
+    from hebbx.methods import method_label
     from hebbx.tasks.swarm import record_trial
 
     arenas = arena or ["circular"]
@@ -258,7 +258,7 @@ def replay(
 ) -> None:
     """An animated GIF of one trial: robots with heading ticks over the light map."""
     from hebbx.figures import animate_trial
-    from hebbx.figures.common import method_label
+    from hebbx.methods import method_label
     from hebbx.tasks.swarm import record_trial
 
     checks.seed(seed)

@@ -1,4 +1,5 @@
-"""Shared figure plumbing: Agg-only figures (no pyplot state), saving, method colours."""
+"""Shared figure plumbing: Agg-only figures (no pyplot state), saving, method colours
+(from the table of methods, hebbx/methods.py)."""
 
 from __future__ import annotations
 
@@ -8,45 +9,21 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from hebbx.methods import BY_KEY, FALLBACK_COLOURS, MARL_BASELINE_COLOUR, method_key
+
 DEFAULT_OUT = Path("results/figures")
 FORMATS = ("png", "pdf")
-
-# The paper's colours where it names them (Hebbian blue, Baseline orange; MARL figure:
-# MADDPG yellow, MATD3 green, Baseline grey); the rest chosen to stay distinct.
-_METHOD_STYLE = {
-    "hebbian": ("Hebbian", "#1f77b4"),
-    "baseline": ("Baseline", "#ff7f0e"),
-    "baseline_a": ("Baseline-A", "#8c564b"),
-    "baseline_reservoir": ("Baseline (reservoir)", "#ffbb78"),
-    "baseline_a_reservoir": ("Baseline-A (reservoir)", "#c49c94"),
-    "recurrent": ("Recurrent", "#9467bd"),
-    "hebbian_1": ("Hebbian-1", "#17becf"),
-    "maddpg": ("MADDPG", "#e6b400"),
-    "matd3": ("MATD3", "#2ca02c"),
-}
-_FALLBACK = ("#d62728", "#e377c2", "#7f7f7f", "#bcbd22", "#393b79", "#637939")
-MARL_BASELINE_COLOUR = "#7f7f7f"
-
-
-def method_key(name: str) -> str:
-    return str(name).strip().lower().replace("-", "_").replace(" ", "_")
-
-
-def method_label(name: str) -> str:
-    """Paper spelling of a method name ('baseline_a' -> 'Baseline-A'); others unchanged."""
-    style = _METHOD_STYLE.get(method_key(name))
-    return style[0] if style else str(name)
 
 
 def method_colours(names: Sequence[str], marl: bool = False) -> dict[str, str]:
     """A colour per name: the paper's where known, then distinct fallbacks in order."""
-    colours, spare = {}, iter(_FALLBACK * (len(names) // len(_FALLBACK) + 1))
+    colours, spare = {}, iter(FALLBACK_COLOURS * (len(names) // len(FALLBACK_COLOURS) + 1))
     for name in names:
         key = method_key(name)
         if marl and key == "baseline":
             colours[name] = MARL_BASELINE_COLOUR
-        elif key in _METHOD_STYLE:
-            colours[name] = _METHOD_STYLE[key][1]
+        elif key in BY_KEY:
+            colours[name] = BY_KEY[key].colour
         else:
             colours[name] = next(spare)
     return colours

@@ -22,11 +22,11 @@ from hebbx.figures.common import (
     DEFAULT_OUT,
     column,
     method_colours,
-    method_label,
     new_figure,
     save,
     unique_in_order,
 )
+from hebbx.methods import method_label
 
 
 @dataclass(frozen=True)

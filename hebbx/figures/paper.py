@@ -18,29 +18,10 @@ import pyarrow.compute as pc
 
 from hebbx.figures.arena import Trajectory, plot_light_maps, plot_trajectories
 from hebbx.figures.bars import plot_reality_gap
-from hebbx.figures.common import method_label
 from hebbx.figures.curves import plot_architecture_grid, plot_learning_curves, plot_marl_curves
 from hebbx.figures.dynamics import plot_weight_dynamics, trial_from_records
+from hebbx.methods import BY_KEY, SWARM_ORDER, method_label
 
-METHOD_ORDER = [
-    "baseline",
-    "baseline_a",
-    "baseline_reservoir",
-    "baseline_a_reservoir",
-    "hebbian_1",
-    "recurrent",
-    "hebbian",
-]
-# method label -> the reference of its best controller
-BEST = {
-    "baseline": "best:evolution/baseline",
-    "baseline_a": "best:evolution/baseline_a",
-    "baseline_reservoir": "best:evolution/baseline_reservoir",
-    "baseline_a_reservoir": "best:evolution/baseline_a_reservoir",
-    "hebbian_1": "best:evolution_single/hebbian",
-    "recurrent": "best:evolution/recurrent",
-    "hebbian": "best:evolution/hebbian",
-}
 TRAJECTORY_ARENAS = ("circular", "linear", "bimodal", "rosenbrock", "dynamic")
 _ARCH = re.compile(r"^d(\d+)w(\d+)$")
 
@@ -51,15 +32,12 @@ def best_controller(store, profile: str, label: str):
     from hebbx.tasks.swarm import controller_from
 
     try:
-        genome, spec = stored_genome(store, BEST[label], profile)
+        genome, spec = stored_genome(store, BY_KEY[label].best, profile)
     except ValueError:  # not evolved (or not finished) in this store yet
         return None
-    if label in RATIO_TABLE:  # deployed as the specs deploy it (scalability.toml)
+    if BY_KEY[label].ratio_experiment:  # deployed as the specs deploy it (scalability.toml)
         spec = {**spec, "switch_interval_s": 0.0, **_derived_switch(store, profile, label)}
     return controller_from(spec), np.asarray(genome, dtype=np.float64)
-
-
-RATIO_TABLE = {"baseline_a": "ratios", "baseline_a_reservoir": "ratios_reservoir"}
 
 
 def _derived_switch(store, profile: str, label: str) -> dict:
@@ -70,7 +48,7 @@ def _derived_switch(store, profile: str, label: str) -> dict:
 
     try:
         probs, green, _ = switching.from_store(
-            store, RATIO_TABLE[label], profile, Controller.switch_thresholds
+            store, BY_KEY[label].ratio_experiment, profile, Controller.switch_thresholds
         )
     except switching.SwitchTableError:
         return {}
@@ -100,7 +78,7 @@ def _evolution_curves(store, profile, out):
         out,
         "learning_curves",
         method_col="controller",
-        methods=[m for m in METHOD_ORDER if m in present],
+        methods=[m for m in SWARM_ORDER if m in present],
         ylim=(0.0, 1.0),
     )
 
@@ -148,7 +126,7 @@ def _record(
 
 def _trajectories(store, profile, out, trial_s):
     rows = []
-    for label in METHOD_ORDER:
+    for label in SWARM_ORDER:
         best = best_controller(store, profile, label)
         if best is None:
             continue
@@ -188,7 +166,7 @@ def _reality_gap(store, profile, out):
         out,
         "reality_gap",
         method_col="controller",
-        methods=[m for m in METHOD_ORDER if m in present],
+        methods=[m for m in SWARM_ORDER if m in present],
     )
 
 
