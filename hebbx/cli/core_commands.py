@@ -34,11 +34,13 @@ def evolve(
 ) -> None:
     """Evolve one controller with CMA-ES on the source-localisation task.
 
-    Writes per-generation records (with the best genome) to
-    RESULTS/adhoc/evolve/<controller>-<arena>-s<seed>/generations.parquet and resumes from
-    its checkpoint if interrupted.
+    Runs it as a one-job spec through the runner into the store RESULTS/adhoc (experiment
+    evolve, the run's name as profile) and writes its per-generation records (with the best
+    genome) to RESULTS/adhoc/evolve/<controller>-<arena>-s<seed>/generations.parquet;
+    resumes from its checkpoint if interrupted.
     """
-    from hebbx.cli.evolve_run import run_evolve
+    from hebbx.adhoc import run_adhoc_evolve
+    from hebbx.progress import make_progress
 
     checks.seed(seed)
     checks.swarm_size(swarm_size)
@@ -46,9 +48,14 @@ def evolve(
     checks.out_dir(out)
     options = {"depth": depth, "width": width} if controller == "mlp" else {}
     try:
-        run_evolve(
-            controller,
-            options,
+        # the old checks first: their messages are the CLI's (before any file)
+        from hebbx.tasks.swarm import controller_from, world_from
+
+        controller_from({"kind": controller, **options})
+        world_from({"arena": arena, "trial_s": trial_s})
+        started = time.perf_counter()
+        result = run_adhoc_evolve(
+            {"kind": controller, **options},
             generations,
             population,
             swarm_size,
@@ -57,9 +64,19 @@ def evolve(
             trial_s,
             seed,
             out,
+            make_progress(),
         )
     except ValueError as exc:
         checks.fail(f"error: {exc}")
+    if result.interrupted:
+        checks.fail(f"interrupted: rerun to resume from its checkpoint ({result.path.parent})", 130)
+    if result.already:
+        typer.echo(f"{result.path} exists: already done (delete its folder to rerun)")
+        return
+    typer.echo(
+        f"{controller}: best fitness {result.best:.4f} after {generations} generations "
+        f"({time.perf_counter() - started:.1f} s) -> {result.path}"
+    )
 
 
 @app.command(

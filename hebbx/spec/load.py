@@ -30,6 +30,12 @@ def load_spec(path: str | os.PathLike[str]) -> Spec:
         raise SpecError(path, "file", "not UTF-8 text") from None
     except tomllib.TOMLDecodeError as exc:
         raise SpecError(path, "toml", str(exc)) from None
+    return spec_from_table(raw, path, hashlib.sha256(data).hexdigest())
+
+
+def spec_from_table(raw: dict, path: Path, spec_hash: str) -> Spec:
+    """A spec from its parsed TOML table (`hebbx evolve` builds one in memory); ``path``
+    names it in error messages."""
     try:
         model = SpecModel.model_validate(raw)
     except ValidationError as exc:
@@ -70,7 +76,7 @@ def load_spec(path: str | os.PathLike[str]) -> Spec:
         matrix=model.matrix,
         profiles=model.profiles,
         analyses=tuple(model.analysis),
-        spec_hash=hashlib.sha256(data).hexdigest(),
+        spec_hash=spec_hash,
         timeout_s=exp.timeout_s,
     )
     for profile in spec.profile_names:
