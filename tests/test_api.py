@@ -118,7 +118,8 @@ def test_analyse_gives_the_tables_of_a_stored_experiment(ran, tmp_path):
     (table,) = hebbx.analyse(store, "scal")
     assert table.name == "scal" and table.result.methods == ("baseline", "hebbian")
     markdown = table.to_markdown()
-    assert "| hebbian" in markdown.replace("**", "") and "baseline" in markdown
+    # no method_labels in the spec: the table of methods' labels (hebbx/methods.py)
+    assert "| Hebbian" in markdown.replace("**", "") and "| Baseline" in markdown
     assert "trials" in table.details_markdown()
     written = table.write(tmp_path / "tables")
     assert sorted(p.name for p in written) == [
