@@ -63,8 +63,10 @@ def env() -> dict[str, str]:
     return {**os.environ, "PYTHONPATH": path, "COLUMNS": "120"}
 
 
-def build(root: Path, n_jobs: int) -> tuple[Path, dict]:
-    """Write the spec and a complete store of about n_jobs jobs; returns (spec, figures)."""
+def build(root: Path, n_jobs: int, compact_every: int = 0) -> tuple[Path, dict]:
+    """Write the spec and a complete store of about n_jobs jobs; returns (spec, figures).
+    With ``compact_every``, compact every that many jobs and at the end (what
+    `hebbx run --compact-every` does), so the per-job files never pile up."""
     sys.path.insert(0, str(TESTS))
     import fake_tasks  # noqa: F401  (registers "normal")
     import numpy as np
@@ -104,6 +106,10 @@ def build(root: Path, n_jobs: int) -> tuple[Path, dict]:
                 wall_s=0.01,
             )
             store.commit("normals", "default", job.id, tables, meta, job.labels)
+            if compact_every and (job.index + 1) % compact_every == 0:
+                store.compact("normals", "default")
+        if compact_every:
+            store.compact("normals", "default")
     finally:
         hebbx.atomic.os.fsync = real_fsync
     built = time.process_time() - t0
@@ -114,6 +120,7 @@ def build(root: Path, n_jobs: int) -> tuple[Path, dict]:
     rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return spec_path, {
         "jobs": len(plan.jobs),
+        "built_compacted": bool(compact_every),
         "build_cpu_s": round(built, 1),
         "refresh_index_cpu_s": round(index, 2),
         "refresh_index_peak_rss_mb": round(max(rss0, rss1) / 1024),
@@ -161,6 +168,9 @@ def commands(root: Path) -> dict[str, list[str]]:
     }
 
 
+BUILD_COMPACT_EVERY: list[int] = []  # --build-compacted N
+
+
 def bench(n_jobs: int, keep: Path | None, compact: bool) -> dict:
     """Build (or, with --keep, reuse) a store of n_jobs and time the commands on it; with
     ``compact``, then `hebbx compact` it (timed) and time the commands again."""
@@ -178,7 +188,18 @@ def bench(n_jobs: int, keep: Path | None, compact: bool) -> dict:
             # Built in a child: this process stays small, and a child's peak RSS starts
             # from its parent's (Linux keeps it across fork and exec).
             done = subprocess.run(
-                [sys.executable, __file__, "--build", str(n_jobs), str(root)],
+                [
+                    sys.executable,
+                    __file__,
+                    "--build",
+                    str(n_jobs),
+                    str(root),
+                    *(
+                        ["--build-compacted", str(BUILD_COMPACT_EVERY[0])]
+                        if BUILD_COMPACT_EVERY
+                        else []
+                    ),
+                ],
                 env=env(),
                 capture_output=True,
                 text=True,
@@ -189,7 +210,7 @@ def bench(n_jobs: int, keep: Path | None, compact: bool) -> dict:
                 built.write_text(json.dumps(figures))
         figures = dict(figures, source=SOURCE[0] if SOURCE else str(ROOT))
         figures["commands"] = {name: timed(args) for name, args in commands(root).items()}
-        if compact:
+        if compact and not figures.get("built_compacted"):
             figures["compact"] = timed(["compact", "normals", "--results", str(root / "results")])
             figures["compacted"] = {name: timed(args) for name, args in commands(root).items()}
         return figures
@@ -217,12 +238,21 @@ def main() -> None:
         action="store_true",
         help="then run `hebbx compact` and time every command again",
     )
+    parser.add_argument(
+        "--build-compacted",
+        type=int,
+        metavar="N",
+        help="build the stores compacted (compact every N jobs while building and at the "
+        "end); the commands are then timed on the compacted store only",
+    )
     parser.add_argument("--build", nargs=2, metavar=("N", "DIR"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.source:
         SOURCE.append(str(Path(args.source).resolve()))
+    if args.build_compacted:
+        BUILD_COMPACT_EVERY.append(args.build_compacted)
     if args.build:
-        _spec, figures = build(Path(args.build[1]), int(args.build[0]))
+        _spec, figures = build(Path(args.build[1]), int(args.build[0]), args.build_compacted or 0)
         print(json.dumps(figures))
         return
     out = {}

@@ -366,3 +366,42 @@ def test_a_variant_sets_several_paths_and_labels_its_jobs(tmp_path):
     ).replace('controller = "hebbian"', 'controller = {kind = "hebbian", preset = "authors-code"}')
     other = build_plan(load_spec(write(tmp_path, plain, "plain.toml")))
     assert all(j.config == code for j in other.jobs)
+
+
+EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
+PUBLISHED = Path(__file__).resolve().parent.parent / "results" / "published"
+
+
+@pytest.mark.parametrize("path", sorted(EXPERIMENTS.glob("*.toml")), ids=lambda p: p.stem)
+def test_plan_ids_are_job_id_of_each_job(path):
+    """build_plan hashes a point's config once for its replicates (JobIds): every id must be
+    exactly job_id's over the job's own config and seed, in every profile, references
+    resolved against the published store where they can be."""
+    from hebbx.spec import job_id
+
+    spec = load_spec(path)
+    for profile in spec.profile_names:
+        for store in (None, Store(PUBLISHED)):
+            jobs = [j for j in build_plan(spec, profile, store, strict=False).jobs if j.id]
+            for job in jobs:
+                assert job.id == job_id(job.kind, job.config, job.entropy, job.spawn_key)
+            assert len({j.id for j in jobs}) == len(jobs)
+
+
+def test_published_plan_ids_are_unchanged():
+    """The published store's reproduction plan was written by the per-job code: the same
+    spec gives the same ids."""
+    spec = load_spec(EXPERIMENTS / "reproduction.toml")
+    stored = json.loads((PUBLISHED / "reproduction" / "paper" / "plan.json").read_text())
+    plan = build_plan(spec, "paper", Store(PUBLISHED))
+    assert [j.id for j in plan.jobs] == [j["id"] for j in stored["jobs"]]
+
+
+def test_job_ids_hash_any_seed_as_job_id_does():
+    from hebbx.spec import job_id
+    from hebbx.spec.identity import JobIds
+
+    config = {"b": [1.5, "é"], "a": {"z": None, "y": True}}
+    ids = JobIds("evolve", config)
+    for entropy, key in [(0, ()), (42, (0,)), (2**70, (3, 0, 12)), (-5, (1, 1))]:
+        assert ids(entropy, key) == job_id("evolve", config, entropy, key)

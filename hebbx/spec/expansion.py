@@ -203,10 +203,19 @@ def expand(spec: Spec, profile: str) -> Expanded:
     )
     drafts = []
     index_ranges = [range(len(a.values)) for a in axes]
+    # A replicate axis sets nothing in the config: the jobs of one point of the other axes
+    # share one validated config (one dict, built and validated once; the runner hands
+    # each task a deep copy of it).
+    setting = [i for i, a in enumerate(axes) if not a.replicate]
+    configs: dict[tuple[int, ...], dict] = {}
     for index, position in enumerate(itertools.product(*index_ranges)):
-        config = copy.deepcopy(base)
         values = tuple(a.values[i] for a, i in zip(axes, position, strict=True))
         point = tuple((a.name, a.labels[i]) for a, i in zip(axes, position, strict=True))
+        key = tuple(position[i] for i in setting)
+        if key in configs:
+            drafts.append(Draft(index, tuple(position), point, values, configs[key]))
+            continue
+        config = copy.deepcopy(base)
         draft = Draft(index, tuple(position), point, values, config)
         try:
             for axis, value in zip(axes, values, strict=True):
@@ -216,5 +225,6 @@ def expand(spec: Spec, profile: str) -> Expanded:
             config = schema.validate(config)
         except Problem as p:
             raise spec.error(origin_of(p.key, draft, axes, profile, overrides), p.message) from None
+        configs[key] = config
         drafts.append(dataclasses.replace(draft, config=config))
     return Expanded(axes, drafts, overrides)

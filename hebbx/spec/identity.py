@@ -26,3 +26,24 @@ def job_id(kind: str, config: Mapping[str, Any], entropy: int, spawn_key: Sequen
         "seed": {"entropy": entropy, "spawn_key": list(spawn_key)},
     }
     return hashlib.sha256(canonical_json(identity).encode()).hexdigest()[:20]
+
+
+class JobIds:
+    """`job_id` for many jobs that share one kind and config (replicates of one point):
+    the canonical JSON of the identity up to its seed is hashed once, and each job only
+    hashes its seed on a copy. The bytes hashed are exactly `job_id`'s: its keys sorted
+    put "seed" last ("config" < "kind" < "schema" < "seed")."""
+
+    def __init__(self, kind: str, config: Mapping[str, Any]) -> None:
+        head = canonical_json({"config": config, "kind": kind, "schema": SCHEMA_VERSION})
+        self._head = hashlib.sha256((head[:-1] + ',"seed":').encode())
+
+    def __call__(self, entropy: int, spawn_key: Sequence[int]) -> str:
+        if type(entropy) is int and all(type(k) is int for k in spawn_key):
+            keys = ",".join(map(str, spawn_key))
+            seed = f'{{"entropy":{entropy},"spawn_key":[{keys}]}}}}'
+        else:  # anything but plain ints: let json write it, as job_id does
+            seed = canonical_json({"entropy": entropy, "spawn_key": list(spawn_key)}) + "}"
+        h = self._head.copy()
+        h.update(seed.encode())
+        return h.hexdigest()[:20]

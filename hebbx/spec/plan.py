@@ -12,7 +12,7 @@ import numpy as np
 from hebbx import switching
 from hebbx.spec.errors import Problem
 from hebbx.spec.expansion import expand, merge, origin_of
-from hebbx.spec.identity import job_id
+from hebbx.spec.identity import JobIds
 from hebbx.spec.models import DEFAULT_PROFILE, Axis, Spec
 from hebbx.spec.references import parse_reference, resolve_reference
 from hebbx.spec.schemas import schema_for
@@ -136,55 +136,29 @@ def build_plan(
     """The jobs of ``spec`` in ``profile``, references resolved against ``store``.
 
     With ``strict=False`` a job whose reference cannot be resolved yet gets an empty id and
-    ``sources["unresolved"]`` says why (for `hebbx plan`); `hebbx run` is strict."""
+    ``sources["unresolved"]`` says why (for `hebbx plan`); `hebbx run` is strict.
+
+    Replicates of one point share their draft's config (hebbx.spec.expansion.expand), so
+    its references, its switch table and the hash of everything in its id but the seed
+    are worked out once per point (`JobIds`; the ids are exactly `job_id`'s)."""
     expanded = expand(spec, profile)
     schema = schema_for(spec.kind)
     cache: dict[str, tuple[dict, list, dict]] = {}
+    # id(draft config) -> (its draft config, resolved config, sources, problem, ids)
+    points: dict[int, tuple[dict, dict, dict, Problem | None, JobIds | None]] = {}
     jobs = []
     for d in expanded.drafts:
-        config, sources = d.config, {}
-        ctrl = config.get("controller")
-        if schema.references and isinstance(ctrl, dict) and "ref" in ctrl:
-            try:
-                ref = parse_reference(ctrl["ref"])
-                if store is None:
-                    raise Problem(("controller",), f"reference {ref.text!r} needs a store")
-                if ref.text not in cache:
-                    try:
-                        cache[ref.text] = resolve_reference(ref, profile, store)
-                    except Problem as p:
-                        raise Problem(("controller", *p.key), p.message) from None
-                controller, genome, record = cache[ref.text]
-                overrides = {k: v for k, v in ctrl.items() if k != "ref"}
-                config = dict(config, controller=merge(controller, overrides), genome=genome)
-                config = schema.validate(config)
-            except Problem as p:
-                key = origin_of(p.key, d, expanded.axes, profile, expanded.overrides)
-                if strict:
-                    raise spec.error(key, p.message) from None
-                jobs.append(
-                    Job(
-                        spec.name,
-                        profile,
-                        spec.kind,
-                        d.index,
-                        d.position,
-                        d.point,
-                        config,
-                        spec.seed,
-                        d.position,
-                        "",
-                        {"unresolved": p.message},
-                    )
-                )
-                continue
-            sources = {"controller": record}
-        try:
-            config, table_record = _resolve_switch_table(config, profile, store, schema)
-        except Problem as p:
-            key = origin_of(p.key, d, expanded.axes, profile, expanded.overrides)
+        point = points.get(id(d.config))
+        if point is None:
+            point = points[id(d.config)] = (
+                d.config,
+                *_resolve(d.config, spec, profile, store, schema, cache),
+            )
+        _, config, sources, problem, ids = point
+        if problem is not None:
+            key = origin_of(problem.key, d, expanded.axes, profile, expanded.overrides)
             if strict:
-                raise spec.error(key, p.message) from None
+                raise spec.error(key, problem.message) from None
             jobs.append(
                 Job(
                     spec.name,
@@ -197,12 +171,10 @@ def build_plan(
                     spec.seed,
                     d.position,
                     "",
-                    {"unresolved": p.message},
+                    {"unresolved": problem.message},
                 )
             )
             continue
-        if table_record is not None:
-            sources = {**sources, "switch_probs": table_record}
         entropy, spawn_key = spec.seed, d.position
         jobs.append(
             Job(
@@ -215,8 +187,46 @@ def build_plan(
                 config,
                 entropy,
                 spawn_key,
-                job_id(spec.kind, config, entropy, spawn_key),
+                ids(entropy, spawn_key),
                 sources,
             )
         )
     return Plan(spec, profile, expanded.axes, tuple(jobs))
+
+
+def _resolve(
+    config: dict,
+    spec: Spec,
+    profile: str,
+    store: Store | None,
+    schema: ConfigSchema,
+    cache: dict[str, tuple[dict, list, dict]],
+) -> tuple[dict, dict, Problem | None, JobIds | None]:
+    """One draft config with its references and switch table resolved: (config, sources,
+    None, its JobIds), or (the config so far, {}, the problem, None)."""
+    sources: dict = {}
+    ctrl = config.get("controller")
+    if schema.references and isinstance(ctrl, dict) and "ref" in ctrl:
+        try:
+            ref = parse_reference(ctrl["ref"])
+            if store is None:
+                raise Problem(("controller",), f"reference {ref.text!r} needs a store")
+            if ref.text not in cache:
+                try:
+                    cache[ref.text] = resolve_reference(ref, profile, store)
+                except Problem as p:
+                    raise Problem(("controller", *p.key), p.message) from None
+            controller, genome, record = cache[ref.text]
+            overrides = {k: v for k, v in ctrl.items() if k != "ref"}
+            config = dict(config, controller=merge(controller, overrides), genome=genome)
+            config = schema.validate(config)
+        except Problem as p:
+            return config, {}, p, None
+        sources = {"controller": record}
+    try:
+        config, table_record = _resolve_switch_table(config, profile, store, schema)
+    except Problem as p:
+        return config, {}, p, None
+    if table_record is not None:
+        sources = {**sources, "switch_probs": table_record}
+    return config, sources, None, JobIds(spec.kind, config)
