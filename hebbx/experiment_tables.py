@@ -12,6 +12,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
 from pydantic import ValidationError
 
 from hebbx.experiments import load_specs
@@ -108,6 +111,15 @@ def _source_values(
                 f"{where}: {key}: {src!r} is neither a matrix axis "
                 f"({', '.join(axes)}) nor a column of {analysis['table']!r}"
             )
+    column = table.column(analysis["value"])
+    numeric = pa.types.is_floating(column.type) or pa.types.is_integer(column.type)
+    if numeric and column.null_count == 0 and all(s is None or s in axes for s in sources):
+        return _job_values(table, analysis["value"], keep, sources), keep
+    return _row_values(table, analysis, where, keep, axes, sources), keep
+
+
+def _row_values(table, analysis: dict, where: str, keep, axes, sources):
+    """`_source_values`' groups, row by row: {(job_id, label0, label1): values}."""
     cols = table.to_pydict()
     groups: dict[tuple[str, str, str], list[float]] = {}
     nulls: dict[str, int] = {}
@@ -133,7 +145,29 @@ def _source_values(
             f"{analysis['value']!r} of table {analysis['table']!r} (jobs: "
             f"{shown}{', ...' if len(nulls) > 3 else ''}); refused like NaN"
         )
-    return groups, keep
+    return groups
+
+
+def _job_values(
+    table, value: str, keep: dict[str, dict], sources: Sequence[str | None]
+) -> dict[tuple[str, str, str], list[float]]:
+    """`_source_values`' groups when both labels are axes (or "all") and no value is null:
+    one group per job, its values in row order, grouped column-wise (the rows need not be
+    contiguous per job). Each value is the float64 of the stored one, as ``float()`` gives."""
+    ids = pc.dictionary_encode(table.column("job_id").combine_chunks())
+    codes = ids.indices.to_numpy(zero_copy_only=False)
+    order = np.argsort(codes, kind="stable")
+    bounds = np.flatnonzero(np.diff(codes[order])) + 1
+    numbers = table.column(value).to_numpy().astype(np.float64)[order]
+    firsts = codes[order][np.concatenate(([0], bounds))] if len(codes) else []
+    names = ids.dictionary.to_pylist()
+    groups: dict[tuple[str, str, str], list[float]] = {}
+    for code, chunk in zip(firsts, np.split(numbers, bounds) if len(codes) else [], strict=True):
+        job_id = names[code]
+        point = keep[job_id]["point"]
+        a, b = ("all" if src is None else point[src] for src in sources)
+        groups[(job_id, a, b)] = chunk.tolist()
+    return groups
 
 
 def analysis_data(store, manifest: dict, analysis: dict) -> tuple[dict[str, list], list[str]]:
@@ -203,10 +237,10 @@ def analysis_data(store, manifest: dict, analysis: dict) -> tuple[dict[str, list
                 if a not in runs.setdefault(match["method"], []):
                     runs[match["method"]].append(a)
                 a = match["method"]
-            for v in values if reduce is None else [reduce(values)]:
-                out[keys[0]].append(a)
-                out[keys[1]].append(prefix + b)
-                out["value"].append(v)
+            kept = values if reduce is None else [reduce(values)]
+            out[keys[0]].extend([a] * len(kept))
+            out[keys[1]].extend([prefix + b] * len(kept))
+            out["value"].extend(kept)
         if runs:
             notes.append(
                 f"{at}: unit = run: "

@@ -455,3 +455,28 @@ def test_a_stored_null_is_refused_and_the_stale_tables_are_removed(tmp_path):
     assert "1 null value(s)" in refused.output and "refused like NaN" in refused.output
     assert "removed stale" in refused.output
     assert not any(out.glob("arms_by_run*"))
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32", "int64", "int8"])
+def test_column_wise_grouping_gives_the_row_by_row_groups(dtype):
+    """_job_values (axes as labels, no nulls) must give exactly the groups of the row loop:
+    the same keys, each job's values in row order, the same floats, rows of one job
+    scattered over the table."""
+    import pyarrow as pa
+
+    from hebbx.experiment_tables import _job_values, _row_values
+
+    rng = np.random.default_rng(3)
+    jobs = {
+        f"j{i}": {"point": {"method": "AB"[i % 2], "run": str(i)}, "index": i} for i in range(7)
+    }
+    ids = [f"j{i}" for i in rng.integers(0, 7, 60)]
+    values = rng.normal(0, 1e3, 60).astype(dtype)
+    table = pa.table({"job_id": ids, "fitness": pa.array(values)})
+    table = pa.concat_tables([table.slice(0, 25), table.slice(25)])  # two chunks
+    axes = ["method", "run"]
+    for sources in (("method", "run"), ("method", None), (None, None)):
+        row = _row_values(table, {"value": "fitness", "table": "t"}, "w", jobs, axes, sources)
+        col = _job_values(table, "fitness", jobs, sources)
+        assert col == row
+        assert all(type(v) is float for vs in col.values() for v in vs)
