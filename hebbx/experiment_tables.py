@@ -171,8 +171,37 @@ def _job_values(
 
 
 def analysis_data(store, manifest: dict, analysis: dict) -> tuple[dict[str, list], list[str]]:
-    """Long-form columns {"method"/"row", "condition"/"col", "value"} for one analysis,
-    from the store rows of the jobs in ``manifest`` only (and, with ``pool``, of the other
+    """`analysis_segments` as long-form columns {"method"/"row", "condition"/"col",
+    "value"}, plus the notes."""
+    keys = ("row", "col") if analysis["type"] == "grid" else ("method", "condition")
+    segments, notes = analysis_segments(store, manifest, analysis)
+    out: dict[str, list] = {keys[0]: [], keys[1]: [], "value": []}
+    for a, b, kept in segments:
+        out[keys[0]].extend([a] * len(kept))
+        out[keys[1]].extend([b] * len(kept))
+        out["value"].extend(kept)
+    return out, notes
+
+
+def analysis_grouped(store, manifest: dict, analysis: dict) -> tuple[dict | None, list[str]]:
+    """`analysis_segments` grouped as hebbx.stats.group_values groups `analysis_data`'s
+    columns ({condition: {method: values}}, {row: {col: values}} for a grid; first-seen
+    order, values in row order), one segment at a time instead of row by row; None when
+    nothing is stored (group_values then says so on the long form)."""
+    grid = analysis["type"] == "grid"
+    segments, notes = analysis_segments(store, manifest, analysis)
+    grouped: dict[str, dict[str, list[float]]] = {}
+    for a, b, kept in segments:
+        outer, inner = (a, b) if grid else (b, a)
+        grouped.setdefault(outer, {}).setdefault(inner, []).extend(kept)
+    return (grouped or None), notes
+
+
+def analysis_segments(
+    store, manifest: dict, analysis: dict
+) -> tuple[list[tuple[str, str, list[float]]], list[str]]:
+    """One analysis' samples as (method/row, condition/col, values) segments in plan order
+    (a job's values, or their reduction), the long form's rows in runs; from the store rows of the jobs in ``manifest`` only (and, with ``pool``, of the other
     experiments it names, stored in the same profile); plus notes (missing jobs).
 
     ``unit = "run"``: one value per job (per_job's reduction, the mean for "all"), each
@@ -209,7 +238,7 @@ def analysis_data(store, manifest: dict, analysis: dict) -> tuple[dict[str, list
     reduce = _REDUCERS.get(analysis["per_job"])
     if by_run and reduce is None:
         reduce = _REDUCERS["mean"]
-    out: dict[str, list] = {keys[0]: [], keys[1]: [], "value": []}
+    out: list[tuple[str, str, list[float]]] = []  # (method/row, condition/col, values)
     notes: list[str] = []
     for part_manifest, prefix, sources, wanted, conditions, at in parts:
         groups, keep = _source_values(store, part_manifest, analysis, at, keys, sources, wanted)
@@ -237,10 +266,7 @@ def analysis_data(store, manifest: dict, analysis: dict) -> tuple[dict[str, list
                 if a not in runs.setdefault(match["method"], []):
                     runs[match["method"]].append(a)
                 a = match["method"]
-            kept = values if reduce is None else [reduce(values)]
-            out[keys[0]].extend([a] * len(kept))
-            out[keys[1]].extend([prefix + b] * len(kept))
-            out["value"].extend(kept)
+            out.append((a, prefix + b, values if reduce is None else [reduce(values)]))
         if runs:
             notes.append(
                 f"{at}: unit = run: "
@@ -271,7 +297,9 @@ def _normalised(analysis: dict) -> dict:
 def run_analysis(store, manifest: dict, analysis: dict):
     """-> (TableResult, TableFormat, notes) for one [[analysis]] of a stored experiment."""
     analysis = _normalised(analysis)
-    data, notes = analysis_data(store, manifest, analysis)
+    data, notes = analysis_grouped(store, manifest, analysis)
+    if data is None:  # nothing stored: the long form (empty), which the tests refuse
+        data, notes = analysis_data(store, manifest, analysis)
     name = analysis["title"] or analysis["name"]
     common = dict(
         higher_is_better=analysis["higher_is_better"],

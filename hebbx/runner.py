@@ -931,8 +931,8 @@ class _Run:
             raise
 
     def _write_plan_if_changed(self) -> None:
-        manifest = json.loads(json.dumps(self.plan.manifest()))
-        if self.store.read_plan(self.exp, self.profile) == manifest:
+        manifest = self.plan.manifest()
+        if self.store.plan_unchanged(self.exp, self.profile, manifest):
             return
         try:
             self.store.write_plan(self.exp, self.profile, manifest)

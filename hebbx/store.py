@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import fcntl
+import hashlib
 import json
 import os
 import shutil
@@ -51,6 +52,7 @@ RESERVED_DIRS = frozenset({METADATA, "checkpoints", "locks", "corrupt"})
 # Top-level names under results/ that are not experiments.
 RESERVED_EXPERIMENTS = frozenset({"tables", "exports", "adhoc"})  # adhoc: `hebbx evolve`
 PLAN_FILE = "plan.json"
+PLAN_DIGEST_FILE = "plan-digest.json"  # sha256 of plan.json's manifest, for plan_unchanged
 INDEX_FILE = "metadata-index.parquet"  # a cache of the per-job metadata rows, beside metadata/
 # The store layout, separate from SCHEMA_VERSION (which is part of every job id): 1, per-job
 # files only; 2, also compacted parts (part-N.parquet in metadata/ and in each table's
@@ -191,6 +193,28 @@ _VERIFIED = ds.ParquetFileFormat(
 )
 
 
+_PLAN_JOB_KEYS = {"id", "index", "position", "point", "config"}
+
+
+def _manifest_digest(manifest: Mapping[str, Any]) -> str | None:
+    """sha256 of a manifest's canonical JSON (sorted keys, no spaces), where a job that has
+    an id stands for its config (the id is the content address of the config: hashing the
+    config again would only cost time, 0.3 s per 100 000 jobs); None for a manifest that
+    JSON cannot hold exactly (NaN) or of another shape."""
+    try:
+        jobs = manifest["jobs"]
+        rows = []
+        for j in jobs:
+            if j.keys() != _PLAN_JOB_KEYS:
+                return None
+            rows.append((j["id"], j["index"], j["position"], j["point"], j["id"] or j["config"]))
+        head = {k: v for k, v in manifest.items() if k != "jobs"}
+        text = json.dumps([head, rows], sort_keys=True, separators=(",", ":"), allow_nan=False)
+    except (TypeError, ValueError, KeyError, AttributeError):
+        return None
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
 def write_json_atomic(path: Path, obj: Any) -> None:
     data = json.dumps(obj, indent=1, sort_keys=True).encode()
     atomic_write(path, lambda fh: fh.write(data))
@@ -235,6 +259,7 @@ class Store:
         self._part_pos: dict[tuple[Path, int], dict[str, int]] = {}
         self._known_parts: dict[Path, set[int]] = {}
         self._layouts: dict[Path, int] = {}
+        self._plans: dict[Path, tuple[tuple[int, int, int], dict]] = {}  # read_plan
 
     # ------------------------------------------------------------------ paths
 
@@ -254,12 +279,54 @@ class Store:
     # ------------------------------------------------------------------ plans
 
     def write_plan(self, experiment: str, profile: str, manifest: Mapping[str, Any]) -> None:
-        write_json_atomic(self.exp_dir(experiment, profile) / PLAN_FILE, dict(manifest))
+        """plan.json, then plan-digest.json: the digest of the manifest's canonical JSON and
+        the size and mtime of the plan.json it belongs to (see plan_unchanged)."""
+        path = self.exp_dir(experiment, profile) / PLAN_FILE
+        write_json_atomic(path, dict(manifest))
+        self._write_plan_digest(path, _manifest_digest(manifest))
+
+    def _write_plan_digest(self, path: Path, digest: str | None) -> None:
+        if digest is not None:
+            st = path.stat()
+            write_json_atomic(
+                path.with_name(PLAN_DIGEST_FILE),
+                {"sha256": digest, "plan": [st.st_ino, st.st_size, st.st_mtime_ns]},
+            )
+
+    def plan_unchanged(self, experiment: str, profile: str, manifest: Mapping[str, Any]) -> bool:
+        """Whether plan.json holds ``manifest`` (compared as JSON): by the digest that
+        write_plan left beside it when that still describes plan.json (same size and mtime:
+        a plan.json written by anything else has none that matches), else by reading it."""
+        path = self.exp_dir(experiment, profile) / PLAN_FILE
+        digest = _manifest_digest(manifest)
+        try:
+            st = path.stat()
+            saved = json.loads(path.with_name(PLAN_DIGEST_FILE).read_text())
+            if saved["plan"] == [st.st_ino, st.st_size, st.st_mtime_ns]:
+                return digest is not None and saved["sha256"] == digest
+        except (OSError, ValueError, TypeError, KeyError):
+            pass
+        if self.read_plan(experiment, profile) != json.loads(json.dumps(manifest)):
+            return False
+        with contextlib.suppress(OSError):  # a read-only store: compared in full each time
+            self._write_plan_digest(path, digest)
+        return True
 
     def read_plan(self, experiment: str, profile: str) -> dict[str, Any] | None:
+        """plan.json parsed, or None. Parsed once per Store while the file is unchanged
+        (same inode, size and mtime): callers must not modify what it returns."""
         path = self.exp_dir(experiment, profile) / PLAN_FILE
         try:
-            return json.loads(path.read_text())
+            st = path.stat()
+            key = (st.st_ino, st.st_size, st.st_mtime_ns)
+            cached = self._plans.get(path)
+            if cached is not None and cached[0] == key:
+                return cached[1]
+            plan = json.loads(path.read_bytes())
+            st = path.stat()
+            if (st.st_ino, st.st_size, st.st_mtime_ns) == key:
+                self._plans[path] = (key, plan)
+            return plan
         except FileNotFoundError:
             return None
         except (OSError, ValueError) as exc:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -385,6 +386,7 @@ def test_plan_ids_are_job_id_of_each_job(path):
             jobs = [j for j in build_plan(spec, profile, store, strict=False).jobs if j.id]
             for job in jobs:
                 assert job.id == job_id(job.kind, job.config, job.entropy, job.spawn_key)
+                assert job == dataclasses.replace(job)  # built as Job(...) would build it
             assert len({j.id for j in jobs}) == len(jobs)
 
 

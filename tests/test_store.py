@@ -230,3 +230,36 @@ def test_jobs_of_an_earlier_spec_version_stay_out_unless_asked_for(tmp_path):
     )
     row = next(ln for ln in listing.output.splitlines() if ln.startswith("│ exp "))
     assert [c.strip() for c in row.split("│")[1:-1]][-1] == "1"  # stored, not planned
+
+
+def test_plan_unchanged_by_digest_and_by_content(tmp_path):
+    """plan_unchanged trusts plan-digest.json only while it describes plan.json; a
+    plan.json written by anything else is compared in full (and the digest then noted)."""
+    store = Store(tmp_path / "results")
+    manifest = {"experiment": "e", "jobs": [{"id": "a", "config": {"x": 1.5}}]}
+    assert not store.plan_unchanged("e", "default", manifest)  # no plan yet
+    store.write_plan("e", "default", manifest)
+    digest = store.exp_dir("e", "default") / "plan-digest.json"
+    assert digest.is_file()
+    assert store.plan_unchanged("e", "default", manifest)
+    assert store.plan_unchanged("e", "default", json.loads(json.dumps(manifest)))
+    changed = {"experiment": "e", "jobs": [{"id": "a", "config": {"x": 2.5}}]}
+    assert not store.plan_unchanged("e", "default", changed)
+    # another writer (an older hebbx) rewrites plan.json: the digest no longer applies
+    plan = store.exp_dir("e", "default") / "plan.json"
+    plan.write_text(json.dumps(changed))
+    assert not store.plan_unchanged("e", "default", manifest)
+    assert store.plan_unchanged("e", "default", changed)  # by content, then remembered
+    assert json.loads(digest.read_text())["plan"][1] == plan.stat().st_size
+    assert Store(tmp_path / "results").plan_unchanged("e", "default", changed)
+    digest.write_text("garbage")
+    assert store.plan_unchanged("e", "default", changed)
+    assert not store.plan_unchanged("e", "default", manifest)
+
+
+def test_read_plan_is_parsed_again_when_plan_json_changes(tmp_path):
+    store = Store(tmp_path / "results")
+    store.write_plan("e", "default", {"jobs": [{"id": "a"}]})
+    assert store.read_plan("e", "default") == {"jobs": [{"id": "a"}]}
+    Store(tmp_path / "results").write_plan("e", "default", {"jobs": [{"id": "b"}]})
+    assert store.read_plan("e", "default") == {"jobs": [{"id": "b"}]}

@@ -480,3 +480,39 @@ def test_column_wise_grouping_gives_the_row_by_row_groups(dtype):
         col = _job_values(table, "fitness", jobs, sources)
         assert col == row
         assert all(type(v) is float for vs in col.values() for v in vs)
+
+
+def test_grouped_segments_are_what_group_values_makes_of_the_long_form(tmp_path):
+    """run_analysis hands hebbx.stats the samples grouped segment by segment: they must be
+    exactly group_values over analysis_data's long form (keys, order and every value), for
+    per-row values, per-run reductions, pooled experiments and a grid."""
+    from hebbx.experiment_tables import _normalised, analysis_data, analysis_grouped
+
+    (tmp_path / "runs").mkdir()
+    (tmp_path / "pool").mkdir()
+    store, _ = _run_spec(tmp_path / "runs", RUNS_SPEC.format(extra=""), "arms")
+    pooled, _ = _run_spec(tmp_path / "pool", POOL_ONE, "one")
+    _run_spec(tmp_path / "pool", POOL_TWO, "two")
+    cases = [(store, "arms"), (pooled, "one"), (pooled, "two")]
+    for st, name in cases:
+        manifest = st.read_plan(name, "default")
+        rows = [{**a, "unit": "row"} for a in manifest["analysis"] if a.get("unit") == "run"]
+        for raw in manifest["analysis"] + rows:
+            plain = raw.get("unit") != "run" and not raw.get("pool")
+            for kind in ("family", "grid") if plain else ("family",):
+                grid = {
+                    "row": raw.get("method") or "method",
+                    "col": raw.get("condition") or "condition",
+                }
+                analysis = _normalised({**raw, "type": kind, **(grid if kind == "grid" else {})})
+                keys = ("row", "col") if kind == "grid" else ("condition", "method")
+                long, notes = analysis_data(st, manifest, analysis)
+                grouped, notes2 = analysis_grouped(st, manifest, analysis)
+                expected = stats.group_values(long, group_col=keys[0], member_col=keys[1])
+                got = stats.group_values(grouped, group_col="", member_col="")
+                assert notes2 == notes
+                assert list(got) == list(expected)
+                for g in expected:
+                    assert list(got[g]) == list(expected[g])
+                    for m in expected[g]:
+                        assert got[g][m].tobytes() == expected[g][m].tobytes()

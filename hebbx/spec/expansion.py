@@ -171,6 +171,16 @@ class Expanded:
 
 
 def expand(spec: Spec, profile: str) -> Expanded:
+    """The drafts of ``spec`` in ``profile``. Computed once per spec and profile (load_spec
+    checks every profile, load_specs orders by references, build_plan plans: the same
+    expansion); nothing downstream changes a draft."""
+    cache = spec.__dict__.setdefault("_expanded", {})
+    if profile not in cache:
+        cache[profile] = _expand(spec, profile)
+    return cache[profile]
+
+
+def _expand(spec: Spec, profile: str) -> Expanded:
     schema = schema_for(spec.kind)
     if profile == DEFAULT_PROFILE:
         overrides, matrix_over, origin = {}, {}, "matrix"
@@ -212,8 +222,12 @@ def expand(spec: Spec, profile: str) -> Expanded:
         values = tuple(a.values[i] for a, i in zip(axes, position, strict=True))
         point = tuple((a.name, a.labels[i]) for a, i in zip(axes, position, strict=True))
         key = tuple(position[i] for i in setting)
-        if key in configs:
-            drafts.append(Draft(index, tuple(position), point, values, configs[key]))
+        if key in configs:  # Draft(...) without the frozen dataclass's per-field setattr
+            draft = object.__new__(Draft)
+            draft.__dict__.update(
+                index=index, position=position, point=point, values=values, config=configs[key]
+            )
+            drafts.append(draft)
             continue
         config = copy.deepcopy(base)
         draft = Draft(index, tuple(position), point, values, config)

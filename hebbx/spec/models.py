@@ -195,6 +195,13 @@ class Spec:
     spec_hash: str
     timeout_s: float | None = None  # per job; not part of any job id
 
+    def __getstate__(self) -> dict:
+        # hebbx.spec.expansion.expand keeps its result here ("_expanded"): not pickled
+        return {k: v for k, v in self.__dict__.items() if k != "_expanded"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+
     @property
     def profile_names(self) -> tuple[str, ...]:
         return (DEFAULT_PROFILE, *self.profiles)

@@ -176,21 +176,23 @@ def build_plan(
             )
             continue
         entropy, spawn_key = spec.seed, d.position
-        jobs.append(
-            Job(
-                spec.name,
-                profile,
-                spec.kind,
-                d.index,
-                d.position,
-                d.point,
-                config,
-                entropy,
-                spawn_key,
-                ids(entropy, spawn_key),
-                sources,
-            )
+        # Job(...) field by field, without the frozen dataclass's per-field setattr (a
+        # third of the time per job at 100 000 jobs); the Job is as frozen as any other.
+        job = object.__new__(Job)
+        job.__dict__.update(
+            experiment=spec.name,
+            profile=profile,
+            kind=spec.kind,
+            index=d.index,
+            position=d.position,
+            point=d.point,
+            config=config,
+            entropy=entropy,
+            spawn_key=spawn_key,
+            id=ids(entropy, spawn_key),
+            sources=sources,
         )
+        jobs.append(job)
     return Plan(spec, profile, expanded.axes, tuple(jobs))
 
 
