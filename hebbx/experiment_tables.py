@@ -150,7 +150,7 @@ def _row_values(table, analysis: dict, where: str, keep, axes, sources):
 
 def _job_values(
     table, value: str, keep: dict[str, dict], sources: Sequence[str | None]
-) -> dict[tuple[str, str, str], list[float]]:
+) -> dict[tuple[str, str, str], np.ndarray]:
     """`_source_values`' groups when both labels are axes (or "all") and no value is null:
     one group per job, its values in row order, grouped column-wise (the rows need not be
     contiguous per job). Each value is the float64 of the stored one, as ``float()`` gives."""
@@ -166,7 +166,7 @@ def _job_values(
         job_id = names[code]
         point = keep[job_id]["point"]
         a, b = ("all" if src is None else point[src] for src in sources)
-        groups[(job_id, a, b)] = chunk.tolist()
+        groups[(job_id, a, b)] = chunk  # float64, the floats float() gives
     return groups
 
 
@@ -179,7 +179,7 @@ def analysis_data(store, manifest: dict, analysis: dict) -> tuple[dict[str, list
     for a, b, kept in segments:
         out[keys[0]].extend([a] * len(kept))
         out[keys[1]].extend([b] * len(kept))
-        out["value"].extend(kept)
+        out["value"].extend(kept.tolist() if isinstance(kept, np.ndarray) else kept)
     return out, notes
 
 
@@ -190,23 +190,22 @@ def analysis_grouped(store, manifest: dict, analysis: dict) -> tuple[dict | None
     nothing is stored (group_values then says so on the long form)."""
     grid = analysis["type"] == "grid"
     segments, notes = analysis_segments(store, manifest, analysis)
-    grouped: dict[str, dict[str, list[float]]] = {}
+    grouped: dict[str, dict[str, list[np.ndarray]]] = {}
     for a, b, kept in segments:
         outer, inner = (a, b) if grid else (b, a)
-        grouped.setdefault(outer, {}).setdefault(inner, []).extend(kept)
-    return (grouped or None), notes
+        grouped.setdefault(outer, {}).setdefault(inner, []).append(np.asarray(kept, dtype=float))
+    out = {g: {k: np.concatenate(v) for k, v in inner.items()} for g, inner in grouped.items()}
+    return (out or None), notes
 
 
 def analysis_segments(
     store, manifest: dict, analysis: dict
-) -> tuple[list[tuple[str, str, list[float]]], list[str]]:
-    """One analysis' samples as (method/row, condition/col, values) segments in plan order
-    (a job's values, or their reduction), the long form's rows in runs; from the store rows of the jobs in ``manifest`` only (and, with ``pool``, of the other
-    experiments it names, stored in the same profile); plus notes (missing jobs).
-
-    ``unit = "run"``: one value per job (per_job's reduction, the mean for "all"), each
-    method label without its run suffix ("text.0" -> "text") unless the experiment has a
-    run axis of its own (then its jobs are the runs)."""
+) -> tuple[list[tuple[str, str, list[float] | np.ndarray]], list[str]]:
+    """One analysis' samples as (method/row, condition/col, values) segments in plan order:
+    a job's values (a float64 array or a list of floats) or their reduction; the long
+    form's rows in runs. From the store rows of the jobs in ``manifest`` only (and, with
+    ``pool``, of the other experiments it names, stored in the same profile); plus notes
+    (missing jobs)."""
     exp, prof = manifest["experiment"], manifest["profile"]
     where = f"{exp}[{prof}] analysis {analysis['name']!r}"
     grid = analysis["type"] == "grid"
@@ -238,7 +237,7 @@ def analysis_segments(
     reduce = _REDUCERS.get(analysis["per_job"])
     if by_run and reduce is None:
         reduce = _REDUCERS["mean"]
-    out: list[tuple[str, str, list[float]]] = []  # (method/row, condition/col, values)
+    out: list[tuple[str, str, list[float] | np.ndarray]] = []  # (method/row, condition/col, values)
     notes: list[str] = []
     for part_manifest, prefix, sources, wanted, conditions, at in parts:
         groups, keep = _source_values(store, part_manifest, analysis, at, keys, sources, wanted)
@@ -266,6 +265,8 @@ def analysis_segments(
                 if a not in runs.setdefault(match["method"], []):
                     runs[match["method"]].append(a)
                 a = match["method"]
+            if reduce is not None and isinstance(values, np.ndarray):
+                values = values.tolist()  # the reducers are Python's (summation order)
             out.append((a, prefix + b, values if reduce is None else [reduce(values)]))
         if runs:
             notes.append(

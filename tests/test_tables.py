@@ -478,8 +478,11 @@ def test_column_wise_grouping_gives_the_row_by_row_groups(dtype):
     for sources in (("method", "run"), ("method", None), (None, None)):
         row = _row_values(table, {"value": "fitness", "table": "t"}, "w", jobs, axes, sources)
         col = _job_values(table, "fitness", jobs, sources)
-        assert col == row
-        assert all(type(v) is float for vs in col.values() for v in vs)
+        assert list(col) == list(row)
+        for key, values in row.items():
+            assert col[key].dtype == np.float64
+            assert col[key].tobytes() == np.array(values, dtype=np.float64).tobytes()
+            assert all(type(v) is float for v in values)
 
 
 def test_grouped_segments_are_what_group_values_makes_of_the_long_form(tmp_path):
