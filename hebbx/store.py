@@ -283,34 +283,56 @@ class Store:
         the size and mtime of the plan.json it belongs to (see plan_unchanged)."""
         path = self.exp_dir(experiment, profile) / PLAN_FILE
         write_json_atomic(path, dict(manifest))
-        self._write_plan_digest(path, _manifest_digest(manifest))
+        self._write_plan_digest(path, manifest)
 
-    def _write_plan_digest(self, path: Path, digest: str | None) -> None:
+    def _write_plan_digest(self, path: Path, manifest: Mapping[str, Any]) -> None:
+        digest = _manifest_digest(manifest)
         if digest is not None:
             st = path.stat()
             write_json_atomic(
                 path.with_name(PLAN_DIGEST_FILE),
-                {"sha256": digest, "plan": [st.st_ino, st.st_size, st.st_mtime_ns]},
+                {
+                    "sha256": digest,
+                    "plan": [st.st_ino, st.st_size, st.st_mtime_ns],
+                    "kind": manifest.get("kind"),
+                    "ids": [j["id"] for j in manifest["jobs"]],
+                },
             )
 
-    def plan_unchanged(self, experiment: str, profile: str, manifest: Mapping[str, Any]) -> bool:
-        """Whether plan.json holds ``manifest`` (compared as JSON): by the digest that
-        write_plan left beside it when that still describes plan.json (same size and mtime:
-        a plan.json written by anything else has none that matches), else by reading it."""
+    def _plan_digest(self, experiment: str, profile: str) -> dict[str, Any] | None:
+        """plan-digest.json while it describes plan.json as it is now, else None."""
         path = self.exp_dir(experiment, profile) / PLAN_FILE
-        digest = _manifest_digest(manifest)
         try:
             st = path.stat()
             saved = json.loads(path.with_name(PLAN_DIGEST_FILE).read_text())
             if saved["plan"] == [st.st_ino, st.st_size, st.st_mtime_ns]:
-                return digest is not None and saved["sha256"] == digest
+                return saved
         except (OSError, ValueError, TypeError, KeyError):
             pass
+        return None
+
+    def plan_unchanged(self, experiment: str, profile: str, manifest: Mapping[str, Any]) -> bool:
+        """Whether plan.json holds ``manifest`` (compared as JSON): by the digest that
+        write_plan left beside it when that still describes plan.json (same inode, size and
+        mtime: a plan.json written by anything else has none that matches), else by reading
+        it (and then the digest is noted, where the store is writable)."""
+        saved = self._plan_digest(experiment, profile)
+        if saved is not None:
+            return saved.get("sha256") == _manifest_digest(manifest)
         if self.read_plan(experiment, profile) != json.loads(json.dumps(manifest)):
             return False
         with contextlib.suppress(OSError):  # a read-only store: compared in full each time
-            self._write_plan_digest(path, digest)
+            self._write_plan_digest(self.exp_dir(experiment, profile) / PLAN_FILE, manifest)
         return True
+
+    def plan_ids(self, experiment: str, profile: str) -> tuple[str | None, list[str]] | None:
+        """(kind, job ids in plan order) of plan.json, None without one: from
+        plan-digest.json while it matches plan.json (a 20th of its size), else parsed."""
+        saved = self._plan_digest(experiment, profile)
+        if saved is not None and isinstance(saved.get("ids"), list):
+            return saved.get("kind"), saved["ids"]
+        plan = self.read_plan(experiment, profile)
+        return None if plan is None else (plan.get("kind"), [j["id"] for j in plan["jobs"]])
 
     def read_plan(self, experiment: str, profile: str) -> dict[str, Any] | None:
         """plan.json parsed, or None. Parsed once per Store while the file is unchanged
@@ -1170,8 +1192,8 @@ class Store:
         )
 
     def planned_ids(self, experiment: str, profile: str) -> set[str] | None:
-        plan = self.read_plan(experiment, profile)
-        return None if plan is None else {j["id"] for j in plan["jobs"]}
+        found = self.plan_ids(experiment, profile)
+        return None if found is None else set(found[1])
 
     def read_table(
         self,

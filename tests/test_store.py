@@ -236,14 +236,15 @@ def test_plan_unchanged_by_digest_and_by_content(tmp_path):
     """plan_unchanged trusts plan-digest.json only while it describes plan.json; a
     plan.json written by anything else is compared in full (and the digest then noted)."""
     store = Store(tmp_path / "results")
-    manifest = {"experiment": "e", "jobs": [{"id": "a", "config": {"x": 1.5}}]}
+    job = {"id": "a", "index": 0, "position": [0], "point": {"run": "0"}, "config": {"x": 1.5}}
+    manifest = {"experiment": "e", "jobs": [job]}
     assert not store.plan_unchanged("e", "default", manifest)  # no plan yet
     store.write_plan("e", "default", manifest)
     digest = store.exp_dir("e", "default") / "plan-digest.json"
     assert digest.is_file()
     assert store.plan_unchanged("e", "default", manifest)
     assert store.plan_unchanged("e", "default", json.loads(json.dumps(manifest)))
-    changed = {"experiment": "e", "jobs": [{"id": "a", "config": {"x": 2.5}}]}
+    changed = {"experiment": "e", "jobs": [dict(job, id="b", config={"x": 2.5})]}
     assert not store.plan_unchanged("e", "default", changed)
     # another writer (an older hebbx) rewrites plan.json: the digest no longer applies
     plan = store.exp_dir("e", "default") / "plan.json"
@@ -263,3 +264,30 @@ def test_read_plan_is_parsed_again_when_plan_json_changes(tmp_path):
     assert store.read_plan("e", "default") == {"jobs": [{"id": "a"}]}
     Store(tmp_path / "results").write_plan("e", "default", {"jobs": [{"id": "b"}]})
     assert store.read_plan("e", "default") == {"jobs": [{"id": "b"}]}
+
+
+def test_plan_ids_come_from_the_digest_only_while_it_matches(tmp_path):
+    store = Store(tmp_path / "results")
+    assert store.plan_ids("e", "default") is None
+    manifest = {
+        "kind": "k",
+        "jobs": [
+            {"id": i, "index": 0, "position": [0], "point": {}, "config": {}} for i in ("b", "a")
+        ],
+    }
+    store.write_plan("e", "default", manifest)
+    digest = store.exp_dir("e", "default") / "plan-digest.json"
+    assert json.loads(digest.read_text())["ids"] == ["b", "a"]
+    assert store.plan_ids("e", "default") == ("k", ["b", "a"])
+    assert store.planned_ids("e", "default") == {"a", "b"}
+    plan = store.exp_dir("e", "default") / "plan.json"
+    plan.write_text(json.dumps({"kind": "k2", "jobs": [{"id": "c"}]}))  # another writer
+    assert store.plan_ids("e", "default") == ("k2", ["c"])
+
+
+def test_plan_digest_of_a_job_without_id_covers_its_config(tmp_path):
+    store = Store(tmp_path / "results")
+    job = {"id": "", "index": 0, "position": [0], "point": {"run": "0"}, "config": {"x": 1}}
+    store.write_plan("e", "default", {"jobs": [job]})
+    assert store.plan_unchanged("e", "default", {"jobs": [job]})
+    assert not store.plan_unchanged("e", "default", {"jobs": [dict(job, config={"x": 2})]})

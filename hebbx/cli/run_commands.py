@@ -420,8 +420,7 @@ def ls(
 
 
 def _counts(store, exp: str, prof: str) -> dict[str, Any]:
-    manifest = store.read_plan(exp, prof) or {"jobs": [], "kind": "?"}
-    ids = [j["id"] for j in manifest["jobs"]]
+    kind, ids = store.plan_ids(exp, prof) or ("?", [])
     records = store.records(exp, prof)
     done = store.completed(exp, prof)
     running = store.running(exp, prof)
@@ -429,7 +428,7 @@ def _counts(store, exp: str, prof: str) -> dict[str, Any]:
     failed = sum(i in records and i not in done and i not in running for i in ids)
     run_now = sum(i in running for i in ids)
     return {
-        "kind": manifest.get("kind", "?"),
+        "kind": kind or "?",
         "jobs": len(ids),
         "stored": stored,
         "failed": failed,
