@@ -216,12 +216,17 @@ def _expand(spec: Spec, profile: str) -> Expanded:
     # A replicate axis sets nothing in the config: the jobs of one point of the other axes
     # share one validated config (one dict, built and validated once; the runner hands
     # each task a deep copy of it).
-    setting = [i for i, a in enumerate(axes) if not a.replicate]
+    setting = [not a.replicate for a in axes]
     configs: dict[tuple[int, ...], dict] = {}
-    for index, position in enumerate(itertools.product(*index_ranges)):
-        values = tuple(a.values[i] for a, i in zip(axes, position, strict=True))
-        point = tuple((a.name, a.labels[i]) for a, i in zip(axes, position, strict=True))
-        key = tuple(position[i] for i in setting)
+    # each axis' choices as (index, value, (axis, label)): a job's position, values and
+    # point are then one zip of its choices
+    choices = [
+        [(i, a.values[i], (a.name, a.labels[i])) for i in r]
+        for a, r in zip(axes, index_ranges, strict=True)
+    ]
+    for index, combo in enumerate(itertools.product(*choices)):
+        position, values, point = zip(*combo, strict=True) if combo else ((), (), ())
+        key = tuple(itertools.compress(position, setting))
         if key in configs:  # Draft(...) without the frozen dataclass's per-field setattr
             draft = object.__new__(Draft)
             draft.__dict__.update(

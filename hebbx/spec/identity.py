@@ -28,6 +28,9 @@ def job_id(kind: str, config: Mapping[str, Any], entropy: int, spawn_key: Sequen
     return hashlib.sha256(canonical_json(identity).encode()).hexdigest()[:20]
 
 
+_INT = {int}
+
+
 class JobIds:
     """`job_id` for many jobs that share one kind and config (replicates of one point):
     the canonical JSON of the identity up to its seed is hashed once, and each job only
@@ -39,7 +42,7 @@ class JobIds:
         self._head = hashlib.sha256((head[:-1] + ',"seed":').encode())
 
     def __call__(self, entropy: int, spawn_key: Sequence[int]) -> str:
-        if type(entropy) is int and all(type(k) is int for k in spawn_key):
+        if type(entropy) is int and set(map(type, spawn_key)) <= _INT:  # not bool: "true"
             keys = ",".join(map(str, spawn_key))
             seed = f'{{"entropy":{entropy},"spawn_key":[{keys}]}}}}'
         else:  # anything but plain ints: let json write it, as job_id does
