@@ -1,6 +1,7 @@
 """The store at scale: build synthetic stores of N jobs, then time the commands on them.
 
     python benchmarks/bench_store.py 1000 10000 100000 [--keep DIR] [--json out.json]
+        [--compact | --build-compacted 10000] [--source OTHER_CHECKOUT]
 
 Each store is the `normals` test experiment (tests/fake_tasks.py: 3 methods x 2 conditions x
 N/6 runs, a 25-row "trials" table per job, one [[analysis]]), committed through
