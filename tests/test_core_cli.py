@@ -91,7 +91,9 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path):
 
 def test_bench_prints_its_figures(tmp_path):
     out = tmp_path / "bench.json"
-    res = runner.invoke(app, ["bench", "--steps", "10", "--json", str(out), "--no-generation"])
+    res = runner.invoke(
+        app, ["bench", "--steps", "10", "--json", str(out), "--no-generation", "--no-phases"]
+    )
     assert res.exit_code == 0, res.output
     figures = json.loads(out.read_text())
     for label in (

@@ -140,11 +140,16 @@ def bench(
         Path | None, typer.Option("--json", help="Also write figures here.")
     ] = None,
     generation: Annotated[bool, typer.Option(help="Also time one full paper generation.")] = True,
+    phases: Annotated[
+        bool, typer.Option(help="Also break one batched step down by phase (compiles variants).")
+    ] = True,
 ) -> None:
     """Measure simulator speed: robot-steps/s for the evolution batch (90 worlds x 20 robots,
     Hebbian, noise and faults on), one world of 20, 100 and 1000 robots, and one generation."""
     from hebbx.bench import run_bench
 
-    figures = run_bench(steps=steps, threads=threads, echo=typer.echo, generation=generation)
+    figures = run_bench(
+        steps=steps, threads=threads, echo=typer.echo, generation=generation, phases=phases
+    )
     if json_out is not None:
         json_out.write_text(json.dumps(figures, indent=2))

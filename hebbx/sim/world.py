@@ -8,6 +8,7 @@ of independent worlds and an axis of robots.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numba
@@ -22,6 +23,45 @@ from hebbx.sim.rng import seed_states
 
 _SPAWN_BATCH = 64  # candidate positions drawn at once per robot
 _SPAWN_ROUNDS = 50  # failed rounds before the box grows (so spawning always terminates)
+_SPAWN_GRID_ABOVE = 256  # swarm size from which spawn checks neighbours through a cell grid
+
+
+class _SpawnGrid:
+    """Placed robots by square cell a hair wider than the separation, so every robot closer
+    than it to a candidate lies in the candidate's 3 x 3 cells."""
+
+    def __init__(self, separation: float) -> None:
+        self.cell = max(separation, 1e-12) * (1.0 + 1e-9)
+        self.cells: dict[tuple[int, int], list[int]] = {}
+
+    def _key(self, x: float, y: float) -> tuple[int, int]:
+        return (math.floor(x / self.cell), math.floor(y / self.cell))
+
+    def add(self, index: int, p: np.ndarray) -> None:
+        self.cells.setdefault(self._key(p[0], p[1]), []).append(index)
+
+    def first_clear(self, cand: np.ndarray, pos: np.ndarray, sep2: float) -> int:
+        """Index of the first candidate at least the separation from every placed robot
+        (the same comparison, dx**2 + dy**2 >= sep2, as the all-pairs check), or -1."""
+        for k in range(cand.shape[0]):
+            x, y = float(cand[k, 0]), float(cand[k, 1])
+            cx, cy = self._key(x, y)
+            clear = True
+            for gx in (cx - 1, cx, cx + 1):
+                for gy in (cy - 1, cy, cy + 1):
+                    for j in self.cells.get((gx, gy), ()):
+                        dx = x - pos[j, 0]
+                        dy = y - pos[j, 1]
+                        if dx**2 + dy**2 < sep2:
+                            clear = False
+                            break
+                    if not clear:
+                        break
+                if not clear:
+                    break
+            if clear:
+                return k
+        return -1
 
 
 @dataclass
@@ -86,6 +126,10 @@ def spawn(cfg: WorldConfig, n_robots: int, rng: np.random.Generator):
     half = cfg.spawn_box / 2
     sep2 = cfg.spawn_min_separation**2
     pos = np.empty((n_robots, 2))
+    # Which placed robots a candidate must keep clear of: all of them (numpy, fast for small
+    # swarms) or those in the 3 x 3 cells around it (large swarms, where all-pairs checks
+    # are quadratic). Both accept exactly the same candidates.
+    grid = _SpawnGrid(cfg.spawn_min_separation) if n_robots > _SPAWN_GRID_ABOVE else None
     placed = 0
     failures = 0
     while placed < n_robots:
@@ -94,13 +138,18 @@ def spawn(cfg: WorldConfig, n_robots: int, rng: np.random.Generator):
         lo, hi = inner + cfg.robot_radius, arena - inner - cfg.robot_radius
         sx, sy = min(max(bx, lo), hi), min(max(by, lo), hi)
         cand = rng.uniform(-inner, inner, size=(_SPAWN_BATCH, 2)) + (sx, sy)
-        if placed:
+        if not placed or sep2 == 0.0:
+            first = 0
+        elif grid is not None:
+            first = grid.first_clear(cand, pos, sep2)
+        else:
             d2 = ((cand[:, None, :] - pos[None, :placed, :]) ** 2).sum(-1)
             ok = np.flatnonzero((d2 >= sep2).all(axis=1))
-        else:
-            ok = np.array([0])
-        if ok.size:
-            pos[placed] = cand[ok[0]]
+            first = int(ok[0]) if ok.size else -1
+        if first >= 0:
+            pos[placed] = cand[first]
+            if grid is not None:
+                grid.add(placed, pos[placed])
             placed += 1
             failures = 0
         else:

@@ -167,3 +167,21 @@ def test_pressed_pile_on_the_grid_ends_each_step_within_the_overlap_bound():
         state, _ = rollout(cfg, ctrl, state, 1)
         d = np.linalg.norm(state.pos[0, :, None] - state.pos[0, None], axis=-1)
         assert 2 * 0.055 - d[np.triu_indices(200, 1)].min() <= OVERLAP_BOUND
+
+
+@pytest.mark.parametrize(("n", "box", "sep"), [(300, 3.0, 0.2), (600, 1.0, 0.2), (400, 3.0, 0.0)])
+def test_large_spawns_accept_exactly_what_the_all_pairs_check_accepts(monkeypatch, n, box, sep):
+    """The cell-grid check of large swarms against the all-pairs one, start for start (the
+    box also grows when crowded: 600 robots cannot fit 1 x 1 m at 0.2 m)."""
+    import hebbx.sim.world as world
+
+    cfg = WorldConfig(spawn_box=box, spawn_min_separation=sep)
+    fast = spawn(cfg, n, np.random.default_rng(n))
+    monkeypatch.setattr(world, "_SPAWN_GRID_ABOVE", 10**9)  # all-pairs for every size
+    slow = spawn(cfg, n, np.random.default_rng(n))
+    np.testing.assert_array_equal(fast[0], slow[0])
+    np.testing.assert_array_equal(fast[1], slow[1])
+    if sep:
+        d2 = ((fast[0][:, None] - fast[0][None]) ** 2).sum(-1)
+        np.fill_diagonal(d2, np.inf)
+        assert d2.min() >= sep**2
