@@ -64,6 +64,10 @@ def per_run_values(
     return dict(out)
 
 
+def _finite(values: list[float]) -> list[float]:
+    return [v for v in values if math.isfinite(v)]
+
+
 def _fmt(values: list[float]) -> str:
     arr = np.asarray([v for v in values if math.isfinite(v)])
     if arr.size == 0:
@@ -95,9 +99,20 @@ def summary_markdown(
     for arm, by_run in runs.items():
         vals = {k: [r[k] for r in by_run.values()] for k in ("F20", "F100", "ratio", "blind_gain")}
         p_ratio = p_gain = g_text = "-"
-        if ref is not None and arm != reference:
-            ratio = compare(vals["ratio"], [r["ratio"] for r in ref.values()])
-            gain = compare(vals["blind_gain"], [r["blind_gain"] for r in ref.values()])
+        ref_vals = (
+            {k: _finite([r[k] for r in ref.values()]) for k in ("ratio", "blind_gain")}
+            if ref is not None
+            else {}
+        )
+        mine = {k: _finite(vals[k]) for k in ("ratio", "blind_gain")}
+        # runs whose retests are not all stored yet are left out of the tests
+        if (
+            ref is not None
+            and arm != reference
+            and min(map(len, (*mine.values(), *ref_vals.values()))) >= 2
+        ):
+            ratio = compare(mine["ratio"], ref_vals["ratio"])
+            gain = compare(mine["blind_gain"], ref_vals["blind_gain"])
             p_ratio, p_gain = f"{ratio.welch.pvalue:.3g}", f"{gain.welch.pvalue:.3g}"
             g_text = (
                 f"{ratio.hedges_g:.2f} [{ratio.g_ci_low:.2f}, {ratio.g_ci_high:.2f}]"
@@ -108,7 +123,7 @@ def summary_markdown(
         rows.append(
             [
                 md_escape(arm),
-                str(len(by_run)),
+                f"{len(_finite(vals['ratio']))} of {len(by_run)}",
                 _fmt(vals["F20"]),
                 _fmt(vals["F100"]),
                 _fmt(vals["ratio"]),
