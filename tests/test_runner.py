@@ -259,11 +259,20 @@ def group_gone(pgid: int) -> bool:
     return False
 
 
+def _as_from_a_terminal() -> None:
+    # A child inherits an ignored or blocked SIGINT from its parent, and something earlier in
+    # a full pytest session can leave the test process so; a runner started from a shell
+    # has the default disposition, which is what these tests are about.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 def start_run(spec: Path, results: Path, log: Path, *args: str) -> subprocess.Popen:
     return subprocess.Popen(
         [str(HEBBX), "run", str(spec), "--results", str(results), *args],
         env=env_for(log),
         start_new_session=True,
+        preexec_fn=_as_from_a_terminal,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
