@@ -94,6 +94,7 @@ class LogProgress(ProgressSink, _Counts):
         print(f"{stamp} {self.title} {text}", file=self.stream, flush=True)
 
     def begin(self, title: str, total: int, already: int, to_run: int) -> None:
+        _Counts.__init__(self)  # one sink may show several experiments in turn
         self.title, self.total, self.already, self.to_run = title, total, already, to_run
         self.t0 = time.monotonic()
         self._line(f"{total} jobs: {already} already stored, {to_run} to run")
@@ -173,6 +174,7 @@ class RichProgress(ProgressSink, _Counts):
             self.live.update(self._render(), refresh=True)
 
     def begin(self, title: str, total: int, already: int, to_run: int) -> None:
+        _Counts.__init__(self)  # one sink may show several experiments in turn
         self.title, self.total, self.already, self.to_run = title, total, already, to_run
         self.t0 = time.monotonic()
         self.bar.update(self.task, total=max(to_run, 1))

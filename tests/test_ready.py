@@ -69,3 +69,18 @@ def test_ready_runs_what_resolves_and_a_later_run_finishes(tmp_path: Path):
     )
     assert res.exit_code == 0, res.output
     assert len(Store(results).completed("each", "default")) == 2
+
+
+def test_each_experiment_of_a_run_counts_its_own_jobs(tmp_path: Path):
+    """One progress display shows several specs in turn: each 'finished' line counts that
+    experiment's jobs only."""
+    (tmp_path / "evo.toml").write_text(EVOLUTION)
+    (tmp_path / "each.toml").write_text(RETEST)
+    res = CliRunner().invoke(
+        app, ["run", str(tmp_path / "each.toml"), "--results", str(tmp_path / "results"), "-j", "0"]
+    )
+    assert res.exit_code == 0, res.output
+    finished = [line for line in res.output.splitlines() if "finished:" in line]
+    assert len(finished) == 2
+    for line in finished:
+        assert "finished: 2 ok, 0 failed, 0 skipped, 0 left" in line, line
