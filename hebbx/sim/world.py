@@ -40,26 +40,20 @@ class _SpawnGrid:
     def add(self, index: int, p: np.ndarray) -> None:
         self.cells.setdefault(self._key(p[0], p[1]), []).append(index)
 
+    def _clear(self, x: float, y: float, pos: np.ndarray, sep2: float) -> bool:
+        cx, cy = self._key(x, y)
+        for gx in (cx - 1, cx, cx + 1):
+            for gy in (cy - 1, cy, cy + 1):
+                for j in self.cells.get((gx, gy), ()):
+                    if (x - pos[j, 0]) ** 2 + (y - pos[j, 1]) ** 2 < sep2:
+                        return False
+        return True
+
     def first_clear(self, cand: np.ndarray, pos: np.ndarray, sep2: float) -> int:
         """Index of the first candidate at least the separation from every placed robot
         (the same comparison, dx**2 + dy**2 >= sep2, as the all-pairs check), or -1."""
         for k in range(cand.shape[0]):
-            x, y = float(cand[k, 0]), float(cand[k, 1])
-            cx, cy = self._key(x, y)
-            clear = True
-            for gx in (cx - 1, cx, cx + 1):
-                for gy in (cy - 1, cy, cy + 1):
-                    for j in self.cells.get((gx, gy), ()):
-                        dx = x - pos[j, 0]
-                        dy = y - pos[j, 1]
-                        if dx**2 + dy**2 < sep2:
-                            clear = False
-                            break
-                    if not clear:
-                        break
-                if not clear:
-                    break
-            if clear:
+            if self._clear(float(cand[k, 0]), float(cand[k, 1]), pos, sep2):
                 return k
         return -1
 
