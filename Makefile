@@ -35,12 +35,14 @@ bench: $(CORE_STAMP)
 	$(BIN)/hebbx bench
 
 # Every paper experiment (references run first), then every table and figure, into results/.
-# PROFILE=ci (default) is the small budget CI runs; PROFILE=paper is the paper's budget.
+# PROFILE=ci (default) is the small budget CI runs; PROFILE=paper is the paper's budget;
+# PROFILE=paper-code the paper's budget under the authors' code's reading (swarm specs only:
+# the MARL benchmarks do not depend on the reading).
 PAPER_SPECS := experiments/evolution.toml experiments/evolution_single.toml \
 	experiments/architecture.toml experiments/scalability.toml experiments/flexibility.toml \
 	experiments/reality_gap.toml experiments/ratios.toml experiments/ratios_reservoir.toml \
 	experiments/dynamics.toml \
-	experiments/marl.toml
+	$(if $(filter paper-code,$(PROFILE)),,experiments/marl.toml)
 paper-tables: $(STAMP)
 	$(BIN)/hebbx run $(PAPER_SPECS) --profile $(PROFILE)
 	$(BIN)/hebbx tables $(PAPER_SPECS) --profile $(PROFILE)

@@ -28,10 +28,10 @@ PAPER_JOBS = {
     "dynamics": 2,  # static, dynamic
     "reality_gap": 7,
     "marl": 2 * 4 * 30,  # 2 envs x 4 methods x 30 runs
-    # issue 10's study (not the paper's): 5 readings x 3 runs; each run's best retested at
+    # issue 10's study (not the paper's): 9 readings x 3 runs; each run's best retested at
     # 10 / 20 / 50 / 100 robots, sighted and blind
-    "reproduction": 5 * 3,
-    "reproduction_retest": 5 * 3 * 4 * 2,
+    "reproduction": 9 * 3,
+    "reproduction_retest": 9 * 3 * 4 * 2,
 }
 
 
@@ -63,6 +63,30 @@ def test_quick_profile_keeps_the_paper_budget(path):
     for job in quick:
         if job.id:
             assert job.config == by_point[job.point]
+
+
+PAPER_CODE_SPECS = [p for p in SPECS if "paper-code" in load_spec(p).profile_names]
+
+
+def test_every_paper_swarm_experiment_has_the_authors_reading():
+    names = {load_spec(p).name for p in PAPER_CODE_SPECS}
+    assert names == set(PAPER_JOBS) - {"marl", "reproduction", "reproduction_retest"}
+
+
+@pytest.mark.parametrize("path", PAPER_CODE_SPECS, ids=lambda p: p.stem)
+def test_paper_code_profile_is_the_paper_under_the_authors_reading(path):
+    """paper-code: the same jobs as paper, each with the world preset authors-code, and the
+    evolved controllers with the controller preset authors-code; nothing else differs."""
+    spec = load_spec(path)
+    paper = {j.point: j.config for j in build_plan(spec, "paper", strict=False).jobs}
+    code = {j.point: j.config for j in build_plan(spec, "paper-code", strict=False).jobs}
+    assert code.keys() == paper.keys()
+    for point, config in code.items():
+        expected = {**paper[point], "world": {**paper[point]["world"], "preset": "authors-code"}}
+        if spec.kind == "evolve":
+            controller = paper[point]["controller"]
+            expected["controller"] = {**controller, "preset": "authors-code"}
+        assert config == expected, point
 
 
 @pytest.mark.parametrize("profile", ["ci", "quick", "paper"])

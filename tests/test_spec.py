@@ -392,11 +392,15 @@ def test_plan_ids_are_job_id_of_each_job(path):
 
 def test_published_plan_ids_are_unchanged():
     """The published store's reproduction plan was written by the per-job code: the same
-    spec gives the same ids."""
+    spec gives the same ids (arms added to the spec later add jobs; each stored point keeps
+    its id)."""
     spec = load_spec(EXPERIMENTS / "reproduction.toml")
     stored = json.loads((PUBLISHED / "reproduction" / "paper" / "plan.json").read_text())
     plan = build_plan(spec, "paper", Store(PUBLISHED))
-    assert [j.id for j in plan.jobs] == [j["id"] for j in stored["jobs"]]
+    planned = {tuple(sorted(dict(j.point).items())): j.id for j in plan.jobs}
+    assert len(stored["jobs"]) >= 15
+    for job in stored["jobs"]:
+        assert planned[tuple(sorted(job["point"].items()))] == job["id"], job["point"]
 
 
 def test_job_ids_hash_any_seed_as_job_id_does():
