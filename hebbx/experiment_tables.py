@@ -295,6 +295,12 @@ def _normalised(analysis: dict) -> dict:
         ) from None
 
 
+def analysis_cells(store, manifest: dict, analysis: dict) -> tuple[dict | None, list[str]]:
+    """A stored [[analysis]]'s samples {condition: {method: values}} (its `where`, `unit` and
+    `per_job` applied), plus the notes; None when nothing is stored."""
+    return analysis_grouped(store, manifest, _normalised(analysis))
+
+
 def run_analysis(store, manifest: dict, analysis: dict):
     """-> (TableResult, TableFormat, notes) for one [[analysis]] of a stored experiment."""
     analysis = _normalised(analysis)

@@ -1,21 +1,26 @@
-"""The README's "paper vs hebbx" table, generated from a result store - never typed by hand.
+"""The README's "paper vs hebbx" section, generated from a result store - never typed by hand.
 
-`paper_vs_hebbx(store, profile, values_file)` renders, for every table of the paper listed in
-hebbx/paper_values.toml, each method x condition cell as "paper | hebbx" (mean +- std),
-with where and when the hebbx numbers were made (host, dates of the jobs, profile).
-`update_readme` replaces the text between the markers below.
+`paper_vs_hebbx(store, profiles, values_file, claims_file)` renders, for every table of the
+paper listed in hebbx/paper_values.toml, each method x condition cell as "paper | hebbx" for
+each profile (mean +- std of the cell of the experiment's [[analysis]] of the same name, so
+its `where` applies: sighted only in Scalability), then the paper's claims of significance
+(hebbx/paper_claims.toml, hebbx.claims) with whether each reproduces, and where, when and
+under which world preset each profile's numbers were made. `update_readme` replaces the text
+between the markers below.
 """
 
 from __future__ import annotations
 
+import json
 import socket
 import tomllib
+from collections.abc import Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 
-import numpy as np
-
 from hebbx.atomic import atomic_write_text
+from hebbx.claims import PAPER_CLAIMS, check_claims, claims_markdown, load_claims
+from hebbx.experiment_tables import AnalysisError, analysis_cells
 from hebbx.methods import method_label
 from hebbx.stats import describe
 from hebbx.tables import markdown_table, md_escape
@@ -25,49 +30,93 @@ START = "<!-- paper-vs-hebbx:start -->"
 END = "<!-- paper-vs-hebbx:end -->"
 
 
-def _cells(store, experiment: str, profile: str, axis: str):
-    trials = store.read_table(experiment, profile, "trials")
-    if trials is None:
-        return None, None
-    methods = np.array(trials.column("controller").to_pylist())
-    conds = np.array(trials.column(axis).to_pylist())
-    fitness = trials.column("fitness").to_numpy()
-    meta = store.metadata(experiment, profile).to_pylist()
-    return (methods, conds, fitness), meta
+def _cells(store, experiment: str, profile: str) -> dict:
+    """{condition: {method: values}} of the experiment's [[analysis]] named like it."""
+    manifest = store.read_plan(experiment, profile)
+    for analysis in (manifest or {}).get("analysis", []):
+        if analysis.get("name") == experiment:
+            try:
+                grouped, _notes = analysis_cells(store, manifest, analysis)
+            except AnalysisError:
+                return {}
+            return grouped or {}
+    return {}
 
 
-def paper_vs_hebbx(store, profile: str, values_file: Path) -> str:
+def _provenance(store, experiments: Sequence[str], profile: str) -> str:
+    """Hosts, dates, commits and world presets of the profile's stored jobs."""
+    hosts, dates, commits, presets = set(), [], set(), set()
+    for experiment in experiments:
+        manifest = store.read_plan(experiment, profile) or {"jobs": []}
+        configs = {j["id"]: j.get("config") or {} for j in manifest["jobs"]}
+        for rec in store.metadata(experiment, profile).to_pylist():
+            if rec.get("status") != "ok":
+                continue
+            hosts.add(rec.get("worker_host") or rec.get("host") or "?")
+            if rec.get("start") is not None:
+                dates.append(str(rec["start"])[:10])
+            if rec.get("git_commit"):
+                commits.add(str(rec["git_commit"])[:7])
+            world = configs.get(rec["job_id"], {}).get("world") or {}
+            if isinstance(world, str):
+                world = json.loads(world)
+            presets.add(world.get("preset", "paper-text"))
+    when = f"{min(dates)} to {max(dates)}" if dates else "no stored jobs"
+    return (
+        f"`{profile}`: world preset {', '.join(sorted(presets)) or '-'}; made on "
+        f"{', '.join(sorted(hosts)) or '-'} ({when}), hebbx commit(s) "
+        f"{', '.join(sorted(commits)) or '-'}."
+    )
+
+
+def paper_vs_hebbx(
+    store,
+    profiles: str | Sequence[str],
+    values_file: Path = PAPER_VALUES,
+    claims_file: Path | None = PAPER_CLAIMS,
+) -> str:
+    profiles = [profiles] if isinstance(profiles, str) else list(profiles)
     paper = tomllib.loads(Path(values_file).read_text())
+    shown = " | ".join(f"hebbx `{p}`" for p in profiles)
     lines: list[str] = []
-    hosts, dates = set(), []
     for name, table in paper.items():
-        data, meta = _cells(store, table["experiment"], profile, table["condition_axis"])
-        lines.append(f"**{name.capitalize()}** (paper | hebbx, mean ± std, N per cell)")
+        experiment = table["experiment"]
+        ours = {p: _cells(store, experiment, p) for p in profiles}
+        lines.append(f"**{name.capitalize()}** (paper | {shown}; mean ± std, N per cell)")
         lines.append("")
         header = [md_escape(h) for h in ["method", *table["conditions"]]]
         rows = []
         for method, cells in table["values"].items():
             row = [md_escape(method_label(method))]
             for cond, (mean, std) in zip(table["conditions"], cells, strict=True):
-                ours = "not run"
-                if data is not None:
-                    sel = (data[0] == method) & (data[1] == cond)
-                    if sel.any():
-                        s = describe(data[2][sel])
-                        ours = f"{s.mean:.2f} ± {s.std:.3f} (N={s.n})"
-                row.append(f"{mean:.2f} ± {std:.3f} \\| {ours}")
+                parts = [f"{mean:.2f} ± {std:.3f}"]
+                for p in profiles:
+                    values = ours[p].get(cond, {}).get(method)
+                    if values is None or len(values) == 0:
+                        parts.append("not run")
+                    else:
+                        s = describe(values)
+                        parts.append(f"{s.mean:.2f} ± {s.std:.3f} (N={s.n})")
+                row.append(" \\| ".join(parts))
             rows.append(row)
         lines += [*markdown_table(header, rows), ""]
-        for rec in meta or []:
-            if rec.get("status") == "ok":
-                hosts.add(rec.get("worker_host") or rec.get("host") or "?")
-                if rec.get("start") is not None:
-                    dates.append(str(rec["start"])[:10])
-    when = f"{min(dates)} to {max(dates)}" if dates else "no stored jobs"
+    if claims_file is not None:
+        tests = load_claims(claims_file)
+        outcomes = {p: check_claims(store, p, tests) for p in profiles}
+        lines.append(
+            "**The paper's claims of significance** (one-sided Student t-tests on the cells "
+            "above, as the paper's df show; a - b with its 95% CI)"
+        )
+        lines.append("")
+        lines += [*claims_markdown(outcomes), ""]
+    experiments = [t["experiment"] for t in paper.values()]
+    lines.append("hebbx numbers:")
+    lines.append("")
+    lines += [f"- {_provenance(store, experiments, p)}" for p in profiles]
+    lines.append("")
     lines.append(
-        f"hebbx numbers: profile `{profile}`, made on {', '.join(sorted(hosts)) or '-'}"
-        f" ({when}); table generated {datetime.now(UTC):%Y-%m-%d} on "
-        f"{socket.gethostname()} by `hebbx report --profile {profile}`."
+        f"Generated {datetime.now(UTC):%Y-%m-%d} on {socket.gethostname()} by "
+        f"`hebbx report {' '.join('--profile ' + p for p in profiles)}`."
     )
     return "\n".join(lines)
 

@@ -8,22 +8,6 @@ from hebbx.cli import app
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
-EVOLUTION = """
-[experiment]
-name = "evolution"
-kind = "evolve"
-seed = 1
-[settings]
-population = 4
-generations = 2
-repeats = 1
-swarm_size = 5
-world = {arena = "circular", trial_s = 10.0}
-[matrix]
-controller = ["hebbian", "baseline"]
-run = 2
-"""
-
 REALITY = """
 [experiment]
 name = "reality_gap"
@@ -49,9 +33,9 @@ def _store(tmp_path: Path, specs: dict[str, str]) -> Path:
     return results
 
 
-def test_paper_figures_from_a_small_store(tmp_path: Path):
+def test_paper_figures_from_a_small_store(tmp_path: Path, tiny_evolution_spec):
     runner = CliRunner()
-    results = _store(tmp_path, {"evolution": EVOLUTION, "reality_gap": REALITY})
+    results = _store(tmp_path, {"evolution": tiny_evolution_spec, "reality_gap": REALITY})
     out = tmp_path / "figs"
     res = runner.invoke(
         app, ["figures", "paper", "--results", str(results), "--out", str(out), "--trial-s", "10"]
@@ -78,16 +62,22 @@ world = {arena = "circular", trial_s = 10.0}
 [matrix]
 controller = ["best:evolution/hebbian"]
 swarm_size = [10]
+[[analysis]]
+name = "scalability"
+table = "trials"
+value = "fitness"
+method = "controller"
+condition = "swarm_size"
 """
 
 
-def test_report_sets_stored_numbers_beside_the_papers(tmp_path: Path):
+def test_report_sets_stored_numbers_beside_the_papers(tmp_path: Path, tiny_evolution_spec):
     import numpy as np
 
     from hebbx.store import Store
 
     runner = CliRunner()
-    results = _store(tmp_path, {"evolution": EVOLUTION, "scalability": SCALABILITY})
+    results = _store(tmp_path, {"evolution": tiny_evolution_spec, "scalability": SCALABILITY})
     readme = tmp_path / "README.md"
     readme.write_text(
         "intro\n<!-- paper-vs-hebbx:start -->\nold\n<!-- paper-vs-hebbx:end -->\nrest\n"

@@ -41,28 +41,39 @@ def paper(
         typer.echo(f"wrote {path}")
 
 
-@app.command(epilog="Example: hebbx report --profile paper --readme README.md")
+@app.command(epilog="Example: hebbx report --profile paper-code --profile paper --readme README.md")
 def report(
     profile: Annotated[
-        str, typer.Option("--profile", "-p", help="Store profile to read.")
-    ] = "paper",
+        list[str] | None,
+        typer.Option(
+            "--profile", "-p", help="Store profile to read; repeat to set several side by side."
+        ),
+    ] = None,
     results: Annotated[Path, typer.Option(help="The results store.")] = Path("results"),
     values: Annotated[
         Path | None, typer.Option(help="The paper's numbers (default: hebbx/paper_values.toml).")
+    ] = None,
+    claims: Annotated[
+        Path | None,
+        typer.Option(help="The paper's claims (default: hebbx/paper_claims.toml)."),
     ] = None,
     readme: Annotated[
         Path | None,
         typer.Option(help="Rewrite this file's paper-vs-hebbx section (else print it)."),
     ] = None,
 ) -> None:
-    """The paper's swarm tables beside hebbx's numbers from the store, for the README."""
-    checks.stored_profile(results, profile)  # else a table of dashes would be written
-    from hebbx.report import PAPER_VALUES, paper_vs_hebbx, update_readme
+    """The paper's swarm tables beside hebbx's numbers from the store, and whether each of
+    the paper's claims of significance reproduces, for the README."""
+    profiles = profile or ["paper"]
+    for p in profiles:
+        checks.stored_profile(results, p)  # else a table of dashes would be written
+    from hebbx.report import PAPER_CLAIMS, PAPER_VALUES, paper_vs_hebbx, update_readme
     from hebbx.store import Store
 
-    values = values or PAPER_VALUES
     try:
-        text = paper_vs_hebbx(Store(results), profile, values)
+        text = paper_vs_hebbx(
+            Store(results), profiles, values or PAPER_VALUES, claims or PAPER_CLAIMS
+        )
         if readme is None:
             typer.echo(text)
         else:
