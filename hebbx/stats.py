@@ -24,6 +24,7 @@ Conventions:
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
@@ -238,58 +239,44 @@ def compare(
     ma, mb = float(np.mean(x)), float(np.mean(y))
     diff = ma - mb
     nan = math.nan
-    extra = dict(alternative=alternative, confidence=confidence)
+    # every outcome below is a Comparison of these two samples
+    result = functools.partial(
+        Comparison, na, nb, ma, mb, alternative=alternative, confidence=confidence
+    )
     if na < 2 or nb < 2:
         undefined = TTest(nan, nan, nan)
-        return Comparison(
-            na,
-            nb,
-            ma,
-            mb,
+        return result(
             diff,
             undefined,
             undefined,
             nan,
             nan,
             note="n < 2 in a group: t-tests and effect sizes undefined",
-            **extra,
         )
     va, vb = float(np.var(x, ddof=1)), float(np.var(y, ddof=1))
     df_student = float(na + nb - 2)
-    constant = np.ptp(x) == 0.0 and np.ptp(y) == 0.0
-    if constant:
+    if np.ptp(x) == 0.0 and np.ptp(y) == 0.0:
         # scipy is unreliable here (round-off gives t = 0 or nan), so decide explicitly,
         # comparing the values themselves (their means can differ by round-off).
         diff = float(x[0] - y[0])
         if diff == 0.0:
-            t = TTest(nan, df_student, nan, diff, diff)
-            return Comparison(
-                na,
-                nb,
-                ma,
-                mb,
+            return result(
                 diff,
-                t,
+                TTest(nan, df_student, nan, diff, diff),
                 TTest(nan, nan, nan, diff, diff),
                 nan,
                 nan,
                 note="both groups constant and identical: no test possible",
-                **extra,
             )
         stat = math.copysign(math.inf, diff)
         p = _infinite_p(diff, alternative)
-        return Comparison(
-            na,
-            nb,
-            ma,
-            mb,
+        return result(
             diff,
             TTest(stat, df_student, p, diff, diff),
             TTest(stat, nan, p, diff, diff),
             stat,
             stat,
             note="zero variance in both groups: statistic infinite",
-            **extra,
         )
     with warnings.catch_warnings():
         # Near-constant data triggers a precision warning; the numbers are still what we report.
@@ -299,39 +286,26 @@ def compare(
     sa, sb = va / na, vb / nb
     df_welch = (sa + sb) ** 2 / (sa**2 / (na - 1) + sb**2 / (nb - 1))
     pooled_sd = math.sqrt(((na - 1) * va + (nb - 1) * vb) / df_student)
+    root = math.sqrt(1 / na + 1 / nb)
     q = 0.5 + confidence / 2.0
-    half_s = float(scipy.stats.t.ppf(q, df_student)) * pooled_sd * math.sqrt(1 / na + 1 / nb)
-    half_w = float(scipy.stats.t.ppf(q, df_welch)) * math.sqrt(sa + sb)
+    half_student = float(scipy.stats.t.ppf(q, df_student)) * pooled_sd * root
+    half_welch = float(scipy.stats.t.ppf(q, df_welch)) * math.sqrt(sa + sb)
+
+    def test(scipy_result, df: float, half: float) -> TTest:
+        stat, p = float(scipy_result.statistic), float(scipy_result.pvalue)
+        return TTest(stat, float(df), p, diff - half, diff + half)
+
     d = diff / pooled_sd
-    g = d * _hedges_correction(df_student)
-    t_two_sided = diff / (pooled_sd * math.sqrt(1 / na + 1 / nb))
-    g_low, g_high, g_method = hedges_g_interval(t_two_sided, na, nb, confidence)
-    return Comparison(
-        na,
-        nb,
-        ma,
-        mb,
+    g_low, g_high, g_method = hedges_g_interval(diff / (pooled_sd * root), na, nb, confidence)
+    return result(
         diff,
-        TTest(
-            float(student.statistic),
-            df_student,
-            float(student.pvalue),
-            diff - half_s,
-            diff + half_s,
-        ),
-        TTest(
-            float(welch.statistic),
-            float(df_welch),
-            float(welch.pvalue),
-            diff - half_w,
-            diff + half_w,
-        ),
+        test(student, df_student, half_student),
+        test(welch, df_welch, half_welch),
         float(d),
-        float(g),
+        float(d * _hedges_correction(df_student)),
         g_ci_low=float(g_low),
         g_ci_high=float(g_high),
         g_ci_method=g_method,
-        **extra,
     )
 
 
