@@ -6,6 +6,12 @@ stored retest trials: F(N) = the mean fitness of its 60 trials at N robots, sigh
 scaling ratio F(100) / F(20); and blind - sighted at 100 robots (a controller that uses its
 neighbours loses fitness when blinded, one that treats them as noise gains). Each arm's runs
 are compared with the reference arm's by hebbx.stats.compare (Welch decides, n = runs).
+
+Each run is also classed by its blind gain: a neighbour-user (blind - sighted < 0 at 100
+robots) or a neighbour-ignorer. Per arm, the count of users is tested against the reference
+arm's with Fisher's exact test; over all runs, users and ignorers are compared on the ratio,
+F(20) and F(100) (Welch, Hedges' g). That split is made after the fact, so its p-values
+describe it; they do not test a hypothesis.
 """
 
 from __future__ import annotations
@@ -14,6 +20,7 @@ import math
 from collections import defaultdict
 
 import numpy as np
+import scipy.stats
 
 from hebbx.stats import compare
 from hebbx.tables import markdown_table, md_escape
@@ -94,6 +101,8 @@ def summary_markdown(
         "p ratio vs ref (Welch)",
         "p blind gain vs ref (Welch)",
         "Hedges' g ratio [95% CI]",
+        "neighbour-users",
+        "p users vs ref (Fisher)",
     ]
     rows = []
     for arm, by_run in runs.items():
@@ -119,6 +128,12 @@ def summary_markdown(
                 if math.isfinite(ratio.hedges_g)
                 else "-"
             )
+        users, classed = _users(by_run)
+        p_users = "-"
+        if ref is not None and arm != reference and classed and _users(ref)[1]:
+            ref_users, ref_classed = _users(ref)
+            table = [[users, classed - users], [ref_users, ref_classed - ref_users]]
+            p_users = f"{scipy.stats.fisher_exact(table).pvalue:.3g}"
         each = ", ".join(f"{r['ratio']:.2f}" for r in by_run.values())
         rows.append(
             [
@@ -132,12 +147,47 @@ def summary_markdown(
                 p_ratio,
                 p_gain,
                 g_text,
+                f"{users} of {classed}",
+                p_users,
             ]
         )
     lines = [*markdown_table(header, rows), ""]
     lines.append(
         f"Mean ± sd over runs (each run: the mean of its trials per cell); p: "
         f"Welch's two-sided t-test of the per-run values against arm "
-        f"{reference!r}, uncorrected (n = runs)."
+        f"{reference!r}, uncorrected (n = runs). Neighbour-users: runs whose blind - "
+        f"sighted at 100 robots is below 0; Fisher's exact test (two-sided) of the count "
+        f"against arm {reference!r}'s."
     )
+    lines += ["", *_kinds_markdown(runs)]
     return "\n".join(lines)
+
+
+def _users(by_run: dict[str, dict[str, float]]) -> tuple[int, int]:
+    """(neighbour-users, runs with a blind gain) of one arm."""
+    gains = _finite([r["blind_gain"] for r in by_run.values()])
+    return sum(g < 0 for g in gains), len(gains)
+
+
+def _kinds_markdown(runs: dict[str, dict[str, dict[str, float]]]) -> list[str]:
+    """Neighbour-users against neighbour-ignorers over every run of every arm."""
+    every = [r for by_run in runs.values() for r in by_run.values()]
+    users = [r for r in every if math.isfinite(r["blind_gain"]) and r["blind_gain"] < 0]
+    ignorers = [r for r in every if math.isfinite(r["blind_gain"]) and r["blind_gain"] >= 0]
+    header = ["value", "users", "ignorers", "p (Welch)", "Hedges' g [95% CI]"]
+    rows = []
+    for key, label in (("ratio", "F(100)/F(20)"), ("F20", "F(20)"), ("F100", "F(100)")):
+        u, i = _finite([r[key] for r in users]), _finite([r[key] for r in ignorers])
+        p = g = "-"
+        if len(u) >= 2 and len(i) >= 2:
+            c = compare(u, i)
+            p = f"{c.welch.pvalue:.2g}"
+            if math.isfinite(c.hedges_g):
+                g = f"{c.hedges_g:.2f} [{c.g_ci_low:.2f}, {c.g_ci_high:.2f}]"
+        rows.append([label, f"{_fmt(u)} (n = {len(u)})", f"{_fmt(i)} (n = {len(i)})", p, g])
+    return [
+        *markdown_table(header, rows),
+        "",
+        "Users vs ignorers over all runs (post hoc: the split is made by the sign of blind - "
+        "sighted, so these p-values describe it and test no hypothesis).",
+    ]

@@ -10,7 +10,8 @@ the file named by `die_if_exists` exists, the worker process itself ends after t
 step, the way `die` says: "sigkill" (what the OOM killer sends), "exit" (os._exit(3)),
 "segv" (a real segmentation fault) or "hang" (sleeps for ever).
 
-``normal``: `n` samples of N(means[method] + shift[condition], 1) as a "trials" table.
+``normal``: `n` samples of N(means[method] + shift[condition] (+ blind[method] when sight is
+"blind"), 1) as a "trials" table.
 """
 
 from __future__ import annotations
@@ -96,6 +97,8 @@ def _die(how: str) -> None:
 def normal(config: dict, seed: np.random.SeedSequence, ctx: JobContext) -> dict[str, pa.Table]:
     rng = np.random.default_rng(seed)
     mu = config["means"][config["method"]] + config.get("shift", {}).get(config["condition"], 0)
+    if config.get("sight") == "blind":  # a per-method effect of blinding (study tests)
+        mu += config.get("blind", {}).get(config["method"], 0.0)
     n = config["n"]
     return {
         "trials": pa.table(

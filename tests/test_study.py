@@ -31,6 +31,15 @@ shift = {"20" = 0.0, "100" = -0.3}
 "code.1" = 2.4
 "code.2" = 2.2
 
+# blinding helps text.0 and text.2 (neighbour-ignorers) and hurts the rest (users)
+[settings.blind]
+"text.0" = 1.5
+"text.1" = -1.5
+"text.2" = 1.5
+"code.0" = -1.5
+"code.1" = -1.5
+"code.2" = -1.5
+
 [matrix]
 method = ["text.0", "text.1", "text.2", "code.0", "code.1", "code.2"]
 condition = ["20", "100"]
@@ -67,3 +76,19 @@ def test_per_run_ratio_and_blind_gain_follow_the_definition(tmp_path: Path, monk
     p = sps.ttest_ind(ratios["code"], ratios["text"], equal_var=False).pvalue
     code_row = next(line for line in text.splitlines() if line.startswith("| code |"))
     assert f"{p:.3g}" in code_row.split("|")[8]
+
+    # neighbour-users (blind - sighted < 0 at 100) per arm, and Fisher's test against text
+    users = {a: sum(got[a][r]["blind_gain"] < 0 for r in "012") for a in got}
+    assert users["code"] + users["text"] >= 2 and users["text"] < 3  # both kinds present
+    fisher = sps.fisher_exact(
+        [[users["code"], 3 - users["code"]], [users["text"], 3 - users["text"]]]
+    )
+    cells = [c.strip() for c in code_row.split("|")]
+    assert cells[11] == f"{users['code']} of 3" and cells[12] == f"{fisher.pvalue:.3g}"
+    # users against ignorers over all six runs, Welch on each run's ratio
+    every = [got[a][r] for a in got for r in "012"]
+    u = [v["ratio"] for v in every if v["blind_gain"] < 0]
+    i = [v["ratio"] for v in every if v["blind_gain"] >= 0]
+    welch = sps.ttest_ind(u, i, equal_var=False).pvalue
+    ratio_row = next(line for line in text.splitlines() if line.startswith("| F(100)/F(20) |"))
+    assert f"{welch:.2g}" in ratio_row and f"(n = {len(u)})" in ratio_row
