@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hebbx.budget import REPETITIONS, SWARM_SIZE
 from hebbx.control import Controller
 from hebbx.experiment_tables import ExperimentTable, analyses_of, table_of
 from hebbx.experiments import PlanStatus, load_specs, plan_status, run_specs
@@ -112,8 +113,8 @@ def retest(
     controller: Controller | dict | str,
     genome,
     world: WorldConfig | dict | str,
-    swarm_size: int = 20,
-    repetitions: int = 60,
+    swarm_size: int = SWARM_SIZE,
+    repetitions: int = REPETITIONS,
     seed=0,
 ) -> np.ndarray:
     """Fitness of ``repetitions`` trials of one genome (each its own random start), as a

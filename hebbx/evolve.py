@@ -22,6 +22,7 @@ import cma
 import numpy as np
 
 from hebbx.atomic import atomic_write
+from hebbx.budget import GENERATIONS, POPULATION
 from hebbx.seeding import child
 
 # evaluate(genomes (pop, G), seed) -> (fitness (pop,), evaluations spent, e.g. env steps)
@@ -32,8 +33,8 @@ CHECKPOINT_NAME = "cmaes.pkl"
 
 @dataclass(frozen=True)
 class CMAConfig:
-    population: int = 30
-    generations: int = 100
+    population: int = POPULATION
+    generations: int = GENERATIONS
     sigma0: float = 1.0
     x0_low: float = -1.0  # x0 ~ U[x0_low, x0_high] (paper: genotype U[-1, 1])
     x0_high: float = 1.0

@@ -9,6 +9,7 @@ from typing import Annotated
 
 import typer
 
+from hebbx.budget import GENERATIONS, POPULATION, REPEATS, SWARM_SIZE
 from hebbx.cli import checks
 from hebbx.cli.app import app
 
@@ -21,10 +22,10 @@ def evolve(
     controller: Annotated[
         str, typer.Option(help="Controller kind (hebbian, baseline, baseline_a, recurrent, mlp).")
     ] = "hebbian",
-    generations: Annotated[int, typer.Option(min=1)] = 100,
-    population: Annotated[int, typer.Option(min=2)] = 30,
-    swarm_size: Annotated[int, typer.Option(min=1)] = 20,
-    repeats: Annotated[int, typer.Option(min=1, help="Trials per evaluation (median).")] = 3,
+    generations: Annotated[int, typer.Option(min=1)] = GENERATIONS,
+    population: Annotated[int, typer.Option(min=2)] = POPULATION,
+    swarm_size: Annotated[int, typer.Option(min=1)] = SWARM_SIZE,
+    repeats: Annotated[int, typer.Option(min=1, help="Trials per evaluation (median).")] = REPEATS,
     arena: Annotated[str, typer.Option(help="Training arena preset.")] = "circular",
     trial_s: Annotated[float, typer.Option(help="Trial length in seconds.")] = 600.0,
     depth: Annotated[int, typer.Option(help="mlp only: hidden layers.")] = 2,
@@ -100,7 +101,7 @@ def simulate(
     preset: Annotated[
         str, typer.Option(help="How the world is read: paper-text or authors-code.")
     ] = "paper-text",
-    swarm_size: Annotated[int, typer.Option(min=1)] = 20,
+    swarm_size: Annotated[int, typer.Option(min=1)] = SWARM_SIZE,
     reps: Annotated[int, typer.Option(min=1)] = 3,
     trial_s: Annotated[float, typer.Option()] = 600.0,
     seed: Annotated[int, typer.Option()] = 0,

@@ -12,6 +12,7 @@ from typing import Annotated
 
 import typer
 
+from hebbx.budget import SWARM_SIZE
 from hebbx.cli import checks
 from hebbx.cli.app import app
 
@@ -89,7 +90,7 @@ def trajectories(
     controller: ControllerOpt = None,
     profile: ProfileOpt = "default",
     results: ResultsOpt = Path("results"),
-    swarm_size: Annotated[int, typer.Option(min=1)] = 20,
+    swarm_size: Annotated[int, typer.Option(min=1)] = SWARM_SIZE,
     seed: Annotated[int, typer.Option()] = 0,
     trial_s: Annotated[float, typer.Option(help="Trial length in seconds.")] = 600.0,
     switch_s: Annotated[
@@ -134,7 +135,7 @@ def dynamics(
     controller: ControllerOpt = None,
     profile: ProfileOpt = "default",
     results: ResultsOpt = Path("results"),
-    swarm_size: Annotated[int, typer.Option(min=1)] = 20,
+    swarm_size: Annotated[int, typer.Option(min=1)] = SWARM_SIZE,
     seed: Annotated[
         int, typer.Option(help="One seed for both trials: identical until the switch.")
     ] = 0,
@@ -245,7 +246,7 @@ def replay(
     controller: ControllerOpt = None,
     profile: ProfileOpt = "default",
     results: ResultsOpt = Path("results"),
-    swarm_size: Annotated[int, typer.Option(min=1)] = 20,
+    swarm_size: Annotated[int, typer.Option(min=1)] = SWARM_SIZE,
     seed: Annotated[int, typer.Option()] = 0,
     trial_s: Annotated[float, typer.Option(help="Trial length in seconds.")] = 600.0,
     switch_s: Annotated[

@@ -203,15 +203,15 @@ class Controller:
         return weights, np.zeros(0), weight_sets, group
 
 
-def _hebbian(sizes=(N_SENSORS, 9, 9, N_OUTPUTS), **opts) -> Controller:
+def _hebbian(sizes: tuple[int, ...] = (N_SENSORS, 9, 9, N_OUTPUTS), **opts) -> Controller:
     return Controller("hebbian", tuple(sizes), plastic=True, **opts)
 
 
-def _baseline(sizes=(N_SENSORS, 9, 9, N_OUTPUTS), **opts) -> Controller:
+def _baseline(sizes: tuple[int, ...] = (N_SENSORS, 9, 9, N_OUTPUTS), **opts) -> Controller:
     return Controller("baseline", tuple(sizes), **opts)
 
 
-def _baseline_a(sizes=(N_SENSORS, 9, 9, N_OUTPUTS), **opts) -> Controller:
+def _baseline_a(sizes: tuple[int, ...] = (N_SENSORS, 9, 9, N_OUTPUTS), **opts) -> Controller:
     return Controller("baseline_a", tuple(sizes), groups=2, **opts)
 
 
@@ -238,7 +238,7 @@ def _baseline_a_reservoir(**opts) -> Controller:
     )
 
 
-def _recurrent(hidden=(9, 9), **opts) -> Controller:
+def _recurrent(hidden: tuple[int, ...] = (9, 9), **opts) -> Controller:
     return Controller(
         "recurrent", (N_SENSORS + N_OUTPUTS, *hidden, N_OUTPUTS), recurrent=True, **opts
     )

@@ -16,6 +16,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from hebbx.budget import SWARM_SIZE
 from hebbx.figures.arena import Trajectory, plot_light_maps, plot_trajectories
 from hebbx.figures.bars import plot_reality_gap
 from hebbx.figures.curves import plot_architecture_grid, plot_learning_curves, plot_marl_curves
@@ -109,7 +110,7 @@ def _record(
     seed: int,
     every_s: float,
     weights: bool = False,
-    swarm_size: int = 20,
+    swarm_size: int = SWARM_SIZE,
 ):
     from hebbx.tasks.swarm import record_trial, world_from
 

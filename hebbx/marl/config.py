@@ -46,6 +46,10 @@ class MARLConfig:
     target_noise: float = 0.2
     target_noise_clip: float = 0.5
 
+    # How pydantic.TypeAdapter(MARLConfig) reads a spec's [maddpg] / [matd3] table
+    # (hebbx.tasks.marl_task): no unknown keys, finite numbers only.
+    __pydantic_config__ = {"extra": "forbid", "allow_inf_nan": False}
+
     def __post_init__(self) -> None:
         checks = {
             "algorithm": self.algorithm in ("maddpg", "matd3"),
@@ -67,7 +71,7 @@ class MARLConfig:
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
-            raise ValueError(f"MARLConfig: invalid value for {bad[0]!r}: {getattr(self, bad[0])!r}")
+            raise ValueError(f"{bad[0]}: invalid value {getattr(self, bad[0])!r}")
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)

@@ -67,6 +67,10 @@ class WorldConfig:
     # Neighbour search switches from all-pairs to a cell grid above this swarm size.
     grid_threshold: int = 150  # measured crossover on 2 cores: all-pairs wins below
 
+    # How pydantic.TypeAdapter(WorldConfig) reads a spec's world table (hebbx.tasks): no
+    # unknown keys, finite numbers only.
+    __pydantic_config__ = {"extra": "forbid", "allow_inf_nan": False}
+
     def __post_init__(self) -> None:
         problems = []
         if self.light_map not in LIGHT_MAPS:

@@ -7,7 +7,7 @@ file and the path of the key in the spec it came from and raises a `SpecError`.
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from typing import Any
 
 from pydantic import ValidationError
@@ -53,11 +53,23 @@ _BOUNDS = {
 }
 
 
-def from_pydantic(exc: ValidationError, prefix: tuple[str | int, ...] = ()) -> Problem:
+def field_problem(message: str, fields: Collection[str]) -> tuple[tuple[str, ...], str]:
+    """A dataclass's __post_init__ names the field first ('trial_s: must be > 0; spawn_box:
+    ...'): its first problem at that field's key; a message naming no field stays whole."""
+    first = message.split("; ")[0]
+    head, sep, rest = first.partition(": ")
+    return ((head,), rest) if sep and head in fields else ((), message)
+
+
+def from_pydantic(
+    exc: ValidationError, prefix: tuple[str | int, ...] = (), fields: Collection[str] = ()
+) -> Problem:
+    """The first error of a pydantic validation as a Problem at its key; ``fields``: a
+    dataclass's field names, which its __post_init__ messages start with (field_problem)."""
     err = exc.errors()[0]
-    kind, msg = err["type"], err["msg"]
-    if kind == "extra_forbidden":
-        msg = "unknown key"
+    kind, msg, loc = err["type"], err["msg"], tuple(err["loc"])
+    if kind in ("extra_forbidden", "unexpected_keyword_argument"):
+        msg = f"unknown key (known: {', '.join(sorted(fields))})" if fields else "unknown key"
     elif kind == "missing":
         msg = "required key is missing"
     elif kind in _BOUNDS:
@@ -65,9 +77,11 @@ def from_pydantic(exc: ValidationError, prefix: tuple[str | int, ...] = ()) -> P
         msg = f"must be {op} {err['ctx'][name]} (got {short(err['input'])})"
     elif kind == "string_pattern_mismatch":
         msg = f"must be a plain name of letters, digits, _ and - (got {short(err['input'])})"
+    elif kind == "value_error" and not loc and fields:
+        loc, msg = field_problem(msg.removeprefix("Value error, "), fields)
     else:
         msg = msg.removeprefix("Value error, ")
         msg = msg[:1].lower() + msg[1:]
         if "input" in err and not kind.startswith("value_error"):
             msg += f" (got {short(err['input'])})"
-    return Problem(prefix + tuple(err["loc"]), msg)
+    return Problem(prefix + loc, msg)

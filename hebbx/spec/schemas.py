@@ -1,17 +1,18 @@
 """Task config schemas as the spec layer uses them (hebbx.tasks.register declares them),
-plugin loading, and the checks a schema's validator is built from: values against the
-annotations of a dataclass, messages mapped back to the key they name."""
+plugin loading, and what a schema's validator is built from: a table validated by pydantic
+against a config type, its errors at the key they are about."""
 
 from __future__ import annotations
 
 import importlib
 import json
-import math
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from typing import Any
 
-from hebbx.spec.errors import Problem, short
+from pydantic import TypeAdapter, ValidationError
+
+from hebbx.spec.errors import Problem, from_pydantic
 from hebbx.spec.identity import canonical_json
 from hebbx.tasks import SCHEMAS, TASKS, ConfigSchema, get_task, load_builtin
 
@@ -20,64 +21,25 @@ PLUGINS_ENV = "HEBBX_TASK_PLUGINS"  # comma-separated modules that register extr
 CONFIG_SCHEMAS = SCHEMAS
 
 
-def _options(ann: str) -> list[str]:
-    depth, parts, cur = 0, [], ""
-    for ch in ann.replace(" ", ""):
-        depth += ch == "["
-        depth -= ch == "]"
-        if ch == "|" and depth == 0:
-            parts.append(cur)
-            cur = ""
-        else:
-            cur += ch
-    return parts + [cur]
+def validated(adapter: TypeAdapter, table: dict, fields: Collection[str] = ()) -> Any:
+    """``table`` as the type behind ``adapter`` (a config dataclass or TypedDict), or a
+    Problem at the key it is about. Validated from its JSON text in strict mode: types as
+    written, with the JSON reading of a TOML value (ints widen to float fields, arrays fill
+    tuple fields), never a string for a number or a bool for an int. ``fields``: the names
+    the type's __post_init__ messages start with."""
+    try:
+        text = json.dumps(table)
+    except (TypeError, ValueError) as exc:
+        raise Problem((), f"not JSON-able: {exc}") from None
+    try:
+        return adapter.validate_json(text, strict=True)
+    except ValidationError as exc:
+        raise from_pydantic(exc, fields=fields) from None
 
 
-def conform(ann: str, value: Any) -> tuple[bool, Any]:
-    """Does ``value`` fit the annotation? Returns (ok, value with ints widened to floats)."""
-    for opt in _options(ann):
-        if opt == "None" and value is None:
-            return True, None
-        if opt == "bool" and isinstance(value, bool):
-            return True, value
-        if isinstance(value, bool):
-            continue
-        if opt == "float" and isinstance(value, int | float):
-            return math.isfinite(value), float(value)
-        if opt == "int" and isinstance(value, int):
-            return True, value
-        if opt == "str" and isinstance(value, str):
-            return True, value
-        if opt.startswith("tuple[") and isinstance(value, list | tuple):
-            inner = opt[len("tuple[") : -1]
-            elems = (
-                [inner[:-4]] * len(value)
-                if inner.endswith(",...")
-                else _options(inner.replace(",", "|"))
-            )
-            if len(elems) != len(value):
-                continue
-            pairs = [conform(e, v) for e, v in zip(elems, value, strict=True)]
-            if all(ok for ok, _ in pairs):
-                return True, [v for _, v in pairs]
-    return False, value
-
-
-def typed_options(options: dict, fields: dict[str, str], key: tuple = ()) -> dict:
-    out = {}
-    for name, value in options.items():
-        if name in fields:
-            ok, value = conform(fields[name], value)
-            if not ok:
-                raise Problem(key + (name,), f"expected {fields[name]}, got {short(value)}")
-        out[name] = value
-    return out
-
-
-def message_key(message: str, fields: Sequence[str]) -> tuple[tuple, str]:
-    """'trial_s: must be > 0' -> (('trial_s',), 'must be > 0') when it names a field."""
-    head, sep, rest = message.partition(": ")
-    return ((head,), rest) if sep and head in fields else ((), message)
+def plain(value: Any) -> Any:
+    """A validated value as a job config holds it (JSON types: tuples become lists)."""
+    return json.loads(json.dumps(value))
 
 
 def nested(key: str, check: Callable[[Any], dict], value: Any) -> dict:

@@ -8,6 +8,7 @@ import numpy as np
 import pyarrow as pa
 from pydantic import Field, ValidationError
 
+from hebbx.budget import GENERATIONS, POPULATION, REPEATS, SWARM_SIZE
 from hebbx.evolve import CMAConfig, run_cmaes
 from hebbx.seeding import child
 from hebbx.spec.errors import from_pydantic
@@ -36,10 +37,10 @@ GENERATION_SCHEMA = pa.schema(
 class EvolveConfig(Strict):
     controller: dict[str, Any]
     world: dict[str, Any] = {"arena": "circular"}
-    swarm_size: int = Field(20, ge=1)
-    repeats: int = Field(3, ge=1)
-    population: int = Field(30, ge=2)
-    generations: int = Field(100, ge=1)
+    swarm_size: int = Field(SWARM_SIZE, ge=1)
+    repeats: int = Field(REPEATS, ge=1)
+    population: int = Field(POPULATION, ge=2)
+    generations: int = Field(GENERATIONS, ge=1)
     sigma0: float = Field(1.0, gt=0, allow_inf_nan=False)
     separable: bool = False  # diagonal CMA-ES, for genomes of thousands of dimensions
 
@@ -68,8 +69,8 @@ SCHEMA = ConfigSchema(
 
 def cma_config(config: dict) -> CMAConfig:
     return CMAConfig(
-        population=int(config.get("population", 30)),
-        generations=int(config.get("generations", 100)),
+        population=int(config.get("population", POPULATION)),
+        generations=int(config.get("generations", GENERATIONS)),
         sigma0=float(config.get("sigma0", 1.0)),
         separable=bool(config.get("separable", False)),
     )
@@ -81,8 +82,8 @@ def evolve_task(
 ) -> dict[str, pa.Table]:
     controller = controller_from(config["controller"])
     world = world_from(config.get("world", {}))
-    swarm_size = int(config.get("swarm_size", 20))
-    repeats = int(config.get("repeats", 3))
+    swarm_size = int(config.get("swarm_size", SWARM_SIZE))
+    repeats = int(config.get("repeats", REPEATS))
     cma_cfg = cma_config(config)
 
     # A reservoir's fixed weights are drawn once per run (from the run's seed) and stored in

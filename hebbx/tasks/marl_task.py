@@ -58,18 +58,22 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import re
 from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pyarrow as pa
+from pydantic import TypeAdapter
 
 from hebbx.atomic import atomic_write_text
+from hebbx.budget import POPULATION
 from hebbx.evolve import CMAConfig, Generation, run_cmaes
 from hebbx.seeding import child
-from hebbx.spec.errors import Problem
+from hebbx.spec.errors import Problem, format_key
+from hebbx.spec.schemas import nested, plain, validated
 from hebbx.tasks import ConfigSchema, JobContext, register
 
 ENVS = ("multiwalker", "waterworld")
@@ -124,155 +128,157 @@ GENERATIONS_SCHEMA = pa.schema(
 
 # ----------------------------------------------------------------------------- config
 
-_TOP: dict[str, tuple[str, Any]] = {
-    "env": ("str", None),
-    "method": ("str", None),
-    "env_overrides": ("dict", {}),
-    "budget_steps": ("int", 5_400_000),
-    "eval_every_steps": ("int", 100_000),
-    "eval_episodes": ("int", 10),
-    "episode_steps": ("int|None", None),
-}
-_EVOLVED: dict[str, tuple[str, Any]] = {
-    "population": ("int", 30),
-    "sigma0": ("float", 1.0),
-    "x0_low": ("float", -1.0),
-    "x0_high": ("float", 1.0),
-    "hidden": ("ints", [16]),
-    "episodes": ("int", 1),
-    "eval_workers": ("int", 1),
-    "mu": ("float", 0.1),
-    "rule_bound": ("float", 5.0),
-}
-_HEBBIAN_ONLY = ("mu", "rule_bound")
-_TRAINER: dict[str, tuple[str, Any]] = {
-    "device": ("str", "cpu"),
-    "keep_buffer": ("bool", True),
-    "checkpoint_every_steps": ("int|None", None),
-}
+# The config types, validated by pydantic at the spec boundary (no unknown keys, finite
+# numbers); each __post_init__ names the field it is about first.
+_PYDANTIC = {"extra": "forbid", "allow_inf_nan": False}
 
 
-def _rl_fields() -> dict[str, tuple[str, Any]]:
+def _at_least_one(owner: object, names: tuple[str, ...]) -> None:
+    for name in names:
+        value = getattr(owner, name)
+        if value is not None and value < 1:
+            raise ValueError(f"{name}: must be >= 1, got {value}")
+
+
+@dataclass(frozen=True)
+class MarlJob:
+    """A marl job's top-level settings; its method's table is EvolvedSettings or
+    MARLConfig + TrainerSettings."""
+
+    env: str
+    method: str
+    env_overrides: dict[str, Any] = field(default_factory=dict)  # PettingZoo kwargs
+    budget_steps: int = 5_400_000
+    eval_every_steps: int = 100_000
+    eval_episodes: int = 10
+    episode_steps: int | None = None
+    __pydantic_config__ = _PYDANTIC
+
+    def __post_init__(self) -> None:
+        if self.env not in ENVS:
+            raise ValueError(f"env: unknown env {self.env!r} (known: {', '.join(ENVS)})")
+        if self.method not in METHODS:
+            known = ", ".join(METHODS)
+            raise ValueError(f"method: unknown method {self.method!r} (known: {known})")
+        _at_least_one(self, ("budget_steps", "eval_every_steps", "eval_episodes", "episode_steps"))
+
+
+@dataclass(frozen=True)
+class EvolvedSettings:
+    """[evolved] (hebbian, baseline): separable CMA-ES over one network shared by the agents."""
+
+    population: int = POPULATION
+    sigma0: float = 1.0
+    x0_low: float = -1.0
+    x0_high: float = 1.0
+    hidden: tuple[int, ...] = (16,)
+    episodes: int = 1  # per genome per generation
+    eval_workers: int = 1
+    mu: float = 0.1  # hebbian only (HEBBIAN_ONLY)
+    rule_bound: float = 5.0  # hebbian only
+    __pydantic_config__ = _PYDANTIC
+
+    def __post_init__(self) -> None:
+        _at_least_one(self, ("episodes", "eval_workers"))
+        if self.population < 2:
+            raise ValueError(f"population: must be >= 2, got {self.population}")
+        if not self.sigma0 > 0:
+            raise ValueError(f"sigma0: must be > 0, got {self.sigma0}")
+        if not self.x0_low < self.x0_high:
+            raise ValueError("x0_low: must be < x0_high")
+        if not self.hidden or min(self.hidden) < 1:
+            raise ValueError(f"hidden: need positive layer sizes, got {list(self.hidden)}")
+
+
+HEBBIAN_ONLY = ("mu", "rule_bound")
+
+
+@dataclass(frozen=True)
+class TrainerSettings:
+    """The [maddpg] / [matd3] keys beyond MARLConfig: how the trainer runs."""
+
+    device: str = "cpu"
+    keep_buffer: bool = True
+    checkpoint_every_steps: int | None = None
+    __pydantic_config__ = _PYDANTIC
+
+    def __post_init__(self) -> None:
+        _at_least_one(self, ("checkpoint_every_steps",))
+
+
+@cache
+def _adapter(config_type: type) -> TypeAdapter:
+    return TypeAdapter(config_type)
+
+
+def _fields(config_type: type) -> tuple[str, ...]:
+    return tuple(f.name for f in dataclasses.fields(config_type))
+
+
+def _settings(config_type: type, table: dict) -> dict[str, Any]:
+    """A table as ``config_type`` reads it, every default explicit, as JSON types."""
+    valid = validated(_adapter(config_type), table, _fields(config_type))
+    return plain(dataclasses.asdict(valid))
+
+
+def _rl_settings(method: str, table: Any) -> dict[str, Any]:
     from hebbx.marl.config import MARLConfig
 
-    kinds = {int: "int", float: "float", str: "str", bool: "bool", tuple: "ints"}
-    out = {}
-    for f in dataclasses.fields(MARLConfig):
-        if f.name != "algorithm":
-            out[f.name] = (kinds[type(f.default)], f.default)
-    return out
+    if not isinstance(table, dict):
+        raise Problem((), "must be a table")
+    trainer_keys = _fields(TrainerSettings)
+    rl_keys = tuple(name for name in _fields(MARLConfig) if name != "algorithm")
+    known = trainer_keys + rl_keys
+    for name in table:
+        if name not in known:
+            raise Problem((name,), f"unknown key (known: {', '.join(sorted(known))})")
+    rl = _settings(MARLConfig, {"algorithm": method, **_pick(table, rl_keys)})
+    del rl["algorithm"]  # the job's method
+    return {**rl, **_settings(TrainerSettings, _pick(table, trainer_keys))}
 
 
-def _conform(kind: str, value: Any) -> tuple[bool, Any]:
-    if kind.endswith("|None"):
-        if value is None:
-            return True, None
-        kind = kind[: -len("|None")]
-    if kind == "bool":
-        return isinstance(value, bool), value
-    if isinstance(value, bool):
-        return False, value
-    if kind == "int":
-        return isinstance(value, int), value
-    if kind == "float":
-        ok = isinstance(value, int | float) and math.isfinite(value)
-        return ok, float(value) if ok else value
-    if kind == "str":
-        return isinstance(value, str), value
-    if kind == "dict":
-        return isinstance(value, dict), dict(value) if isinstance(value, dict) else value
-    if kind == "ints":
-        ok = isinstance(value, list | tuple) and all(
-            isinstance(v, int) and not isinstance(v, bool) for v in value
+def _pick(table: dict, names: tuple[str, ...]) -> dict:
+    return {k: v for k, v in table.items() if k in names}
+
+
+def _canonical(config: dict) -> dict:
+    method_tables = ("evolved", *RL)
+    top = _settings(MarlJob, {k: v for k, v in config.items() if k not in method_tables})
+    if "render_mode" in top["env_overrides"]:
+        raise Problem(("env_overrides", "render_mode"), "rendering is not supported")
+    method = top["method"]
+    if method in EVOLVED:
+        evolved = nested(
+            "evolved", lambda t: _settings(EvolvedSettings, t), config.get("evolved", {})
         )
-        return ok, list(value) if ok else value
-    raise AssertionError(kind)
-
-
-def _table(raw: Any, fields: dict[str, tuple[str, Any]], where: str) -> dict[str, Any]:
-    if not isinstance(raw, dict):
-        raise ValueError(f"{where}: must be a table")
-    out = {}
-    for name, value in raw.items():
-        if name not in fields:
-            raise ValueError(f"{where}{name}: unknown key (known: {', '.join(sorted(fields))})")
-        ok, value = _conform(fields[name][0], value)
-        if not ok:
-            raise ValueError(f"{where}{name}: expected {fields[name][0]}, got {value!r}")
-        out[name] = value
-    for name, (_, default) in fields.items():
-        if name not in out:
-            if default is None and name in ("env", "method"):
-                raise ValueError(f"{where}{name}: required key is missing")
-            out[name] = json.loads(json.dumps(default))
-    return out
-
-
-def _positive(table: dict, names: tuple[str, ...], where: str) -> None:
-    for name in names:
-        if table[name] is not None and table[name] < 1:
-            raise ValueError(f"{where}{name}: must be >= 1, got {table[name]}")
+        if method != "hebbian":
+            for name in HEBBIAN_ONLY:
+                del evolved[name]
+        return {**top, "evolved": evolved}
+    return {
+        **top,
+        method: nested(method, lambda t: _rl_settings(method, t), config.get(method, {})),
+    }
 
 
 def validate_config(config: dict) -> dict:
     """The canonical config of a marl job; ValueError ``key: problem`` on the first problem."""
-    method_tables = {"evolved": _EVOLVED, "maddpg": None, "matd3": None}
-    top = _table({k: v for k, v in config.items() if k not in method_tables}, _TOP, "")
-    if top["env"] not in ENVS:
-        raise ValueError(f"env: unknown env {top['env']!r} (known: {', '.join(ENVS)})")
-    method = top["method"]
-    if method not in METHODS:
-        raise ValueError(f"method: unknown method {method!r} (known: {', '.join(METHODS)})")
-    _positive(top, ("budget_steps", "eval_every_steps", "eval_episodes", "episode_steps"), "")
-    if "render_mode" in top["env_overrides"]:
-        raise ValueError("env_overrides.render_mode: rendering is not supported")
-    if method in EVOLVED:
-        ev = _table(config.get("evolved", {}), _EVOLVED, "evolved.")
-        _positive(ev, ("episodes", "eval_workers"), "evolved.")
-        if ev["population"] < 2:
-            raise ValueError(f"evolved.population: must be >= 2, got {ev['population']}")
-        if not ev["sigma0"] > 0:
-            raise ValueError(f"evolved.sigma0: must be > 0, got {ev['sigma0']}")
-        if not ev["x0_low"] < ev["x0_high"]:
-            raise ValueError("evolved.x0_low: must be < x0_high")
-        if not ev["hidden"] or min(ev["hidden"]) < 1:
-            raise ValueError(f"evolved.hidden: need positive layer sizes, got {ev['hidden']}")
-        if method != "hebbian":
-            for name in _HEBBIAN_ONLY:
-                del ev[name]
-        return {**top, "evolved": ev}
-    fields = {**_rl_fields(), **_TRAINER}
-    rl = _table(config.get(method, {}), fields, f"{method}.")
-    _positive(rl, ("checkpoint_every_steps",), f"{method}.")
     try:
-        _marl_config(method, rl)
-    except ValueError as exc:  # "MARLConfig: invalid value for 'tau': 2.0"
-        found = re.search(r"invalid value for '(\w+)': (.*)", str(exc))
-        name, value = found.groups() if found else ("", str(exc))
-        raise ValueError(f"{method}.{name}: invalid value {value}") from None
-    return {**top, method: rl}
+        return _canonical(config)
+    except Problem as p:
+        raise ValueError(f"{format_key(p.key)}: {p.message}") from None
 
 
 def _marl_config(method: str, table: dict):
     from hebbx.marl.config import MARLConfig
 
-    kw = {k: v for k, v in table.items() if k not in _TRAINER}
+    kw = {k: v for k, v in table.items() if k not in _fields(TrainerSettings)}
     for key in ("actor_hidden", "critic_hidden"):
         kw[key] = tuple(kw[key])
     return MARLConfig(algorithm=method, **kw)
 
 
-def _validate(config: dict) -> dict:
-    """validate_config for the spec layer: its ``key: problem`` at that key."""
-    try:
-        return validate_config(config)
-    except ValueError as exc:
-        head, sep, rest = str(exc).partition(": ")
-        key = tuple(head.split(".")) if sep and head else ()
-        raise Problem(key, rest if sep else str(exc)) from None
-
-
-SCHEMA = ConfigSchema(_validate, cost=lambda c: float(c["budget_steps"]), cost_unit="env steps")
+SCHEMA = ConfigSchema(_canonical, cost=lambda c: float(c["budget_steps"]), cost_unit="env steps")
 
 
 # ----------------------------------------------------------------------------- task
@@ -339,7 +345,7 @@ def _run_evolved(cfg: dict, seed: np.random.SeedSequence, ctx: JobContext):
         spec = env_spec(probe)
     finally:
         probe.close()
-    options = {k: ev[k] for k in _HEBBIAN_ONLY if k in ev}
+    options = {k: ev[k] for k in HEBBIAN_ONLY if k in ev}
     controller = controller_for(method, spec, tuple(ev["hidden"]), **options)
     budget, per_gen_min = cfg["budget_steps"], ev["population"] * ev["episodes"]
     cma = CMAConfig(

@@ -9,6 +9,7 @@ import numpy as np
 import pyarrow as pa
 from pydantic import Field, ValidationError
 
+from hebbx.budget import REPETITIONS, SWARM_SIZE
 from hebbx.spec.errors import Problem, from_pydantic
 from hebbx.spec.models import Strict
 from hebbx.spec.schemas import nested
@@ -29,8 +30,8 @@ class RetestConfig(Strict):
     controller: dict[str, Any]
     genome: list[float] | None = None
     world: dict[str, Any] = {"arena": "circular"}
-    swarm_size: int = Field(20, ge=1)
-    repetitions: int = Field(60, ge=1)
+    swarm_size: int = Field(SWARM_SIZE, ge=1)
+    repetitions: int = Field(REPETITIONS, ge=1)
 
 
 def validate_retest(config: dict) -> dict:
@@ -78,9 +79,9 @@ def retest_task(config: dict, seed: np.random.SeedSequence, ctx: JobContext) -> 
     controller = controller_from(config["controller"])
     world = world_from(config.get("world", {}))
     genome = np.asarray(config["genome"], dtype=np.float64)
-    reps = int(config.get("repetitions", 60))
+    reps = int(config.get("repetitions", REPETITIONS))
     fit = trial_fitness(
-        controller, genome[None, :], world, seed, int(config.get("swarm_size", 20)), reps
+        controller, genome[None, :], world, seed, int(config.get("swarm_size", SWARM_SIZE)), reps
     )[0]
     ctx.report({"repetitions": reps})
     return {"trials": pa.table({"rep": np.arange(reps), "fitness": fit}, schema=TRIAL_SCHEMA)}

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from hebbx.budget import REPEATS, SWARM_SIZE
 from hebbx.control.registry import Controller, make_controller
 from hebbx.seeding import as_seed_sequence, children
 from hebbx.sim.config import WorldConfig, preset
@@ -18,8 +19,8 @@ def trial_fitness(
     genomes: np.ndarray,
     cfg: WorldConfig,
     seed,
-    swarm_size: int = 20,
-    repeats: int = 3,
+    swarm_size: int = SWARM_SIZE,
+    repeats: int = REPEATS,
 ) -> np.ndarray:
     """Fitness (pop, repeats): every genome x repeat is one world with a fresh random start
     (spawn, initial weights, sensor noise), all simulated in one vectorised batch."""
@@ -39,8 +40,8 @@ def evaluate(
     genomes: np.ndarray,
     cfg: WorldConfig,
     seed,
-    swarm_size: int = 20,
-    repeats: int = 3,
+    swarm_size: int = SWARM_SIZE,
+    repeats: int = REPEATS,
 ) -> np.ndarray:
     """F = median over `repeats` trials of each genome (METHOD section 4)."""
     return np.median(trial_fitness(controller, genomes, cfg, seed, swarm_size, repeats), axis=1)
@@ -51,7 +52,7 @@ def record_trial(
     genome: np.ndarray,
     cfg: WorldConfig,
     seed,
-    swarm_size: int = 20,
+    swarm_size: int = SWARM_SIZE,
     every: int = 1,
     weights: bool = False,
 ):

@@ -1,22 +1,76 @@
 """The config checks the swarm tasks (evolve, retest) share: a controller table, a world
 table, the shorthands (``controller = "hebbian"``, ``world = "linear"``) and the trial
-length behind their cost. Each raises hebbx.spec.Problem at the key it is about."""
+length behind their cost. Each raises hebbx.spec.Problem at the key it is about.
+
+Types are checked by pydantic against the config types themselves: a world table against
+WorldConfig, a controller table against the options its kind's factory takes (the
+Controller fields and the factories' own parameters, with their annotations); then the
+dataclasses' own checks (__post_init__) name the key."""
 
 from __future__ import annotations
 
 import dataclasses
-import re
+import inspect
+import typing
+from functools import cache
 from typing import Any
+
+from pydantic import TypeAdapter, with_config
+from typing_extensions import TypedDict
 
 from hebbx import switching
 from hebbx.control import KINDS, make_controller
 from hebbx.control.registry import Controller
-from hebbx.sim import ARENAS, WorldConfig, preset
-from hebbx.sim.config import WORLD_PRESETS
-from hebbx.spec.errors import Problem, short
+from hebbx.sim import ARENAS, WorldConfig
+from hebbx.sim.config import ARENA_PRESETS, WORLD_PRESETS
+from hebbx.spec.errors import Problem, field_problem, short
 from hebbx.spec.references import parse_reference
-from hebbx.spec.schemas import message_key, typed_options
+from hebbx.spec.schemas import plain, validated
 from hebbx.tasks.swarm import world_from, world_problem
+
+WORLD_FIELDS = tuple(f.name for f in dataclasses.fields(WorldConfig))
+CONTROLLER_FIELDS = tuple(f.name for f in dataclasses.fields(Controller) if f.name != "kind")
+_FACTORIES = (*KINDS.values(), make_controller)
+
+
+@cache
+def _world_adapter() -> TypeAdapter:
+    return TypeAdapter(WorldConfig)
+
+
+def _factory_options(factory) -> dict[str, Any]:
+    """A factory's named options with their annotations (``**opts`` go to Controller)."""
+    hints = typing.get_type_hints(factory)
+    return {
+        name: hints[name]
+        for name, param in inspect.signature(factory).parameters.items()
+        if param.kind is param.POSITIONAL_OR_KEYWORD and name != "kind" and name in hints
+    }
+
+
+@cache
+def _controller_options_adapter() -> TypeAdapter:
+    """Every option any controller kind takes, typed as its dataclass field or factory
+    parameter says; which kind takes which is options_of's."""
+    types = {
+        name: hint
+        for name, hint in typing.get_type_hints(Controller).items()
+        if name in CONTROLLER_FIELDS
+    }
+    for factory in _FACTORIES:
+        types.update(_factory_options(factory))
+    options = TypedDict("ControllerOptions", types, total=False)
+    return TypeAdapter(with_config({"extra": "forbid", "allow_inf_nan": False})(options))
+
+
+def options_of(kind: str) -> set[str]:
+    """The option names ``make_controller(kind, ...)`` takes."""
+    factory = KINDS[kind]
+    names = {*_factory_options(factory), *_factory_options(make_controller)}
+    takes_fields = any(
+        p.kind is p.VAR_KEYWORD for p in inspect.signature(factory).parameters.values()
+    )
+    return names | set(CONTROLLER_FIELDS) if takes_fields else names
 
 
 def check_controller(value: Any, allow_ref: bool) -> dict:
@@ -52,17 +106,17 @@ def check_controller(value: Any, allow_ref: bool) -> dict:
         raise Problem(
             ("kind",), f"unknown controller kind {short(kind)} (known: {', '.join(sorted(KINDS))})"
         )
-    fields = {f.name: str(f.type) for f in dataclasses.fields(Controller) if f.name != "kind"}
-    options = typed_options({k: v for k, v in value.items() if k != "kind"}, fields)
+    options = {k: v for k, v in value.items() if k != "kind"}
+    for name in options:
+        if name not in options_of(kind):
+            raise Problem((name,), f"unknown option for controller kind {kind!r}")
+    options = plain(validated(_controller_options_adapter(), options))
     try:
         make_controller(kind, **options)
-    except TypeError as exc:
-        bad = re.search(r"unexpected keyword argument '(\w+)'", str(exc))
-        if bad:
-            raise Problem((bad.group(1),), f"unknown option for controller kind {kind!r}") from None
+    except TypeError as exc:  # an option the kind sets itself (e.g. a reservoir's sizes)
         raise Problem((), f"{kind}: {exc}") from None
     except ValueError as exc:
-        key, msg = message_key(str(exc), list(fields) + ["depth", "width", "hidden", "preset"])
+        key, msg = field_problem(str(exc), options_of(kind))
         raise Problem(key, msg) from None
     return {"kind": kind, **options}
 
@@ -87,21 +141,17 @@ def check_world(value: Any) -> dict:
         raise Problem(
             ("preset",), f"unknown preset {short(world_preset)} (known: {', '.join(WORLD_PRESETS)})"
         )
-    fields = {f.name: str(f.type) for f in dataclasses.fields(WorldConfig)}
     overrides = {k: v for k, v in value.items() if k not in ("arena", "preset")}
     for name in overrides:
-        if name not in fields:
+        if name not in WORLD_FIELDS:
             raise Problem((name,), "not a WorldConfig field (see hebbx.sim.WorldConfig)")
-    overrides = typed_options(overrides, fields)
-    try:
-        world = preset(arena, world_preset, **overrides)
-    except (TypeError, ValueError) as exc:
-        key, msg = message_key(str(exc).split("; ")[0], list(fields))
-        raise Problem(key, msg) from None
+    # the arena under its preset, then the overrides: hebbx.sim.preset's order
+    table = {**WORLD_PRESETS[world_preset], **ARENA_PRESETS[arena], **overrides}
+    world = validated(_world_adapter(), table, WORLD_FIELDS)
     if (problem := world_problem(world)) is not None:
         raise Problem(("trial_s",), problem)
     named = {"arena": arena} if "preset" not in value else {"arena": arena, "preset": world_preset}
-    return {**named, **overrides}
+    return {**named, **plain({name: getattr(world, name) for name in overrides})}
 
 
 def n_steps(world: dict) -> int:
