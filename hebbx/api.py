@@ -7,6 +7,7 @@
     fitness = hebbx.retest(controller, genome, hebbx.preset("linear"), swarm_size=50)
     for table in hebbx.analyse(store, "scalability", profile="ci"):
         print(table.to_markdown())
+    run = hebbx.evolve("hebbian", generations=5, population=6, store=store)  # `hebbx evolve`
 
 The CLI commands are these calls plus argument checks and printing. Stores may be given as
 a `Store` or as its directory.
@@ -19,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hebbx.budget import REPETITIONS, SWARM_SIZE
+from hebbx.budget import GENERATIONS, POPULATION, REPEATS, REPETITIONS, SWARM_SIZE
 from hebbx.control import Controller
 from hebbx.experiment_tables import ExperimentTable, analyses_of, table_of
 from hebbx.experiments import PlanStatus, load_specs, plan_status, run_specs
@@ -101,6 +102,44 @@ def best(
 
     genome, spec = stored_genome(_store(store), reference, profile)
     return controller_from(spec), genome
+
+
+def evolve(
+    controller: str | dict = "hebbian",
+    generations: int = GENERATIONS,
+    population: int = POPULATION,
+    swarm_size: int = SWARM_SIZE,
+    repeats: int = REPEATS,
+    arena: str = "circular",
+    trial_s: float = 600.0,
+    seed: int = 0,
+    store: str | Path | Store = "results",
+    progress: bool = False,
+):
+    """One CMA-ES run of a controller on the swarm task, as `hebbx evolve` runs it: a
+    one-job spec through the runner into the store ``store``/adhoc (experiment "evolve", the
+    run's name ``<kind>-<arena>-s<seed>`` as profile), checkpointed every generation; a
+    second call resumes it, or returns the stored run. ``controller``: a kind name or a
+    controller table ({"kind": "mlp", "depth": 3, "width": 36}). -> hebbx.adhoc.AdhocResult
+    (``.path``: its generations.parquet, ``.best``, ``.already``: stored before the call,
+    ``.interrupted``). Raises hebbx.spec.SpecError before writing anything for a bad
+    controller or world."""
+    from hebbx.adhoc import run_adhoc_evolve
+    from hebbx.progress import make_progress
+
+    table = {"kind": controller} if isinstance(controller, str) else dict(controller)
+    return run_adhoc_evolve(
+        table,
+        generations,
+        population,
+        swarm_size,
+        repeats,
+        arena,
+        trial_s,
+        seed,
+        _store(store).root,
+        make_progress(not progress),
+    )
 
 
 def preset(arena: str = "circular", preset: str = "paper-text", **overrides) -> WorldConfig:

@@ -13,7 +13,9 @@ import hashlib
 import math
 import os
 import pickle
+import sys
 import time
+import types
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -221,3 +223,17 @@ def records_columns(records: list[Generation]) -> dict[str, list]:
         for key, value in asdict(rec).items():
             cols.setdefault(key, []).append(value)
     return cols
+
+
+class _CallableModule(types.ModuleType):
+    """`hebbx.evolve(...)` is the public API's evolve (hebbx.api.evolve); this module takes
+    the package attribute of that name as soon as anything imports it, so it answers the
+    call. Its own names (run_cmaes, CMAConfig, ...) stay attributes as before."""
+
+    def __call__(self, *args, **kwargs):
+        from hebbx.api import evolve
+
+        return evolve(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule

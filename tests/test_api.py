@@ -145,3 +145,50 @@ def test_import_hebbx_is_cheap_and_the_api_never_loads_the_cli():
         "assert 'hebbx.cli' not in sys.modules, sorted(sys.modules)"
     )
     subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).parent)
+
+
+EVOLVE_ARGS = dict(generations=2, population=4, swarm_size=3, repeats=1, trial_s=2.0, seed=5)
+
+
+def _without_wall_time(path: Path):
+    return pq.read_table(path).drop_columns(["wall_s"])
+
+
+def test_evolve_stores_a_run_and_a_second_call_returns_the_stored_one(tmp_path):
+    first = hebbx.evolve("hebbian", store=tmp_path, **EVOLVE_ARGS)
+    assert (
+        first.path == tmp_path / "adhoc" / "evolve" / "hebbian-circular-s5" / "generations.parquet"
+    )
+    assert not first.already and not first.interrupted
+    table = pq.read_table(first.path)
+    assert table.column("generation").to_pylist() == [0, 1]
+    assert first.best == table.column("best_so_far").to_pylist()[-1]
+    written = first.path.stat().st_mtime_ns
+    # the first call imported the CMA-ES module hebbx.evolve: the name still calls the API
+    again = hebbx.evolve("hebbian", store=hebbx.Store(tmp_path), **EVOLVE_ARGS)
+    assert again.already and again.best == first.best
+    assert again.path.stat().st_mtime_ns == written  # returned, not rerun
+    assert hebbx.evolve.CMAConfig().population == 30  # and it is still the module
+
+
+def test_evolve_gives_the_numbers_of_the_cli_for_the_same_arguments(tmp_path):
+    from typer.testing import CliRunner
+
+    from hebbx.cli import app
+
+    api = hebbx.evolve(
+        {"kind": "mlp", "depth": 1, "width": 3}, store=tmp_path / "api", **EVOLVE_ARGS
+    )
+    options = [f"--{name.replace('_', '-')}={value}" for name, value in EVOLVE_ARGS.items()]
+    cli = tmp_path / "cli"
+    args = ["evolve", "--controller", "mlp", "--depth", "1", "--width", "3", *options]
+    result = CliRunner().invoke(app, [*args, "--out", str(cli)])
+    assert result.exit_code == 0, result.output
+    stored = cli / "adhoc" / "evolve" / "mlp-circular-s5" / "generations.parquet"
+    assert _without_wall_time(stored).equals(_without_wall_time(api.path))
+
+
+def test_evolve_with_a_bad_controller_raises_a_spec_error_and_writes_nothing(tmp_path):
+    with pytest.raises(hebbx.SpecError, match=r"settings.controller.kind: unknown controller kind"):
+        hebbx.evolve("hebian", store=tmp_path / "results", **EVOLVE_ARGS)
+    assert not (tmp_path / "results").exists()

@@ -40,8 +40,7 @@ def evolve(
     genome) to RESULTS/adhoc/evolve/<controller>-<arena>-s<seed>/generations.parquet;
     resumes from its checkpoint if interrupted.
     """
-    from hebbx.adhoc import run_adhoc_evolve
-    from hebbx.progress import make_progress
+    from hebbx.api import evolve as evolve_run
 
     checks.seed(seed)
     checks.swarm_size(swarm_size)
@@ -55,17 +54,17 @@ def evolve(
         controller_from({"kind": controller, **options})
         world_from({"arena": arena, "trial_s": trial_s})
         started = time.perf_counter()
-        result = run_adhoc_evolve(
+        result = evolve_run(
             {"kind": controller, **options},
-            generations,
-            population,
-            swarm_size,
-            repeats,
-            arena,
-            trial_s,
-            seed,
-            out,
-            make_progress(),
+            generations=generations,
+            population=population,
+            swarm_size=swarm_size,
+            repeats=repeats,
+            arena=arena,
+            trial_s=trial_s,
+            seed=seed,
+            store=out,
+            progress=True,
         )
     except ValueError as exc:
         checks.fail(f"error: {exc}")
