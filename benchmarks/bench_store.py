@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-TESTS = ROOT / "tests"
+
 HEBBX = Path(sys.executable).parent / "hebbx"
 
 SPEC = """
@@ -34,7 +34,7 @@ SPEC = """
 name = "normals"
 kind = "normal"
 seed = 9
-plugins = ["fake_tasks"]
+plugins = ["tests.fake_tasks"]
 
 [settings]
 n = 25
@@ -60,7 +60,7 @@ SOURCE: list[str] = []  # --source: run another checkout's hebbx (e.g. main) ins
 
 
 def env() -> dict[str, str]:
-    path = os.pathsep.join([*SOURCE, str(TESTS), os.environ.get("PYTHONPATH", "")])
+    path = os.pathsep.join([*SOURCE, str(ROOT), os.environ.get("PYTHONPATH", "")])
     return {**os.environ, "PYTHONPATH": path, "COLUMNS": "120"}
 
 
@@ -68,11 +68,11 @@ def build(root: Path, n_jobs: int, compact_every: int = 0) -> tuple[Path, dict]:
     """Write the spec and a complete store of about n_jobs jobs; returns (spec, figures).
     With ``compact_every``, compact every that many jobs and at the end (what
     `hebbx run --compact-every` does), so the per-job files never pile up."""
-    sys.path.insert(0, str(TESTS))
-    import fake_tasks  # noqa: F401  (registers "normal")
+    sys.path.insert(0, str(ROOT))  # tests.fake_tasks
     import numpy as np
 
     import hebbx.atomic
+    import tests.fake_tasks  # noqa: F401  (registers "normal")
     from hebbx.runner import provenance
     from hebbx.spec import build_plan, load_spec
     from hebbx.store import Store

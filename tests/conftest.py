@@ -1,8 +1,4 @@
 import sys
-from pathlib import Path
-
-# tests/sim/reference.py and friends are imported as plain modules
-sys.path.insert(0, str(Path(__file__).parent / "sim"))
 
 import pytest
 
@@ -28,3 +24,12 @@ run = 2
 @pytest.fixture(scope="session")
 def tiny_evolution_spec() -> str:
     return TINY_EVOLUTION
+
+
+def pytest_runtest_setup(item):
+    """The MARL tests (tests/marl, tests/tasks/test_marl_task.py) run torch on one thread:
+    fast on small nets, and bit-reproducible across processes. Their modules import torch
+    (or skip) at collection, so it is loaded by now exactly when a test needs it."""
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(1)

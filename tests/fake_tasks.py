@@ -1,4 +1,4 @@
-"""Small tasks for the runner tests, registered on import (spec: plugins = ["fake_tasks"]).
+"""Small tasks for the runner tests, registered on import (spec: plugins = ["tests.fake_tasks"]).
 
 ``fake``: `steps` slow steps, each drawing `rows` numbers from the job's seed; checkpoints
 after every step (the random generator's state included) and resumes from the checkpoint,

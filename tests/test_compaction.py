@@ -28,7 +28,7 @@ NORMALS = """
 name = "normals"
 kind = "normal"
 seed = 9
-plugins = ["fake_tasks"]
+plugins = ["tests.fake_tasks"]
 
 [settings]
 n = 5
@@ -48,7 +48,7 @@ method = "method"
 condition = "condition"
 reference = "B"
 """
-TESTS = Path(__file__).parent
+REPO = Path(__file__).resolve().parents[1]  # on PYTHONPATH: tests.fake_tasks importable
 
 
 def stored(tmp_path: Path, compact_every: int = 0):
@@ -172,7 +172,7 @@ def test_a_compaction_killed_at_any_step_leaves_every_job_readable_exactly_once(
 ):
     _spec, plan, store = stored(tmp_path)
     before = snapshot(store)
-    env = {**os.environ, "PYTHONPATH": f"{TESTS}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    env = {**os.environ, "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
     proc = subprocess.run(
         [sys.executable, "-c", KILL.format(what=what, nth=nth), str(store.root)],
         env=env,

@@ -21,7 +21,12 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from test_runner import (
+
+from hebbx.evolve import CHECKPOINT_NAME, CMAConfig, run_cmaes
+from hebbx.runner import RunOptions, run_plan
+from hebbx.spec import build_plan, load_spec
+from hebbx.store import Store
+from tests.test_runner import (
     HEBBX,
     assert_stored_exactly_once,
     env_for,
@@ -34,11 +39,6 @@ from test_runner import (
     stored_values,
     wait_for,
 )
-
-from hebbx.evolve import CHECKPOINT_NAME, CMAConfig, run_cmaes
-from hebbx.runner import RunOptions, run_plan
-from hebbx.spec import build_plan, load_spec
-from hebbx.store import Store
 
 
 def with_experiment_keys(spec: Path, text: str) -> Path:

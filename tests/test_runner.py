@@ -27,7 +27,7 @@ from hebbx.runner import RunOptions, run_plan
 from hebbx.spec import build_plan, load_spec
 from hebbx.store import Store
 
-TESTS = Path(__file__).parent
+REPO = Path(__file__).resolve().parents[1]  # on PYTHONPATH: tests.fake_tasks importable
 HEBBX = Path(sys.executable).parent / "hebbx"
 
 
@@ -48,7 +48,7 @@ def fake_spec(
 name = "{name}"
 kind = "fake"
 seed = 2024
-plugins = ["fake_tasks"]
+plugins = ["tests.fake_tasks"]
 
 [settings]
 steps = {steps}
@@ -103,7 +103,7 @@ def assert_stored_exactly_once(store: Store, plan) -> None:
 def env_for(log: Path) -> dict[str, str]:
     return {
         **os.environ,
-        "PYTHONPATH": f"{TESTS}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
+        "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
         "HEBBX_FAKE_LOG": str(log),
     }
 
@@ -132,7 +132,7 @@ def test_same_records_with_1_and_2_workers_inline_and_on_dask(tmp_path, monkeypa
     from distributed import LocalCluster
 
     # dask workers import the test plugin from tests/ like any installed module
-    monkeypatch.setenv("PYTHONPATH", f"{TESTS}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
+    monkeypatch.setenv("PYTHONPATH", f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
     with LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
     ) as cluster:
@@ -505,7 +505,7 @@ NORMAL = """
 name = "normals"
 kind = "normal"
 seed = 9
-plugins = ["fake_tasks"]
+plugins = ["tests.fake_tasks"]
 
 [settings]
 n = 25

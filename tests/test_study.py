@@ -17,7 +17,7 @@ SPEC = """
 name = "study"
 kind = "normal"
 seed = 5
-plugins = ["fake_tasks"]
+plugins = ["tests.fake_tasks"]
 
 [settings]
 n = 8
@@ -49,8 +49,7 @@ sight = ["sighted", "blind"]
 AXES = ("method", "condition", "sight")
 
 
-def test_per_run_ratio_and_blind_gain_follow_the_definition(tmp_path: Path, monkeypatch):
-    monkeypatch.syspath_prepend(str(Path(__file__).parent))
+def test_per_run_ratio_and_blind_gain_follow_the_definition(tmp_path: Path):
     spec = tmp_path / "study.toml"
     spec.write_text(SPEC)
     results = tmp_path / "results"

@@ -243,7 +243,7 @@ RUNS_SPEC = """
 name = "arms"
 kind = "normal"
 seed = 4
-plugins = ["fake_tasks"]
+plugins = ["tests.fake_tasks"]
 
 [settings]
 n = 6
@@ -278,7 +278,7 @@ POOL_ONE = """
 name = "one"
 kind = "normal"
 seed = 5
-plugins = ["fake_tasks"]
+plugins = ["tests.fake_tasks"]
 
 [settings]
 n = 20
@@ -295,7 +295,7 @@ POOL_TWO = """
 name = "two"
 kind = "normal"
 seed = 6
-plugins = ["fake_tasks"]
+plugins = ["tests.fake_tasks"]
 
 [settings]
 n = 20

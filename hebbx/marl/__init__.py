@@ -9,5 +9,4 @@ Modules (import them directly; this package imports nothing heavy on its own):
 - ``common``: networks, replay buffer, exploration noise (re-exports ``MARLConfig``).
 - ``maddpg`` / ``matd3``: the two learners (Lowe et al. 2017; Ackermann et al. 2019).
 - ``train``: ``train(...)``, evaluation on the same metric as ``run_episode``, checkpoints.
-- ``toy``: a tiny two-agent cooperative continuous task for tests.
 """

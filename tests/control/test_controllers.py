@@ -4,10 +4,10 @@ import math
 
 import numpy as np
 import pytest
-from reference import forward, hebbian_layer_update
 
 from hebbx.control import batch_forward_update, make_controller
 from hebbx.sim import Recording, WorldConfig, reset, rollout
+from tests.sim.reference import forward, hebbian_layer_update
 
 
 @pytest.mark.parametrize(

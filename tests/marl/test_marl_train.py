@@ -16,8 +16,8 @@ torch = pytest.importorskip("torch")
 
 from hebbx.marl.common import MARLConfig  # noqa: E402
 from hebbx.marl.envs import run_episode  # noqa: E402
-from hebbx.marl.toy import CooperativeTarget  # noqa: E402
 from hebbx.marl.train import RECORD_COLUMNS, make_learner, train  # noqa: E402
+from tests.marl.toy import CooperativeTarget  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 TOY_LENGTH = 10
@@ -137,7 +137,7 @@ KILLED_RUN = textwrap.dedent(
     import numpy as np, torch
     torch.set_num_threads(1)
     from hebbx.marl.common import MARLConfig
-    from hebbx.marl.toy import CooperativeTarget
+    from tests.marl.toy import CooperativeTarget
     from hebbx.marl.train import train
 
     cfg = MARLConfig(**eval(sys.argv[2]))

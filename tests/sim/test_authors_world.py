@@ -5,11 +5,11 @@ import math
 
 import numpy as np
 import pytest
-from helpers import QUIET, first_inputs
 
 from hebbx.control import make_controller
 from hebbx.sim import WorldConfig, preset, spawn
 from hebbx.sim.maps import light
+from tests.sim.helpers import QUIET, first_inputs
 
 
 def bimodal_formula(x, y, s=7.52):

@@ -4,12 +4,12 @@ import math
 
 import numpy as np
 import pytest
-from helpers import QUIET, first_inputs, parked_controller
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
-from reference import circular_light, sensors, wrap
 
 from hebbx.sim import WorldConfig
+from tests.sim.helpers import QUIET, first_inputs, parked_controller
+from tests.sim.reference import circular_light, sensors, wrap
 
 CTRL = parked_controller()
 EDGES_DEG = (-135.0, -45.0, 45.0, 135.0, 180.0, -180.0)

@@ -4,11 +4,11 @@ import math
 
 import numpy as np
 import pytest
-from helpers import QUIET, parked_controller, state_at
 
 from hebbx.control import make_controller
 from hebbx.sim import Recording, WorldConfig, preset, reset, rollout, spawn
 from hebbx.sim.maps import light
+from tests.sim.helpers import QUIET, parked_controller, state_at
 
 PARKED = QUIET.replace(v_bias=0.0)
 

@@ -369,8 +369,8 @@ def test_a_variant_sets_several_paths_and_labels_its_jobs(tmp_path):
     assert all(j.config == code for j in other.jobs)
 
 
-EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
-PUBLISHED = Path(__file__).resolve().parent.parent / "results" / "published"
+EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
+PUBLISHED = Path(__file__).resolve().parents[2] / "results" / "published"
 
 
 @pytest.mark.parametrize("path", sorted(EXPERIMENTS.glob("*.toml")), ids=lambda p: p.stem)

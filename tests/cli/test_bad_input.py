@@ -6,11 +6,11 @@ import json
 from pathlib import Path
 
 import pytest
-from test_store import _filled
 from typer.testing import CliRunner
 
 from hebbx.cli import app
 from hebbx.tasks.swarm import controller_from
+from tests.test_store import _filled
 
 runner = CliRunner()
 GENOME = controller_from({"kind": "hebbian"}).genome_size
