@@ -164,11 +164,10 @@ def test_evolve_stores_a_run_and_a_second_call_returns_the_stored_one(tmp_path):
     assert table.column("generation").to_pylist() == [0, 1]
     assert first.best == table.column("best_so_far").to_pylist()[-1]
     written = first.path.stat().st_mtime_ns
-    # the first call imported the CMA-ES module hebbx.evolve: the name still calls the API
+    # the first call imported the CMA-ES module (hebbx.cmaes): the name still calls the API
     again = hebbx.evolve("hebbian", store=hebbx.Store(tmp_path), **EVOLVE_ARGS)
     assert again.already and again.best == first.best
     assert again.path.stat().st_mtime_ns == written  # returned, not rerun
-    assert hebbx.evolve.CMAConfig().population == 30  # and it is still the module
 
 
 def test_evolve_gives_the_numbers_of_the_cli_for_the_same_arguments(tmp_path):

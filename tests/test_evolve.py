@@ -3,8 +3,8 @@
 import numba
 import numpy as np
 
+from hebbx.cmaes import CMAConfig, run_cmaes
 from hebbx.control import make_controller
-from hebbx.evolve import CMAConfig, run_cmaes
 from hebbx.sim import WorldConfig, reset, rollout, step
 from hebbx.tasks import JobContext
 from hebbx.tasks.evolve_task import evolve_task
@@ -169,3 +169,42 @@ def test_reservoir_evolution_keeps_its_random_hidden_weights_and_stores_them(tmp
     assert not np.allclose(
         np.array(other.column("best_genome")[0].as_py())[fixed], genomes[0, fixed]
     )  # another run, another reservoir
+
+
+def test_a_checkpoint_written_when_the_module_was_hebbx_evolve_resumes(tmp_path, monkeypatch):
+    """Checkpoints from before the rename name their classes `hebbx.evolve.*` (the published
+    store's in-flight runs): they resume to the uninterrupted numbers."""
+    import pickletools
+    import sys
+
+    import hebbx.cmaes as cmaes
+
+    cfg = CMAConfig(population=8, generations=8)
+    seed = np.random.SeedSequence(4)
+    straight = run_cmaes(_toy, 10, (-5, 5), cfg, seed)
+    # write the checkpoint as the old module did: its classes live at hebbx.evolve
+    with monkeypatch.context() as old:
+        old.setitem(sys.modules, "hebbx.evolve", cmaes)
+        for value in vars(cmaes).values():
+            if isinstance(value, type) and value.__module__ == "hebbx.cmaes":
+                old.setattr(value, "__module__", "hebbx.evolve")
+        run_cmaes(_toy, 10, (-5, 5), cfg, seed, tmp_path, stop_after=3)
+    blob = (tmp_path / cmaes.CHECKPOINT_NAME).read_bytes()[40:]
+    names = {arg for _op, arg, _pos in pickletools.genops(blob) if isinstance(arg, str)}
+    assert "hebbx.evolve" in names and "hebbx.cmaes" not in names
+    assert "hebbx.evolve" not in sys.modules
+    resumed = run_cmaes(_toy, 10, (-5, 5), cfg, seed, tmp_path)
+    assert [(g.best, g.best_genome) for g in resumed] == [(g.best, g.best_genome) for g in straight]
+
+
+def test_the_published_stores_checkpoints_load():
+    """The in-flight evolutions in results/published (written by whichever hebbx ran them)
+    load, so a fresh clone resumes them."""
+    from pathlib import Path
+
+    import hebbx.cmaes as cmaes
+
+    published = Path(__file__).parents[1] / "results" / "published"
+    for path in sorted(published.glob("*/*/checkpoints/*/" + cmaes.CHECKPOINT_NAME)):
+        saved = cmaes.load_checkpoint(path)
+        assert saved["records"], path

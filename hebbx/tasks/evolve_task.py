@@ -9,7 +9,7 @@ import pyarrow as pa
 from pydantic import Field, ValidationError
 
 from hebbx.budget import GENERATIONS, POPULATION, REPEATS, SWARM_SIZE
-from hebbx.evolve import CMAConfig, run_cmaes
+from hebbx.cmaes import CMAConfig, run_cmaes
 from hebbx.seeding import child
 from hebbx.spec.errors import from_pydantic
 from hebbx.spec.models import Strict

@@ -70,7 +70,7 @@ from pydantic import TypeAdapter
 
 from hebbx.atomic import atomic_write_text
 from hebbx.budget import POPULATION
-from hebbx.evolve import CMAConfig, Generation, run_cmaes
+from hebbx.cmaes import CMAConfig, Generation, run_cmaes
 from hebbx.seeding import child
 from hebbx.spec.errors import Problem, format_key
 from hebbx.spec.schemas import nested, plain, validated

@@ -10,12 +10,11 @@ exactly the numbers an uninterrupted one gives.
 from __future__ import annotations
 
 import hashlib
+import io
 import math
 import os
 import pickle
-import sys
 import time
-import types
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -108,7 +107,15 @@ def _save(path: Path, payload: dict) -> None:
     atomic_write(path, lambda fh: fh.write(blob))
 
 
-def _load(path: Path) -> dict:
+class _Unpickler(pickle.Unpickler):
+    """Checkpoints written before this module was renamed from hebbx.evolve (the name is
+    now the public API's function) name their classes there."""
+
+    def find_class(self, module: str, name: str):
+        return super().find_class("hebbx.cmaes" if module == "hebbx.evolve" else module, name)
+
+
+def load_checkpoint(path: Path) -> dict:
     """The saved state; raises on any damage. The digest catches bit flips that would
     still unpickle (to wrong numbers); a plain pickle from before the digest still loads."""
     blob = path.read_bytes()
@@ -118,7 +125,7 @@ def _load(path: Path) -> dict:
             raise ValueError("checksum mismatch")
     else:
         data = blob
-    saved = pickle.loads(data)
+    saved = _Unpickler(io.BytesIO(data)).load()
     if (
         not isinstance(saved, dict)
         or not isinstance(saved.get("records"), list)
@@ -158,7 +165,7 @@ def run_cmaes(
     saved = None
     if ckpt is not None and ckpt.exists():
         try:
-            saved = _load(ckpt)
+            saved = load_checkpoint(ckpt)
         except Exception as exc:  # any damage: unpickling can fail in many ways
             target = _set_aside(ckpt)
             (note or (lambda _text: None))(
@@ -223,17 +230,3 @@ def records_columns(records: list[Generation]) -> dict[str, list]:
         for key, value in asdict(rec).items():
             cols.setdefault(key, []).append(value)
     return cols
-
-
-class _CallableModule(types.ModuleType):
-    """`hebbx.evolve(...)` is the public API's evolve (hebbx.api.evolve); this module takes
-    the package attribute of that name as soon as anything imports it, so it answers the
-    call. Its own names (run_cmaes, CMAConfig, ...) stay attributes as before."""
-
-    def __call__(self, *args, **kwargs):
-        from hebbx.api import evolve
-
-        return evolve(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule
