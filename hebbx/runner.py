@@ -117,7 +117,9 @@ class DaskChannel:
     def put(self, message: dict) -> None:
         from distributed import get_worker
 
-        get_worker().log_event(self.topic, message)
+        worker = get_worker()
+        # the worker's address: a timed-out job's worker is restarted by it
+        worker.log_event(self.topic, dict(message, worker=worker.address))
 
 
 class _LocalChannel:
@@ -241,15 +243,41 @@ def execute_job(payload: JobPayload) -> JobOutcome:
 # ----------------------------------------------------------------------------- executors
 
 
+class JobTimedOut(BaseException):
+    """Raised inside an inline job (``--workers 0``) when its timeout passes. A
+    BaseException, so that a task's own ``except Exception`` does not swallow it."""
+
+
 class InlineExecutor(Executor):
-    """Runs each job at submit time in this process (``--workers 0``: pdb works)."""
+    """Runs each job at submit time in this process (``--workers 0``: pdb works).
+
+    ``timeout_s``: a job still running after it gets JobTimedOut raised inside it, by a
+    SIGALRM (ITIMER_REAL) handler; only possible in the main thread, and only between
+    Python bytecodes (a long call into compiled code ends first)."""
+
+    def __init__(self) -> None:
+        self.timeout_s: float | None = None
 
     def submit(self, fn, /, *args, **kwargs) -> Future:
         future: Future = Future()
         future.set_running_or_notify_cancel()
+        alarm = self.timeout_s is not None and threading.current_thread() is threading.main_thread()
+        if alarm:
+            timeout = self.timeout_s
+
+            def expire(signum, frame):
+                raise JobTimedOut(f"timed out after {timeout:g} s (timeout_s); stopped")
+
+            previous = signal.signal(signal.SIGALRM, expire)
+            signal.setitimer(signal.ITIMER_REAL, timeout)
         try:
-            future.set_result(fn(*args, **kwargs))
-        except Exception as exc:
+            try:
+                future.set_result(fn(*args, **kwargs))
+            finally:
+                if alarm:
+                    signal.setitimer(signal.ITIMER_REAL, 0)
+                    signal.signal(signal.SIGALRM, previous)
+        except (Exception, JobTimedOut) as exc:
             future.set_exception(exc)
         return future
 
@@ -370,6 +398,16 @@ class _Pool:
     def exit_codes(self) -> dict[int, int | None]:
         """pid -> exit code of every worker of this pool (None: still running)."""
         return {pid: p.exitcode for pid, p in self._procs.items()}
+
+    def restart_worker(self, address: str) -> str | None:
+        """Restart one dask worker (through its nanny), ending the task running there; a
+        problem in words, or None."""
+        try:
+            status = self.client.restart_workers([address], timeout=60, raise_for_error=False)
+        except Exception as exc:  # noqa: BLE001 (any dask failure is only reported)
+            return f"{type(exc).__name__}: {exc}"
+        result = status.get(address) if isinstance(status, dict) else None
+        return None if result == "OK" else f"restart: {result}"
 
     def kill(self, pid: int) -> None:
         if pid in self._procs:
@@ -570,6 +608,7 @@ class _Run:
         self.base["backend"] = options.backend if options.workers != 0 else "inline"
         self.attempts: dict[str, int] = {}
         self.job_pid: dict[str, int] = {}  # job id -> the local worker process running it
+        self.job_worker: dict[str, str] = {}  # job id -> the dask worker running it
         self.restarts: list[float] = []  # when the process pool was last rebuilt
         self.names = {j.id: j.describe() for j in plan.jobs}
         self.since_compact = 0  # jobs stored since the last compaction
@@ -694,6 +733,8 @@ class _Run:
     def _loop(self, pool: _Pool, todo: deque[Job]) -> RunSummary:
         opts = self.options
         timeout = opts.timeout_s if opts.timeout_s is not None else self.plan.spec.timeout_s
+        if isinstance(pool.executor, InlineExecutor):
+            pool.executor.timeout_s = timeout
         in_flight: dict[Future, tuple[Job, JobLock]] = {}
         waiting: list[Job] = []  # locked by another runner
         noted: set[str] = set()
@@ -772,9 +813,13 @@ class _Run:
                     except BaseException as exc:  # a dask worker died, or the job was cancelled
                         if isinstance(exc, KeyboardInterrupt):
                             raise
-                        cause = timed_out.get(job.id) or (
-                            f"worker lost ({type(exc).__name__}: {exc}); killed by a signal "
-                            "or out of memory?"
+                        cause = (
+                            timed_out.get(job.id)
+                            or (str(exc) if isinstance(exc, JobTimedOut) else None)
+                            or (
+                                f"worker lost ({type(exc).__name__}: {exc}); killed by a signal "
+                                "or out of memory?"
+                            )
                         )
                         now = time.time()
                         outcome = JobOutcome(job.id, "failed", {}, cause, now, now, "", -1)
@@ -855,9 +900,19 @@ class _Run:
             if pool.local:
                 pool.kill(pid)  # the pool breaks; _blame then names the timeout as the cause
             else:
-                fut.cancel()  # dask: the job is dropped (a running task cannot be killed)
+                # dask cannot cancel a running task: drop it, then restart its worker (a
+                # nanny starts a fresh one), which ends the task
+                fut.cancel()
                 if not fut.done():
                     fut.set_exception(TimeoutError(timed_out[job.id]))  # type: ignore[union-attr]
+                address = self.job_worker.get(job.id)
+                problem = None if address is None else pool.restart_worker(address)
+                if address is None or problem is not None:
+                    self.progress.note(
+                        f"{job.describe()}: timed out; its dask worker "
+                        f"{address or '(unknown)'} could not be restarted "
+                        f"({problem or 'its start message never came'}): it may go on running"
+                    )
 
     def _blame(
         self,
@@ -964,7 +1019,9 @@ class _Run:
         for msg in pool.messages():
             job = msg.get("job")
             if msg.get("event") == "start":
-                if msg.get("host") == self.base["host"] and isinstance(msg.get("pid"), int):
+                if isinstance(msg.get("worker"), str):
+                    self.job_worker[job] = msg["worker"]
+                elif msg.get("host") == self.base["host"] and isinstance(msg.get("pid"), int):
                     self.job_pid[job] = msg["pid"]
                 self.progress.started(job)
             elif msg.get("event") == "note":

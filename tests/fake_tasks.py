@@ -78,7 +78,7 @@ def fake(config: dict, seed: np.random.SeedSequence, ctx: JobContext) -> dict[st
 
 
 def _die(how: str) -> None:
-    _log(f"die {how}")
+    _log(f"die {how} {os.getpid()}")  # the pid: tests check that a hung worker ends
     if how == "sigkill":
         os.kill(os.getpid(), signal.SIGKILL)
     elif how == "exit":

@@ -140,11 +140,11 @@ def test_sigterm_to_the_whole_process_group_stops_at_once_and_a_rerun_resumes(tm
 # ----------------------------------------------------------------------------- timeouts, locks
 
 
-@pytest.mark.parametrize("where", ["spec", "cli"])
-def test_a_job_over_its_timeout_is_stopped_and_recorded_failed(tmp_path, where):
+def hang_spec(tmp_path: Path) -> Path:
+    """Jobs a, b, c; b's worker hangs (for ever) after its first step."""
     marker = tmp_path / "hang-{tag}"
     Path(str(marker).format(tag="b")).touch()
-    spec = fake_spec(
+    return fake_spec(
         tmp_path,
         tags=["a", "b", "c"],
         runs=None,
@@ -152,6 +152,23 @@ def test_a_job_over_its_timeout_is_stopped_and_recorded_failed(tmp_path, where):
         sleep=0.05,
         extra=f'die_if_exists = "{marker}"\ndie = "hang"',
     )
+
+
+def hung_pids(log: Path) -> list[int]:
+    return [int(line.split()[2]) for line in log_lines(log) if line.startswith("die hang ")]
+
+
+def pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+@pytest.mark.parametrize("where", ["spec", "cli"])
+def test_a_job_over_its_timeout_is_stopped_and_recorded_failed(tmp_path, where):
+    spec = hang_spec(tmp_path)
     args = ["-j", "2"]
     if where == "spec":
         with_experiment_keys(spec, "timeout_s = 4")
@@ -162,6 +179,60 @@ def test_a_job_over_its_timeout_is_stopped_and_recorded_failed(tmp_path, where):
     assert code == 1, out + err
     assert "failed: fakeexp[default] tag=b: timed out after 4 s" in err, err
     assert status_by_tag(Store(tmp_path / "results"), plan) == {"a": "ok", "b": "failed", "c": "ok"}
+
+
+def test_a_job_over_its_timeout_in_the_runner_s_own_process_is_stopped(tmp_path):
+    # -j 0 runs the jobs inline, in the runner's process: nothing to kill, so the job is
+    # interrupted inside, and the runner goes on with the next job
+    spec = hang_spec(tmp_path)
+    plan = build_plan(load_spec(spec))
+    results, log = tmp_path / "results", tmp_path / "log"
+    code, out, err = finish(start_run(spec, results, log, "-j", "0", "--timeout", "3"))
+    assert code == 1, out + err
+    assert "failed: fakeexp[default] tag=b: timed out after 3 s" in err, err
+    assert "Traceback" not in err
+    assert status_by_tag(Store(results), plan) == {"a": "ok", "b": "failed", "c": "ok"}
+    assert hung_pids(log) and not any(map(pid_alive, hung_pids(log)))  # the runner has ended
+
+
+def test_a_timed_out_job_on_dask_does_not_keep_running_on_its_worker(tmp_path, monkeypatch):
+    from distributed import Client, LocalCluster
+
+    spec = hang_spec(tmp_path)
+    plan = build_plan(load_spec(spec))
+    results, log = tmp_path / "results", tmp_path / "log"
+    # an external cluster that outlives the run: its hung worker must end during the run
+    monkeypatch.setenv("PYTHONPATH", env_for(log)["PYTHONPATH"])
+    monkeypatch.setenv("HEBBX_FAKE_LOG", str(log))
+    with (
+        LocalCluster(
+            n_workers=2,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        run = start_run(
+            spec,
+            results,
+            log,
+            "--backend",
+            "dask",
+            "--scheduler",
+            cluster.scheduler_address,
+            "--timeout",
+            "4",
+        )
+        code, out, err = finish(run, timeout=120)
+        assert code == 1, out + err
+        assert "failed: fakeexp[default] tag=b: timed out after 4 s" in err, err
+        assert status_by_tag(Store(results), plan) == {"a": "ok", "b": "failed", "c": "ok"}
+        (pid,) = hung_pids(log)
+        wait_for(lambda: not pid_alive(pid), 30)
+        # the nanny started a fresh worker in its place
+        wait_for(lambda: len(client.scheduler_info()["workers"]) == 2, 30)
 
 
 def test_a_stopped_runner_s_locks_are_taken_over_by_another(tmp_path):
