@@ -8,6 +8,8 @@ call them from Python.
 
 from __future__ import annotations
 
+import collections
+import functools
 import json
 import tomllib
 from collections.abc import Iterator, Sequence
@@ -125,14 +127,13 @@ class PlanStatus:
     seconds_per_cost: float | None
     waiting: tuple[str, ...] = field(default=())  # why jobs wait, one line per reason
 
-    @property
+    @functools.cached_property
     def counts(self) -> dict[str, int]:
         out = {"stored": 0, "failed": 0, "pending": 0, "waiting": 0}
-        for j in self.jobs:
-            out[j.status] += 1
+        out.update(collections.Counter(j.status for j in self.jobs))
         return out
 
-    @property
+    @functools.cached_property
     def pending_cost(self) -> float:
         return sum(j.cost for j in self.jobs if j.status != "stored")
 
@@ -150,7 +151,8 @@ def plan_status(spec: Spec, profile: str, store: Store) -> PlanStatus:
     records = store.records(spec.name, profile)
     done = store.completed(spec.name, profile)
     jobs, waiting = [], {}
-    for job in the_plan.jobs:
+    done, records = set(done), set(records)
+    for job, cost in zip(the_plan.jobs, the_plan.costs(), strict=True):
         if not job.id:
             status = "waiting"
             waiting.setdefault(job.sources["unresolved"])
@@ -160,7 +162,10 @@ def plan_status(spec: Spec, profile: str, store: Store) -> PlanStatus:
             status = "failed"
         else:
             status = "pending"
-        jobs.append(JobStatus(job, status, the_plan.cost(job)))
+        # JobStatus(...) without the frozen dataclass's per-field setattr (100 000 jobs)
+        js = object.__new__(JobStatus)
+        js.__dict__.update(job=job, status=status, cost=cost)
+        jobs.append(js)
     return PlanStatus(the_plan, tuple(jobs), seconds_per_cost(store, spec.name), tuple(waiting))
 
 

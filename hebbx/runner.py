@@ -597,6 +597,21 @@ def _last_line(text: str | None) -> str:
     return lines[-1].strip() if lines else "unknown error"
 
 
+class _Names:
+    """job id -> job.describe(), worked out when asked (a no-op run of 100 000 jobs asks
+    for none)."""
+
+    def __init__(self, plan: Plan) -> None:
+        self.plan = plan
+        self._jobs: dict[str, Job] | None = None
+
+    def get(self, job_id: str, default: str) -> str:
+        if self._jobs is None:
+            self._jobs = {j.id: j for j in self.plan.jobs}
+        job = self._jobs.get(job_id)
+        return default if job is None else job.describe()
+
+
 class _Run:
     def __init__(
         self, plan: Plan, store: Store, options: RunOptions, progress: ProgressSink
@@ -610,7 +625,7 @@ class _Run:
         self.job_pid: dict[str, int] = {}  # job id -> the local worker process running it
         self.job_worker: dict[str, str] = {}  # job id -> the dask worker running it
         self.restarts: list[float] = []  # when the process pool was last rebuilt
-        self.names = {j.id: j.describe() for j in plan.jobs}
+        self.names = _Names(plan)
         self.since_compact = 0  # jobs stored since the last compaction
 
     def meta(self, job: Job, outcome: JobOutcome) -> dict[str, Any]:
@@ -708,7 +723,7 @@ class _Run:
         )
         try:
             self._writing(
-                lambda: self.store.write_plan(exp, prof, self.plan.manifest()),
+                lambda: self.store.write_plan(exp, prof, self.plan.manifest(), self.plan.digest()),
                 self.store.exp_dir(exp, prof),
             )
             self._refresh_index()  # first: the checks below then read one cache
@@ -986,11 +1001,11 @@ class _Run:
             raise
 
     def _write_plan_if_changed(self) -> None:
-        manifest = self.plan.manifest()
-        if self.store.plan_unchanged(self.exp, self.profile, manifest):
+        digest = self.plan.digest()  # the manifest is built only when it must be written
+        if self.store.plan_unchanged(self.exp, self.profile, self.plan.manifest, digest):
             return
         try:
-            self.store.write_plan(self.exp, self.profile, manifest)
+            self.store.write_plan(self.exp, self.profile, self.plan.manifest(), digest)
         except OSError as exc:  # e.g. a read-only store: every job is stored, nothing to do
             self.progress.note(f"warning: could not update plan.json: {exc.strerror}")
 

@@ -23,6 +23,7 @@ import contextlib
 import errno
 import fcntl
 import hashlib
+import itertools
 import json
 import os
 import shutil
@@ -194,25 +195,66 @@ _VERIFIED = ds.ParquetFileFormat(
 
 
 _PLAN_JOB_KEYS = {"id", "index", "position", "point", "config"}
+# 2: the jobs hashed as columns (ids, indexes, positions), a point only where the axes'
+# labels at its position do not give it; 1 (no "version"): the manifest's canonical JSON
+PLAN_DIGEST_VERSION = 2
+
+
+def plan_digest(
+    head: Mapping[str, Any],
+    ids: list[str],
+    index: list[int],
+    positions: list[list[int]],
+    extra: list[list[Any]],
+) -> str | None:
+    """sha256 of a plan: its non-job keys (``head``, canonical JSON), then its jobs as
+    columns: ids, indexes, positions, and ``extra``, [i, point, config] for each job whose
+    point is not the axes' labels at its position or that has no id (a job with an id
+    stands for its config: the id is its content address). None when JSON cannot hold it
+    exactly (NaN). Columns, because 100 000 jobs as JSON rows cost 0.7 s to hash."""
+    try:
+        h = hashlib.sha256(
+            json.dumps(
+                [head, extra], sort_keys=True, separators=(",", ":"), allow_nan=False
+            ).encode()
+        )
+        h.update(b"\0ids\0" + "\n".join(ids).encode())
+        h.update(b"\0index\0" + np.asarray(index, np.int64).tobytes())
+        lengths = np.fromiter(map(len, positions), np.int64, len(positions))
+        flat = np.fromiter(itertools.chain.from_iterable(positions), np.int64, int(lengths.sum()))
+        h.update(b"\0positions\0" + lengths.tobytes() + flat.tobytes())
+    except (TypeError, ValueError, OverflowError):
+        return None
+    return h.hexdigest()
 
 
 def _manifest_digest(manifest: Mapping[str, Any]) -> str | None:
-    """sha256 of a manifest's canonical JSON (sorted keys, no spaces), where a job that has
-    an id stands for its config (the id is the content address of the config: hashing the
-    config again would only cost time, 0.3 s per 100 000 jobs); None for a manifest that
-    JSON cannot hold exactly (NaN) or of another shape."""
+    """plan_digest of a manifest (plan.json's content); None for one of another shape."""
     try:
         jobs = manifest["jobs"]
-        rows = []
-        for j in jobs:
+        head = {k: v for k, v in manifest.items() if k != "jobs"}
+        labels = [a["labels"] for a in head.get("axes") or []]
+        names = [a["name"] for a in head.get("axes") or []]
+        ids, index, positions, extra = [], [], [], []
+        for i, j in enumerate(jobs):
             if j.keys() != _PLAN_JOB_KEYS:
                 return None
-            rows.append((j["id"], j["index"], j["position"], j["point"], j["id"] or j["config"]))
-        head = {k: v for k, v in manifest.items() if k != "jobs"}
-        text = json.dumps([head, rows], sort_keys=True, separators=(",", ":"), allow_nan=False)
-    except (TypeError, ValueError, KeyError, AttributeError):
+            position = j["position"]
+            ids.append(j["id"])
+            index.append(j["index"])
+            positions.append(position)
+            derived = len(position) == len(labels) and all(
+                type(p) is int and 0 <= p < len(ls) for p, ls in zip(position, labels, strict=True)
+            )
+            if derived:
+                derived = j["point"] == {
+                    n: ls[p] for n, ls, p in zip(names, labels, position, strict=True)
+                }
+            if not derived or not j["id"]:
+                extra.append([i, j["point"], None if j["id"] else j["config"]])
+    except (TypeError, KeyError, AttributeError):
         return None
-    return hashlib.sha256(text.encode()).hexdigest()
+    return plan_digest(head, ids, index, positions, extra)
 
 
 def write_json_atomic(path: Path, obj: Any) -> None:
@@ -278,20 +320,30 @@ class Store:
 
     # ------------------------------------------------------------------ plans
 
-    def write_plan(self, experiment: str, profile: str, manifest: Mapping[str, Any]) -> None:
-        """plan.json, then plan-digest.json: the digest of the manifest's canonical JSON and
-        the size and mtime of the plan.json it belongs to (see plan_unchanged)."""
+    def write_plan(
+        self,
+        experiment: str,
+        profile: str,
+        manifest: Mapping[str, Any],
+        digest: str | None = None,
+    ) -> None:
+        """plan.json, then plan-digest.json: the manifest's plan_digest (``digest``, when
+        the caller has it already) and the inode, size and mtime of the plan.json it
+        belongs to (see plan_unchanged)."""
         path = self.exp_dir(experiment, profile) / PLAN_FILE
         write_json_atomic(path, dict(manifest))
-        self._write_plan_digest(path, manifest)
+        self._write_plan_digest(path, manifest, digest)
 
-    def _write_plan_digest(self, path: Path, manifest: Mapping[str, Any]) -> None:
-        digest = _manifest_digest(manifest)
+    def _write_plan_digest(
+        self, path: Path, manifest: Mapping[str, Any], digest: str | None = None
+    ) -> None:
+        digest = digest or _manifest_digest(manifest)
         if digest is not None:
             st = path.stat()
             write_json_atomic(
                 path.with_name(PLAN_DIGEST_FILE),
                 {
+                    "version": PLAN_DIGEST_VERSION,
                     "sha256": digest,
                     "plan": [st.st_ino, st.st_size, st.st_mtime_ns],
                     "kind": manifest.get("kind"),
@@ -306,23 +358,40 @@ class Store:
             st = path.stat()
             saved = json.loads(path.with_name(PLAN_DIGEST_FILE).read_text())
             if saved["plan"] == [st.st_ino, st.st_size, st.st_mtime_ns]:
-                return saved
+                # an older hebbx's digest hashes otherwise: compare in full once (the
+                # ids it keeps are still right)
+                return (
+                    saved
+                    if saved.get("version") == PLAN_DIGEST_VERSION
+                    else dict(saved, sha256=None)
+                )
         except (OSError, ValueError, TypeError, KeyError):
             pass
         return None
 
-    def plan_unchanged(self, experiment: str, profile: str, manifest: Mapping[str, Any]) -> bool:
+    def plan_unchanged(
+        self,
+        experiment: str,
+        profile: str,
+        manifest: Mapping[str, Any] | Callable[[], Mapping[str, Any]],
+        digest: str | None = None,
+    ) -> bool:
         """Whether plan.json holds ``manifest`` (compared as JSON): by the digest that
         write_plan left beside it when that still describes plan.json (same inode, size and
         mtime: a plan.json written by anything else has none that matches), else by reading
-        it (and then the digest is noted, where the store is writable)."""
+        it (and then the digest is noted, where the store is writable). ``digest``: the
+        manifest's plan_digest, when the caller has it; then ``manifest`` may be a function
+        that makes it, called only for the comparison in full."""
         saved = self._plan_digest(experiment, profile)
-        if saved is not None:
-            return saved.get("sha256") == _manifest_digest(manifest)
+        if saved is not None and saved.get("sha256") is not None:
+            if digest is None:
+                digest = _manifest_digest(manifest() if callable(manifest) else manifest)
+            return digest is not None and saved["sha256"] == digest
+        manifest = manifest() if callable(manifest) else manifest
         if self.read_plan(experiment, profile) != json.loads(json.dumps(manifest)):
             return False
         with contextlib.suppress(OSError):  # a read-only store: compared in full each time
-            self._write_plan_digest(self.exp_dir(experiment, profile) / PLAN_FILE, manifest)
+            self._write_plan_digest(self.exp_dir(experiment, profile) / PLAN_FILE, manifest, digest)
         return True
 
     def plan_ids(self, experiment: str, profile: str) -> tuple[str | None, list[str]] | None:

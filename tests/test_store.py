@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -256,6 +257,50 @@ def test_plan_unchanged_by_digest_and_by_content(tmp_path):
     digest.write_text("garbage")
     assert store.plan_unchanged("e", "default", changed)
     assert not store.plan_unchanged("e", "default", manifest)
+
+
+def test_plan_digest_changes_with_anything_in_a_job(tmp_path):
+    from hebbx.store import _manifest_digest
+
+    axes = [{"name": "m", "labels": ["A", "B"], "replicate": False}]
+    jobs = [
+        {"id": "a", "index": 0, "position": [0], "point": {"m": "A"}, "config": {"x": 1}},
+        {"id": "b", "index": 1, "position": [1], "point": {"m": "B"}, "config": {"x": 2}},
+    ]
+    manifest = {"experiment": "e", "axes": axes, "jobs": jobs}
+    base = _manifest_digest(manifest)
+
+    def changed(i, **kw):
+        return _manifest_digest(
+            dict(manifest, jobs=[dict(j, **kw) if k == i else j for k, j in enumerate(jobs)])
+        )
+
+    assert base is not None
+    assert changed(1, id="c") != base
+    assert changed(1, index=2) != base
+    assert changed(1, position=[0]) != base
+    assert changed(1, point={"m": "A"}) != base  # a point the axes do not give
+    assert changed(1, config={"x": 3}) == base  # the id stands for the config
+    assert changed(1, id="", config={"x": 3}) != changed(1, id="")  # without one it counts
+    assert _manifest_digest(dict(manifest, experiment="f")) != base
+    assert _manifest_digest(dict(manifest, jobs=jobs[::-1])) != base
+    assert _manifest_digest({"jobs": [dict(jobs[0], extra=1)]}) is None
+
+
+def test_a_digest_from_an_older_hebbx_is_compared_in_full_once(tmp_path):
+    store = Store(tmp_path / "results")
+    job = {"id": "a", "index": 0, "position": [0], "point": {"run": "0"}, "config": {"x": 1.5}}
+    manifest = {"experiment": "e", "jobs": [job]}
+    store.write_plan("e", "default", manifest)
+    digest = store.exp_dir("e", "default") / "plan-digest.json"
+    saved = json.loads(digest.read_text())
+    del saved["version"]
+    saved["sha256"] = "0" * 64  # what another digest function made of the same plan
+    digest.write_text(json.dumps(saved))
+    os.utime(digest)
+    assert Store(tmp_path / "results").plan_ids("e", "default") == (None, ["a"])
+    assert Store(tmp_path / "results").plan_unchanged("e", "default", manifest)
+    assert json.loads(digest.read_text())["version"] == 2  # noted again, this version's
 
 
 def test_read_plan_is_parsed_again_when_plan_json_changes(tmp_path):

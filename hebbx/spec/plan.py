@@ -16,7 +16,7 @@ from hebbx.spec.identity import JobIds
 from hebbx.spec.models import DEFAULT_PROFILE, Axis, Spec
 from hebbx.spec.references import parse_reference, resolve_reference
 from hebbx.spec.schemas import schema_for
-from hebbx.store import SCHEMA_VERSION, Store
+from hebbx.store import SCHEMA_VERSION, Store, plan_digest
 from hebbx.tasks import ConfigSchema
 
 
@@ -55,18 +55,7 @@ class Plan:
     def manifest(self) -> dict:
         """What the store keeps in plan.json: enough to list, reference and analyse."""
         return {
-            "experiment": self.spec.name,
-            "profile": self.profile,
-            "kind": self.spec.kind,
-            "schema_version": SCHEMA_VERSION,
-            "spec_path": str(self.spec.path),
-            "spec_hash": self.spec.spec_hash,
-            "seed": self.spec.seed,
-            "axes": [
-                {"name": a.name, "labels": list(a.labels), "replicate": a.replicate}
-                for a in self.axes
-            ],
-            "analysis": [a.model_dump() for a in self.spec.analyses],
+            **self._head(),
             "jobs": [
                 {
                     "id": j.id,
@@ -79,6 +68,34 @@ class Plan:
             ],
         }
 
+    def digest(self) -> str | None:
+        """``hebbx.store.plan_digest`` of ``manifest()``, without building it: a job's
+        point is always the axes' labels at its position."""
+        jobs = self.jobs
+        return plan_digest(
+            self._head(),
+            [j.id for j in jobs],
+            [j.index for j in jobs],
+            [j.position for j in jobs],
+            [[i, j.labels, j.config] for i, j in enumerate(jobs) if not j.id],
+        )
+
+    def _head(self) -> dict:
+        return {
+            "experiment": self.spec.name,
+            "profile": self.profile,
+            "kind": self.spec.kind,
+            "schema_version": SCHEMA_VERSION,
+            "spec_path": str(self.spec.path),
+            "spec_hash": self.spec.spec_hash,
+            "seed": self.spec.seed,
+            "axes": [
+                {"name": a.name, "labels": list(a.labels), "replicate": a.replicate}
+                for a in self.axes
+            ],
+            "analysis": [a.model_dump() for a in self.spec.analyses],
+        }
+
     def resolved_only(self) -> tuple[Plan, int]:
         """This plan without the jobs whose references do not resolve yet (strict=False
         plans give them an empty id), and how many those were."""
@@ -89,6 +106,20 @@ class Plan:
         fn = schema_for(job.kind).cost
         return fn(job.config) if fn is not None else 1.0
 
+    def costs(self) -> list[float]:
+        """``cost(job)`` of every job, worked out once per config (replicates share one)."""
+        fn = schema_for(self.spec.kind).cost
+        if fn is None:
+            return [1.0] * len(self.jobs)
+        seen: dict[int, float] = {}
+        out = []
+        for job in self.jobs:
+            c = seen.get(id(job.config))
+            if c is None:
+                c = seen[id(job.config)] = fn(job.config)
+            out.append(c)
+        return out
+
     @property
     def cost_unit(self) -> str:
         schema = schema_for(self.spec.kind)
@@ -98,8 +129,9 @@ class Plan:
 def references(spec: Spec, profile: str) -> set[str]:
     """Experiments this spec's jobs reference (for ordering several specs)."""
     found = set()
-    for draft in expand(spec, profile).drafts:
-        ref = draft.config.get("controller", {})
+    configs = {id(d.config): d.config for d in expand(spec, profile).drafts}  # shared per point
+    for config in configs.values():
+        ref = config.get("controller", {})
         if isinstance(ref, dict) and "ref" in ref:
             found.add(parse_reference(ref["ref"]).experiment)
         if isinstance(ref, dict) and isinstance(ref.get("switch_probs"), str):
