@@ -50,7 +50,7 @@ def manifest_for(target: str | Path, profile: str, store: Store) -> dict:
     if str(target).endswith(".toml") or path.is_file():
         spec = load_specs([path], profile)[0]
         return build_plan(spec, profile, store).manifest()
-    manifest = store.read_plan(str(target), profile)
+    manifest = store.read_plan(str(target), profile, configs=False)
     if manifest is None:
         raise UnknownExperiment(
             f"{store.root}: {target}: no such experiment in profile "
@@ -189,12 +189,94 @@ def analysis_grouped(store, manifest: dict, analysis: dict) -> tuple[dict | None
     order, values in row order), one segment at a time instead of row by row; None when
     nothing is stored (group_values then says so on the long form)."""
     grid = analysis["type"] == "grid"
+    fast = _grouped_by_columns(store, manifest, analysis)
+    if fast is not None:
+        return fast
     segments, notes = analysis_segments(store, manifest, analysis)
     grouped: dict[str, dict[str, list[np.ndarray]]] = {}
     for a, b, kept in segments:
         outer, inner = (a, b) if grid else (b, a)
         grouped.setdefault(outer, {}).setdefault(inner, []).append(np.asarray(kept, dtype=float))
     out = {g: {k: np.concatenate(v) for k, v in inner.items()} for g, inner in grouped.items()}
+    return (out or None), notes
+
+
+def _grouped_by_columns(
+    store, manifest: dict, analysis: dict
+) -> tuple[dict | None, list[str]] | None:
+    """analysis_grouped for the common case, column-wise over the whole table (no Python
+    per job or per row): one experiment, per-row values (no per_job reduction, not by run),
+    both labels matrix axes (or none), a numeric value without nulls. None otherwise (then
+    the segments are made job by job). The same groups in the same order, the same values:
+    jobs in plan order (as analysis_segments sorts them), each job's rows in row order."""
+    grid = analysis["type"] == "grid"
+    keys = ("row", "col") if grid else ("method", "condition")
+    sources = [analysis[k] for k in keys]
+    axes = [a["name"] for a in manifest["axes"]]
+    if (
+        analysis["pool"] is not None
+        or analysis["unit"] == "run"
+        or analysis["per_job"] in _REDUCERS
+        or any(src is not None and src not in axes for src in sources)
+        or any(axis not in axes for axis in analysis["where"])
+    ):
+        return None
+    exp, prof = manifest["experiment"], manifest["profile"]
+    where = f"{exp}[{prof}] analysis {analysis['name']!r}"
+    jobs = manifest["jobs"]
+    if not jobs:
+        return None
+    positions = np.array([j["position"] for j in jobs], np.int64).reshape(len(jobs), len(axes))
+    order = np.array([j["index"] for j in jobs], np.int64)
+    keep = np.ones(len(jobs), bool)
+    for axis, allowed in analysis["where"].items():
+        k = axes.index(axis)
+        labels = manifest["axes"][k]["labels"]
+        ok = np.array([lab in allowed for lab in labels], bool)
+        keep &= ok[positions[:, k]]
+    ids = [j["id"] for j in jobs]
+    kept_ids = pa.array([i for i, k in zip(ids, keep, strict=True) if k], pa.string())
+    table = store.read_table(
+        exp,
+        prof,
+        analysis["table"],
+        job_ids=None if keep.all() else kept_ids.to_pylist(),
+        ordered=False,
+    )
+    if table is None:
+        raise AnalysisError(f"{where}: no stored rows in table {analysis['table']!r} yet")
+    if analysis["value"] not in table.column_names:
+        return None  # analysis_segments words the error
+    column = table.column(analysis["value"])
+    numeric = pa.types.is_floating(column.type) or pa.types.is_integer(column.type)
+    if not numeric or column.null_count:
+        return None
+    # each row -> its job's place in `jobs` (rows of jobs not kept were not read)
+    row_job = pc.index_in(table.column("job_id"), value_set=pa.array(ids, pa.string()))
+    row_job = row_job.to_numpy(zero_copy_only=False).astype(np.int64)
+    # plan order, a job's rows in row order (stable)
+    rows = np.argsort(order[row_job], kind="stable")
+    row_job = row_job[rows]
+    values = column.to_numpy().astype(np.float64)[rows]
+    label_codes = []
+    for src in sources:
+        if src is None:
+            label_codes.append((np.zeros(len(row_job), np.int64), ["all"]))
+        else:
+            k = axes.index(src)
+            label_codes.append((positions[row_job, k], manifest["axes"][k]["labels"]))
+    (a_codes, a_labels), (b_codes, b_labels) = label_codes
+    pair = a_codes * len(b_labels) + b_codes
+    uniq, first = np.unique(pair, return_index=True)
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for code in uniq[np.argsort(first)]:  # first seen, in plan order
+        a, b = a_labels[code // len(b_labels)], b_labels[code % len(b_labels)]
+        outer, inner = (a, b) if grid else (b, a)
+        out.setdefault(outer, {})[inner] = values[pair == code]
+    notes = []
+    stored, expected = len(np.unique(row_job)), int(keep.sum())
+    if stored != expected:
+        notes.append(f"{where}: only {stored} of {expected} jobs are stored; the table is partial")
     return (out or None), notes
 
 
@@ -217,7 +299,7 @@ def analysis_segments(
         parts = []
         for i, entry in enumerate(analysis["pool"]):
             name = entry["experiment"] or exp
-            other = manifest if name == exp else store.read_plan(name, prof)
+            other = manifest if name == exp else store.read_plan(name, prof, configs=False)
             at = f"{where}: pool[{i}]"
             if other is None:
                 raise AnalysisError(
@@ -382,7 +464,7 @@ def analyses_of(
         manifests = [
             m
             for e, p in store.experiments()
-            if p == profile and (m := store.read_plan(e, p)) is not None
+            if p == profile and (m := store.read_plan(e, p, configs=False)) is not None
         ]
     found = [
         (manifest, analysis)

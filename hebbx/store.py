@@ -348,6 +348,10 @@ class Store:
                     "plan": [st.st_ino, st.st_size, st.st_mtime_ns],
                     "kind": manifest.get("kind"),
                     "ids": [j["id"] for j in manifest["jobs"]],
+                    # the rest of plan.json but the configs, for read_plan(configs=False)
+                    "head": {k: v for k, v in manifest.items() if k != "jobs"},
+                    "index": [j["index"] for j in manifest["jobs"]],
+                    "positions": [j["position"] for j in manifest["jobs"]],
                 },
             )
 
@@ -403,9 +407,19 @@ class Store:
         plan = self.read_plan(experiment, profile)
         return None if plan is None else (plan.get("kind"), [j["id"] for j in plan["jobs"]])
 
-    def read_plan(self, experiment: str, profile: str) -> dict[str, Any] | None:
+    def read_plan(
+        self, experiment: str, profile: str, configs: bool = True
+    ) -> dict[str, Any] | None:
         """plan.json parsed, or None. Parsed once per Store while the file is unchanged
-        (same inode, size and mtime): callers must not modify what it returns."""
+        (same inode, size and mtime): callers must not modify what it returns.
+
+        ``configs=False``: the jobs may come without their "config" (id, index, position
+        and point only), made from plan-digest.json's columns while it matches plan.json:
+        a twentieth of plan.json to parse (1.2 s at 100 000 jobs)."""
+        if not configs:
+            light = self._plan_without_configs(experiment, profile)
+            if light is not None:
+                return light
         path = self.exp_dir(experiment, profile) / PLAN_FILE
         try:
             st = path.stat()
@@ -423,6 +437,30 @@ class Store:
         except (OSError, ValueError) as exc:
             self._report(path, exc)
             return None
+
+    def _plan_without_configs(self, experiment: str, profile: str) -> dict[str, Any] | None:
+        saved = self._plan_digest(experiment, profile)
+        try:
+            head, ids, index, positions = (
+                saved["head"],
+                saved["ids"],
+                saved["index"],
+                saved["positions"],
+            )
+            names = [a["name"] for a in head["axes"]]
+            labels = [a["labels"] for a in head["axes"]]
+            jobs = [
+                {
+                    "id": i,
+                    "index": n,
+                    "position": pos,
+                    "point": {a: ls[p] for a, ls, p in zip(names, labels, pos, strict=True)},
+                }
+                for i, n, pos in zip(ids, index, positions, strict=True)
+            ]
+        except (TypeError, KeyError, IndexError, ValueError):  # no digest, or an older one
+            return None
+        return {**head, "jobs": jobs}
 
     def experiments(self) -> list[tuple[str, str]]:
         """(experiment, profile) pairs that have a plan, sorted."""
@@ -1271,12 +1309,15 @@ class Store:
         table: str,
         job_ids: Iterable[str] | None = None,
         all_jobs: bool = False,
+        ordered: bool = True,
     ) -> pa.Table | None:
         """The rows of ``table`` from committed ok jobs of the current plan, in job id order.
 
         ``job_ids``: only these among them. ``all_jobs``: also jobs of earlier versions of the
-        spec that are still stored (their ids are no longer planned). Unreadable files are
-        reported in ``problems`` and skipped. None when there are no rows."""
+        spec that are still stored (their ids are no longer planned). ``ordered=False``:
+        the jobs in no particular order, each job's rows still together and in their
+        order (saves sorting millions of rows). Unreadable files are reported in
+        ``problems`` and skipped. None when there are no rows."""
         planned = None if all_jobs else self.planned_ids(experiment, profile)
         if table == METADATA:
             meta = self.metadata(experiment, profile)
@@ -1317,6 +1358,8 @@ class Store:
         if len(pieces) == 1:
             return pieces[0]
         out = pa.concat_tables(pieces, promote_options="default")
+        if not ordered:  # the caller orders the rows itself (a job's rows stay in order)
+            return out
         return out.take(pc.sort_indices(out["job_id"]))  # stable: a job's rows keep order
 
     def _read_part(self, path: Path, jobs: pa.Array, total: int | None) -> pa.Table | None:

@@ -303,6 +303,34 @@ def test_a_digest_from_an_older_hebbx_is_compared_in_full_once(tmp_path):
     assert json.loads(digest.read_text())["version"] == 2  # noted again, this version's
 
 
+def test_a_plan_read_without_configs_is_plan_json_less_the_configs(tmp_path):
+    axes = [
+        {"name": "m", "labels": ["A", "B"], "replicate": False},
+        {"name": "run", "labels": ["0", "1"], "replicate": True},
+    ]
+    jobs = [
+        {"id": f"j{a}{r}", "index": 2 * a + r, "position": [a, r], "config": {"x": a}}
+        for a in range(2)
+        for r in range(2)
+    ]
+    for j in jobs:
+        j["point"] = {"m": "AB"[j["position"][0]], "run": str(j["position"][1])}
+    manifest = {"experiment": "e", "profile": "default", "axes": axes, "jobs": jobs[::-1]}
+    store = Store(tmp_path / "results")
+    store.write_plan("e", "default", manifest)
+    light = Store(tmp_path / "results").read_plan("e", "default", configs=False)
+    full = json.loads(json.dumps(manifest))
+    for j in full["jobs"]:
+        del j["config"]
+    assert light == full
+    # another writer: plan.json is read, configs and all
+    plan = store.exp_dir("e", "default") / "plan.json"
+    plan.write_text(json.dumps(dict(manifest, jobs=jobs[:1])))
+    assert Store(tmp_path / "results").read_plan("e", "default", configs=False) == json.loads(
+        json.dumps(dict(manifest, jobs=jobs[:1]))
+    )
+
+
 def test_read_plan_is_parsed_again_when_plan_json_changes(tmp_path):
     store = Store(tmp_path / "results")
     store.write_plan("e", "default", {"jobs": [{"id": "a"}]})

@@ -519,3 +519,45 @@ def test_grouped_segments_are_what_group_values_makes_of_the_long_form(tmp_path)
                     assert list(got[g]) == list(expected[g])
                     for m in expected[g]:
                         assert got[g][m].tobytes() == expected[g][m].tobytes()
+
+
+def test_column_wise_grouping_of_a_partial_store_is_the_job_by_job_one(tmp_path):
+    """The column-wise grouping (analysis_grouped's common case) must give what the job
+    by job segments give when jobs are missing, compacted and not, with a `where`."""
+    from test_compaction import NORMALS
+
+    from hebbx.experiment_tables import _normalised, analysis_data, analysis_grouped
+    from hebbx.store import Store
+
+    store, plan = _run_spec(tmp_path, NORMALS.replace("run = 2", "run = 4"), "normals")
+    store.compact("normals", "default", part_jobs=7)
+    base = store.exp_dir("normals", "default")
+    for part in sorted((base / "metadata").glob("part-*.parquet"))[1:2]:
+        part.unlink()  # a part's jobs are missing (as if never run)
+    store.commit(  # one job stored again as a per-job file (it wins over its part)
+        "normals",
+        "default",
+        plan.jobs[-1].id,
+        {"trials": _one_trial(9.5)},
+        {"experiment": "normals", "profile": "default", "kind": "normal"},
+        plan.jobs[-1].labels,
+    )
+    manifest = Store(store.root).read_plan("normals", "default")
+    for where in ({"condition": ["c2"]}, {}):
+        analysis = _normalised({**manifest["analysis"][0], "where": where})
+        long, notes = analysis_data(Store(store.root), manifest, analysis)
+        grouped, notes2 = analysis_grouped(Store(store.root), manifest, analysis)
+        expected = stats.group_values(long, group_col="condition", member_col="method")
+        got = stats.group_values(grouped, group_col="", member_col="")
+        assert notes2 == notes and notes  # partial
+        assert list(got) == list(expected)
+        for g in expected:
+            assert list(got[g]) == list(expected[g])
+            for m in expected[g]:
+                assert got[g][m].tobytes() == expected[g][m].tobytes()
+
+
+def _one_trial(value: float):
+    import pyarrow as pa
+
+    return pa.table({"trial": pa.array([0], pa.int64()), "fitness": pa.array([value])})
