@@ -55,6 +55,11 @@ RESERVED_EXPERIMENTS = frozenset({"tables", "exports", "adhoc"})  # adhoc: `hebb
 PLAN_FILE = "plan.json"
 PLAN_DIGEST_FILE = "plan-digest.json"  # sha256 of plan.json's manifest, for plan_unchanged
 INDEX_FILE = "metadata-index.parquet"  # a cache of the per-job metadata rows, beside metadata/
+# Rows committed since, appended to the cache as small files (seg-*.parquet): a dot-folder,
+# so that no glob and no older hebbx sees it. refresh_index folds them into INDEX_FILE.
+INDEX_SEGMENTS = ".metadata-index"
+INDEX_FLUSH = 200  # commits per appended segment (a Store keeps them until then)
+INDEX_MAX_SEGMENTS = 32  # more, and refresh_index folds them into INDEX_FILE
 # The store layout, separate from SCHEMA_VERSION (which is part of every job id): 1, per-job
 # files only; 2, also compacted parts (part-N.parquet in metadata/ and in each table's
 # folder). A store gets the file with its first compaction; without one it is layout 1,
@@ -302,6 +307,8 @@ class Store:
         self._known_parts: dict[Path, set[int]] = {}
         self._layouts: dict[Path, int] = {}
         self._plans: dict[Path, tuple[tuple[int, int, int], dict]] = {}  # read_plan
+        self._appended: dict[Path, list[pa.Table]] = {}  # index rows not yet in a segment
+        self._segments = 0  # segments this Store wrote (part of their names)
 
     # ------------------------------------------------------------------ paths
 
@@ -556,12 +563,77 @@ class Store:
     def _metadata_stats(self, experiment: str, profile: str) -> dict[str, tuple[int, int, int]]:
         return self._scan_metadata(experiment, profile)[0]
 
-    def _read_index(self, experiment: str, profile: str) -> pa.Table | None:
-        path = self.exp_dir(experiment, profile) / INDEX_FILE
+    def _read_index(
+        self, experiment: str, profile: str, segments: list[Path] | None = None
+    ) -> pa.Table | None:
+        """The index: INDEX_FILE and the appended segments (those read go to ``segments``).
+        Rows of one job may repeat (a job rerun; a crash while folding): readers keep only
+        rows whose file stats match the file as it is now, one per job."""
+        base = self.exp_dir(experiment, profile)
+        folder = base / INDEX_SEGMENTS
         try:
-            return read_parquet(path, schema=INDEX_SCHEMA)
-        except (OSError, pa.ArrowException):  # missing or damaged: it is only a cache
+            names = sorted(p for p in folder.iterdir() if p.name.startswith("seg-"))
+        except OSError:
+            names = []
+        pieces = []
+        for path in [base / INDEX_FILE, *names]:
+            try:
+                pieces.append(read_parquet(path, schema=INDEX_SCHEMA))
+            except (OSError, pa.ArrowException):  # missing or damaged: it is only a cache
+                continue
+            if segments is not None and path.parent == folder:
+                segments.append(path)
+        pieces = [p for p in pieces if p.num_rows]
+        if not pieces:
             return None
+        return pa.concat_tables(pieces) if len(pieces) > 1 else pieces[0]
+
+    def _index_fresh(
+        self, index: pa.Table, stats: Mapping[str, tuple[int, int, int]]
+    ) -> np.ndarray:
+        """Which index rows describe the per-job file as it is now (first one per job)."""
+        keys = zip(
+            index["job_id"].to_pylist(),
+            index["_mtime_ns"].to_pylist(),
+            index["_size"].to_pylist(),
+            index["_inode"].to_pylist(),
+            strict=True,
+        )
+        fresh = np.zeros(index.num_rows, bool)
+        seen: set[str] = set()
+        for i, (job, mtime, size, inode) in enumerate(keys):
+            if job not in seen and stats.get(job) == (mtime, size, inode):
+                fresh[i] = True
+                seen.add(job)
+        return fresh
+
+    def _append_index(self, experiment: str, profile: str, path: Path, row: pa.Table) -> None:
+        """Note a metadata file just written, for the next appended segment (a cache: a
+        crash before it is written only means the file is read the next time)."""
+        try:
+            st = path.stat()
+        except OSError:
+            return
+        for name, value in zip(
+            ("_mtime_ns", "_size", "_inode"), (st.st_mtime_ns, st.st_size, st.st_ino), strict=True
+        ):
+            row = row.append_column(name, pa.array([value], pa.int64()))
+        pending = self._appended.setdefault(self.exp_dir(experiment, profile), [])
+        pending.append(row)
+        if len(pending) >= INDEX_FLUSH:
+            self.flush_index(experiment, profile)
+
+    def flush_index(self, experiment: str, profile: str) -> None:
+        """Write the index rows of this Store's commits since the last flush as one new
+        segment (atomically; never rewriting what is there). A failure only drops them."""
+        base = self.exp_dir(experiment, profile)
+        pending = self._appended.pop(base, None)
+        if not pending:
+            return
+        self._segments += 1
+        name = f"seg-{time.time_ns():020d}-{os.getpid()}-{self._segments}.parquet"
+        with contextlib.suppress(OSError):
+            write_parquet_atomic(base / INDEX_SEGMENTS / name, pa.concat_tables(pending))
 
     def _loose_rows(
         self, experiment: str, profile: str, stats: Mapping[str, tuple[int, int, int]]
@@ -569,18 +641,11 @@ class Store:
         """The rows of the per-job metadata files in ``stats``, sorted by job id; the index
         caches them with each file's (mtime, size, inode), and only files that changed
         since are opened. Also whether some file vanished while it was read."""
-        index = self._read_index(experiment, profile)
+        index = self._read_index(experiment, profile) if stats else None
         parts, stale = [], dict(stats)
-        if index is not None and index.num_rows and stats:
-            keys = zip(
-                index["job_id"].to_pylist(),
-                index["_mtime_ns"].to_pylist(),
-                index["_size"].to_pylist(),
-                index["_inode"].to_pylist(),
-                strict=True,
-            )
-            fresh = [stats.get(job) == (mtime, size, inode) for job, mtime, size, inode in keys]
-            kept = index.filter(pa.array(fresh, pa.bool_())).select(METADATA_SCHEMA.names)
+        if index is not None:
+            fresh = self._index_fresh(index, stats)
+            kept = index.filter(pa.array(fresh)).select(METADATA_SCHEMA.names)
             for job in kept["job_id"].to_pylist():
                 stale.pop(job, None)
             parts.append(kept)
@@ -655,36 +720,48 @@ class Store:
         return self._view(experiment, profile).select(METADATA_SCHEMA.names)
 
     def refresh_index(self, experiment: str, profile: str) -> None:
-        """Rewrite the cache of the per-job metadata files (the runner does, before and
-        after a run) when it is out of date. Compacted parts need no cache."""
+        """Bring the cache of the per-job metadata files up to date (the runner does, before
+        and after a run and after compacting): this Store's commits go out as a segment,
+        files no segment knows (written by another writer) as one more; only when the
+        segments are many, or mostly stale (their jobs were compacted into parts), are they
+        folded into INDEX_FILE, which then holds just the current files' rows. So memory
+        and the rows written stay bounded by the per-job files, not the jobs stored."""
+        self.flush_index(experiment, profile)
+        base = self.exp_dir(experiment, profile)
         stats = self._metadata_stats(experiment, profile)  # before reading: see _loose_rows
-        index = self._read_index(experiment, profile)
-        if (
-            index is not None
-            and index.num_rows == len(stats)
-            and all(
-                stats.get(j) == k
-                for j, k in zip(
-                    index["job_id"].to_pylist(),
-                    zip(
-                        index["_mtime_ns"].to_pylist(),
-                        index["_size"].to_pylist(),
-                        index["_inode"].to_pylist(),
-                        strict=True,
-                    ),
-                    strict=True,
-                )
+        segments: list[Path] = []
+        index = self._read_index(experiment, profile, segments)
+        if index is None:
+            index = INDEX_SCHEMA.empty_table()
+        fresh = self._index_fresh(index, stats)
+        known = set(index.filter(pa.array(fresh))["job_id"].to_pylist())
+        new = [j for j in stats if j not in known]
+        rows = None
+        if new:
+            rows = self._read_files(
+                [base / METADATA / f"{j}.parquet" for j in sorted(new)], METADATA_SCHEMA, gone=[]
             )
-        ):
-            return  # up to date: nothing to write
-        table, _ = self._loose_rows(experiment, profile, stats)
-        jobs = table["job_id"].to_pylist()
-        known = [j in stats for j in jobs]
-        table = table.filter(pa.array(known, pa.bool_())) if table.num_rows else table
-        jobs = table["job_id"].to_pylist()
-        for i, name in enumerate(("_mtime_ns", "_size", "_inode")):
-            table = table.append_column(name, pa.array([stats[j][i] for j in jobs], pa.int64()))
-        write_parquet_atomic(self.exp_dir(experiment, profile) / INDEX_FILE, table)
+        if rows is not None and rows.num_rows:
+            jobs = rows["job_id"].to_pylist()
+            rows = rows.filter(pa.array([j in stats for j in jobs], pa.bool_()))
+            jobs = rows["job_id"].to_pylist()
+            for i, name in enumerate(("_mtime_ns", "_size", "_inode")):
+                rows = rows.append_column(name, pa.array([stats[j][i] for j in jobs], pa.int64()))
+        stale = index.num_rows - int(fresh.sum())
+        if len(segments) < INDEX_MAX_SEGMENTS and stale <= max(int(fresh.sum()), INDEX_FLUSH):
+            if rows is not None and rows.num_rows:  # appended, nothing rewritten
+                self._appended.setdefault(base, []).append(rows)
+                self.flush_index(experiment, profile)
+            return
+        # Fold: INDEX_FILE first (atomic), then the segments it holds go; a crash between
+        # leaves rows twice, which readers take once.
+        table = index.filter(pa.array(fresh))
+        if rows is not None and rows.num_rows:
+            table = pa.concat_tables([table, rows.cast(INDEX_SCHEMA)])
+        write_parquet_atomic(base / INDEX_FILE, table.sort_by("job_id"))
+        for path in segments:
+            with contextlib.suppress(FileNotFoundError):
+                path.unlink()
 
     def records(self, experiment: str, profile: str) -> Rows:
         """job_id -> metadata row as a dict (built when asked for)."""
@@ -955,9 +1032,9 @@ class Store:
     def _write_metadata(self, experiment: str, profile: str, row: Mapping[str, Any]) -> None:
         full = {f.name: row.get(f.name) for f in METADATA_SCHEMA}
         table = pa.Table.from_pylist([full], schema=METADATA_SCHEMA)
-        write_parquet_atomic(
-            self.exp_dir(experiment, profile) / METADATA / f"{row['job_id']}.parquet", table
-        )
+        path = self.exp_dir(experiment, profile) / METADATA / f"{row['job_id']}.parquet"
+        write_parquet_atomic(path, table)
+        self._append_index(experiment, profile, path, table)
 
     def clear_checkpoint(self, experiment: str, profile: str, job_id: str) -> None:
         shutil.rmtree(self.checkpoint_dir(experiment, profile, job_id), ignore_errors=True)

@@ -472,7 +472,8 @@ def test_store_files_respect_the_umask(tmp_path):
     )
     assert proc.returncode == 0, proc.stderr
     files = [p for p in results.rglob("*") if p.is_file()]
-    assert {p.name for p in files} >= {"plan.json", "metadata-index.parquet"}
+    assert {p.name for p in files} >= {"plan.json"}
+    assert any(p.parent.name == ".metadata-index" for p in files)  # the appended index
     modes = {str(p.relative_to(results)): stat.S_IMODE(p.stat().st_mode) for p in files}
     assert set(modes.values()) == {0o664}, modes
     assert pq.read_table(next(p for p in files if p.parent.name == "samples")).num_rows

@@ -193,8 +193,9 @@ def test_the_metadata_index_is_only_a_cache(tmp_path):
     store, ids = _filled(tmp_path)
     store.record_failure("exp", "ci", "job03", {"kind": "fake", "error": "boom"})
     store.refresh_index("exp", "ci")
-    index = tmp_path / "results" / "exp" / "ci" / "metadata-index.parquet"
-    assert pq.read_table(index).num_rows == 4
+    base = tmp_path / "results" / "exp" / "ci"
+    index = [*base.glob("metadata-index.parquet"), *base.glob(".metadata-index/seg-*.parquet")]
+    assert sum(pq.read_table(p).num_rows for p in index) == 4
     # a job rewritten after the index was made: its file wins
     store.commit(
         "exp",
@@ -209,7 +210,8 @@ def test_the_metadata_index_is_only_a_cache(tmp_path):
     (tmp_path / "results" / "exp" / "ci" / "metadata" / "job00.parquet").unlink()
     assert sorted(store.records("exp", "ci")) == ["job01", "job02", "job03"]
     # a damaged index is ignored
-    index.write_bytes(b"garbage")
+    for path in index:
+        path.write_bytes(b"garbage")
     assert sorted(store.completed("exp", "ci")) == ["job01", "job02", "job03"]
     # no reader of the metadata folder sees the index
     assert ds.dataset(tmp_path / "results" / "exp" / "ci" / "metadata").count_rows() == 3
@@ -231,6 +233,70 @@ def test_jobs_of_an_earlier_spec_version_stay_out_unless_asked_for(tmp_path):
     )
     row = next(ln for ln in listing.output.splitlines() if ln.startswith("│ exp "))
     assert [c.strip() for c in row.split("│")[1:-1]][-1] == "1"  # stored, not planned
+
+
+def _metadata_files_read(monkeypatch) -> list[str]:
+    """The per-job metadata files a Store opens from now on (the index spares the rest)."""
+    opened: list[str] = []
+    real = Store._read_files
+
+    def counting(self, files, *args, **kwargs):
+        opened.extend(f.name for f in files if f.parent.name == "metadata")
+        return real(self, files, *args, **kwargs)
+
+    monkeypatch.setattr(Store, "_read_files", counting)
+    return opened
+
+
+def test_commits_are_appended_to_the_index_and_nothing_is_rewritten(tmp_path, monkeypatch):
+    import hebbx.store
+
+    monkeypatch.setattr(hebbx.store, "INDEX_FLUSH", 4)
+    store, ids = _filled(tmp_path, n=10)  # 10 commits: two segments of 4, 2 rows pending
+    base = tmp_path / "results" / "exp" / "ci"
+    segments = sorted((base / ".metadata-index").glob("seg-*.parquet"))
+    assert [pq.read_table(p).num_rows for p in segments] == [4, 4]
+    assert not (base / "metadata-index.parquet").exists()
+    opened = _metadata_files_read(monkeypatch)
+    assert sorted(Store(store.root).records("exp", "ci")) == ids
+    assert sorted(opened) == ["job08.parquet", "job09.parquet"]  # not in a segment yet
+    store.refresh_index("exp", "ci")  # the pending rows go out as a third segment
+    before = {p.name: p.stat().st_ino for p in (base / ".metadata-index").iterdir()}
+    assert len(before) == 3 and not (base / "metadata-index.parquet").exists()
+    opened.clear()
+    assert sorted(Store(store.root).records("exp", "ci")) == ids
+    assert opened == []
+    # a file written by another writer is appended as one more segment, the rest untouched
+    other = Store(store.root)
+    other.record_failure("exp", "ci", "job10", {"kind": "fake", "error": "boom"})
+    other._appended.clear()  # as if that writer was killed before writing its segment
+    store.refresh_index("exp", "ci")
+    after = {p.name: p.stat().st_ino for p in (base / ".metadata-index").iterdir()}
+    assert after.items() >= before.items() and len(after) == 4
+    opened.clear()
+    assert Store(store.root).records("exp", "ci")["job10"]["status"] == "failed"
+    assert opened == []
+
+
+def test_a_compacted_store_folds_its_index_into_the_current_files(tmp_path, monkeypatch):
+    import hebbx.store
+
+    monkeypatch.setattr(hebbx.store, "INDEX_FLUSH", 4)
+    store, ids = _filled(tmp_path, n=10)
+    store.refresh_index("exp", "ci")
+    store.compact("exp", "ci")
+    store.record_failure("exp", "ci", "job10", {"kind": "fake", "error": "boom"})
+    store.refresh_index("exp", "ci")  # 10 rows stale (compacted), 1 current: folded
+    base = tmp_path / "results" / "exp" / "ci"
+    assert not list((base / ".metadata-index").glob("seg-*"))
+    assert pq.read_table(base / "metadata-index.parquet")["job_id"].to_pylist() == ["job10"]
+    # a crash while folding left a segment beside the folded file: each job read once
+    dup = base / ".metadata-index" / "seg-0.parquet"
+    dup.write_bytes((base / "metadata-index.parquet").read_bytes())
+    opened = _metadata_files_read(monkeypatch)
+    records = Store(store.root).records("exp", "ci")
+    assert sorted(records) == [*ids, "job10"] and opened == []
+    assert Store(store.root).metadata("exp", "ci").num_rows == 11
 
 
 def test_plan_unchanged_by_digest_and_by_content(tmp_path):
