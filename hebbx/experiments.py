@@ -123,19 +123,28 @@ class PlanStatus:
     at the wall time per unit of cost of this experiment's stored jobs."""
 
     plan: Plan
-    jobs: tuple[JobStatus, ...]
+    jobs: Sequence[JobStatus]  # JobStatuses from plan_status
     seconds_per_cost: float | None
     waiting: tuple[str, ...] = field(default=())  # why jobs wait, one line per reason
 
     @functools.cached_property
     def counts(self) -> dict[str, int]:
         out = {"stored": 0, "failed": 0, "pending": 0, "waiting": 0}
-        out.update(collections.Counter(j.status for j in self.jobs))
+        out.update(collections.Counter(self._column("status")))
         return out
 
     @functools.cached_property
     def pending_cost(self) -> float:
-        return sum(j.cost for j in self.jobs if j.status != "stored")
+        return sum(
+            c
+            for s, c in zip(self._column("status"), self._column("cost"), strict=True)
+            if s != "stored"
+        )
+
+    def _column(self, name: str) -> Sequence:
+        if isinstance(self.jobs, JobStatuses):  # without making a JobStatus per job
+            return self.jobs.statuses if name == "status" else self.jobs.costs
+        return [getattr(j, name) for j in self.jobs]
 
     def estimate(self, workers: int) -> tuple[float, int] | None:
         """(seconds, workers used) for the jobs not stored, or None without a rate."""
@@ -152,21 +161,34 @@ def plan_status(spec: Spec, profile: str, store: Store) -> PlanStatus:
     done = store.completed(spec.name, profile)
     jobs, waiting = [], {}
     done, records = set(done), set(records)
-    for job, cost in zip(the_plan.jobs, the_plan.costs(), strict=True):
-        if not job.id:
-            status = "waiting"
-            waiting.setdefault(job.sources["unresolved"])
-        elif job.id in done:
-            status = "stored"
-        elif job.id in records:
-            status = "failed"
+    statuses = []
+    for i, job_id in enumerate(the_plan.ids):
+        if not job_id:
+            statuses.append("waiting")
+            waiting.setdefault(the_plan.jobs[i].sources["unresolved"])
+        elif job_id in done:
+            statuses.append("stored")
+        elif job_id in records:
+            statuses.append("failed")
         else:
-            status = "pending"
-        # JobStatus(...) without the frozen dataclass's per-field setattr (100 000 jobs)
-        js = object.__new__(JobStatus)
-        js.__dict__.update(job=job, status=status, cost=cost)
-        jobs.append(js)
-    return PlanStatus(the_plan, tuple(jobs), seconds_per_cost(store, spec.name), tuple(waiting))
+            statuses.append("pending")
+    jobs = JobStatuses(the_plan.jobs, statuses, the_plan.costs())
+    return PlanStatus(the_plan, jobs, seconds_per_cost(store, spec.name), tuple(waiting))
+
+
+class JobStatuses(Sequence[JobStatus]):
+    """A plan's job statuses as columns; a JobStatus (and its Job) is made when asked for."""
+
+    def __init__(self, jobs: Sequence[Job], statuses: list[str], costs: list[float]) -> None:
+        self._jobs, self.statuses, self.costs = jobs, statuses, costs
+
+    def __len__(self) -> int:
+        return len(self.statuses)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return tuple(self[j] for j in range(*i.indices(len(self))))
+        return JobStatus(self._jobs[i], self.statuses[i], self.costs[i])
 
 
 RATE_SAMPLE = 2000  # stored jobs per profile the time estimate looks at, at most

@@ -707,7 +707,8 @@ class _Run:
         # Read before writing anything: a complete store (even a read-only one) needs no
         # write, and a backend that cannot start must leave the store as it was.
         done = self.store.completed(exp, prof, deep=self.options.verify)
-        pending = [j for j in self.plan.jobs if j.id not in done]
+        jobs = self.plan.jobs
+        pending = [jobs[i] for i, job_id in enumerate(self.plan.ids) if job_id not in done]
         if not pending:
             self.summary.already = len(self.plan.jobs)
             self.progress.begin(f"{exp}[{prof}]", len(self.plan.jobs), self.summary.already, 0)
@@ -734,7 +735,7 @@ class _Run:
         self.attempts = {
             j: a or 0 for j, a in self.store.records(exp, prof).column("attempt").items()
         }
-        todo = deque(j for j in self.plan.jobs if j.id not in done)
+        todo = deque(jobs[i] for i, job_id in enumerate(self.plan.ids) if job_id not in done)
         self.summary.already = len(self.plan.jobs) - len(todo)
         self.progress.begin(f"{exp}[{prof}]", len(self.plan.jobs), self.summary.already, len(todo))
         for problem in dict.fromkeys(self.store.problems):

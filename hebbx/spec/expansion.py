@@ -5,11 +5,11 @@ problem inside a config came from."""
 from __future__ import annotations
 
 import copy
-import dataclasses
 import itertools
 import json
+import math
 import re
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -166,8 +166,68 @@ def origin_of(key: tuple, draft: Draft, axes: Sequence[Axis], profile: str, over
 
 
 class Expanded:
-    def __init__(self, axes: tuple[Axis, ...], drafts: list[Draft], overrides: dict) -> None:
-        self.axes, self.drafts, self.overrides = axes, drafts, overrides
+    """A spec's drafts in one profile, as columns: the matrix's shape and one validated
+    config per point of the non-replicate axes (a replicate axis sets nothing in the
+    config, so its jobs share their point's dict; the runner hands each task a deep copy).
+    Nothing is kept per job: a job's position is its index in mixed radix (first axis
+    outermost, as itertools.product orders them), and a `Draft` is made when asked for."""
+
+    def __init__(
+        self, axes: tuple[Axis, ...], configs: dict[tuple[int, ...], dict], overrides: dict
+    ) -> None:
+        self.axes, self.configs, self.overrides = axes, configs, overrides
+        self.shape = tuple(len(a.values) for a in axes)
+        self.setting = tuple(not a.replicate for a in axes)
+        self.drafts = _Drafts(self)
+
+    def __len__(self) -> int:
+        return math.prod(self.shape)
+
+    def positions(self) -> Iterator[tuple[int, ...]]:
+        """Every job's position, in job order."""
+        return itertools.product(*map(range, self.shape))
+
+    def position(self, index: int) -> tuple[int, ...]:
+        out = []
+        for n in reversed(self.shape):
+            index, p = divmod(index, n)
+            out.append(p)
+        return tuple(reversed(out))
+
+    def index_of(self, position: Sequence[int]) -> int:
+        index = 0
+        for n, p in zip(self.shape, position, strict=True):
+            index = index * n + p
+        return index
+
+    def key(self, position: Sequence[int]) -> tuple[int, ...]:
+        """The point of the non-replicate axes a position belongs to (its config's key)."""
+        return tuple(itertools.compress(position, self.setting))
+
+    def draft(self, index: int, config: dict | None = None) -> Draft:
+        position = self.position(index)
+        return Draft(
+            index,
+            position,
+            tuple((a.name, a.labels[p]) for a, p in zip(self.axes, position, strict=True)),
+            tuple(a.values[p] for a, p in zip(self.axes, position, strict=True)),
+            self.configs[self.key(position)] if config is None else config,
+        )
+
+
+class _Drafts(Sequence[Draft]):
+    def __init__(self, expanded: Expanded) -> None:
+        self._expanded = expanded
+
+    def __len__(self) -> int:
+        return len(self._expanded)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[j] for j in range(*i.indices(len(self)))]
+        if not -len(self) <= i < len(self):
+            raise IndexError(i)
+        return self._expanded.draft(i % len(self))
 
 
 def expand(spec: Spec, profile: str) -> Expanded:
@@ -211,39 +271,25 @@ def _expand(spec: Spec, profile: str) -> Expanded:
         expand_shorthands(spec.settings, schema.shorthands),
         expand_shorthands(overrides, schema.shorthands),
     )
-    drafts = []
-    index_ranges = [range(len(a.values)) for a in axes]
-    # A replicate axis sets nothing in the config: the jobs of one point of the other axes
-    # share one validated config (one dict, built and validated once; the runner hands
-    # each task a deep copy of it).
-    setting = [not a.replicate for a in axes]
-    configs: dict[tuple[int, ...], dict] = {}
-    # each axis' choices as (index, value, (axis, label)): a job's position, values and
-    # point are then one zip of its choices
-    choices = [
-        [(i, a.values[i], (a.name, a.labels[i])) for i in r]
-        for a, r in zip(axes, index_ranges, strict=True)
-    ]
-    for index, combo in enumerate(itertools.product(*choices)):
-        position, values, point = zip(*combo, strict=True) if combo else ((), (), ())
-        key = tuple(itertools.compress(position, setting))
-        if key in configs:  # Draft(...) without the frozen dataclass's per-field setattr
-            draft = object.__new__(Draft)
-            draft.__dict__.update(
-                index=index, position=position, point=point, values=values, config=configs[key]
-            )
-            drafts.append(draft)
-            continue
+    expanded = Expanded(axes, {}, overrides)
+    # one config per point of the non-replicate axes, in job order (the first job of each
+    # point is the one named in its errors)
+    points = itertools.product(
+        *(
+            range(n) if setting else range(1)
+            for n, setting in zip(expanded.shape, expanded.setting, strict=True)
+        )
+    )
+    for position in points:
         config = copy.deepcopy(base)
-        draft = Draft(index, tuple(position), point, values, config)
+        draft = expanded.draft(expanded.index_of(position), config)
         try:
-            for axis, value in zip(axes, values, strict=True):
+            for axis, value in zip(axes, draft.values, strict=True):
                 if not axis.replicate:
                     for path, v in axis.settings_of(value):
                         _set_path(config, path, v)
             config = schema.validate(config)
         except Problem as p:
             raise spec.error(origin_of(p.key, draft, axes, profile, overrides), p.message) from None
-        configs[key] = config
-        drafts.append(dataclasses.replace(draft, config=config))
-    return Expanded(axes, drafts, overrides)
+        expanded.configs[expanded.key(position)] = config
+    return expanded

@@ -5,13 +5,14 @@ matrix, so seeds never depend on scheduling or workers) and its content-addresse
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from hebbx import switching
 from hebbx.spec.errors import Problem
-from hebbx.spec.expansion import expand, merge, origin_of
+from hebbx.spec.expansion import Expanded, expand, merge, origin_of
 from hebbx.spec.identity import JobIds
 from hebbx.spec.models import DEFAULT_PROFILE, Axis, Spec
 from hebbx.spec.references import parse_reference, resolve_reference
@@ -50,7 +51,12 @@ class Plan:
     spec: Spec
     profile: str
     axes: tuple[Axis, ...]
-    jobs: tuple[Job, ...]
+    jobs: Sequence[Job]  # Jobs from build_plan; a tuple of Job from resolved_only
+
+    @property
+    def ids(self) -> list[str]:
+        """Every job's id, in job order, without making the jobs."""
+        return self.jobs.ids if isinstance(self.jobs, Jobs) else [j.id for j in self.jobs]
 
     def manifest(self) -> dict:
         """What the store keeps in plan.json: enough to list, reference and analyse."""
@@ -71,13 +77,14 @@ class Plan:
     def digest(self) -> str | None:
         """``hebbx.store.plan_digest`` of ``manifest()``, without building it: a job's
         point is always the axes' labels at its position."""
-        jobs = self.jobs
+        jobs, ids = self.jobs, self.ids
+        columnar = isinstance(jobs, Jobs)
         return plan_digest(
             self._head(),
-            [j.id for j in jobs],
-            [j.index for j in jobs],
-            [j.position for j in jobs],
-            [[i, j.labels, j.config] for i, j in enumerate(jobs) if not j.id],
+            ids,
+            range(len(ids)) if columnar else [j.index for j in jobs],
+            list(jobs.positions()) if columnar else [j.position for j in jobs],
+            [[i, jobs[i].labels, jobs[i].config] for i, id_ in enumerate(ids) if not id_],
         )
 
     def _head(self) -> dict:
@@ -111,12 +118,15 @@ class Plan:
         fn = schema_for(self.spec.kind).cost
         if fn is None:
             return [1.0] * len(self.jobs)
+        configs = (
+            self.jobs.configs() if isinstance(self.jobs, Jobs) else (j.config for j in self.jobs)
+        )
         seen: dict[int, float] = {}
         out = []
-        for job in self.jobs:
-            c = seen.get(id(job.config))
+        for config in configs:
+            c = seen.get(id(config))
             if c is None:
-                c = seen[id(job.config)] = fn(job.config)
+                c = seen[id(config)] = fn(config)
             out.append(c)
         return out
 
@@ -129,8 +139,7 @@ class Plan:
 def references(spec: Spec, profile: str) -> set[str]:
     """Experiments this spec's jobs reference (for ordering several specs)."""
     found = set()
-    configs = {id(d.config): d.config for d in expand(spec, profile).drafts}  # shared per point
-    for config in configs.values():
+    for config in expand(spec, profile).configs.values():  # one per point
         ref = config.get("controller", {})
         if isinstance(ref, dict) and "ref" in ref:
             found.add(parse_reference(ref["ref"]).experiment)
@@ -162,6 +171,64 @@ def _resolve_switch_table(
     return schema.validate(config), record
 
 
+class Jobs(Sequence[Job]):
+    """A plan's jobs as columns: the expansion (positions by index, one config per point),
+    each point's resolved config and sources, and the ids. A `Job` is made when asked for,
+    so that a plan of 100 000 jobs holds 100 000 ids rather than 100 000 objects."""
+
+    def __init__(
+        self,
+        spec: Spec,
+        profile: str,
+        expanded: Expanded,
+        points: dict[tuple[int, ...], tuple[dict, dict]],
+        ids: list[str],
+    ) -> None:
+        self._spec, self._profile, self._expanded = spec, profile, expanded
+        self._points, self.ids = points, ids
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return tuple(self[j] for j in range(*i.indices(len(self))))
+        if not -len(self) <= i < len(self):
+            raise IndexError(i)
+        index = i % len(self)
+        ex = self._expanded
+        position = ex.position(index)
+        config, sources = self._points[ex.key(position)]
+        # Job(...) field by field, without the frozen dataclass's per-field setattr; the
+        # Job is as frozen as any other.
+        job = object.__new__(Job)
+        job.__dict__.update(
+            experiment=self._spec.name,
+            profile=self._profile,
+            kind=self._spec.kind,
+            index=index,
+            position=position,
+            point=tuple((a.name, a.labels[p]) for a, p in zip(ex.axes, position, strict=True)),
+            config=config,
+            entropy=self._spec.seed,
+            spawn_key=position,
+            id=self.ids[index],
+            sources=sources,
+        )
+        return job
+
+    def __iter__(self) -> Iterator[Job]:
+        return (self[i] for i in range(len(self)))
+
+    def positions(self) -> Iterator[tuple[int, ...]]:
+        return self._expanded.positions()
+
+    def configs(self) -> Iterator[dict]:
+        """Each job's config (one dict per point, shared by its replicates)."""
+        ex = self._expanded
+        return (self._points[ex.key(p)][0] for p in ex.positions())
+
+
 def build_plan(
     spec: Spec, profile: str = DEFAULT_PROFILE, store: Store | None = None, strict: bool = True
 ) -> Plan:
@@ -176,56 +243,21 @@ def build_plan(
     expanded = expand(spec, profile)
     schema = schema_for(spec.kind)
     cache: dict[str, tuple[dict, list, dict]] = {}
-    # id(draft config) -> (its draft config, resolved config, sources, problem, ids)
-    points: dict[int, tuple[dict, dict, dict, Problem | None, JobIds | None]] = {}
-    jobs = []
-    for d in expanded.drafts:
-        point = points.get(id(d.config))
-        if point is None:
-            point = points[id(d.config)] = (
-                d.config,
-                *_resolve(d.config, spec, profile, store, schema, cache),
-            )
-        _, config, sources, problem, ids = point
+    points: dict[tuple[int, ...], tuple[dict, dict]] = {}  # key -> (config, sources)
+    id_of: dict[tuple[int, ...], JobIds | None] = {}
+    for key, draft_config in expanded.configs.items():  # in job order of their first jobs
+        config, sources, problem, ids = _resolve(draft_config, spec, profile, store, schema, cache)
         if problem is not None:
-            key = origin_of(problem.key, d, expanded.axes, profile, expanded.overrides)
             if strict:
-                raise spec.error(key, problem.message) from None
-            jobs.append(
-                Job(
-                    spec.name,
-                    profile,
-                    spec.kind,
-                    d.index,
-                    d.position,
-                    d.point,
-                    config,
-                    spec.seed,
-                    d.position,
-                    "",
-                    {"unresolved": problem.message},
-                )
-            )
-            continue
-        entropy, spawn_key = spec.seed, d.position
-        # Job(...) field by field, without the frozen dataclass's per-field setattr (a
-        # third of the time per job at 100 000 jobs); the Job is as frozen as any other.
-        job = object.__new__(Job)
-        job.__dict__.update(
-            experiment=spec.name,
-            profile=profile,
-            kind=spec.kind,
-            index=d.index,
-            position=d.position,
-            point=d.point,
-            config=config,
-            entropy=entropy,
-            spawn_key=spawn_key,
-            id=ids(entropy, spawn_key),
-            sources=sources,
-        )
-        jobs.append(job)
-    return Plan(spec, profile, expanded.axes, tuple(jobs))
+                first = next(p for p in expanded.positions() if expanded.key(p) == key)
+                d = expanded.draft(expanded.index_of(first))
+                where = origin_of(problem.key, d, expanded.axes, profile, expanded.overrides)
+                raise spec.error(where, problem.message) from None
+            sources = {"unresolved": problem.message}
+        points[key], id_of[key] = (config, sources), ids
+    entropy, key_of = spec.seed, expanded.key
+    ids = ["" if (of := id_of[key_of(p)]) is None else of(entropy, p) for p in expanded.positions()]
+    return Plan(spec, profile, expanded.axes, Jobs(spec, profile, expanded, points, ids))
 
 
 def _resolve(
