@@ -426,3 +426,30 @@ def test_plan_digest_is_the_digest_of_its_manifest(path):
         assert plan.digest() is not None
         assert plan.digest() == _manifest_digest(manifest)
         assert plan.digest() == _manifest_digest(json.loads(json.dumps(manifest)))
+
+
+def test_jobs_made_on_demand_are_the_matrix_in_order(tmp_path):
+    """A plan keeps columns and makes each Job when asked: the jobs must be the matrix
+    walked with the first axis outermost, whichever way they are reached."""
+    from test_compaction import NORMALS
+
+    plan = build_plan(load_spec(write(tmp_path, NORMALS.replace("run = 2", "run = 3"))))
+    methods, conditions = ["A", "B", "C"], ["c1", "c2"]
+    expected = []
+    for m in range(3):
+        for c in range(2):
+            for r in range(3):
+                expected.append(
+                    ((m, c, r), {"method": methods[m], "condition": conditions[c], "run": str(r)})
+                )
+    jobs = list(plan.jobs)
+    assert [(j.position, j.labels) for j in jobs] == expected
+    assert [j.index for j in jobs] == list(range(18))
+    assert all(j.spawn_key == j.position for j in jobs)
+    assert plan.ids == [j.id for j in jobs]
+    assert plan.jobs[-1] == jobs[-1] and plan.jobs[4:7] == tuple(jobs[4:7])
+    with pytest.raises(IndexError):
+        plan.jobs[18]
+    # replicates share their point's config; other points do not
+    assert jobs[0].config is jobs[2].config and jobs[0].config is not jobs[3].config
+    assert [j.config["condition"] for j in jobs[:6]] == ["c1"] * 3 + ["c2"] * 3
