@@ -242,6 +242,7 @@ def _grouped_by_columns(
         analysis["table"],
         job_ids=None if keep.all() else kept_ids.to_pylist(),
         ordered=False,
+        columns=[analysis["value"]],
     )
     if table is None:
         raise AnalysisError(f"{where}: no stored rows in table {analysis['table']!r} yet")

@@ -501,26 +501,29 @@ class Store:
         schema: pa.Schema | None = None,
         gone: list[Path] | None = None,
         bad: list[Path] | None = None,
+        columns: list[str] | None = None,
     ) -> pa.Table | None:
         """Read many parquet files as one table, ``READ_BATCH`` files per dataset scan (so
         memory does not grow with the file count beyond the rows themselves); unreadable
         files are reported and left out. Files that vanished meanwhile (a compaction moved
-        them into a part) go to ``gone`` when it is given, unreported."""
+        them into a part) go to ``gone`` when it is given, unreported. ``columns``: only
+        those of them that the files have."""
         if not files:
             return None
         parts: list[pa.Table] = []
         for start in range(0, len(files), READ_BATCH):
             batch = files[start : start + READ_BATCH]
             try:
-                parts.append(
-                    ds.dataset([str(f) for f in batch], format=_VERIFIED, schema=schema).to_table()
-                )
+                dataset = ds.dataset([str(f) for f in batch], format=_VERIFIED, schema=schema)
+                parts.append(dataset.to_table(columns=_present(columns, dataset.schema)))
                 continue
             except (OSError, pa.ArrowException):
                 pass
             for f in batch:
                 try:
-                    parts.append(read_parquet(f, schema=schema))
+                    table = read_parquet(f, schema=schema)
+                    cols = _present(columns, table.schema)
+                    parts.append(table if cols is None else table.select(cols))
                 except FileNotFoundError as exc:
                     if gone is None:
                         self._report(f, exc)
@@ -1387,14 +1390,18 @@ class Store:
         job_ids: Iterable[str] | None = None,
         all_jobs: bool = False,
         ordered: bool = True,
+        columns: list[str] | None = None,
     ) -> pa.Table | None:
         """The rows of ``table`` from committed ok jobs of the current plan, in job id order.
 
         ``job_ids``: only these among them. ``all_jobs``: also jobs of earlier versions of the
         spec that are still stored (their ids are no longer planned). ``ordered=False``:
         the jobs in no particular order, each job's rows still together and in their
-        order (saves sorting millions of rows). Unreadable files are reported in
-        ``problems`` and skipped. None when there are no rows."""
+        order (saves sorting millions of rows). ``columns``: only these (those the files
+        have) and job_id. Unreadable files are reported in ``problems`` and skipped. None
+        when there are no rows."""
+        if columns is not None:
+            columns = ["job_id", *(c for c in columns if c != "job_id")]
         planned = None if all_jobs else self.planned_ids(experiment, profile)
         if table == METADATA:
             meta = self.metadata(experiment, profile)
@@ -1417,13 +1424,14 @@ class Store:
                 sub = ids.take(pa.array(np.flatnonzero(part == n)))
                 if n == LOOSE:
                     files = self._files(directory, sub.to_pylist())
-                    read = self._read_files(files, gone=gone)
+                    read = self._read_files(files, gone=gone, columns=columns)
                 else:
                     meta = self._parts.get(directory.parent / METADATA / part_name(int(n)))
                     read = self._read_part(
                         directory / part_name(int(n)),
                         sub,
                         None if meta is None else meta[1].num_rows,
+                        columns,
                     )
                 if read is not None:
                     pieces.append(read)
@@ -1439,19 +1447,26 @@ class Store:
             return out
         return out.take(pc.sort_indices(out["job_id"]))  # stable: a job's rows keep order
 
-    def _read_part(self, path: Path, jobs: pa.Array, total: int | None) -> pa.Table | None:
+    def _read_part(
+        self, path: Path, jobs: pa.Array, total: int | None, columns: list[str] | None = None
+    ) -> pa.Table | None:
         """The rows of ``jobs`` in one table part (the part may hold rows of jobs stored
         elsewhere since: those are not its rows any more)."""
         try:
             dataset = ds.dataset(str(path), format=_VERIFIED)
+            columns = _present(columns, dataset.schema)
             if total == len(jobs):  # every job of the part: no filter needed
-                return dataset.to_table()
-            return dataset.to_table(filter=pc.field("job_id").isin(jobs))
+                return dataset.to_table(columns=columns)
+            return dataset.to_table(columns=columns, filter=pc.field("job_id").isin(jobs))
         except FileNotFoundError:
             self.problems.append(f"{path}: missing; its jobs will rerun")
         except (OSError, pa.ArrowException) as exc:
             self._report(path, exc)
         return None
+
+
+def _present(columns: list[str] | None, schema: pa.Schema) -> list[str] | None:
+    return None if columns is None else [c for c in columns if c in schema.names]
 
 
 def _names(fd: int, path: Path) -> bool:

@@ -92,6 +92,21 @@ def test_read_table_returns_committed_jobs_only(tmp_path):
     assert store.read_table("exp", "ci", "samples", job_ids=["job01"])["x"].to_pylist() == [1, 11]
 
 
+def test_read_table_of_some_columns_in_per_job_files_and_parts(tmp_path):
+    store, ids = _filled(tmp_path, n=6)
+    store.compact("exp", "ci", part_jobs=2, min_jobs=4)
+    assert len(list((tmp_path / "results" / "exp" / "ci" / "metadata").glob("part-*"))) == 3
+    store.commit("exp", "ci", ids[0], {"samples": pa.table({"x": [5]})}, {"kind": "k"}, {})
+    full = store.read_table("exp", "ci", "samples")
+    some = store.read_table("exp", "ci", "samples", columns=["x", "nosuch"])
+    assert some.column_names == ["job_id", "x"]
+    assert some.to_pylist() == full.select(["job_id", "x"]).to_pylist()
+    loose = store.read_table("exp", "ci", "samples", columns=["x"], ordered=False)
+    assert sorted(map(tuple, map(dict.values, loose.to_pylist()))) == sorted(
+        map(tuple, map(dict.values, some.to_pylist()))
+    )
+
+
 def test_failed_job_is_recorded_but_not_completed(tmp_path):
     store, ids = _filled(tmp_path)
     store.record_failure("exp", "ci", "job99", {"kind": "fake", "error": "Traceback ...boom"})

@@ -375,7 +375,7 @@ def ls(
             "stats and exports"
         )
     for exp, prof in pairs if experiment is not None else []:
-        manifest = store.read_plan(exp, prof) or {"jobs": [], "axes": []}
+        manifest = store.read_plan(exp, prof, configs=False) or {"jobs": [], "axes": []}
         records = store.records(exp, prof)
         done = store.completed(exp, prof)
         running = store.running(exp, prof)
