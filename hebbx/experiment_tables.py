@@ -20,7 +20,7 @@ from pydantic import ValidationError
 from hebbx.experiments import load_specs
 from hebbx.spec import AnalysisModel, build_plan
 from hebbx.stats import analyse_family, analyse_grid
-from hebbx.store import Store
+from hebbx.store import PlanJobs, Store
 from hebbx.tables import (
     TableFormat,
     TableResult,
@@ -71,6 +71,8 @@ _REDUCERS = {
     ),
 }
 
+
+_MANY_GROUPS = 32  # column-wise grouping: more groups than this, and it sorts once
 
 _RUN_SUFFIX = re.compile(r"^(?P<method>.+)\.(?P<run>\d+)$")
 
@@ -226,15 +228,20 @@ def _grouped_by_columns(
     jobs = manifest["jobs"]
     if not jobs:
         return None
-    positions = np.array([j["position"] for j in jobs], np.int64).reshape(len(jobs), len(axes))
-    order = np.array([j["index"] for j in jobs], np.int64)
+    if isinstance(jobs, PlanJobs):  # the columns as they were read
+        ids, index, position_lists = jobs.ids, jobs.index, jobs.positions
+    else:
+        ids = [j["id"] for j in jobs]
+        index = [j["index"] for j in jobs]
+        position_lists = [j["position"] for j in jobs]
+    positions = np.array(position_lists, np.int64).reshape(len(jobs), len(axes))
+    order = np.array(index, np.int64)
     keep = np.ones(len(jobs), bool)
     for axis, allowed in analysis["where"].items():
         k = axes.index(axis)
         labels = manifest["axes"][k]["labels"]
         ok = np.array([lab in allowed for lab in labels], bool)
         keep &= ok[positions[:, k]]
-    ids = [j["id"] for j in jobs]
     kept_ids = pa.array([i for i, k in zip(ids, keep, strict=True) if k], pa.string())
     table = store.read_table(
         exp,
@@ -252,12 +259,24 @@ def _grouped_by_columns(
     numeric = pa.types.is_floating(column.type) or pa.types.is_integer(column.type)
     if not numeric or column.null_count:
         return None
-    # each row -> its job's place in `jobs` (rows of jobs not kept were not read)
-    row_job = pc.index_in(table.column("job_id"), value_set=pa.array(ids, pa.string()))
-    row_job = row_job.to_numpy(zero_copy_only=False).astype(np.int64)
-    # plan order, a job's rows in row order (stable)
-    rows = np.argsort(order[row_job], kind="stable")
-    row_job = row_job[rows]
+    # A job's rows come in runs (together, in order): each run -> its job's place in
+    # `jobs` (rows of jobs not kept were not read), then the runs in plan order, stably:
+    # the rows as a stable sort of every row by plan order puts them, sorting only runs.
+    job_col = table.column("job_id").combine_chunks()
+    n = len(job_col)
+    starts = np.flatnonzero(
+        np.concatenate(
+            ([True], pc.not_equal(job_col[1:], job_col[:-1]).to_numpy(zero_copy_only=False))
+        )
+    )
+    run_job = pc.index_in(job_col.take(pa.array(starts)), value_set=pa.array(ids, pa.string()))
+    run_job = run_job.to_numpy(zero_copy_only=False).astype(np.int64)
+    lengths = np.diff(np.append(starts, n))
+    runs = np.argsort(order[run_job], kind="stable")
+    sorted_lengths = lengths[runs]
+    offsets = np.cumsum(sorted_lengths) - sorted_lengths  # where each run lands
+    rows = np.repeat(starts[runs] - offsets, sorted_lengths) + np.arange(n)
+    row_job = np.repeat(run_job[runs], sorted_lengths)
     values = column.to_numpy().astype(np.float64)[rows]
     label_codes = []
     for src in sources:
@@ -268,14 +287,27 @@ def _grouped_by_columns(
             label_codes.append((positions[row_job, k], manifest["axes"][k]["labels"]))
     (a_codes, a_labels), (b_codes, b_labels) = label_codes
     pair = a_codes * len(b_labels) + b_codes
-    uniq, first = np.unique(pair, return_index=True)
+    codes = len(a_labels) * len(b_labels)
+    present = np.flatnonzero(np.bincount(pair, minlength=codes))
+    heads = np.flatnonzero(np.diff(pair, prepend=-1))  # where each run of one pair starts
+    first = np.full(codes, n)
+    np.minimum.at(first, pair[heads], heads)
     out: dict[str, dict[str, np.ndarray]] = {}
-    for code in uniq[np.argsort(first)]:  # first seen, in plan order
+    by_pair = None
+    if len(present) > _MANY_GROUPS:  # one stable sort instead of a pass per group
+        by_pair = np.argsort(pair, kind="stable")
+        bounds = np.searchsorted(pair[by_pair], present)
+        ends = np.append(bounds[1:], n)
+    for k in np.argsort(first[present], kind="stable"):  # first seen, in plan order
+        code = present[k]
         a, b = a_labels[code // len(b_labels)], b_labels[code % len(b_labels)]
         outer, inner = (a, b) if grid else (b, a)
-        out.setdefault(outer, {})[inner] = values[pair == code]
+        if by_pair is None:
+            out.setdefault(outer, {})[inner] = values[pair == code]
+        else:  # a group's rows in row order: the sort is stable
+            out.setdefault(outer, {})[inner] = values[by_pair[bounds[k] : ends[k]]]
     notes = []
-    stored, expected = len(np.unique(row_job)), int(keep.sum())
+    stored, expected = len(np.unique(run_job)), int(keep.sum())
     if stored != expected:
         notes.append(f"{where}: only {stored} of {expected} jobs are stored; the table is partial")
     return (out or None), notes

@@ -30,7 +30,7 @@ import shutil
 import socket
 import tempfile
 import time
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -139,6 +139,30 @@ def part_number(name: str) -> int | None:
         if digits.isdigit():
             return int(digits)
     return None
+
+
+class PlanJobs(Sequence[dict[str, Any]]):
+    """plan.json's jobs less their configs, from plan-digest.json's columns (``ids``,
+    ``index``, ``positions``, which column-wise readers use as they are); each job's
+    dict ({id, index, position, point}) is made when asked for."""
+
+    def __init__(self, axes: list[dict], ids: list, index: list, positions: list) -> None:
+        self._names = [a["name"] for a in axes]
+        self._labels = [a["labels"] for a in axes]
+        self.ids, self.index, self.positions = ids, index, positions
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[j] for j in range(*i.indices(len(self)))]
+        pos = self.positions[i]
+        point = {a: ls[p] for a, ls, p in zip(self._names, self._labels, pos, strict=True)}
+        return {"id": self.ids[i], "index": self.index[i], "position": pos, "point": point}
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Sequence) and list(self) == list(other)
 
 
 class Rows(Mapping[str, dict[str, Any]]):
@@ -308,6 +332,7 @@ class Store:
         self._layouts: dict[Path, int] = {}
         self._plans: dict[Path, tuple[tuple[int, int, int], dict]] = {}  # read_plan
         self._appended: dict[Path, list[pa.Table]] = {}  # index rows not yet in a segment
+        self._digests: dict[Path, tuple[tuple[int, ...], dict]] = {}  # plan-digest.json
         self._segments = 0  # segments this Store wrote (part of their names)
 
     # ------------------------------------------------------------------ paths
@@ -367,7 +392,15 @@ class Store:
         path = self.exp_dir(experiment, profile) / PLAN_FILE
         try:
             st = path.stat()
-            saved = json.loads(path.with_name(PLAN_DIGEST_FILE).read_text())
+            digest = path.with_name(PLAN_DIGEST_FILE)
+            dst = digest.stat()
+            key = (st.st_ino, st.st_size, st.st_mtime_ns, dst.st_ino, dst.st_size, dst.st_mtime_ns)
+            cached = self._digests.get(digest)
+            if cached is not None and cached[0] == key:  # parsed once per Store
+                saved = cached[1]
+            else:
+                saved = json.loads(digest.read_text())
+                self._digests[digest] = (key, saved)
             if saved["plan"] == [st.st_ino, st.st_size, st.st_mtime_ns]:
                 # an older hebbx's digest hashes otherwise: compare in full once (the
                 # ids it keeps are still right)
@@ -454,17 +487,9 @@ class Store:
                 saved["index"],
                 saved["positions"],
             )
-            names = [a["name"] for a in head["axes"]]
-            labels = [a["labels"] for a in head["axes"]]
-            jobs = [
-                {
-                    "id": i,
-                    "index": n,
-                    "position": pos,
-                    "point": {a: ls[p] for a, ls, p in zip(names, labels, pos, strict=True)},
-                }
-                for i, n, pos in zip(ids, index, positions, strict=True)
-            ]
+            if not len(ids) == len(index) == len(positions):
+                return None
+            jobs = PlanJobs(head["axes"], ids, index, positions)
         except (TypeError, KeyError, IndexError, ValueError):  # no digest, or an older one
             return None
         return {**head, "jobs": jobs}
@@ -1402,19 +1427,20 @@ class Store:
         when there are no rows."""
         if columns is not None:
             columns = ["job_id", *(c for c in columns if c != "job_id")]
-        planned = None if all_jobs else self.planned_ids(experiment, profile)
+        found = None if all_jobs else self.plan_ids(experiment, profile)
+        planned = None if found is None else found[1]
+        if job_ids is not None:
+            job_ids = list(job_ids)
         if table == METADATA:
             meta = self.metadata(experiment, profile)
             if planned is not None:
-                meta = meta.filter(pc.is_in(meta["job_id"], pa.array(sorted(planned), pa.string())))
+                meta = meta.filter(pc.is_in(meta["job_id"], pa.array(planned, pa.string())))
             return meta if meta.num_rows else None
         for _attempt in range(5):
             view = self._completed_view(experiment, profile, verify=False)
-            for wanted in (planned, None if job_ids is None else set(job_ids)):
+            for wanted in (planned, job_ids):
                 if wanted is not None:
-                    view = view.filter(
-                        pc.is_in(view["job_id"], pa.array(sorted(wanted), pa.string()))
-                    )
+                    view = view.filter(pc.is_in(view["job_id"], pa.array(wanted, pa.string())))
             directory = self.exp_dir(experiment, profile) / table
             part = view["_part"].to_numpy()
             ids = view["job_id"]

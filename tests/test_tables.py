@@ -521,14 +521,19 @@ def test_grouped_segments_are_what_group_values_makes_of_the_long_form(tmp_path)
                         assert got[g][m].tobytes() == expected[g][m].tobytes()
 
 
-def test_column_wise_grouping_of_a_partial_store_is_the_job_by_job_one(tmp_path):
+@pytest.mark.parametrize("many_groups", [32, 0])
+def test_column_wise_grouping_of_a_partial_store_is_the_job_by_job_one(
+    tmp_path, monkeypatch, many_groups
+):
     """The column-wise grouping (analysis_grouped's common case) must give what the job
     by job segments give when jobs are missing, compacted and not, with a `where`."""
     from test_compaction import NORMALS
 
+    import hebbx.experiment_tables
     from hebbx.experiment_tables import _normalised, analysis_data, analysis_grouped
     from hebbx.store import Store
 
+    monkeypatch.setattr(hebbx.experiment_tables, "_MANY_GROUPS", many_groups)  # both ways
     store, plan = _run_spec(tmp_path, NORMALS.replace("run = 2", "run = 4"), "normals")
     store.compact("normals", "default", part_jobs=7)
     base = store.exp_dir("normals", "default")
@@ -542,8 +547,10 @@ def test_column_wise_grouping_of_a_partial_store_is_the_job_by_job_one(tmp_path)
         {"experiment": "normals", "profile": "default", "kind": "normal"},
         plan.jobs[-1].labels,
     )
-    manifest = Store(store.root).read_plan("normals", "default")
-    for where in ({"condition": ["c2"]}, {}):
+    full = Store(store.root).read_plan("normals", "default")
+    light = Store(store.root).read_plan("normals", "default", configs=False)  # as stats reads
+    assert "config" not in light["jobs"][0]
+    for manifest, where in [(full, {"condition": ["c2"]}), (full, {}), (light, {})]:
         analysis = _normalised({**manifest["analysis"][0], "where": where})
         long, notes = analysis_data(Store(store.root), manifest, analysis)
         grouped, notes2 = analysis_grouped(Store(store.root), manifest, analysis)
