@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
 from pydantic import Field, ValidationError
 
 from hebbx.budget import GENERATIONS, POPULATION, REPEATS, SWARM_SIZE
-from hebbx.cmaes import CMAConfig, run_cmaes
 from hebbx.seeding import child
 from hebbx.spec.errors import from_pydantic
 from hebbx.spec.models import Strict
@@ -17,6 +16,9 @@ from hebbx.spec.schemas import nested
 from hebbx.tasks import ConfigSchema, JobContext, register
 from hebbx.tasks.swarm import controller_from, evaluate, world_from
 from hebbx.tasks.swarm_config import SHORTHANDS, check_controller, check_world, n_steps
+
+if TYPE_CHECKING:
+    from hebbx.cmaes import CMAConfig
 
 GENERATION_SCHEMA = pa.schema(
     [
@@ -68,6 +70,10 @@ SCHEMA = ConfigSchema(
 
 
 def cma_config(config: dict) -> CMAConfig:
+    # hebbx.cmaes imports cma, which imports scipy.stats and matplotlib (1.4 s): only a
+    # running job needs it, not `hebbx plan` checking the spec
+    from hebbx.cmaes import CMAConfig
+
     return CMAConfig(
         population=int(config.get("population", POPULATION)),
         generations=int(config.get("generations", GENERATIONS)),
@@ -85,6 +91,7 @@ def evolve_task(
     swarm_size = int(config.get("swarm_size", SWARM_SIZE))
     repeats = int(config.get("repeats", REPEATS))
     cma_cfg = cma_config(config)
+    from hebbx.cmaes import run_cmaes
 
     # A reservoir's fixed weights are drawn once per run (from the run's seed) and stored in
     # every genome; CMA-ES sees only the evolved positions.

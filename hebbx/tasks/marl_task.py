@@ -62,7 +62,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
@@ -70,7 +70,6 @@ from pydantic import TypeAdapter
 
 from hebbx.atomic import atomic_write_text
 from hebbx.budget import POPULATION
-from hebbx.cmaes import CMAConfig, Generation, run_cmaes
 from hebbx.seeding import child
 from hebbx.spec.errors import Problem, format_key
 from hebbx.spec.schemas import nested, plain, validated
@@ -80,6 +79,9 @@ ENVS = ("multiwalker", "waterworld")
 EVOLVED = ("hebbian", "baseline")
 RL = ("maddpg", "matd3")
 METHODS = EVOLVED + RL
+if TYPE_CHECKING:
+    from hebbx.cmaes import Generation
+
 EVAL_SEED_KEY = 3  # run_cmaes uses children 0, 1 and 2 of the job seed
 EVALS_FILE = "evals.json"
 RL_CHECKPOINT = "marl.pt"
@@ -348,6 +350,9 @@ def _run_evolved(cfg: dict, seed: np.random.SeedSequence, ctx: JobContext):
     options = {k: ev[k] for k in HEBBIAN_ONLY if k in ev}
     controller = controller_for(method, spec, tuple(ev["hidden"]), **options)
     budget, per_gen_min = cfg["budget_steps"], ev["population"] * ev["episodes"]
+    # imported here: cma imports scipy.stats and matplotlib, which planning never needs
+    from hebbx.cmaes import CMAConfig, run_cmaes
+
     cma = CMAConfig(
         population=ev["population"],
         generations=max(1, math.ceil(budget / per_gen_min)),
