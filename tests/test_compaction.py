@@ -127,7 +127,7 @@ def test_a_per_job_store_and_a_mixture_read_alike_and_a_per_job_file_wins(tmp_pa
     assert mixed["done"] == before["done"]
     assert [r["fitness"] for r in mixed["trials"][job.id]] == [42.0]  # once, the new rows
     for other in plan.jobs:
-        if other is not job:
+        if other.id != job.id:
             assert mixed["trials"][other.id] == before["trials"][other.id]
     out = runner.invoke(app, ["plan", str(spec), "--results", str(store.root)])
     assert "12 jobs: 12 stored" in out.output
