@@ -242,12 +242,11 @@ def _grouped_by_columns(
         labels = manifest["axes"][k]["labels"]
         ok = np.array([lab in allowed for lab in labels], bool)
         keep &= ok[positions[:, k]]
-    kept_ids = pa.array([i for i, k in zip(ids, keep, strict=True) if k], pa.string())
     table = store.read_table(
         exp,
         prof,
         analysis["table"],
-        job_ids=None if keep.all() else kept_ids.to_pylist(),
+        job_ids=None if keep.all() else [i for i, k in zip(ids, keep, strict=True) if k],
         ordered=False,
         columns=[analysis["value"]],
     )

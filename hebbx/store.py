@@ -710,11 +710,12 @@ class Store:
         self._parts[path] = (key, table)
         return table
 
-    def _view(self, experiment: str, profile: str) -> pa.Table:
+    def _view(self, experiment: str, profile: str, ordered: bool = True) -> pa.Table:
         """Every job's row from where it is stored now, sorted by job id: METADATA_SCHEMA
         plus ``_part``, the part number holding it or LOOSE for a per-job file. A per-job
         file wins over any part (it is newer: a job rerun after its part was damaged), a
-        later part over an earlier one."""
+        later part over an earlier one. ``ordered=False``: in no particular order when no
+        job is in two places (sorting 100 000 ids costs more than the check)."""
         self._check_layout(experiment, profile)
         for _attempt in range(5):
             loose, parts = self._scan_metadata(experiment, profile)
@@ -736,7 +737,10 @@ class Store:
             return _VIEW_SCHEMA.empty_table()
         if len(pieces) == 1:
             return pieces[0]
-        table = pa.concat_tables(pieces).sort_by([("job_id", "ascending"), ("_part", "descending")])
+        table = pa.concat_tables(pieces)
+        if not ordered and pc.count_distinct(table["job_id"]).as_py() == table.num_rows:
+            return table
+        table = table.sort_by([("job_id", "ascending"), ("_part", "descending")])
         ids = table["job_id"].combine_chunks()
         first = pc.not_equal(ids.slice(1), ids.slice(0, len(ids) - 1))
         keep = pa.concat_arrays([pa.array([True]), first.fill_null(True)])
@@ -872,10 +876,11 @@ class Store:
         verify: bool = True,
         quarantine: bool = False,
         deep: bool = False,
+        ordered: bool = True,
     ) -> pa.Table:
         if quarantine:
             self._quarantine_bad_metadata(experiment, profile)
-        view = self._view(experiment, profile)
+        view = self._view(experiment, profile, ordered)
         view = view.filter(pc.fill_null(pc.equal(view["status"], "ok"), False))
         if not verify or not view.num_rows:
             return view
@@ -1437,7 +1442,8 @@ class Store:
                 meta = meta.filter(pc.is_in(meta["job_id"], pa.array(planned, pa.string())))
             return meta if meta.num_rows else None
         for _attempt in range(5):
-            view = self._completed_view(experiment, profile, verify=False)
+            # read_table orders the rows itself (by part, then job id)
+            view = self._completed_view(experiment, profile, verify=False, ordered=False)
             for wanted in (planned, job_ids):
                 if wanted is not None:
                     view = view.filter(pc.is_in(view["job_id"], pa.array(wanted, pa.string())))
@@ -1449,7 +1455,7 @@ class Store:
             for n in np.unique(part):
                 sub = ids.take(pa.array(np.flatnonzero(part == n)))
                 if n == LOOSE:
-                    files = self._files(directory, sub.to_pylist())
+                    files = self._files(directory, sorted(sub.to_pylist()))  # id order
                     read = self._read_files(files, gone=gone, columns=columns)
                 else:
                     meta = self._parts.get(directory.parent / METADATA / part_name(int(n)))
