@@ -527,11 +527,10 @@ def test_column_wise_grouping_of_a_partial_store_is_the_job_by_job_one(
 ):
     """The column-wise grouping (analysis_grouped's common case) must give what the job
     by job segments give when jobs are missing, compacted and not, with a `where`."""
-    from test_compaction import NORMALS
-
     import hebbx.experiment_tables
     from hebbx.experiment_tables import _normalised, analysis_data, analysis_grouped
     from hebbx.store import Store
+    from tests.test_compaction import NORMALS
 
     monkeypatch.setattr(hebbx.experiment_tables, "_MANY_GROUPS", many_groups)  # both ways
     store, plan = _run_spec(tmp_path, NORMALS.replace("run = 2", "run = 4"), "normals")

@@ -431,7 +431,7 @@ def test_plan_digest_is_the_digest_of_its_manifest(path):
 def test_jobs_made_on_demand_are_the_matrix_in_order(tmp_path):
     """A plan keeps columns and makes each Job when asked: the jobs must be the matrix
     walked with the first axis outermost, whichever way they are reached."""
-    from test_compaction import NORMALS
+    from tests.test_compaction import NORMALS
 
     plan = build_plan(load_spec(write(tmp_path, NORMALS.replace("run = 2", "run = 3"))))
     methods, conditions = ["A", "B", "C"], ["c1", "c2"]
