@@ -7,6 +7,8 @@ from hebbx.cli import (  # noqa: F401
     figure_commands,
     paper_commands,
     run_commands,
+    stats_commands,
+    store_commands,
 )
 from hebbx.cli.app import app
 

@@ -1,4 +1,4 @@
-"""Experiment commands: plan, run, ls, export, stats, tables.
+"""Experiment commands: plan, run.
 
 Exit codes: 0 everything stored; 1 some job failed or is still pending; 2 bad input (a spec
 error, printed as ``file: key: problem``, before anything is written); 130 interrupted.
@@ -6,52 +6,17 @@ error, printed as ``file: key: problem``, before anything is written); 130 inter
 
 from __future__ import annotations
 
-import json
 import signal
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Annotated, Any, NoReturn
+from typing import Annotated
 
 import typer
 
 from hebbx.cli import checks
 from hebbx.cli.app import app
-
-RESULTS_HELP = "The results store (a directory)."
-ProfileOpt = Annotated[
-    str,
-    typer.Option(
-        "--profile",
-        "-p",
-        help="Profile to use: a "
-        "[profiles.NAME] table of the spec, or 'default' "
-        "for the spec as written.",
-    ),
-]
-ResultsOpt = Annotated[Path, typer.Option("--results", help=RESULTS_HELP)]
-
-
-def _fail(message: str, code: int = 2) -> NoReturn:
-    checks.fail(message, code)
-
-
-def _check_results_dir(results: Path) -> None:
-    checks.results_dir(results)
-
-
-def _check_out_dir(out: Path | None, option: str = "--out") -> None:
-    checks.out_dir(out, option)
-
-
-def _load_specs(paths: Sequence[Path], profile: str, follow: bool = False) -> list:
-    from hebbx.experiments import load_specs
-    from hebbx.spec import SpecError
-
-    try:
-        return load_specs(paths, profile, follow)
-    except SpecError as exc:
-        _fail(str(exc))
+from hebbx.cli.options import ProfileOpt, ResultsOpt, load_specs_or_fail
 
 
 @contextmanager
@@ -95,15 +60,15 @@ def plan(
     from hebbx.store import Store
 
     if workers is not None and workers < 1:
-        _fail(f"--workers: must be at least 1, not {workers}")
-    _check_results_dir(results)
+        checks.fail(f"--workers: must be at least 1, not {workers}")
+    checks.results_dir(results)
     store = Store(results)
     console = Console()
-    for spec in _load_specs(specs, profile, follow=True):
+    for spec in load_specs_or_fail(specs, profile, follow=True):
         try:
             status = plan_status(spec, profile, store)
         except SpecError as exc:
-            _fail(str(exc))
+            checks.fail(str(exc))
         the_plan = status.plan
         table = Table(title=f"{spec.name} [{profile}] ({spec.path})")
         for col in ("#", "job id", *[a.name for a in the_plan.axes], "status", "cost"):
@@ -251,18 +216,18 @@ def run(
     from hebbx.store import Store
 
     if backend not in ("process", "dask"):
-        _fail(f"--backend: unknown backend {backend!r} (use process or dask)")
+        checks.fail(f"--backend: unknown backend {backend!r} (use process or dask)")
     if scheduler and backend != "dask":
-        _fail("--scheduler: needs --backend dask")
+        checks.fail("--scheduler: needs --backend dask")
     if timeout is not None and not 0 < timeout < float("inf"):
-        _fail(f"--timeout: must be a positive number of seconds, not {timeout}")
+        checks.fail(f"--timeout: must be a positive number of seconds, not {timeout}")
     if not 3 <= stale_lock_s < float("inf"):
-        _fail(
+        checks.fail(
             f"--stale-lock-s: must be at least 3 s (locks are touched every second), "
             f"not {stale_lock_s}"
         )
-    _check_results_dir(results)
-    loaded = _load_specs(specs, profile, follow=True)
+    checks.results_dir(results)
+    loaded = load_specs_or_fail(specs, profile, follow=True)
     options = RunOptions(
         workers=workers,
         backend=backend,
@@ -290,10 +255,10 @@ def run(
                 summaries.append(summary)
     except KeyboardInterrupt:  # between jobs (while planning): nothing is half-done
         _report(summaries)
-        _fail("interrupted; rerun to resume", 130)
+        checks.fail("interrupted; rerun to resume", 130)
     except (SpecError, StoreUnwritable, PoolUnavailable) as exc:
         _report(summaries)
-        _fail(str(exc), 2 if isinstance(exc, SpecError) else 1)
+        checks.fail(str(exc), 2 if isinstance(exc, SpecError) else 1)
     _report(summaries)
     if any(s.interrupted for s in summaries):
         raise typer.Exit(130)
@@ -309,352 +274,3 @@ def _report(summaries: list) -> None:
             typer.echo(
                 f"  tracebacks: hebbx ls {s.experiment} --profile {s.profile} --errors", err=True
             )
-
-
-# ----------------------------------------------------------------------------- ls
-
-
-@app.command(name="ls", epilog="Example: hebbx ls   |   hebbx ls evolution --profile ci --errors")
-def ls(
-    experiment: Annotated[str | None, typer.Argument(help="Show this experiment's jobs.")] = None,
-    profile: Annotated[
-        str | None, typer.Option("--profile", "-p", help="Only this profile.")
-    ] = None,
-    results: ResultsOpt = Path("results"),
-    errors: Annotated[
-        bool, typer.Option("--errors", help="Print the tracebacks of failed jobs.")
-    ] = False,
-) -> None:
-    """List experiments (jobs stored, failed, running, pending) or one experiment's jobs."""
-    from rich.console import Console
-    from rich.table import Table
-
-    from hebbx.store import Store
-
-    _check_results_dir(results)
-    store = Store(results)
-    console = Console()
-    pairs = [
-        (e, p)
-        for e, p in store.experiments()
-        if (experiment is None or e == experiment) and (profile is None or p == profile)
-    ]
-    if experiment is not None and not pairs:
-        _fail(
-            f"{results}: {experiment}: no such experiment"
-            + (f" in profile {profile!r}" if profile else "")
-        )
-    if experiment is None:
-        table = Table(title=f"experiments in {results}")
-        for col in (
-            "experiment",
-            "profile",
-            "kind",
-            "jobs",
-            "stored",
-            "failed",
-            "running",
-            "pending",
-            "unplanned",
-        ):
-            table.add_column(col)
-        for exp, prof in pairs:
-            counts = _counts(store, exp, prof)
-            table.add_row(
-                exp,
-                prof,
-                counts["kind"],
-                *(
-                    str(counts[k])
-                    for k in ("jobs", "stored", "failed", "running", "pending", "unplanned")
-                ),
-            )
-        console.print(table)
-        console.print(
-            "unplanned: stored jobs of an earlier version of the spec, left out of "
-            "stats and exports"
-        )
-    for exp, prof in pairs if experiment is not None else []:
-        manifest = store.read_plan(exp, prof, configs=False) or {"jobs": [], "axes": []}
-        records = store.records(exp, prof)
-        done = store.completed(exp, prof)
-        running = store.running(exp, prof)
-        status_of, attempt, wall = (records.column(c) for c in ("status", "attempt", "wall_s"))
-        table = Table(title=f"{exp} [{prof}]")
-        for col in (
-            "#",
-            "job id",
-            *[a["name"] for a in manifest["axes"]],
-            "status",
-            "attempt",
-            "wall s",
-        ):
-            table.add_column(col, no_wrap=col == "job id")
-        for job in manifest["jobs"]:
-            known = job["id"] in records
-            status = (
-                "running"
-                if job["id"] in running
-                else "stored"
-                if job["id"] in done
-                else status_of[job["id"]]
-                if known
-                else "pending"
-            )
-            table.add_row(
-                str(job["index"]),
-                job["id"],
-                *job["point"].values(),
-                status,
-                str(attempt[job["id"]]) if known else "",
-                f"{wall[job['id']]:.1f}" if known and wall[job["id"]] else "",
-            )
-        console.print(table)
-        if errors:
-            for job in manifest["jobs"]:
-                if status_of.get(job["id"]) == "failed":
-                    rec = records[job["id"]]
-                    typer.echo(f"--- {exp}[{prof}] {job['id']} {job['point']}")
-                    typer.echo(rec["error"] or "")
-    _warn(store)
-
-
-def _counts(store, exp: str, prof: str) -> dict[str, Any]:
-    kind, ids = store.plan_ids(exp, prof) or ("?", [])
-    records = store.records(exp, prof)
-    done = store.completed(exp, prof)
-    running = store.running(exp, prof)
-    stored = sum(i in done for i in ids)
-    failed = sum(i in records and i not in done and i not in running for i in ids)
-    run_now = sum(i in running for i in ids)
-    return {
-        "kind": kind or "?",
-        "jobs": len(ids),
-        "stored": stored,
-        "failed": failed,
-        "running": run_now,
-        "pending": len(ids) - stored - failed - run_now,
-        "unplanned": len(set(done) - set(ids)),
-    }
-
-
-def _warn(store) -> None:
-    for problem in dict.fromkeys(store.problems):
-        typer.echo(f"warning: {problem}", err=True)
-
-
-# ----------------------------------------------------------------------------- compact
-
-
-@app.command(epilog="Example: hebbx compact   |   hebbx compact evolution --profile ci")
-def compact(
-    experiment: Annotated[str | None, typer.Argument(help="Only this experiment.")] = None,
-    profile: Annotated[
-        str | None, typer.Option("--profile", "-p", help="Only this profile.")
-    ] = None,
-    results: ResultsOpt = Path("results"),
-) -> None:
-    """Move stored jobs' per-job files into a few part files per table.
-
-    Listing, planning and reading a store of many thousand jobs then opens a few files
-    instead of two per job. Safe at any time, also beside a running `hebbx run` (which
-    compacts on its own every --compact-every jobs): a crash leaves every job readable
-    exactly once. See docs/store.md."""
-    from hebbx.store import Store
-
-    _check_results_dir(results)
-    store = Store(results)
-    pairs = [
-        (e, p)
-        for e, p in store.experiments()
-        if (experiment is None or e == experiment) and (profile is None or p == profile)
-    ]
-    if experiment is not None and not pairs:
-        _fail(
-            f"{results}: {experiment}: no such experiment"
-            + (f" in profile {profile!r}" if profile else "")
-        )
-    for exp, prof in pairs:
-        try:
-            result = store.compact(exp, prof)
-        except OSError as exc:
-            _warn(store)
-            _fail(f"{exp}[{prof}]: cannot compact ({exc}); the store is as it was", 1)
-        if result is None:
-            typer.echo(f"{exp}[{prof}]: another process is compacting it; skipped")
-        elif result.jobs:
-            typer.echo(f"{exp}[{prof}]: {result.jobs} jobs moved into {', '.join(result.parts)}")
-        else:
-            typer.echo(f"{exp}[{prof}]: nothing to compact")
-    _warn(store)
-
-
-# ----------------------------------------------------------------------------- export
-
-
-@app.command(epilog="Example: hebbx export scalability --profile ci --format csv --out exports/")
-def export(
-    experiment: Annotated[str, typer.Argument(help="Experiment name.")],
-    profile: ProfileOpt = "default",
-    results: ResultsOpt = Path("results"),
-    format: Annotated[str, typer.Option("--format", "-f", help="csv or parquet.")] = "csv",
-    table: Annotated[
-        list[str] | None,
-        typer.Option("--table", "-t", help="Only these tables (repeat; default: all + metadata)."),
-    ] = None,
-    out: Annotated[
-        Path | None,
-        typer.Option(help="Output directory (default: RESULTS/exports/EXPERIMENT/PROFILE)."),
-    ] = None,
-) -> None:
-    """Write an experiment's stored tables as one file per table (only committed jobs).
-
-    List columns (genomes) become JSON text in CSV."""
-    import pyarrow as pa
-    import pyarrow.csv as pacsv
-
-    from hebbx.store import Store, write_parquet_atomic
-
-    if format not in ("csv", "parquet"):
-        _fail(f"--format: unknown format {format!r} (use csv or parquet)")
-    _check_results_dir(results)
-    _check_out_dir(out)
-    store = Store(results)
-    if store.read_plan(experiment, profile) is None:
-        _fail(f"{results}: {experiment}: no such experiment in profile {profile!r}")
-    have = [*store.table_names(experiment, profile), "metadata"]
-    for name in table or []:
-        if name not in have:  # also keeps names like ../../x from leaving the store
-            _fail(
-                f"--table: {experiment}[{profile}] has no table {name!r} (have: {', '.join(have)})"
-            )
-    names = table or have
-    target = out or results / "exports" / experiment / profile
-    target.mkdir(parents=True, exist_ok=True)
-    for name in names:
-        data = store.read_table(experiment, profile, name)
-        if data is None:
-            typer.echo(f"{name}: no rows; skipped", err=True)
-            continue
-        path = target / f"{name}.{format}"
-        if format == "parquet":
-            write_parquet_atomic(path, data)
-        else:
-            for i, field in enumerate(data.schema):
-                if (
-                    pa.types.is_list(field.type)
-                    or pa.types.is_large_list(field.type)
-                    or pa.types.is_struct(field.type)
-                ):
-                    text = pa.array(
-                        [None if v is None else json.dumps(v) for v in data.column(i).to_pylist()],
-                        pa.string(),
-                    )
-                    data = data.set_column(i, field.name, text)
-            pacsv.write_csv(data, path)
-        typer.echo(f"{path}: {data.num_rows} rows")
-    _warn(store)
-
-
-# ----------------------------------------------------------------------------- stats / tables
-
-
-def _analyses(targets: Sequence[str], profile: str, store, only: str | None = None):
-    from hebbx.experiment_tables import UnknownExperiment, analyses_of
-    from hebbx.spec import SpecError
-
-    try:
-        return analyses_of(targets, profile, store, only)
-    except (SpecError, UnknownExperiment) as exc:
-        _fail(str(exc))
-
-
-@app.command(
-    epilog="Example: hebbx stats experiments/scalability.toml --profile ci   |   "
-    "hebbx stats scalability -p ci --details"
-)
-def stats(
-    target: Annotated[str, typer.Argument(help="A spec file, or the name of a stored experiment.")],
-    profile: ProfileOpt = "default",
-    results: ResultsOpt = Path("results"),
-    analysis: Annotated[str | None, typer.Option(help="Only the analysis with this name.")] = None,
-    details: Annotated[
-        bool,
-        typer.Option(
-            "--details",
-            help="Also every cell's n, mean, std "
-            "and CI, and every test: Student "
-            "and Welch, corrected p, Hedges "
-            "g.",
-        ),
-    ] = False,
-) -> None:
-    """Print an experiment's analysis tables in the terminal.
-
-    Per method and condition: mean ± std, Student and Welch t-tests corrected over the
-    family the spec declares, the best in bold with its significance marker."""
-    from rich.console import Console
-
-    from hebbx.experiment_tables import AnalysisError, table_of
-    from hebbx.store import Store
-
-    _check_results_dir(results)
-    store = Store(results)
-    console = Console()
-    for manifest, spec_analysis in _analyses([target], profile, store, analysis):
-        try:
-            table = table_of(store, manifest, spec_analysis)
-        except AnalysisError as exc:
-            _fail(str(exc))
-        console.print(table.to_rich())
-        if details:
-            for section in table.details_rich():
-                console.print(section)
-        for note in table.notes:
-            console.print(f"note: {note}", markup=False)
-    _warn(store)
-
-
-@app.command(
-    epilog="Example: hebbx tables --profile ci   (every stored experiment)   |   "
-    "hebbx tables experiments/scalability.toml -p ci"
-)
-def tables(
-    targets: Annotated[
-        list[str] | None,
-        typer.Argument(help="Spec files or experiment names (default: all stored)."),
-    ] = None,
-    profile: ProfileOpt = "default",
-    results: ResultsOpt = Path("results"),
-    out: Annotated[
-        Path | None, typer.Option(help="Output directory (default: RESULTS/tables/PROFILE).")
-    ] = None,
-) -> None:
-    """Write the analysis tables as Markdown and LaTeX files.
-
-    One <name>.md and <name>.tex per [[analysis]], laid out like the paper's tables, and
-    <name>.details.md / .tex with every cell's CI and every test (CIs of the mean difference
-    and of Hedges' g). A table that cannot be computed has its old files removed."""
-    from hebbx.experiment_tables import AnalysisError, remove_stale, table_of
-    from hebbx.store import Store
-
-    _check_results_dir(results)
-    _check_out_dir(out)
-    store = Store(results)
-    target_dir = out or results / "tables" / profile
-    failed = False
-    for manifest, spec_analysis in _analyses(targets or [], profile, store):
-        try:
-            table = table_of(store, manifest, spec_analysis)
-        except AnalysisError as exc:
-            typer.echo(str(exc), err=True)
-            for stale in remove_stale(target_dir, spec_analysis["name"]):
-                typer.echo(f"removed stale {stale}", err=True)
-            failed = True
-            continue
-        typer.echo("\n".join(map(str, table.write(target_dir))))
-        for note in table.notes:
-            typer.echo(f"note: {note}", err=True)
-    _warn(store)
-    if failed:
-        raise typer.Exit(1)

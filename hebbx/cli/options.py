@@ -1,0 +1,40 @@
+"""Options and helpers that several experiment commands share."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from hebbx.cli import checks
+
+RESULTS_HELP = "The results store (a directory)."
+ProfileOpt = Annotated[
+    str,
+    typer.Option(
+        "--profile",
+        "-p",
+        help="Profile to use: a "
+        "[profiles.NAME] table of the spec, or 'default' "
+        "for the spec as written.",
+    ),
+]
+ResultsOpt = Annotated[Path, typer.Option("--results", help=RESULTS_HELP)]
+
+
+def load_specs_or_fail(paths: Sequence[Path], profile: str, follow: bool = False) -> list:
+    from hebbx.experiments import load_specs
+    from hebbx.spec import SpecError
+
+    try:
+        return load_specs(paths, profile, follow)
+    except SpecError as exc:
+        checks.fail(str(exc))
+
+
+def print_store_warnings(store) -> None:
+    """The store's problems (damaged files set aside, ...), once each, on stderr."""
+    for problem in dict.fromkeys(store.problems):
+        typer.echo(f"warning: {problem}", err=True)

@@ -1,0 +1,116 @@
+"""Analysis commands: stats, tables (the [[analysis]] tables of stored experiments)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from hebbx.cli import checks
+from hebbx.cli.app import app
+from hebbx.cli.options import ProfileOpt, ResultsOpt, print_store_warnings
+
+# ----------------------------------------------------------------------------- stats / tables
+
+
+def _analyses(targets: Sequence[str], profile: str, store, only: str | None = None):
+    from hebbx.experiment_tables import UnknownExperiment, analyses_of
+    from hebbx.spec import SpecError
+
+    try:
+        return analyses_of(targets, profile, store, only)
+    except (SpecError, UnknownExperiment) as exc:
+        checks.fail(str(exc))
+
+
+@app.command(
+    epilog="Example: hebbx stats experiments/scalability.toml --profile ci   |   "
+    "hebbx stats scalability -p ci --details"
+)
+def stats(
+    target: Annotated[str, typer.Argument(help="A spec file, or the name of a stored experiment.")],
+    profile: ProfileOpt = "default",
+    results: ResultsOpt = Path("results"),
+    analysis: Annotated[str | None, typer.Option(help="Only the analysis with this name.")] = None,
+    details: Annotated[
+        bool,
+        typer.Option(
+            "--details",
+            help="Also every cell's n, mean, std "
+            "and CI, and every test: Student "
+            "and Welch, corrected p, Hedges "
+            "g.",
+        ),
+    ] = False,
+) -> None:
+    """Print an experiment's analysis tables in the terminal.
+
+    Per method and condition: mean ± std, Student and Welch t-tests corrected over the
+    family the spec declares, the best in bold with its significance marker."""
+    from rich.console import Console
+
+    from hebbx.experiment_tables import AnalysisError, table_of
+    from hebbx.store import Store
+
+    checks.results_dir(results)
+    store = Store(results)
+    console = Console()
+    for manifest, spec_analysis in _analyses([target], profile, store, analysis):
+        try:
+            table = table_of(store, manifest, spec_analysis)
+        except AnalysisError as exc:
+            checks.fail(str(exc))
+        console.print(table.to_rich())
+        if details:
+            for section in table.details_rich():
+                console.print(section)
+        for note in table.notes:
+            console.print(f"note: {note}", markup=False)
+    print_store_warnings(store)
+
+
+@app.command(
+    epilog="Example: hebbx tables --profile ci   (every stored experiment)   |   "
+    "hebbx tables experiments/scalability.toml -p ci"
+)
+def tables(
+    targets: Annotated[
+        list[str] | None,
+        typer.Argument(help="Spec files or experiment names (default: all stored)."),
+    ] = None,
+    profile: ProfileOpt = "default",
+    results: ResultsOpt = Path("results"),
+    out: Annotated[
+        Path | None, typer.Option(help="Output directory (default: RESULTS/tables/PROFILE).")
+    ] = None,
+) -> None:
+    """Write the analysis tables as Markdown and LaTeX files.
+
+    One <name>.md and <name>.tex per [[analysis]], laid out like the paper's tables, and
+    <name>.details.md / .tex with every cell's CI and every test (CIs of the mean difference
+    and of Hedges' g). A table that cannot be computed has its old files removed."""
+    from hebbx.experiment_tables import AnalysisError, remove_stale, table_of
+    from hebbx.store import Store
+
+    checks.results_dir(results)
+    checks.out_dir(out)
+    store = Store(results)
+    target_dir = out or results / "tables" / profile
+    failed = False
+    for manifest, spec_analysis in _analyses(targets or [], profile, store):
+        try:
+            table = table_of(store, manifest, spec_analysis)
+        except AnalysisError as exc:
+            typer.echo(str(exc), err=True)
+            for stale in remove_stale(target_dir, spec_analysis["name"]):
+                typer.echo(f"removed stale {stale}", err=True)
+            failed = True
+            continue
+        typer.echo("\n".join(map(str, table.write(target_dir))))
+        for note in table.notes:
+            typer.echo(f"note: {note}", err=True)
+    print_store_warnings(store)
+    if failed:
+        raise typer.Exit(1)

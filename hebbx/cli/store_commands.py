@@ -1,0 +1,252 @@
+"""Store commands: ls, compact, export."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from hebbx.cli import checks
+from hebbx.cli.app import app
+from hebbx.cli.options import ProfileOpt, ResultsOpt, print_store_warnings
+
+# ----------------------------------------------------------------------------- ls
+
+
+@app.command(name="ls", epilog="Example: hebbx ls   |   hebbx ls evolution --profile ci --errors")
+def ls(
+    experiment: Annotated[str | None, typer.Argument(help="Show this experiment's jobs.")] = None,
+    profile: Annotated[
+        str | None, typer.Option("--profile", "-p", help="Only this profile.")
+    ] = None,
+    results: ResultsOpt = Path("results"),
+    errors: Annotated[
+        bool, typer.Option("--errors", help="Print the tracebacks of failed jobs.")
+    ] = False,
+) -> None:
+    """List experiments (jobs stored, failed, running, pending) or one experiment's jobs."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from hebbx.store import Store
+
+    checks.results_dir(results)
+    store = Store(results)
+    console = Console()
+    pairs = [
+        (e, p)
+        for e, p in store.experiments()
+        if (experiment is None or e == experiment) and (profile is None or p == profile)
+    ]
+    if experiment is not None and not pairs:
+        checks.fail(
+            f"{results}: {experiment}: no such experiment"
+            + (f" in profile {profile!r}" if profile else "")
+        )
+    if experiment is None:
+        table = Table(title=f"experiments in {results}")
+        for col in (
+            "experiment",
+            "profile",
+            "kind",
+            "jobs",
+            "stored",
+            "failed",
+            "running",
+            "pending",
+            "unplanned",
+        ):
+            table.add_column(col)
+        for exp, prof in pairs:
+            counts = _counts(store, exp, prof)
+            table.add_row(
+                exp,
+                prof,
+                counts["kind"],
+                *(
+                    str(counts[k])
+                    for k in ("jobs", "stored", "failed", "running", "pending", "unplanned")
+                ),
+            )
+        console.print(table)
+        console.print(
+            "unplanned: stored jobs of an earlier version of the spec, left out of "
+            "stats and exports"
+        )
+    for exp, prof in pairs if experiment is not None else []:
+        manifest = store.read_plan(exp, prof, configs=False) or {"jobs": [], "axes": []}
+        records = store.records(exp, prof)
+        done = store.completed(exp, prof)
+        running = store.running(exp, prof)
+        status_of, attempt, wall = (records.column(c) for c in ("status", "attempt", "wall_s"))
+        table = Table(title=f"{exp} [{prof}]")
+        for col in (
+            "#",
+            "job id",
+            *[a["name"] for a in manifest["axes"]],
+            "status",
+            "attempt",
+            "wall s",
+        ):
+            table.add_column(col, no_wrap=col == "job id")
+        for job in manifest["jobs"]:
+            known = job["id"] in records
+            status = (
+                "running"
+                if job["id"] in running
+                else "stored"
+                if job["id"] in done
+                else status_of[job["id"]]
+                if known
+                else "pending"
+            )
+            table.add_row(
+                str(job["index"]),
+                job["id"],
+                *job["point"].values(),
+                status,
+                str(attempt[job["id"]]) if known else "",
+                f"{wall[job['id']]:.1f}" if known and wall[job["id"]] else "",
+            )
+        console.print(table)
+        if errors:
+            for job in manifest["jobs"]:
+                if status_of.get(job["id"]) == "failed":
+                    rec = records[job["id"]]
+                    typer.echo(f"--- {exp}[{prof}] {job['id']} {job['point']}")
+                    typer.echo(rec["error"] or "")
+    print_store_warnings(store)
+
+
+def _counts(store, exp: str, prof: str) -> dict[str, Any]:
+    kind, ids = store.plan_ids(exp, prof) or ("?", [])
+    records = store.records(exp, prof)
+    done = store.completed(exp, prof)
+    running = store.running(exp, prof)
+    stored = sum(i in done for i in ids)
+    failed = sum(i in records and i not in done and i not in running for i in ids)
+    run_now = sum(i in running for i in ids)
+    return {
+        "kind": kind or "?",
+        "jobs": len(ids),
+        "stored": stored,
+        "failed": failed,
+        "running": run_now,
+        "pending": len(ids) - stored - failed - run_now,
+        "unplanned": len(set(done) - set(ids)),
+    }
+
+
+# ----------------------------------------------------------------------------- compact
+
+
+@app.command(epilog="Example: hebbx compact   |   hebbx compact evolution --profile ci")
+def compact(
+    experiment: Annotated[str | None, typer.Argument(help="Only this experiment.")] = None,
+    profile: Annotated[
+        str | None, typer.Option("--profile", "-p", help="Only this profile.")
+    ] = None,
+    results: ResultsOpt = Path("results"),
+) -> None:
+    """Move stored jobs' per-job files into a few part files per table.
+
+    Listing, planning and reading a store of many thousand jobs then opens a few files
+    instead of two per job. Safe at any time, also beside a running `hebbx run` (which
+    compacts on its own every --compact-every jobs): a crash leaves every job readable
+    exactly once. See docs/store.md."""
+    from hebbx.store import Store
+
+    checks.results_dir(results)
+    store = Store(results)
+    pairs = [
+        (e, p)
+        for e, p in store.experiments()
+        if (experiment is None or e == experiment) and (profile is None or p == profile)
+    ]
+    if experiment is not None and not pairs:
+        checks.fail(
+            f"{results}: {experiment}: no such experiment"
+            + (f" in profile {profile!r}" if profile else "")
+        )
+    for exp, prof in pairs:
+        try:
+            result = store.compact(exp, prof)
+        except OSError as exc:
+            print_store_warnings(store)
+            checks.fail(f"{exp}[{prof}]: cannot compact ({exc}); the store is as it was", 1)
+        if result is None:
+            typer.echo(f"{exp}[{prof}]: another process is compacting it; skipped")
+        elif result.jobs:
+            typer.echo(f"{exp}[{prof}]: {result.jobs} jobs moved into {', '.join(result.parts)}")
+        else:
+            typer.echo(f"{exp}[{prof}]: nothing to compact")
+    print_store_warnings(store)
+
+
+# ----------------------------------------------------------------------------- export
+
+
+@app.command(epilog="Example: hebbx export scalability --profile ci --format csv --out exports/")
+def export(
+    experiment: Annotated[str, typer.Argument(help="Experiment name.")],
+    profile: ProfileOpt = "default",
+    results: ResultsOpt = Path("results"),
+    format: Annotated[str, typer.Option("--format", "-f", help="csv or parquet.")] = "csv",
+    table: Annotated[
+        list[str] | None,
+        typer.Option("--table", "-t", help="Only these tables (repeat; default: all + metadata)."),
+    ] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option(help="Output directory (default: RESULTS/exports/EXPERIMENT/PROFILE)."),
+    ] = None,
+) -> None:
+    """Write an experiment's stored tables as one file per table (only committed jobs).
+
+    List columns (genomes) become JSON text in CSV."""
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    from hebbx.store import Store, write_parquet_atomic
+
+    if format not in ("csv", "parquet"):
+        checks.fail(f"--format: unknown format {format!r} (use csv or parquet)")
+    checks.results_dir(results)
+    checks.out_dir(out)
+    store = Store(results)
+    if store.read_plan(experiment, profile) is None:
+        checks.fail(f"{results}: {experiment}: no such experiment in profile {profile!r}")
+    have = [*store.table_names(experiment, profile), "metadata"]
+    for name in table or []:
+        if name not in have:  # also keeps names like ../../x from leaving the store
+            checks.fail(
+                f"--table: {experiment}[{profile}] has no table {name!r} (have: {', '.join(have)})"
+            )
+    names = table or have
+    target = out or results / "exports" / experiment / profile
+    target.mkdir(parents=True, exist_ok=True)
+    for name in names:
+        data = store.read_table(experiment, profile, name)
+        if data is None:
+            typer.echo(f"{name}: no rows; skipped", err=True)
+            continue
+        path = target / f"{name}.{format}"
+        if format == "parquet":
+            write_parquet_atomic(path, data)
+        else:
+            for i, field in enumerate(data.schema):
+                if (
+                    pa.types.is_list(field.type)
+                    or pa.types.is_large_list(field.type)
+                    or pa.types.is_struct(field.type)
+                ):
+                    text = pa.array(
+                        [None if v is None else json.dumps(v) for v in data.column(i).to_pylist()],
+                        pa.string(),
+                    )
+                    data = data.set_column(i, field.name, text)
+            pacsv.write_csv(data, path)
+        typer.echo(f"{path}: {data.num_rows} rows")
+    print_store_warnings(store)
