@@ -12,6 +12,23 @@ from hebbx.cli import checks
 from hebbx.cli.app import app
 from hebbx.cli.options import ProfileOpt, ResultsOpt, print_store_warnings
 
+
+def _stored_pairs(store, results: Path, experiment: str | None, profile: str | None) -> list:
+    """The stored (experiment, profile) pairs the arguments select; a named experiment that
+    is not stored is an error."""
+    pairs = [
+        (e, p)
+        for e, p in store.experiments()
+        if (experiment is None or e == experiment) and (profile is None or p == profile)
+    ]
+    if experiment is not None and not pairs:
+        checks.fail(
+            f"{results}: {experiment}: no such experiment"
+            + (f" in profile {profile!r}" if profile else "")
+        )
+    return pairs
+
+
 # ----------------------------------------------------------------------------- ls
 
 
@@ -35,16 +52,7 @@ def ls(
     checks.results_dir(results)
     store = Store(results)
     console = Console()
-    pairs = [
-        (e, p)
-        for e, p in store.experiments()
-        if (experiment is None or e == experiment) and (profile is None or p == profile)
-    ]
-    if experiment is not None and not pairs:
-        checks.fail(
-            f"{results}: {experiment}: no such experiment"
-            + (f" in profile {profile!r}" if profile else "")
-        )
+    pairs = _stored_pairs(store, results, experiment, profile)
     if experiment is None:
         table = Table(title=f"experiments in {results}")
         for col in (
@@ -160,16 +168,7 @@ def compact(
 
     checks.results_dir(results)
     store = Store(results)
-    pairs = [
-        (e, p)
-        for e, p in store.experiments()
-        if (experiment is None or e == experiment) and (profile is None or p == profile)
-    ]
-    if experiment is not None and not pairs:
-        checks.fail(
-            f"{results}: {experiment}: no such experiment"
-            + (f" in profile {profile!r}" if profile else "")
-        )
+    pairs = _stored_pairs(store, results, experiment, profile)
     for exp, prof in pairs:
         try:
             result = store.compact(exp, prof)
