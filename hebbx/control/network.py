@@ -15,6 +15,7 @@ import numpy as np
 
 from hebbx._fastmath import fast_tanh
 from hebbx._jit import jit
+from hebbx._simd import LANES, vadd, vload, vmul, vsplat, vstore
 
 # Activation of a layer (codes travel to the kernel as an int array, one per layer).
 TANH, SOFTPLUS, SIGMOID, SIGMOID_SIGNED = 0, 1, 2, 3
@@ -55,10 +56,18 @@ def forward_range(x, w, rules, sizes, acts, plastic, mu, act, acc, out, lo, hi):
     action therefore uses the weights from before the update. Writes outputs to out
     (n_out, B). Scratch: act (n_layers + 1, max width, B) keeps every layer's activations
     (one buffer per layer, indexed, never swapped or sliced: views cost reference counting
-    in the innermost loops), acc (B,). Only members lo..hi are touched (each member's numbers
-    are computed alike in any range), so disjoint ranges may run in parallel."""
+    in the innermost loops); acc (B,) is no longer used. Only members lo..hi are touched
+    (each member's numbers are computed alike in any range), so disjoint ranges may run in
+    parallel.
+
+    Members go in blocks of LANES (hebbx._simd), the last few one at a time; both compute
+    every member's sums in the same order with the same operations, so the blocks change no
+    bit of the result."""
     n_layers = sizes.size - 1
     n_params = w.shape[0]
+    nb = w.shape[1]
+    width = act.shape[1]
+    blocks_end = lo + (hi - lo) // LANES * LANES
     for k in range(sizes[0]):
         for b in range(lo, hi):
             act[0, k, b] = x[k, b]
@@ -66,20 +75,29 @@ def forward_range(x, w, rules, sizes, acts, plastic, mu, act, acc, out, lo, hi):
     for layer in range(n_layers):
         n_in = sizes[layer]
         n_out = sizes[layer + 1]
+        pre_at = layer * width * nb  # flat index of act[layer, 0, 0]
+        post_at = pre_at + width * nb
         for o in range(n_out):
             row = off + o * n_in
-            for b in range(lo, hi):
-                acc[b] = 0.0
-            for k in range(n_in):
-                for b in range(lo, hi):
-                    acc[b] += w[row + k, b] * act[layer, k, b]
+            for b in range(lo, blocks_end, LANES):
+                s = vsplat(0.0)
+                for k in range(n_in):
+                    s = vadd(s, vmul(vload(w, (row + k) * nb + b), vload(act, pre_at + k * nb + b)))
+                vstore(act, post_at + o * nb + b, s)
+        for o in range(n_out):
+            row = off + o * n_in
+            for b in range(blocks_end, hi):
+                s1 = 0.0
+                for k in range(n_in):
+                    s1 += w[row + k, b] * act[layer, k, b]
+                act[layer + 1, o, b] = s1
             code = acts[layer]
-            if code == TANH:  # the hot path, kept a plain loop so it vectorises
+            if code == TANH:  # the hot path
                 for b in range(lo, hi):
-                    act[layer + 1, o, b] = fast_tanh(acc[b])
+                    act[layer + 1, o, b] = fast_tanh(act[layer + 1, o, b])
             else:
                 for b in range(lo, hi):
-                    act[layer + 1, o, b] = activate(code, o, acc[b])
+                    act[layer + 1, o, b] = activate(code, o, act[layer + 1, o, b])
         if plastic:
             for o in range(n_out):
                 row = off + o * n_in
@@ -89,10 +107,22 @@ def forward_range(x, w, rules, sizes, acts, plastic, mu, act, acc, out, lo, hi):
                     rb = mu * rules[n_params + p]
                     rc = mu * rules[2 * n_params + p]
                     rd = mu * rules[3 * n_params + p]
-                    for b in range(lo, hi):
-                        post = act[layer + 1, o, b]
-                        pre = act[layer, k, b]
-                        w[p, b] += ra * post * pre + rb * pre + rc * post + rd
+                    va = vsplat(ra)
+                    vb = vsplat(rb)
+                    vc = vsplat(rc)
+                    vd = vsplat(rd)
+                    for b in range(lo, blocks_end, LANES):
+                        post = vload(act, post_at + o * nb + b)
+                        pre = vload(act, pre_at + k * nb + b)
+                        # the scalar line's operations in its order (see below)
+                        dw = vadd(
+                            vadd(vadd(vmul(vmul(va, post), pre), vmul(vb, pre)), vmul(vc, post)), vd
+                        )
+                        vstore(w, p * nb + b, vadd(vload(w, p * nb + b), dw))
+                    for b in range(blocks_end, hi):
+                        post1 = act[layer + 1, o, b]
+                        pre1 = act[layer, k, b]
+                        w[p, b] += ra * post1 * pre1 + rb * pre1 + rc * post1 + rd
         off += n_out * n_in
     for o in range(sizes[n_layers]):
         for b in range(lo, hi):

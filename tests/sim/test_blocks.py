@@ -1,0 +1,34 @@
+"""The 4-robot blocks (hebbx._simd) give each robot the bits of the one-robot path, over
+ranges whose blocks end early."""
+
+import numpy as np
+import pytest
+
+from hebbx.control.network import forward_range
+
+
+def _forward(w, x, rules, sizes, lo_hi_pairs, plastic):
+    sizes = np.asarray(sizes, dtype=np.int64)
+    acts = np.zeros(sizes.size - 1, dtype=np.int64)
+    n = w.shape[1]
+    act = np.zeros((sizes.size, int(sizes.max()), n))
+    out = np.zeros((int(sizes[-1]), n))
+    for lo, hi in lo_hi_pairs:
+        forward_range(x, w, rules, sizes, acts, plastic, 0.1, act, np.zeros(n), out, lo, hi)
+    return out
+
+
+@pytest.mark.parametrize("n", [1, 4, 7, 20, 23])
+@pytest.mark.parametrize("sizes", [(9, 9, 9, 2), (11, 7, 2)])
+def test_network_blocks_equal_one_robot_at_a_time(n, sizes):
+    rng = np.random.default_rng(n)
+    p = sum(a * b for a, b in zip(sizes[:-1], sizes[1:], strict=False))
+    w0 = rng.normal(0, 2, (p, n))
+    rules = rng.uniform(-1, 1, 4 * p)
+    x = rng.uniform(-1, 1, (sizes[0], n))
+    for plastic in (False, True):
+        w_block, w_one = w0.copy(), w0.copy()
+        out_block = _forward(w_block, x, rules, sizes, [(0, n)], plastic)
+        out_one = _forward(w_one, x, rules, sizes, [(b, b + 1) for b in range(n)], plastic)
+        np.testing.assert_array_equal(out_block, out_one)
+        np.testing.assert_array_equal(w_block, w_one)
