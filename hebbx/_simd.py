@@ -3,8 +3,8 @@
 The network's loops run over a world's robots (20 in evolution): LLVM vectorised them only
 behind runtime alias checks and a remainder loop, which for 20 elements cost more than the
 arithmetic, so they were scalar in effect. A block of 4 robots held in one value keeps the
-sums and the ABCD terms in registers with no checks. 256 bits: AVX2, and what LLVM prefers
-on AVX-512 parts too.
+sums and the ABCD terms in registers with no checks; the all-pairs neighbour search keeps 4
+robots' running minima so. 256 bits: AVX2, and what LLVM prefers on AVX-512 parts too.
 
 Each lane is computed with exactly the IR the scalar loop emits (fmul and fadd with the
 "contract" flag, in the same order), so LLVM fuses the same products into FMAs and the bits

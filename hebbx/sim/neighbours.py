@@ -17,6 +17,24 @@ import numpy as np
 
 from hebbx._fastmath import bits_as_float, float_bits
 from hebbx._jit import jit
+from hebbx._simd import (
+    LANES,
+    mand,
+    mnot,
+    mor,
+    vadd,
+    veq,
+    vlane,
+    vle,
+    vload,
+    vlt,
+    vmul,
+    vneg,
+    vramp,
+    vselect,
+    vsplat,
+    vsub,
+)
 
 NONE = np.iinfo(np.int64).max
 # Cells are this much wider than asked: a pair exactly `cell_min` apart (2 m for the
@@ -125,10 +143,71 @@ def _store(i, m0, m1, m2, m3, j0, j1, j2, j3, best_d2, best_j):
             best_j[i, q] = js[q]
 
 
+@jit(inline="always")
+def _quadrant_masks(dx, dy, c, s):
+    """_scan's bearing quadrants for 4 candidates at once: the same operations, as masks
+    (front, left, back, right); exactly one holds."""
+    fx = vadd(vmul(dx, c), vmul(dy, s))
+    fy = vadd(vmul(vneg(dx), s), vmul(dy, c))
+    nfx = vneg(fx)
+    front = mand(vle(nfx, fy), vlt(fy, fx))
+    left = mand(vle(fx, fy), vlt(nfx, fy))
+    right = mand(vlt(fx, vneg(fy)), vle(fy, fx))
+    back = mnot(mor(mor(front, left), right))
+    return front, left, back, right
+
+
 @jit()
 def nearest_pairs(lo, hi, n, px, py, ids, cos_h, sin_h, range2, best_d2, best_j, key, quad):
-    """Robots lo..hi against all n (px, py: coordinates, ids: 0..n-1)."""
-    for i in range(lo, hi):
+    """Robots lo..hi against all n (px, py: coordinates, ids: 0..n-1).
+
+    Four robots at a time (hebbx._simd) walk the candidates j in index order and keep, per
+    quadrant, the nearest so far, replaced only by a strictly nearer one: the scalar walk's
+    answer (ties to the smallest j), with each d2 and bearing computed by _scan's operations.
+    A block keeps its 8 running minima in registers, where one robot at a time paid a loop
+    setup and 4 reductions per robot. Robots past the last block take the _scan route."""
+    blocks_end = lo + (hi - lo) // LANES * LANES
+    inf = vsplat(np.inf)
+    none = vsplat(-1.0)
+    r2 = vsplat(range2)
+    for b in range(lo, blocks_end, LANES):
+        xi = vload(px, b)
+        yi = vload(py, b)
+        c = vload(cos_h, b)
+        s = vload(sin_h, b)
+        me = vramp(float(b))
+        m0, m1, m2, m3 = inf, inf, inf, inf
+        j0, j1, j2, j3 = none, none, none, none
+        for j in range(n):
+            dx = vsub(vsplat(px[j]), xi)
+            dy = vsub(vsplat(py[j]), yi)
+            d2 = vadd(vmul(dx, dx), vmul(dy, dy))
+            jv = vsplat(float(j))
+            d2 = vselect(mand(vle(d2, r2), mnot(veq(jv, me))), d2, inf)
+            front, left, back, right = _quadrant_masks(dx, dy, c, s)
+            u0 = mand(front, vlt(d2, m0))
+            u1 = mand(left, vlt(d2, m1))
+            u2 = mand(back, vlt(d2, m2))
+            u3 = mand(right, vlt(d2, m3))
+            m0 = vselect(u0, d2, m0)
+            m1 = vselect(u1, d2, m1)
+            m2 = vselect(u2, d2, m2)
+            m3 = vselect(u3, d2, m3)
+            j0 = vselect(u0, jv, j0)
+            j1 = vselect(u1, jv, j1)
+            j2 = vselect(u2, jv, j2)
+            j3 = vselect(u3, jv, j3)
+        for lane in range(LANES):
+            i = b + lane
+            best_d2[i, 0] = vlane(m0, lane)
+            best_d2[i, 1] = vlane(m1, lane)
+            best_d2[i, 2] = vlane(m2, lane)
+            best_d2[i, 3] = vlane(m3, lane)
+            best_j[i, 0] = int(vlane(j0, lane))
+            best_j[i, 1] = int(vlane(j1, lane))
+            best_j[i, 2] = int(vlane(j2, lane))
+            best_j[i, 3] = int(vlane(j3, lane))
+    for i in range(blocks_end, hi):
         m0, m1, m2, m3 = _scan(
             i,
             px[i],

@@ -1,10 +1,13 @@
-"""The 4-robot blocks (hebbx._simd) give each robot the bits of the one-robot path, over
-ranges whose blocks end early."""
+"""The 4-robot blocks (hebbx._simd) give each robot the bits of the one-robot path: the
+network and the all-pairs neighbour search, over ranges whose blocks end early."""
+
+import math
 
 import numpy as np
 import pytest
 
 from hebbx.control.network import forward_range
+from hebbx.sim.neighbours import nearest_pairs
 
 
 def _forward(w, x, rules, sizes, lo_hi_pairs, plastic):
@@ -32,3 +35,33 @@ def test_network_blocks_equal_one_robot_at_a_time(n, sizes):
         out_one = _forward(w_one, x, rules, sizes, [(b, b + 1) for b in range(n)], plastic)
         np.testing.assert_array_equal(out_block, out_one)
         np.testing.assert_array_equal(w_block, w_one)
+
+
+def _nearest(px, py, heading, lo_hi_pairs, sensor_range=2.0):
+    n = px.size
+    best_d2 = np.full((n, 4), -7.0)
+    best_j = np.full((n, 4), -7, dtype=np.int64)
+    key = np.empty(n, dtype=np.int64)
+    quad = np.empty(n, dtype=np.int64)
+    cos_h, sin_h = np.cos(heading), np.sin(heading)
+    for lo, hi in lo_hi_pairs:
+        nearest_pairs(
+            lo, hi, n, px, py, np.arange(n), cos_h, sin_h, sensor_range**2, best_d2, best_j,
+            key, quad,
+        )  # fmt: skip
+    return best_d2, best_j
+
+
+@pytest.mark.parametrize("n", [5, 13, 40])
+def test_neighbour_blocks_equal_one_robot_at_a_time(n):
+    # a lattice: exact ties in distance, bearings on quadrant edges, a pair at exactly the
+    # range, coincident robots
+    rng = np.random.default_rng(n)
+    px = rng.integers(0, 5, n) * 0.5
+    py = rng.integers(0, 5, n) * 0.5
+    heading = rng.choice([0.0, math.pi / 4, math.pi / 2, -3 * math.pi / 4], n)
+    block = _nearest(px, py, heading, [(0, n)])
+    one = _nearest(px, py, heading, [(i, i + 1) for i in range(n)])
+    np.testing.assert_array_equal(block[0], one[0])
+    np.testing.assert_array_equal(block[1], one[1])
+    assert (block[1] >= -1).all()
