@@ -29,7 +29,7 @@ from hebbx.control.network import forward_range
 from hebbx.sim.collide import collide_grid, collide_pairs
 from hebbx.sim.maps import CIRCULAR, light_at
 from hebbx.sim.neighbours import SENSE_REACH, build_grid, nearest_grid, nearest_pairs
-from hebbx.sim.rng import normal, uniform
+from hebbx.sim.rng import load_state, normal_t, store_state, uniform_t
 
 # float parameters
 (
@@ -90,8 +90,10 @@ def wrap_angle(a):
 
 
 @jit(inline="always")
-def _noisy(value, std, s):
-    return value + std * normal(s)
+def _noisy(value, std, st):
+    """value + std N(0, 1) and the stream's new state."""
+    z, st = normal_t(st)
+    return value + std * z, st
 
 
 @jit(inline="always")
@@ -229,18 +231,22 @@ def _readings(
     green = ip[I_GREEN]
     n_params = wts.shape[0]
     total_light = 0.0
+    st = load_state(s)  # the stream's state in registers for the whole pass
     for i in range(n):
         true_light = f[2, i]
         total_light += true_light
         reading = true_light
         if noise:
-            reading = _noisy(reading, fp[F_LIGHT_STD], s)
+            reading, st = _noisy(reading, fp[F_LIGHT_STD], st)
         if quantise:
             reading = _quantised(reading, 255.0)
         for q in range(4):
             j = best_j[i, q]
             # a faulty reading is exactly 'empty' (authors: set after noise and rounding)
-            faulted = fault_p > 0.0 and uniform(s) < fault_p
+            faulted = False
+            if fault_p > 0.0:
+                u, st = uniform_t(st)
+                faulted = u < fault_p
             if faulted:
                 d = empty_d
                 rel = 0.0
@@ -248,14 +254,16 @@ def _readings(
                 d = math.sqrt(best_d2[i, q])
                 rel = wrap_angle(h[j] - h[i])
                 if noise:
-                    d = _noisy(d, fp[F_DIST_STD], s)
-                    rel = wrap_angle(_noisy(rel, fp[F_HEAD_STD], s))
+                    d, st = _noisy(d, fp[F_DIST_STD], st)
+                    rel, st = _noisy(rel, fp[F_HEAD_STD], st)
+                    rel = wrap_angle(rel)
             else:
                 d = empty_d
                 rel = 0.0
                 if noise and noise_empty:
-                    d = _noisy(d, fp[F_DIST_STD], s)
-                    rel = wrap_angle(_noisy(rel, fp[F_HEAD_STD], s))
+                    d, st = _noisy(d, fp[F_DIST_STD], st)
+                    rel, st = _noisy(rel, fp[F_HEAD_STD], st)
+                    rel = wrap_angle(rel)
             if quantise and not faulted:
                 d = _quantised(d, sensor_range)
                 rel = _quantised(rel, _TWO_PI)
@@ -271,10 +279,12 @@ def _readings(
             for t_idx in range(switch_thresholds.size):
                 if reading > switch_thresholds[t_idx]:
                     band += 1
-            g = green if uniform(s) < switch_probs[band] else 1 - green
+            u, st = uniform_t(st)
+            g = green if u < switch_probs[band] else 1 - green
             group_w[i] = g
             for q in range(n_params):
                 wts[q, i] = sets_w[g, q]
+    store_state(s, st)
     return total_light
 
 

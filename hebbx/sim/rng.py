@@ -36,22 +36,51 @@ def _rotl(x, k):
 
 
 @jit(inline="always")
+def next_u64_t(st):
+    """xoshiro256** on a state held as a tuple (s0, s1, s2, s3): returns (draw, new state).
+    The kernel's draw loop carries the tuple, so the state stays in registers; through the
+    array every draw stored and reloaded it."""
+    s0, s1, s2, s3 = st
+    result = _rotl(s1 * uint64(5), 7) * uint64(9)
+    t = s1 << uint64(17)
+    s2 ^= s0
+    s3 ^= s1
+    s1 ^= s2
+    s0 ^= s3
+    s2 ^= t
+    s3 = _rotl(s3, 45)
+    return result, (s0, s1, s2, s3)
+
+
+@jit(inline="always")
+def load_state(s):
+    return (s[0], s[1], s[2], s[3])
+
+
+@jit(inline="always")
+def store_state(s, st):
+    s[0], s[1], s[2], s[3] = st
+
+
+@jit(inline="always")
 def next_u64(s):
-    result = _rotl(s[1] * uint64(5), 7) * uint64(9)
-    t = s[1] << uint64(17)
-    s[2] ^= s[0]
-    s[3] ^= s[1]
-    s[1] ^= s[2]
-    s[0] ^= s[3]
-    s[2] ^= t
-    s[3] = _rotl(s[3], 45)
+    result, st = next_u64_t(load_state(s))
+    store_state(s, st)
     return result
 
 
 @jit(inline="always")
+def uniform_t(st):
+    """U[0, 1) with 53 random bits; (draw, new state)."""
+    bits, st = next_u64_t(st)
+    return float(bits >> uint64(11)) * _U53, st
+
+
+@jit(inline="always")
 def uniform(s):
-    """U[0, 1) with 53 random bits."""
-    return float(next_u64(s) >> uint64(11)) * _U53
+    x, st = uniform_t(load_state(s))
+    store_state(s, st)
+    return x
 
 
 def _ziggurat_tables(blocks: int = 128, r: float = 3.442619855899, v: float = 9.91256303526217e-3):
@@ -72,29 +101,39 @@ _ZIG_X, _ZIG_RATIO, _ZIG_R = _ziggurat_tables()
 
 
 @jit(inline="always")
-def normal(s):
+def normal_t(st):
     """Standard normal by the ziggurat: u in (-1, 1) from the top 53 bits, the layer from the
-    low 7 bits of the same draw."""
+    low 7 bits of the same draw; (draw, new state)."""
     zx = _ZIG_X
     zr = _ZIG_RATIO
     while True:
-        bits = next_u64(s)
+        bits, st = next_u64_t(st)
         u = 2.0 * (float(bits >> uint64(11)) * _U53) - 1.0
         i = int(bits & uint64(127))
         if abs(u) < zr[i]:
-            return u * zx[i]
+            return u * zx[i], st
         if i == 0:  # the tail beyond r
             while True:
-                x = math.log(1.0 - uniform(s)) / _ZIG_R
-                y = math.log(1.0 - uniform(s))
+                ux, st = uniform_t(st)
+                uy, st = uniform_t(st)
+                x = math.log(1.0 - ux) / _ZIG_R
+                y = math.log(1.0 - uy)
                 if -2.0 * y >= x * x:
                     break
-            return x - _ZIG_R if u < 0.0 else _ZIG_R - x
+            return (x - _ZIG_R if u < 0.0 else _ZIG_R - x), st
         x = u * zx[i]
         f0 = math.exp(-0.5 * (zx[i] * zx[i] - x * x))
         f1 = math.exp(-0.5 * (zx[i + 1] * zx[i + 1] - x * x))
-        if f1 + uniform(s) * (f0 - f1) < 1.0:
-            return x
+        uf, st = uniform_t(st)
+        if f1 + uf * (f0 - f1) < 1.0:
+            return x, st
+
+
+@jit(inline="always")
+def normal(s):
+    x, st = normal_t(load_state(s))
+    store_state(s, st)
+    return x
 
 
 @jit()
