@@ -328,10 +328,21 @@ def _move(lo, hi, p, h, f, out, prev_out_w, fp):
 
 
 @jit()
-def _collide(p, n, use_grid, fp, ip, cell_start, cell_ids, dims, f, anchor):
+def _collide(p, n, use_grid, fp, ip, cell_start, cell_ids, dims, f, anchor, best_d2):
     if ip[I_COLLISIONS] == 0:
         return
     min_d = 2.0 * fp[F_ROBOT_R]
+    # Skip the sweeps when no pair can overlap: before the move no two robots were closer
+    # than the nearest sensed neighbour (best_d2, exact; an empty quadrant is beyond the
+    # range), and a move shifts each robot at most wheel_max dt. A sweep would then find
+    # nothing to push, so skipping it changes no bit.
+    nearest2 = np.inf
+    for i in range(n):
+        for q in range(4):
+            nearest2 = min(nearest2, best_d2[i, q])
+    clear = min_d + 2.0 * fp[F_WHEEL_MAX] * fp[F_DT] + 1e-9
+    if nearest2 > clear * clear and fp[F_RANGE] > clear:
+        return
     if use_grid:
         collide_grid(
             p,
@@ -488,7 +499,7 @@ def run_steps(
                 inputs, weights[w], rules[w], sizes, acts, plastic, fp[F_MU], act, acc, out, 0, n
             )
             _move(0, n, p, h, f, out, prev_out[w], fp)
-            _collide(p, n, use_grid, fp, ip, cell_start, cell_ids, dims, f, anchor)
+            _collide(p, n, use_grid, fp, ip, cell_start, cell_ids, dims, f, anchor, best_d2)
 
 
 @jit(parallel=True)
@@ -628,4 +639,4 @@ def run_steps_wide(
                     hi,
                 )
                 _move(lo, hi, p, h, f, out, prev_out[w], fp)
-            _collide(p, n, use_grid, fp, ip, cell_start, cell_ids, dims, f, anchor)
+            _collide(p, n, use_grid, fp, ip, cell_start, cell_ids, dims, f, anchor, best_d2)
