@@ -167,6 +167,21 @@ def mnot(typingctx, m):
 
 
 @intrinsic
+def vmake(typingctx, a, b, c, d):
+    """(a, b, c, d) as one value."""
+    if not all(isinstance(t, types.Float) for t in (a, b, c, d)):
+        return None
+
+    def codegen(context, builder, sig, args):
+        v = ir.Constant(_VEC, ir.Undefined)
+        for lane in range(LANES):
+            v = builder.insert_element(v, args[lane], ir.Constant(ir.IntType(32), lane))
+        return v
+
+    return vec4(types.float64, types.float64, types.float64, types.float64), codegen
+
+
+@intrinsic
 def vramp(typingctx, x):
     """(x, x + 1, x + 2, x + 3): lane numbers, exact for integral x below 2**53."""
     if not isinstance(x, types.Float):

@@ -168,8 +168,8 @@ def _geometry(
     lradius,
     offmap,
 ):
-    """Robots lo..hi, each on its own: heading's sin / cos, nearest neighbour per quadrant,
-    true light."""
+    """Robots lo..hi, each on its own: heading's sin / cos, nearest neighbour per quadrant
+    (on the grid: the robots at places lo..hi of the cell order), true light."""
     for i in range(lo, hi):
         f[1, i], f[0, i] = fast_sincos(h[i])
     if use_grid:
@@ -177,8 +177,7 @@ def _geometry(
             lo,
             hi,
             p,
-            f[0],
-            f[1],
+            h,
             range2,
             best_d2,
             best_j,

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hebbx._fastmath import bits_as_float, float_bits
+from hebbx._fastmath import bits_as_float, fast_sincos, float_bits
 from hebbx._jit import jit
 from hebbx._simd import (
     LANES,
@@ -28,6 +28,7 @@ from hebbx._simd import (
     vle,
     vload,
     vlt,
+    vmake,
     vmul,
     vneg,
     vramp,
@@ -157,6 +158,63 @@ def _quadrant_masks(dx, dy, c, s):
     return front, left, back, right
 
 
+@jit(inline="always")
+def _block_step(xj, yj, j, block, ties):
+    """Candidate j (at xj, yj) against a block of 4 robots: block = (x, y, cos, sin, own
+    ids, range^2, minima m0..m3, their j0..j3). A quadrant's nearest is replaced by a
+    strictly nearer candidate or, when `ties` (candidates not in index order), by an equally
+    near one of smaller index: either way the smallest j at the smallest d2."""
+    xi, yi, c, s, me, r2, m0, m1, m2, m3, j0, j1, j2, j3 = block
+    dx = vsub(vsplat(xj), xi)
+    dy = vsub(vsplat(yj), yi)
+    d2 = vadd(vmul(dx, dx), vmul(dy, dy))
+    jv = vsplat(float(j))
+    d2 = vselect(mand(vle(d2, r2), mnot(veq(jv, me))), d2, vsplat(np.inf))
+    front, left, back, right = _quadrant_masks(dx, dy, c, s)
+    u0 = mand(front, vlt(d2, m0))
+    u1 = mand(left, vlt(d2, m1))
+    u2 = mand(back, vlt(d2, m2))
+    u3 = mand(right, vlt(d2, m3))
+    if ties:
+        u0 = mor(u0, mand(front, mand(veq(d2, m0), vlt(jv, j0))))
+        u1 = mor(u1, mand(left, mand(veq(d2, m1), vlt(jv, j1))))
+        u2 = mor(u2, mand(back, mand(veq(d2, m2), vlt(jv, j2))))
+        u3 = mor(u3, mand(right, mand(veq(d2, m3), vlt(jv, j3))))
+    return (
+        xi,
+        yi,
+        c,
+        s,
+        me,
+        r2,
+        vselect(u0, d2, m0),
+        vselect(u1, d2, m1),
+        vselect(u2, d2, m2),
+        vselect(u3, d2, m3),
+        vselect(u0, jv, j0),
+        vselect(u1, jv, j1),
+        vselect(u2, jv, j2),
+        vselect(u3, jv, j3),
+    )
+
+
+@jit(inline="always")
+def _block_start(xi, yi, c, s, me, range2):
+    inf = vsplat(np.inf)
+    none = vsplat(-1.0)  # "no neighbour": below every index (the tie rule relies on it)
+    return (xi, yi, c, s, me, vsplat(range2), inf, inf, inf, inf, none, none, none, none)
+
+
+@jit(inline="always")
+def _block_store(robots, block, best_d2, best_j):
+    """Lane l's minima to robot robots[l] (inf / -1 where a quadrant is empty)."""
+    for lane in range(LANES):
+        i = robots[lane]
+        for q in range(4):
+            best_d2[i, q] = vlane(block[6 + q], lane)
+            best_j[i, q] = int(vlane(block[10 + q], lane))
+
+
 @jit()
 def nearest_pairs(lo, hi, n, px, py, ids, cos_h, sin_h, range2, best_d2, best_j, key, quad):
     """Robots lo..hi against all n (px, py: coordinates, ids: 0..n-1).
@@ -167,46 +225,13 @@ def nearest_pairs(lo, hi, n, px, py, ids, cos_h, sin_h, range2, best_d2, best_j,
     A block keeps its 8 running minima in registers, where one robot at a time paid a loop
     setup and 4 reductions per robot. Robots past the last block take the _scan route."""
     blocks_end = lo + (hi - lo) // LANES * LANES
-    inf = vsplat(np.inf)
-    none = vsplat(-1.0)
-    r2 = vsplat(range2)
     for b in range(lo, blocks_end, LANES):
-        xi = vload(px, b)
-        yi = vload(py, b)
-        c = vload(cos_h, b)
-        s = vload(sin_h, b)
-        me = vramp(float(b))
-        m0, m1, m2, m3 = inf, inf, inf, inf
-        j0, j1, j2, j3 = none, none, none, none
+        block = _block_start(
+            vload(px, b), vload(py, b), vload(cos_h, b), vload(sin_h, b), vramp(float(b)), range2
+        )
         for j in range(n):
-            dx = vsub(vsplat(px[j]), xi)
-            dy = vsub(vsplat(py[j]), yi)
-            d2 = vadd(vmul(dx, dx), vmul(dy, dy))
-            jv = vsplat(float(j))
-            d2 = vselect(mand(vle(d2, r2), mnot(veq(jv, me))), d2, inf)
-            front, left, back, right = _quadrant_masks(dx, dy, c, s)
-            u0 = mand(front, vlt(d2, m0))
-            u1 = mand(left, vlt(d2, m1))
-            u2 = mand(back, vlt(d2, m2))
-            u3 = mand(right, vlt(d2, m3))
-            m0 = vselect(u0, d2, m0)
-            m1 = vselect(u1, d2, m1)
-            m2 = vselect(u2, d2, m2)
-            m3 = vselect(u3, d2, m3)
-            j0 = vselect(u0, jv, j0)
-            j1 = vselect(u1, jv, j1)
-            j2 = vselect(u2, jv, j2)
-            j3 = vselect(u3, jv, j3)
-        for lane in range(LANES):
-            i = b + lane
-            best_d2[i, 0] = vlane(m0, lane)
-            best_d2[i, 1] = vlane(m1, lane)
-            best_d2[i, 2] = vlane(m2, lane)
-            best_d2[i, 3] = vlane(m3, lane)
-            best_j[i, 0] = int(vlane(j0, lane))
-            best_j[i, 1] = int(vlane(j1, lane))
-            best_j[i, 2] = int(vlane(j2, lane))
-            best_j[i, 3] = int(vlane(j3, lane))
+            block = _block_step(px[j], py[j], j, block, False)
+        _block_store((b, b + 1, b + 2, b + 3), block, best_d2, best_j)
     for i in range(blocks_end, hi):
         m0, m1, m2, m3 = _scan(
             i,
@@ -239,13 +264,57 @@ def nearest_pairs(lo, hi, n, px, py, ids, cos_h, sin_h, range2, best_d2, best_j,
 SENSE_REACH = 2
 
 
+@jit(inline="always")
+def _window(c, nx, ny):
+    """Cell columns x0..x1 (inclusive) and rows y0..y1 (exclusive) within SENSE_REACH of
+    cell c."""
+    cx = c % nx
+    cy = c // nx
+    return (
+        max(cx - SENSE_REACH, 0),
+        min(cx + SENSE_REACH, nx - 1),
+        max(cy - SENSE_REACH, 0),
+        min(cy + SENSE_REACH + 1, ny),
+    )
+
+
+@jit(inline="always")
+def _nearest_one(
+    i, c, s, nx, ny, pos, range2, best_d2, best_j, cell_start, ids, xs, ys, cell_of, key, quad
+):
+    """One robot against its window's candidates (heading's cos c, sin s)."""
+    x0, x1, y0, y1 = _window(cell_of[i], nx, ny)
+    m0 = NONE
+    m1 = NONE
+    m2 = NONE
+    m3 = NONE
+    at = 0
+    for gy in range(y0, y1):  # each grid row's run of cells is contiguous
+        a = cell_start[gy * nx + x0]
+        b = cell_start[gy * nx + x1 + 1]
+        m0, m1, m2, m3 = _scan(
+            i, pos[i, 0], pos[i, 1], c, s, xs, ys, ids, a, b, range2, key, quad, at, m0, m1, m2, m3
+        )  # fmt: skip
+        at += b - a
+    j0 = NONE
+    j1 = NONE
+    j2 = NONE
+    j3 = NONE
+    at = 0
+    for gy in range(y0, y1):
+        a = cell_start[gy * nx + x0]
+        b = cell_start[gy * nx + x1 + 1]
+        j0, j1, j2, j3 = _smallest_j(ids, a, b, key, quad, at, m0, m1, m2, m3, j0, j1, j2, j3)
+        at += b - a
+    _store(i, m0, m1, m2, m3, j0, j1, j2, j3, best_d2, best_j)
+
+
 @jit()
 def nearest_grid(
     lo,
     hi,
     pos,
-    cos_h,
-    sin_h,
+    heading,
     range2,
     best_d2,
     best_j,
@@ -258,55 +327,45 @@ def nearest_grid(
     key,
     quad,
 ):
-    """Robots lo..hi against the robots of the cells within SENSE_REACH of their own (cells
-    of side >= range / SENSE_REACH)."""
+    """The robots at places lo..hi of the cell order (ids[lo:hi]) against the robots of the
+    cells within SENSE_REACH of their own (cells of side >= range / SENSE_REACH).
+
+    Four consecutive robots of one cell share a window and go as a block (hebbx._simd);
+    candidates come in cell order, so a block takes ties by index explicitly. The others go
+    one at a time. The answer is the exact (d2, j) minimum either way, so it does not depend
+    on which robots form blocks. Headings' sin and cos are computed here (fast_sincos, as
+    the kernel does): a place range holds robots of any index."""
     nx = dims[0]
     ny = dims[1]
-    for i in range(lo, hi):
-        c = cell_of[i]
-        cx = c % nx
-        cy = c // nx
-        x0 = max(cx - SENSE_REACH, 0)
-        x1 = min(cx + SENSE_REACH, nx - 1)
-        y0 = max(cy - SENSE_REACH, 0)
-        y1 = min(cy + SENSE_REACH + 1, ny)
-        m0 = NONE
-        m1 = NONE
-        m2 = NONE
-        m3 = NONE
-        at = 0
-        for gy in range(y0, y1):  # each grid row's run of cells is contiguous
-            a = cell_start[gy * nx + x0]
-            b = cell_start[gy * nx + x1 + 1]
-            m0, m1, m2, m3 = _scan(
-                i,
-                pos[i, 0],
-                pos[i, 1],
-                cos_h[i],
-                sin_h[i],
-                xs,
-                ys,
-                ids,
-                a,
-                b,
+    k = lo
+    while k < hi:
+        i0 = ids[k]
+        if k + LANES <= hi and cell_of[ids[k + LANES - 1]] == cell_of[i0]:
+            i1 = ids[k + 1]
+            i2 = ids[k + 2]
+            i3 = ids[k + 3]
+            s0, c0 = fast_sincos(heading[i0])
+            s1, c1 = fast_sincos(heading[i1])
+            s2, c2 = fast_sincos(heading[i2])
+            s3, c3 = fast_sincos(heading[i3])
+            block = _block_start(
+                vload(xs, k),
+                vload(ys, k),
+                vmake(c0, c1, c2, c3),
+                vmake(s0, s1, s2, s3),
+                vmake(float(i0), float(i1), float(i2), float(i3)),
                 range2,
-                key,
-                quad,
-                at,
-                m0,
-                m1,
-                m2,
-                m3,
             )
-            at += b - a
-        j0 = NONE
-        j1 = NONE
-        j2 = NONE
-        j3 = NONE
-        at = 0
-        for gy in range(y0, y1):
-            a = cell_start[gy * nx + x0]
-            b = cell_start[gy * nx + x1 + 1]
-            j0, j1, j2, j3 = _smallest_j(ids, a, b, key, quad, at, m0, m1, m2, m3, j0, j1, j2, j3)
-            at += b - a
-        _store(i, m0, m1, m2, m3, j0, j1, j2, j3, best_d2, best_j)
+            x0, x1, y0, y1 = _window(cell_of[i0], nx, ny)
+            for gy in range(y0, y1):
+                for t in range(cell_start[gy * nx + x0], cell_start[gy * nx + x1 + 1]):
+                    block = _block_step(xs[t], ys[t], ids[t], block, True)
+            _block_store((i0, i1, i2, i3), block, best_d2, best_j)
+            k += LANES
+        else:
+            s0, c0 = fast_sincos(heading[i0])
+            _nearest_one(
+                i0, c0, s0, nx, ny, pos, range2, best_d2, best_j, cell_start, ids, xs, ys,
+                cell_of, key, quad,
+            )  # fmt: skip
+            k += 1

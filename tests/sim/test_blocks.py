@@ -8,6 +8,7 @@ import pytest
 
 from hebbx.control.network import forward_range
 from hebbx.sim.neighbours import nearest_pairs
+from tests.sim.helpers import QUIET, first_inputs, parked_controller
 
 
 def _forward(w, x, rules, sizes, lo_hi_pairs, plastic):
@@ -65,3 +66,16 @@ def test_neighbour_blocks_equal_one_robot_at_a_time(n):
     np.testing.assert_array_equal(block[0], one[0])
     np.testing.assert_array_equal(block[1], one[1])
     assert (block[1] >= -1).all()
+
+
+def test_grid_blocks_equal_all_pairs_on_a_dense_lattice():
+    # many robots per cell, so the grid search forms blocks; lattice positions give exact
+    # ties, which the grid (candidates in cell order) must break by index as all-pairs does
+    rng = np.random.default_rng(5)
+    n = 200
+    pos = 10.0 + rng.integers(0, 12, (n, 2)) * 0.25
+    heading = rng.choice([0.0, math.pi / 2, math.pi, -math.pi / 4], n)
+    ctrl = parked_controller()
+    pairs = first_inputs(QUIET.replace(grid_threshold=10**6), ctrl, pos, heading)
+    grid = first_inputs(QUIET.replace(grid_threshold=1), ctrl, pos, heading)
+    np.testing.assert_array_equal(pairs, grid)
