@@ -162,8 +162,7 @@ def test_pressed_pile_on_the_grid_ends_each_step_within_the_overlap_bound():
     genomes = np.random.default_rng(3).uniform(-1, 1, (1, ctrl.genome_size))
     cfg = WorldConfig(spawn_box=0.8, spawn_min_separation=0.0, grid_threshold=8)
     state = reset(cfg, ctrl, genomes, 200, [np.random.SeedSequence(6)])  # far too dense
-    state, _ = rollout(cfg, ctrl, state, 2)  # the first steps spread the pile out
-    for _ in range(3):
+    for _ in range(4):  # from the first step on: over-relaxed sweeps spread it within the cap
         state, _ = rollout(cfg, ctrl, state, 1)
         d = np.linalg.norm(state.pos[0, :, None] - state.pos[0, None], axis=-1)
         assert 2 * 0.055 - d[np.triu_indices(200, 1)].min() <= OVERLAP_BOUND
