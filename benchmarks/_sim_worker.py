@@ -1,6 +1,7 @@
 """Worker of compare_commits.py: builds the workloads with whatever `hebbx` is first on
 sys.path (a commit's checkout, or the working tree), then answers one request per stdin line,
-"<workload> <threads> <steps>", with a JSON line {"s_per_step": ..., "fitness": [...]}.
+"<workload> <threads> <steps>", with a JSON line {"s_per_step": ..., "cpu_s_per_step": ...,
+"fitness": [...]} (wall and CPU time of this process).
 It uses only the API every commit since the kernel has: make_controller, WorldConfig, reset,
 rollout. Fitness is that of the timed steps, so the driver can compare results bit for bit."""
 
@@ -46,12 +47,15 @@ def main():
         cfg, ctrl, state = built[name]
         numba.set_num_threads(int(threads))
         started = time.perf_counter()
+        cpu_started = time.process_time()
         out, _ = rollout(cfg, ctrl, state, int(steps))
         elapsed = time.perf_counter() - started
+        cpu = time.process_time() - cpu_started
         print(
             json.dumps(
                 {
                     "s_per_step": elapsed / int(steps),
+                    "cpu_s_per_step": cpu / int(steps),
                     "fitness": out.fitness_sum.tolist(),
                     "pos": out.pos[0, :4].ravel().tolist(),
                 }

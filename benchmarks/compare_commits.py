@@ -7,7 +7,9 @@ The old commit is checked out in a temporary `git worktree` (removed afterwards)
 runs in its own persistent subprocess (benchmarks/_sim_worker.py with that side's `hebbx`
 first on the path, so each has its own numba cache) and compiles once; then the requests
 alternate old, new, old, new ... and each side keeps its best time, which cancels most of
-the noise of a shared machine. Ratios are old / new (> 1: the working tree is faster). The
+the noise of a shared machine. Ratios are old / new (> 1: the working tree is faster), of
+wall time and of the process's CPU time: on a machine loaded past its cores the CPU-time
+ratio holds better, since wall time then counts the waits for a core. The
 fitness sums of the timed steps are compared too: "identical" means bit for bit.
 
 --isa avx2 compiles both sides for an AVX2-only CPU (NUMBA_CPU_NAME=haswell and the
@@ -70,11 +72,13 @@ def compare(old: Side, new: Side, workloads, threads, repeats, steps_scale, echo
         steps = max(1, int(STEPS.get(workload, 100) * steps_scale))
         for t in threads:
             best = {"old": float("inf"), "new": float("inf")}
+            cpu = dict(best)
             fit = {}
             for _ in range(repeats):
                 for key, side in (("old", old), ("new", new)):
                     reply = side.ask(workload, t, steps)
                     best[key] = min(best[key], reply["s_per_step"])
+                    cpu[key] = min(cpu[key], reply["cpu_s_per_step"])
                     fit[key] = reply["fitness"]
             same = fit["old"] == fit["new"]
             pairs = zip(fit["old"], fit["new"], strict=True)
@@ -85,12 +89,17 @@ def compare(old: Side, new: Side, workloads, threads, repeats, steps_scale, echo
                 "old_ms": best["old"] * 1e3,
                 "new_ms": best["new"] * 1e3,
                 "ratio": best["old"] / best["new"],
+                "old_cpu_ms": cpu["old"] * 1e3,
+                "new_cpu_ms": cpu["new"] * 1e3,
+                "cpu_ratio": cpu["old"] / cpu["new"],
                 "fitness": "identical" if same else f"max rel diff {diff:.1e}",
             }
             rows.append(row)
             echo(
                 f"{workload:11s} {t} thr  old {row['old_ms']:9.3f} ms/step  new "
-                f"{row['new_ms']:9.3f} ms/step  x{row['ratio']:6.2f}  fitness {row['fitness']}"
+                f"{row['new_ms']:9.3f} ms/step  x{row['ratio']:6.2f}  (CPU time "
+                f"{row['old_cpu_ms']:.3f} -> {row['new_cpu_ms']:.3f}, x{row['cpu_ratio']:.2f})  "
+                f"fitness {row['fitness']}"
             )
     return rows
 
