@@ -94,3 +94,22 @@ def test_spec_and_tasks_import_first_each_alone():
         "hebbx.api",
     ):
         subprocess.run([sys.executable, "-c", f"import {name}"], check=True, cwd=ROOT.parent)
+
+
+def test_planning_a_swarm_spec_imports_neither_numba_nor_scipy(tmp_path):
+    """Checking controller and world tables needs their option lists, not the compiled
+    kernels: `hebbx plan` of the evolution spec runs without numba (nor scipy, cma)."""
+    spec = ROOT.parent / "experiments" / "evolution.toml"
+    code = (
+        "import sys\n"
+        "from hebbx.cli import app\n"
+        f"sys.argv = ['hebbx', 'plan', {str(spec)!r}, '--profile', 'ci', "
+        f"'--results', {str(tmp_path / 'results')!r}]\n"
+        "try:\n"
+        "    app()\n"
+        "except SystemExit as exc:\n"
+        "    assert not exc.code, exc.code\n"
+        "heavy = sorted(m for m in sys.modules if m.split('.')[0] in ('numba', 'scipy', 'cma'))\n"
+        "assert not heavy, heavy\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=tmp_path)

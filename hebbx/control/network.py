@@ -16,15 +16,7 @@ import numpy as np
 from hebbx._fastmath import fast_tanh
 from hebbx._jit import jit
 from hebbx._simd import LANES, vadd, vload, vmul, vsplat, vstore
-
-# Activation of a layer (codes travel to the kernel as an int array, one per layer).
-TANH, SOFTPLUS, SIGMOID, SIGMOID_SIGNED = 0, 1, 2, 3
-ACTIVATIONS = {
-    "tanh": TANH,
-    "softplus": SOFTPLUS,
-    "sigmoid": SIGMOID,
-    "sigmoid_signed": SIGMOID_SIGNED,
-}
+from hebbx.control.activations import SIGMOID, SIGMOID_SIGNED, SOFTPLUS, TANH
 
 
 @jit(inline="always")

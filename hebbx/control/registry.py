@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hebbx.control.network import ACTIVATIONS
+from hebbx.control.activations import ACTIVATIONS
 
 N_SENSORS = 9
 N_OUTPUTS = 2

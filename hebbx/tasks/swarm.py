@@ -11,7 +11,6 @@ from hebbx.budget import REPEATS, SWARM_SIZE
 from hebbx.control.registry import Controller, make_controller
 from hebbx.seeding import as_seed_sequence, children
 from hebbx.sim.config import WorldConfig, preset
-from hebbx.sim.world import Recording, reset, rollout
 
 
 def trial_fitness(
@@ -30,6 +29,8 @@ def trial_fitness(
     worlds = np.repeat(genomes, repeats, axis=0)
     seeds = children(as_seed_sequence(seed), worlds.shape[0])
     genome_of = np.repeat(np.arange(genomes.shape[0]) * repeats, repeats)
+    from hebbx.sim.world import reset, rollout  # numba: only when a trial runs
+
     state = reset(cfg, controller, worlds, swarm_size, seeds, genome_of)
     state, _ = rollout(cfg, controller, state, in_place=True)
     return state.fitness().reshape(genomes.shape[0], repeats)
@@ -57,6 +58,8 @@ def record_trial(
     weights: bool = False,
 ):
     """One trial with per-step records (positions, headings, light, optionally weights)."""
+    from hebbx.sim.world import Recording, reset, rollout
+
     state = reset(cfg, controller, np.atleast_2d(genome), swarm_size, [as_seed_sequence(seed)])
     return rollout(cfg, controller, state, record=Recording(every=every, weights=weights))
 

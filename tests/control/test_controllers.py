@@ -124,14 +124,14 @@ def test_genome_shared_initial_weights_are_one_draw_for_every_robot_and_repeat()
         seen["weights"] = state.weights.copy()
         return state
 
-    import hebbx.tasks.swarm as swarm
+    import hebbx.sim.world as world  # trial_fitness imports reset from here when it runs
 
-    original = swarm.reset
-    swarm.reset = spy
+    original = world.reset
+    world.reset = spy
     try:
         trial_fitness(ctrl, genomes, cfg, 1, swarm_size=4, repeats=3)
     finally:
-        swarm.reset = original
+        world.reset = original
     w = seen["weights"]  # (9 worlds, P, 4 robots)
     for g in range(3):
         block = w[3 * g : 3 * g + 3]
