@@ -20,7 +20,7 @@ from pydantic import ValidationError
 from hebbx.experiments import load_specs
 from hebbx.spec import AnalysisModel, build_plan
 from hebbx.stats import analyse_family, analyse_grid
-from hebbx.store import PlanJobs, Store
+from hebbx.store import PlanJobs, Store, job_runs, runs_to_rows
 from hebbx.tables import (
     TableFormat,
     TableResult,
@@ -71,8 +71,6 @@ _REDUCERS = {
     ),
 }
 
-
-_MANY_GROUPS = 32  # column-wise grouping: more groups than this, and it sorts once
 
 _RUN_SUFFIX = re.compile(r"^(?P<method>.+)\.(?P<run>\d+)$")
 
@@ -249,6 +247,7 @@ def _grouped_by_columns(
         job_ids=None if keep.all() else [i for i, k in zip(ids, keep, strict=True) if k],
         ordered=False,
         columns=[analysis["value"]],
+        dictionary_ids=True,
     )
     if table is None:
         raise AnalysisError(f"{where}: no stored rows in table {analysis['table']!r} yet")
@@ -259,52 +258,43 @@ def _grouped_by_columns(
     if not numeric or column.null_count:
         return None
     # A job's rows come in runs (together, in order): each run -> its job's place in
-    # `jobs` (rows of jobs not kept were not read), then the runs in plan order, stably:
-    # the rows as a stable sort of every row by plan order puts them, sorting only runs.
-    job_col = table.column("job_id").combine_chunks()
-    n = len(job_col)
-    starts = np.flatnonzero(
-        np.concatenate(
-            ([True], pc.not_equal(job_col[1:], job_col[:-1]).to_numpy(zero_copy_only=False))
-        )
-    )
-    run_job = pc.index_in(job_col.take(pa.array(starts)), value_set=pa.array(ids, pa.string()))
+    # `jobs` (rows of jobs not kept were not read) and its group (the job's labels); the
+    # runs in plan order, stably, then by group, stably: each group's rows come out in the
+    # order a stable sort of every row by plan order puts them, sorting only runs.
+    starts, lengths, run_ids = job_runs(table.column("job_id"))
+    run_job = pc.index_in(run_ids, value_set=pa.array(ids, pa.string()))
     run_job = run_job.to_numpy(zero_copy_only=False).astype(np.int64)
-    lengths = np.diff(np.append(starts, n))
-    runs = np.argsort(order[run_job], kind="stable")
-    sorted_lengths = lengths[runs]
-    offsets = np.cumsum(sorted_lengths) - sorted_lengths  # where each run lands
-    rows = np.repeat(starts[runs] - offsets, sorted_lengths) + np.arange(n)
-    row_job = np.repeat(run_job[runs], sorted_lengths)
-    values = column.to_numpy().astype(np.float64)[rows]
+    del run_ids
     label_codes = []
     for src in sources:
         if src is None:
-            label_codes.append((np.zeros(len(row_job), np.int64), ["all"]))
+            label_codes.append((np.zeros(len(jobs), np.int64), ["all"]))
         else:
             k = axes.index(src)
-            label_codes.append((positions[row_job, k], manifest["axes"][k]["labels"]))
+            label_codes.append((positions[:, k], manifest["axes"][k]["labels"]))
     (a_codes, a_labels), (b_codes, b_labels) = label_codes
-    pair = a_codes * len(b_labels) + b_codes
+    job_pair = a_codes * len(b_labels) + b_codes  # per job of the plan
+    runs = np.argsort(order[run_job], kind="stable")  # plan order
+    pair = job_pair[run_job[runs]]  # per run, in plan order
     codes = len(a_labels) * len(b_labels)
     present = np.flatnonzero(np.bincount(pair, minlength=codes))
-    heads = np.flatnonzero(np.diff(pair, prepend=-1))  # where each run of one pair starts
-    first = np.full(codes, n)
-    np.minimum.at(first, pair[heads], heads)
+    first = np.full(codes, len(pair))
+    np.minimum.at(first, pair, np.arange(len(pair)))  # where each group is first seen
+    by_pair = np.argsort(pair, kind="stable")
+    grouped_runs = runs[by_pair]
+    values = np.asarray(column.to_numpy(), dtype=np.float64)
+    del table, column
+    values = values[runs_to_rows(starts, lengths, grouped_runs)]
+    ends = np.cumsum(lengths[grouped_runs])  # row bounds of each group's runs
+    bounds = np.searchsorted(pair[by_pair], present)
+    row_lo = np.concatenate(([0], ends))[bounds]
+    row_hi = np.append(row_lo[1:], len(values))
     out: dict[str, dict[str, np.ndarray]] = {}
-    by_pair = None
-    if len(present) > _MANY_GROUPS:  # one stable sort instead of a pass per group
-        by_pair = np.argsort(pair, kind="stable")
-        bounds = np.searchsorted(pair[by_pair], present)
-        ends = np.append(bounds[1:], n)
     for k in np.argsort(first[present], kind="stable"):  # first seen, in plan order
         code = present[k]
         a, b = a_labels[code // len(b_labels)], b_labels[code % len(b_labels)]
         outer, inner = (a, b) if grid else (b, a)
-        if by_pair is None:
-            out.setdefault(outer, {})[inner] = values[pair == code]
-        else:  # a group's rows in row order: the sort is stable
-            out.setdefault(outer, {})[inner] = values[by_pair[bounds[k] : ends[k]]]
+        out.setdefault(outer, {})[inner] = values[row_lo[k] : row_hi[k]]
     notes = []
     stored, expected = len(np.unique(run_job)), int(keep.sum())
     if stored != expected:

@@ -157,8 +157,8 @@ class PlanStatus:
 def plan_status(spec: Spec, profile: str, store: Store) -> PlanStatus:
     """The plan of ``spec`` (unresolved references left waiting) against ``store``."""
     the_plan = build_plan(spec, profile, store, strict=False)
-    records = store.records(spec.name, profile)
-    done = store.completed(spec.name, profile)
+    records = store.records(spec.name, profile, ["status"])
+    done = store.completed(spec.name, profile, columns=())
     jobs, waiting = [], {}
     done, records = set(done), set(records)
     statuses = []
@@ -201,7 +201,7 @@ def seconds_per_cost(store: Store, experiment: str) -> float | None:
     for exp, prof in store.experiments():
         if exp != experiment:
             continue
-        done = store.completed(exp, prof, verify=False).table
+        done = store.completed(exp, prof, verify=False, columns=("kind", "config", "wall_s")).table
         if done.num_rows > RATE_SAMPLE:
             step = done.num_rows / RATE_SAMPLE
             done = done.take([int(i * step) for i in range(RATE_SAMPLE)])

@@ -706,7 +706,7 @@ class _Run:
         exp, prof = self.exp, self.profile
         # Read before writing anything: a complete store (even a read-only one) needs no
         # write, and a backend that cannot start must leave the store as it was.
-        done = self.store.completed(exp, prof, deep=self.options.verify)
+        done = self.store.completed(exp, prof, deep=self.options.verify, columns=())
         jobs = self.plan.jobs
         pending = [jobs[i] for i, job_id in enumerate(self.plan.ids) if job_id not in done]
         if not pending:
@@ -728,13 +728,14 @@ class _Run:
                 self.store.exp_dir(exp, prof),
             )
             self._refresh_index()  # first: the checks below then read one cache
-            done = self.store.completed(exp, prof, quarantine=True, deep=self.options.verify)
+            done = self.store.completed(
+                exp, prof, quarantine=True, deep=self.options.verify, columns=()
+            )
         except BaseException:
             pool.close(stop=True)
             raise
-        self.attempts = {
-            j: a or 0 for j, a in self.store.records(exp, prof).column("attempt").items()
-        }
+        attempts = self.store.records(exp, prof, ["attempt"]).column("attempt")
+        self.attempts = {j: a or 0 for j, a in attempts.items()}
         todo = deque(jobs[i] for i, job_id in enumerate(self.plan.ids) if job_id not in done)
         self.summary.already = len(self.plan.jobs) - len(todo)
         self.progress.begin(f"{exp}[{prof}]", len(self.plan.jobs), self.summary.already, len(todo))

@@ -212,15 +212,74 @@ def write_parquet_atomic(path: Path, table: pa.Table) -> None:
     atomic_write(path, lambda fh: pq.write_table(table, fh, write_page_checksum=True))
 
 
-def read_parquet(path: str | os.PathLike[str], schema: pa.Schema | None = None) -> pa.Table:
+def read_parquet(
+    path: str | os.PathLike[str],
+    schema: pa.Schema | None = None,
+    columns: Sequence[str] | None = None,
+) -> pa.Table:
     """One parquet file, every page's checksum verified (files without checksums read as
-    before)."""
-    return pq.read_table(path, schema=schema, page_checksum_verification=True)
+    before); ``columns``: only these (read column by column: the others are not decoded)."""
+    if columns is not None and schema is not None:
+        schema = pa.schema([schema.field(c) for c in columns])
+    return pq.read_table(
+        path,
+        schema=schema,
+        columns=None if columns is None else list(columns),
+        page_checksum_verification=True,
+        use_threads=False,  # small files: threads cost more memory than they save time
+        pre_buffer=False,
+    )
 
 
 _VERIFIED = ds.ParquetFileFormat(
     default_fragment_scan_options=ds.ParquetFragmentScanOptions(page_checksum_verification=True)
 )
+# job_id read as a dictionary (read_table(dictionary_ids=True)): the files store it
+# dictionary-encoded, so 2.5 M rows of 100 000 jobs then need 100 000 strings, not 2.5 M
+_DICT_IDS = pa.dictionary(pa.int32(), pa.string())
+
+
+def job_runs(ids: pa.ChunkedArray | pa.Array) -> tuple[np.ndarray, np.ndarray, pa.Array]:
+    """(starts, lengths, job ids) of the runs of equal job_id in a column of strings or of
+    dictionaries (each chunk its own): where rows of one job follow each other they are one
+    run, or several in a row (at a chunk's end); no string per row is compared."""
+    chunks = ids.chunks if isinstance(ids, pa.ChunkedArray) else [ids]
+    starts, names, offset = [], [], 0
+    for chunk in chunks:
+        if not len(chunk):
+            continue
+        if pa.types.is_dictionary(chunk.type):
+            codes = chunk.indices.to_numpy(zero_copy_only=False)
+            at = np.flatnonzero(np.concatenate(([True], codes[1:] != codes[:-1])))
+            names.append(chunk.dictionary.take(pa.array(codes[at])))
+        else:
+            change = pc.not_equal(chunk[1:], chunk[:-1]).to_numpy(zero_copy_only=False)
+            at = np.flatnonzero(np.concatenate(([True], change)))
+            names.append(chunk.take(pa.array(at)))
+        starts.append(at + offset)
+        offset += len(chunk)
+    if not starts:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), pa.array([], pa.string())
+    first = np.concatenate(starts)
+    named = pa.concat_arrays([n.cast(pa.string()) for n in names])
+    return first, np.diff(np.append(first, offset)), named
+
+
+def id_order(ids: pa.ChunkedArray | pa.Array) -> pa.Array:
+    """The row order that sorts a table by job_id stably (a job's rows keep their order):
+    the runs are sorted, stably, not the rows (the same order; 100 000 runs instead of
+    2.5 M rows when each job's rows are together, as they are in the store)."""
+    starts, lengths, names = job_runs(ids)
+    runs = pc.sort_indices(names).to_numpy()  # stable
+    return pa.array(runs_to_rows(starts, lengths, runs))
+
+
+def runs_to_rows(starts: np.ndarray, lengths: np.ndarray, runs: np.ndarray) -> np.ndarray:
+    """The rows of the runs ``runs`` (indexes into starts/lengths), one run after another."""
+    sorted_lengths = lengths[runs]
+    offsets = np.cumsum(sorted_lengths) - sorted_lengths  # where each run lands
+    n = int(sorted_lengths.sum())
+    return np.repeat(starts[runs] - offsets, sorted_lengths) + np.arange(n)
 
 
 _PLAN_JOB_KEYS = {"id", "index", "position", "point", "config"}
@@ -690,15 +749,28 @@ class Store:
         return table.sort_by("job_id") if len(parts) > 1 else table, bool(gone)
 
     def _part_meta(
-        self, experiment: str, profile: str, n: int, key: tuple[int, int, int] | None
+        self,
+        experiment: str,
+        profile: str,
+        n: int,
+        key: tuple[int, int, int] | None,
+        columns: Sequence[str] | None = None,
     ) -> pa.Table | None:
-        """The rows of metadata part ``n`` (cached while the file is unchanged)."""
+        """The rows of metadata part ``n`` (cached while the file is unchanged); with
+        ``columns``, only those are read (and cached: a later call for more reads them)."""
         path = self.exp_dir(experiment, profile) / METADATA / part_name(n)
+        wanted = None if columns is None else list(columns)
         cached = self._parts.get(path)
         if cached is not None and (key is None or cached[0] == key):
-            return cached[1]
+            have = cached[1].column_names
+            if wanted is None and len(have) == len(METADATA_SCHEMA):
+                return cached[1]
+            if wanted is not None and all(c in have for c in wanted):
+                return cached[1].select(wanted)
+            if wanted is not None:  # read what was cached and what is asked for
+                columns = [c for c in METADATA_SCHEMA.names if c in have or c in wanted]
         try:
-            table = read_parquet(path, schema=METADATA_SCHEMA)
+            table = read_parquet(path, schema=METADATA_SCHEMA, columns=columns)
             if key is None:
                 st = path.stat()
                 key = (st.st_mtime_ns, st.st_size, st.st_ino)
@@ -708,20 +780,29 @@ class Store:
             self._report(path, exc)
             return None
         self._parts[path] = (key, table)
-        return table
+        return table if wanted is None else table.select(wanted)
 
-    def _view(self, experiment: str, profile: str, ordered: bool = True) -> pa.Table:
+    def _view(
+        self,
+        experiment: str,
+        profile: str,
+        ordered: bool = True,
+        columns: Sequence[str] | None = None,
+    ) -> pa.Table:
         """Every job's row from where it is stored now, sorted by job id: METADATA_SCHEMA
         plus ``_part``, the part number holding it or LOOSE for a per-job file. A per-job
         file wins over any part (it is newer: a job rerun after its part was damaged), a
         later part over an earlier one. ``ordered=False``: in no particular order when no
-        job is in two places (sorting 100 000 ids costs more than the check)."""
+        job is in two places (sorting 100 000 ids costs more than the check). ``columns``:
+        only these of METADATA_SCHEMA (and job_id, _part); the parts are read by column."""
         self._check_layout(experiment, profile)
+        if columns is not None:
+            columns = ["job_id", *(c for c in METADATA_SCHEMA.names[1:] if c in columns)]
         for _attempt in range(5):
             loose, parts = self._scan_metadata(experiment, profile)
             pieces = []
             for n in sorted(parts):
-                table = self._part_meta(experiment, profile, n, parts[n])
+                table = self._part_meta(experiment, profile, n, parts[n], columns)
                 if table is not None and table.num_rows:
                     pieces.append(
                         table.append_column("_part", pa.array(np.full(table.num_rows, n, np.int64)))
@@ -730,11 +811,14 @@ class Store:
             if not vanished:
                 break  # else a compaction ran meanwhile: look again
         if rows.num_rows:
+            if columns is not None:
+                rows = rows.select(columns)
             pieces.append(
                 rows.append_column("_part", pa.array(np.full(rows.num_rows, LOOSE, np.int64)))
             )
         if not pieces:
-            return _VIEW_SCHEMA.empty_table()
+            empty = _VIEW_SCHEMA.empty_table()
+            return empty if columns is None else empty.select([*columns, "_part"])
         if len(pieces) == 1:
             return pieces[0]
         table = pa.concat_tables(pieces)
@@ -746,10 +830,14 @@ class Store:
         keep = pa.concat_arrays([pa.array([True]), first.fill_null(True)])
         return table.filter(keep)
 
-    def metadata(self, experiment: str, profile: str) -> pa.Table:
+    def metadata(
+        self, experiment: str, profile: str, columns: Sequence[str] | None = None
+    ) -> pa.Table:
         """Every readable metadata row of an experiment/profile (failed jobs included), one
-        per job, sorted by job id, from the per-job files and the compacted parts."""
-        return self._view(experiment, profile).select(METADATA_SCHEMA.names)
+        per job, sorted by job id, from the per-job files and the compacted parts.
+        ``columns``: only these (and job_id); the parts are then read by column."""
+        view = self._view(experiment, profile, columns=columns)
+        return view.drop_columns(["_part"])
 
     def refresh_index(self, experiment: str, profile: str) -> None:
         """Bring the cache of the per-job metadata files up to date (the runner does, before
@@ -795,9 +883,10 @@ class Store:
             with contextlib.suppress(FileNotFoundError):
                 path.unlink()
 
-    def records(self, experiment: str, profile: str) -> Rows:
-        """job_id -> metadata row as a dict (built when asked for)."""
-        return Rows(self.metadata(experiment, profile))
+    def records(self, experiment: str, profile: str, columns: Sequence[str] | None = None) -> Rows:
+        """job_id -> metadata row as a dict (built when asked for); ``columns``: only these
+        (and job_id)."""
+        return Rows(self.metadata(experiment, profile, columns))
 
     def _tables_readable(
         self,
@@ -877,10 +966,15 @@ class Store:
         quarantine: bool = False,
         deep: bool = False,
         ordered: bool = True,
+        columns: Sequence[str] | None = None,
     ) -> pa.Table:
+        """The view's ok rows (see completed); ``columns``: only these (job_id, status,
+        tables always)."""
         if quarantine:
             self._quarantine_bad_metadata(experiment, profile)
-        view = self._view(experiment, profile, ordered)
+        if columns is not None:
+            columns = ["job_id", "status", "tables", *columns]
+        view = self._view(experiment, profile, ordered, columns)
         view = view.filter(pc.fill_null(pc.equal(view["status"], "ok"), False))
         if not verify or not view.num_rows:
             return view
@@ -912,18 +1006,20 @@ class Store:
         verify: bool = True,
         quarantine: bool = False,
         deep: bool = False,
+        columns: Sequence[str] | None = None,
     ) -> Rows:
         """Jobs stored with status ok (and, with ``verify``, readable table footers).
 
         ``quarantine`` moves unreadable files aside so the job reruns (used by `hebbx run`).
         ``deep`` reads every page of every table file (checksums included) instead of only
-        checking that each file is whole (`hebbx run --verify`).
+        checking that each file is whole (`hebbx run --verify`). ``columns``: the rows hold
+        only these (and job_id, status, tables): what a membership test needs is read by
+        column, not every column of every part.
         """
-        return Rows(
-            self._completed_view(
-                experiment, profile, verify=verify, quarantine=quarantine, deep=deep
-            ).select(METADATA_SCHEMA.names)
+        view = self._completed_view(
+            experiment, profile, verify=verify, quarantine=quarantine, deep=deep, columns=columns
         )
+        return Rows(view.drop_columns(["_part"]))
 
     def is_completed(self, experiment: str, profile: str, job_id: str) -> bool:
         path = self.exp_dir(experiment, profile) / METADATA / f"{job_id}.parquet"
@@ -952,7 +1048,7 @@ class Store:
             known.add(n)
             n += 1
         for n in sorted(known, reverse=True):
-            table = self._part_meta(experiment, profile, n, None)
+            table = self._part_meta(experiment, profile, n, None, ("job_id", "status", "tables"))
             if table is None:
                 continue
             where = self._part_pos.get((directory, n))
@@ -1421,6 +1517,7 @@ class Store:
         all_jobs: bool = False,
         ordered: bool = True,
         columns: list[str] | None = None,
+        dictionary_ids: bool = False,
     ) -> pa.Table | None:
         """The rows of ``table`` from committed ok jobs of the current plan, in job id order.
 
@@ -1428,7 +1525,9 @@ class Store:
         spec that are still stored (their ids are no longer planned). ``ordered=False``:
         the jobs in no particular order, each job's rows still together and in their
         order (saves sorting millions of rows). ``columns``: only these (those the files
-        have) and job_id. Unreadable files are reported in ``problems`` and skipped. None
+        have) and job_id. ``dictionary_ids``: job_id as dictionary<int32, string> (as the
+        files hold it: no string per row is made; chunks may have different
+        dictionaries). Unreadable files are reported in ``problems`` and skipped. None
         when there are no rows."""
         if columns is not None:
             columns = ["job_id", *(c for c in columns if c != "job_id")]
@@ -1443,7 +1542,9 @@ class Store:
             return meta if meta.num_rows else None
         for _attempt in range(5):
             # read_table orders the rows itself (by part, then job id)
-            view = self._completed_view(experiment, profile, verify=False, ordered=False)
+            view = self._completed_view(
+                experiment, profile, verify=False, ordered=False, columns=()
+            )
             for wanted in (planned, job_ids):
                 if wanted is not None:
                     view = view.filter(pc.is_in(view["job_id"], pa.array(wanted, pa.string())))
@@ -1457,6 +1558,10 @@ class Store:
                 if n == LOOSE:
                     files = self._files(directory, sorted(sub.to_pylist()))  # id order
                     read = self._read_files(files, gone=gone, columns=columns)
+                    if read is not None and dictionary_ids:
+                        i = read.schema.get_field_index("job_id")
+                        ids_read = read.column(i).dictionary_encode().cast(_DICT_IDS)
+                        read = read.set_column(i, "job_id", ids_read)
                 else:
                     meta = self._parts.get(directory.parent / METADATA / part_name(int(n)))
                     read = self._read_part(
@@ -1464,6 +1569,7 @@ class Store:
                         sub,
                         None if meta is None else meta[1].num_rows,
                         columns,
+                        dictionary_ids,
                     )
                 if read is not None:
                     pieces.append(read)
@@ -1477,19 +1583,31 @@ class Store:
         out = pa.concat_tables(pieces, promote_options="default")
         if not ordered:  # the caller orders the rows itself (a job's rows stay in order)
             return out
-        return out.take(pc.sort_indices(out["job_id"]))  # stable: a job's rows keep order
+        return out.take(id_order(out.column("job_id")))
 
     def _read_part(
-        self, path: Path, jobs: pa.Array, total: int | None, columns: list[str] | None = None
+        self,
+        path: Path,
+        jobs: pa.Array,
+        total: int | None,
+        columns: list[str] | None = None,
+        dictionary_ids: bool = False,
     ) -> pa.Table | None:
         """The rows of ``jobs`` in one table part (the part may hold rows of jobs stored
-        elsewhere since: those are not its rows any more)."""
+        elsewhere since: those are not its rows any more). Read in this thread, without
+        pre-buffering: a part is one sequential read, and the reader's buffers and
+        threads cost more memory than they save time."""
         try:
-            dataset = ds.dataset(str(path), format=_VERIFIED)
-            columns = _present(columns, dataset.schema)
+            with pq.ParquetFile(
+                path,
+                read_dictionary=["job_id"] if dictionary_ids else None,
+                pre_buffer=False,
+                page_checksum_verification=True,
+            ) as part:
+                table = part.read(columns=_present(columns, part.schema_arrow), use_threads=False)
             if total == len(jobs):  # every job of the part: no filter needed
-                return dataset.to_table(columns=columns)
-            return dataset.to_table(columns=columns, filter=pc.field("job_id").isin(jobs))
+                return table
+            return table.filter(pc.is_in(table.column("job_id"), value_set=jobs))
         except FileNotFoundError:
             self.problems.append(f"{path}: missing; its jobs will rerun")
         except (OSError, pa.ArrowException) as exc:

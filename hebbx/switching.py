@@ -86,7 +86,7 @@ def from_store(store, experiment: str, profile: str, thresholds: tuple[float, ..
             "spec first with the same profile"
         )
     jobs = {j["id"]: j for j in manifest["jobs"]}
-    done = store.completed(experiment, profile)
+    done = store.completed(experiment, profile, columns=())
     if not jobs or any(j not in done for j in jobs):
         raise SwitchTableError(
             f"{where}: not every job is finished; run that experiment to completion first"

@@ -521,18 +521,13 @@ def test_grouped_segments_are_what_group_values_makes_of_the_long_form(tmp_path)
                         assert got[g][m].tobytes() == expected[g][m].tobytes()
 
 
-@pytest.mark.parametrize("many_groups", [32, 0])
-def test_column_wise_grouping_of_a_partial_store_is_the_job_by_job_one(
-    tmp_path, monkeypatch, many_groups
-):
+def test_column_wise_grouping_of_a_partial_store_is_the_job_by_job_one(tmp_path):
     """The column-wise grouping (analysis_grouped's common case) must give what the job
     by job segments give when jobs are missing, compacted and not, with a `where`."""
-    import hebbx.experiment_tables
     from hebbx.experiment_tables import _normalised, analysis_data, analysis_grouped
     from hebbx.store import Store
     from tests.test_compaction import NORMALS
 
-    monkeypatch.setattr(hebbx.experiment_tables, "_MANY_GROUPS", many_groups)  # both ways
     store, plan = _run_spec(tmp_path, NORMALS.replace("run = 2", "run = 4"), "normals")
     store.compact("normals", "default", part_jobs=7)
     base = store.exp_dir("normals", "default")
@@ -567,3 +562,40 @@ def _one_trial(value: float):
     import pyarrow as pa
 
     return pa.table({"trial": pa.array([0], pa.int64()), "fitness": pa.array([value])})
+
+
+def test_read_table_orders_rows_as_a_stable_sort_by_job_id_and_reads_metadata_by_column(
+    tmp_path,
+):
+    """read_table sorts runs, not rows: the rows must come out as a stable sort of every
+    row by job_id (a row loop), with job_id as strings or as dictionaries; and metadata
+    read by column must be the full rows' columns."""
+    import pyarrow as pa
+
+    from hebbx.store import Store
+    from tests.test_compaction import NORMALS
+
+    store, plan = _run_spec(tmp_path, NORMALS.replace("run = 2", "run = 4"), "normals")
+    store.compact("normals", "default", part_jobs=7)
+    store.commit(  # a per-job file beside the parts (it wins over its part)
+        "normals",
+        "default",
+        plan.jobs[3].id,
+        {"trials": _one_trial(9.5)},
+        {"experiment": "normals", "profile": "default", "kind": "normal"},
+        plan.jobs[3].labels,
+    )
+    fresh = Store(store.root)
+    loose = fresh.read_table("normals", "default", "trials", ordered=False)
+    rows = loose.to_pylist()
+    expected = [rows[i] for i in sorted(range(len(rows)), key=lambda i: rows[i]["job_id"])]
+    assert fresh.read_table("normals", "default", "trials").to_pylist() == expected
+    coded = Store(store.root).read_table("normals", "default", "trials", dictionary_ids=True)
+    assert pa.types.is_dictionary(coded.schema.field("job_id").type)
+    assert coded.cast(loose.schema).to_pylist() == expected
+    full = Store(store.root).metadata("normals", "default")
+    some = Store(store.root).metadata("normals", "default", ["status", "attempt"])
+    assert some.column_names == ["job_id", "status", "attempt"]
+    assert some.to_pylist() == full.select(some.column_names).to_pylist()
+    done = Store(store.root).completed("normals", "default", columns=())
+    assert sorted(done) == sorted(Store(store.root).completed("normals", "default"))

@@ -85,8 +85,8 @@ def ls(
         )
     for exp, prof in pairs if experiment is not None else []:
         manifest = store.read_plan(exp, prof, configs=False) or {"jobs": [], "axes": []}
-        records = store.records(exp, prof)
-        done = store.completed(exp, prof)
+        records = store.records(exp, prof, ["status", "attempt", "wall_s", "error"])
+        done = store.completed(exp, prof, columns=())
         running = store.running(exp, prof)
         status_of, attempt, wall = (records.column(c) for c in ("status", "attempt", "wall_s"))
         table = Table(title=f"{exp} [{prof}]")
@@ -130,8 +130,8 @@ def ls(
 
 def _counts(store, exp: str, prof: str) -> dict[str, Any]:
     kind, ids = store.plan_ids(exp, prof) or ("?", [])
-    records = store.records(exp, prof)
-    done = store.completed(exp, prof)
+    records = store.records(exp, prof, ["status"])
+    done = store.completed(exp, prof, columns=())
     running = store.running(exp, prof)
     stored = sum(i in done for i in ids)
     failed = sum(i in records and i not in done and i not in running for i in ids)

@@ -91,7 +91,7 @@ def resolve_reference(ref: Reference, profile: str, store: Store) -> tuple[dict,
     if not matching:
         known = sorted({"/".join(j["point"][a] for a in labelled) for j in manifest["jobs"]})
         raise Problem((), f"{where}: no job matches (known: {', '.join(known)})")
-    done = store.completed(ref.experiment, profile)
+    done = store.completed(ref.experiment, profile, columns=())
     missing = [j for j in matching if j["id"] not in done]
     if missing:
         raise Problem(
