@@ -19,6 +19,7 @@ counted twice. Nothing here imports the rest of hebbx.
 
 from __future__ import annotations
 
+import bisect
 import contextlib
 import errno
 import fcntl
@@ -38,6 +39,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
+import pyarrow.csv as pacsv
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
@@ -72,6 +74,7 @@ LAYOUT_ABOUT = (
 )
 PART_JOBS = 25_000  # jobs per compacted part at most
 READ_BATCH = 1000  # files per dataset scan
+EXPORT_JOBS = 2000  # jobs per batch of rows that export_table writes
 COMPACTION_LOCK = "_compaction"  # in locks/; not a job lock (those end in .lock)
 LOOSE = 2**62  # the _part of a row read from a per-job file: above every part number
 
@@ -1201,7 +1204,9 @@ class Store:
             self._tidy(experiment, profile, self._view(experiment, profile), result)
             loose, _parts = self._scan_metadata(experiment, profile)
             view = self._completed_view(experiment, profile)
-            view = view.filter(pc.equal(view["_part"], LOOSE))
+            # in job id order (the view may come unsorted from the index): export_table
+            # merges the parts as it reads them
+            view = view.filter(pc.equal(view["_part"], LOOSE)).sort_by("job_id")
             if view.num_rows < max(1, min_jobs):
                 return result
             self._write_layout(experiment, profile)
@@ -1585,6 +1590,150 @@ class Store:
             return out
         return out.take(id_order(out.column("job_id")))
 
+    def export_table(
+        self,
+        experiment: str,
+        profile: str,
+        table: str,
+        path: Path,
+        format: str = "parquet",
+        batch_jobs: int = EXPORT_JOBS,
+    ) -> int | None:
+        """Write the rows ``read_table`` gives for ``table`` (``metadata``: ``metadata``'s rows
+        of the planned jobs), in its order, with its columns and types, to ``path`` as parquet
+        or CSV (list and struct columns as JSON text), atomically; returns the row count,
+        or None (nothing written) when there are no rows. Written ``batch_jobs`` jobs at a
+        time: memory is bounded by a batch and the job ids, not by the rows. The table
+        parts are merged as they are read (each holds its jobs in job id order); a part
+        that does not (written by hand) makes this read the table whole instead."""
+        start = len(self.problems)
+        skip: dict[int, tuple[Path, BaseException]] = {}  # damaged parts: left out
+        for _attempt in range(5):
+            del self.problems[start:]
+            for path_, exc in skip.values():
+                self._report(path_, exc)
+            try:
+                if table == METADATA:
+                    stream = self._metadata_stream(experiment, profile, batch_jobs)
+                else:
+                    stream = self._table_stream(experiment, profile, table, batch_jobs, skip)
+            except _Unsorted:
+                data = self.read_table(experiment, profile, table)
+                stream = None if data is None else (data.schema, iter([data]))
+            if stream is None:
+                return None
+            try:
+                with atomic_file(path) as fh:
+                    rows = _write_batches(fh, *stream, format)
+                    if not rows:
+                        raise _NoRows
+                return rows
+            except _NoRows:
+                return None
+            except _Retry as retry:  # files moved meanwhile, or a part turned out damaged
+                skip.update(retry.parts)
+        raise StoreError(f"{self.exp_dir(experiment, profile)}: the store kept changing")
+
+    def _metadata_stream(
+        self, experiment: str, profile: str, batch_jobs: int
+    ) -> tuple[pa.Schema, Iterator[pa.Table]] | None:
+        """``metadata``'s rows of the planned jobs in job id order, taken batch by batch
+        from the unsorted view (no sorted copy of every row is made)."""
+        found = self.plan_ids(experiment, profile)
+        view = self._view(experiment, profile, ordered=False).drop_columns(["_part"])
+        rows = np.arange(view.num_rows)
+        if found is not None:
+            planned = pc.is_in(view["job_id"], pa.array(found[1], pa.string()))
+            rows = np.flatnonzero(planned.to_numpy(zero_copy_only=False))
+        if not len(rows):
+            return None
+        ids = view["job_id"].take(pa.array(rows))
+        rows = rows[pc.sort_indices(ids).to_numpy()]
+        batches = (
+            view.take(pa.array(rows[i : i + batch_jobs])) for i in range(0, len(rows), batch_jobs)
+        )
+        return view.schema, batches
+
+    def _table_stream(
+        self, experiment: str, profile: str, table: str, batch_jobs: int, skip: Iterable[int]
+    ) -> tuple[pa.Schema, Iterator[pa.Table]] | None:
+        """``read_table``'s rows (its schema, its order) in batches of ``batch_jobs`` jobs
+        by job id: each part's rows are read in order as the batches reach them (its
+        job_id column first, as a dictionary, to find where each job's rows lie), each
+        batch's per-job files read when it is written. Parts in ``skip`` are left out."""
+        found = self.plan_ids(experiment, profile)
+        view = self._completed_view(experiment, profile, verify=False, columns=())
+        if found is not None:
+            view = view.filter(pc.is_in(view["job_id"], pa.array(found[1], pa.string())))
+        if not view.num_rows:
+            return None
+        view = view.sort_by("job_id")  # small: job_id, status, tables, _part
+        directory = self.exp_dir(experiment, profile) / table
+        part = view["_part"].to_numpy()
+        ids = view["job_id"]
+        streams: list[_PartStream] = []
+        schemas: list[pa.Schema] = []
+        for n in np.unique(part):
+            if n == LOOSE or int(n) in skip:
+                continue
+            path = directory / part_name(int(n))
+            try:
+                stream = _PartStream(path, ids.filter(pa.array(part == n)), int(n))
+            except FileNotFoundError:
+                self.problems.append(f"{path}: missing; its jobs will rerun")
+                continue
+            except (OSError, pa.ArrowException) as exc:
+                self._report(path, exc)
+                continue
+            if stream.rows:
+                streams.append(stream)
+                schemas.append(stream.schema)
+        loose = part == LOOSE
+        loose_ids = ids.filter(pa.array(loose)).to_pylist()
+        files = self._files(directory, loose_ids)
+        for first in files[::READ_BATCH]:  # read_table takes each scan's first file's schema
+            try:
+                schemas.append(pq.read_schema(first))
+            except (OSError, pa.ArrowException):
+                pass  # reported when it is read
+        if not schemas:
+            return None
+        schema = pa.unify_schemas(schemas, promote_options="default")
+        return schema, self._table_batches(
+            directory, ids.to_pylist(), loose, streams, schema, batch_jobs
+        )
+
+    def _table_batches(
+        self,
+        directory: Path,
+        ids: list[str],
+        loose: np.ndarray,
+        streams: list[_PartStream],
+        schema: pa.Schema,
+        batch_jobs: int,
+    ) -> Iterator[pa.Table]:
+        try:
+            for start in range(0, len(ids), batch_jobs):
+                end = min(start + batch_jobs, len(ids))
+                pieces = [
+                    _conform(t, schema) for s in streams if (t := s.until(ids[end - 1])) is not None
+                ]
+                jobs = [ids[i] for i in np.flatnonzero(loose[start:end]) + start]
+                gone: list[Path] = []
+                read = self._read_files(self._files(directory, jobs), schema, gone=gone)
+                if gone:
+                    raise _Retry()
+                if read is not None:
+                    pieces.append(_conform(read, schema))
+                pieces = [p for p in pieces if p.num_rows]
+                if not pieces:
+                    continue
+                out = pa.concat_tables(pieces) if len(pieces) > 1 else pieces[0]
+                yield out.take(id_order(out.column("job_id"))) if len(pieces) > 1 else out
+        finally:
+            for s in streams:
+                s.close()
+
     def _read_part(
         self,
         path: Path,
@@ -1613,6 +1762,127 @@ class Store:
         except (OSError, pa.ArrowException) as exc:
             self._report(path, exc)
         return None
+
+
+class _Retry(Exception):
+    """export_table: start again (leaving out the damaged ``parts``)."""
+
+    def __init__(self, parts: Mapping[int, tuple[Path, BaseException]] | None = None) -> None:
+        super().__init__()
+        self.parts = dict(parts or {})
+
+
+class _Unsorted(Exception):
+    """export_table: a part does not hold its jobs in job id order."""
+
+
+class _NoRows(Exception):
+    """export_table: nothing to write."""
+
+
+class _PartStream:
+    """One table part's rows of the jobs ``jobs`` (the jobs it commits), read in order,
+    batch by batch; the part's other rows (jobs stored elsewhere since) are dropped."""
+
+    def __init__(self, path: Path, jobs: pa.Array, n: int) -> None:
+        self.path, self.n = path, n
+        self.file = pq.ParquetFile(
+            path, read_dictionary=["job_id"], pre_buffer=False, page_checksum_verification=True
+        )
+        try:
+            ids = self.file.read(columns=["job_id"], use_threads=False).column("job_id")
+            starts, lengths, names = job_runs(ids)
+            self.names = names.to_pylist()
+            if any(a > b for a, b in itertools.pairwise(self.names)):
+                raise _Unsorted
+            keep = pc.is_in(names, value_set=jobs).to_numpy(zero_copy_only=False)
+            self.keep = np.repeat(keep, lengths)
+            self.starts = starts
+            self.rows = int(lengths[keep].sum())
+            fields = self.file.schema_arrow
+            i = fields.get_field_index("job_id")
+            self.schema = fields.set(i, fields.field(i).with_type(pa.string()))
+        except BaseException:
+            self.file.close()
+            raise
+        self.run = 0  # the first run not yet taken
+        self.row = 0  # its first row
+        self.pending: list[pa.RecordBatch] = []
+        self.batches: Iterator[pa.RecordBatch] | None = None
+
+    def until(self, last: str) -> pa.Table | None:
+        """The rows, kept, of the runs up to job id ``last`` (included) not taken yet."""
+        cut = bisect.bisect_right(self.names, last, lo=self.run)
+        if cut == self.run:
+            return None
+        stop = int(self.starts[cut]) if cut < len(self.starts) else len(self.keep)
+        want, got = stop - self.row, sum(len(b) for b in self.pending)
+        try:
+            if self.batches is None:
+                self.batches = self.file.iter_batches(batch_size=65_536, use_threads=False)
+            while got < want:
+                batch = next(self.batches)
+                self.pending.append(batch)
+                got += len(batch)
+        except StopIteration:  # fewer rows than its job_id column said
+            raise _Retry({self.n: (self.path, pa.ArrowInvalid("rows missing"))}) from None
+        except (OSError, pa.ArrowException) as exc:
+            raise _Retry({self.n: (self.path, exc)}) from exc
+        table = pa.Table.from_batches(self.pending, self.file.schema_arrow)
+        self.pending = table.slice(want).to_batches()
+        table = table.slice(0, want)
+        keep = self.keep[self.row : stop]
+        self.run, self.row = cut, stop
+        return table if keep.all() else table.filter(pa.array(keep))
+
+    def close(self) -> None:
+        self.file.close()
+
+
+def _conform(table: pa.Table, schema: pa.Schema) -> pa.Table:
+    """``table`` with ``schema``'s columns (missing ones null) and types."""
+    if table.schema.equals(schema):
+        return table
+    columns = [
+        table.column(f.name).cast(f.type)
+        if f.name in table.column_names
+        else pa.nulls(table.num_rows, f.type)
+        for f in schema
+    ]
+    return pa.Table.from_arrays(columns, schema=schema)
+
+
+def _write_batches(fh: Any, schema: pa.Schema, batches: Iterator[pa.Table], format: str) -> int:
+    """Write ``batches`` as one parquet or CSV file; returns the row count."""
+    rows = 0
+    if format == "parquet":
+        with pq.ParquetWriter(fh, schema, write_page_checksum=True) as writer:
+            for batch in batches:
+                writer.write_table(_conform(batch, schema))
+                rows += batch.num_rows
+        return rows
+    writer = None
+    for batch in batches:
+        text = _json_columns(_conform(batch, schema))
+        if writer is None:
+            writer = pacsv.CSVWriter(fh, text.schema)
+        writer.write_table(text)
+        rows += batch.num_rows
+    if writer is not None:
+        writer.close()
+    return rows
+
+
+def _json_columns(table: pa.Table) -> pa.Table:
+    """List and struct columns as JSON text (for CSV)."""
+    for i, f in enumerate(table.schema):
+        if pa.types.is_list(f.type) or pa.types.is_large_list(f.type) or pa.types.is_struct(f.type):
+            text = pa.array(
+                [None if v is None else json.dumps(v) for v in table.column(i).to_pylist()],
+                pa.string(),
+            )
+            table = table.set_column(i, f.name, text)
+    return table
 
 
 def _present(columns: list[str] | None, schema: pa.Schema) -> list[str] | None:

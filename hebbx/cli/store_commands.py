@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -205,17 +204,14 @@ def export(
     """Write an experiment's stored tables as one file per table (only committed jobs).
 
     List columns (genomes) become JSON text in CSV."""
-    import pyarrow as pa
-    import pyarrow.csv as pacsv
-
-    from hebbx.store import Store, write_parquet_atomic
+    from hebbx.store import Store
 
     if format not in ("csv", "parquet"):
         checks.fail(f"--format: unknown format {format!r} (use csv or parquet)")
     checks.results_dir(results)
     checks.out_dir(out)
     store = Store(results)
-    if store.read_plan(experiment, profile) is None:
+    if store.plan_ids(experiment, profile) is None:  # from plan-digest.json: no configs parsed
         checks.fail(f"{results}: {experiment}: no such experiment in profile {profile!r}")
     have = [*store.table_names(experiment, profile), "metadata"]
     for name in table or []:
@@ -227,25 +223,10 @@ def export(
     target = out or results / "exports" / experiment / profile
     target.mkdir(parents=True, exist_ok=True)
     for name in names:
-        data = store.read_table(experiment, profile, name)
-        if data is None:
+        path = target / f"{name}.{format}"
+        rows = store.export_table(experiment, profile, name, path, format)
+        if rows is None:
             typer.echo(f"{name}: no rows; skipped", err=True)
             continue
-        path = target / f"{name}.{format}"
-        if format == "parquet":
-            write_parquet_atomic(path, data)
-        else:
-            for i, field in enumerate(data.schema):
-                if (
-                    pa.types.is_list(field.type)
-                    or pa.types.is_large_list(field.type)
-                    or pa.types.is_struct(field.type)
-                ):
-                    text = pa.array(
-                        [None if v is None else json.dumps(v) for v in data.column(i).to_pylist()],
-                        pa.string(),
-                    )
-                    data = data.set_column(i, field.name, text)
-            pacsv.write_csv(data, path)
-        typer.echo(f"{path}: {data.num_rows} rows")
+        typer.echo(f"{path}: {rows} rows")
     print_store_warnings(store)
