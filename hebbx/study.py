@@ -16,8 +16,10 @@ describe it; they do not test a hypothesis.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import defaultdict
+from typing import Any
 
 import numpy as np
 import scipy.stats
@@ -191,3 +193,73 @@ def _kinds_markdown(runs: dict[str, dict[str, dict[str, float]]]) -> list[str]:
         "Users vs ignorers over all runs (post hoc: the split is made by the sign of blind - "
         "sighted, so these p-values describe it and test no hypothesis).",
     ]
+
+
+def arm_world_field(
+    store, experiment: str, profile: str, field: str, axes: tuple[str, str, str] = AXES
+) -> dict[str, Any]:
+    """{arm: the value of WorldConfig `field` its sighted retests ran under}, resolved from
+    each job's stored config as the retest task resolves it (arena, preset, overrides)."""
+    from hebbx.sim import WorldConfig
+    from hebbx.tasks.swarm import world_from
+
+    if field not in {f.name for f in dataclasses.fields(WorldConfig)}:
+        raise ValueError(f"--by: world.{field}: not a WorldConfig field")
+    manifest = store.read_plan(experiment, profile)
+    if manifest is None:
+        raise ValueError(f"{experiment}[{profile}]: no stored plan")
+    variant_axis, _size_axis, sight_axis = axes
+    values: dict[str, set] = defaultdict(set)
+    for job in manifest["jobs"]:
+        point = job["point"]
+        if point.get(sight_axis) != "sighted":
+            continue
+        arm = point[variant_axis].rpartition(".")[0]
+        values[arm].add(getattr(world_from(job["config"].get("world", {})), field))
+    mixed = [arm for arm, v in values.items() if len(v) != 1]
+    if mixed:
+        raise ValueError(f"--by: world.{field} differs within arm(s) {', '.join(mixed)}")
+    return {arm: next(iter(v)) for arm, v in values.items()}
+
+
+def by_factor_markdown(
+    store, experiment: str, profile: str, field: str, axes: tuple[str, str, str] = AXES
+) -> str:
+    """The runs grouped by a world field their arm ran under (e.g. quantise): per value the
+    arms, the neighbour-users among the runs, and F(100)/F(20); Fisher's exact test of the
+    users and Welch's test of the ratio between the two values when there are two."""
+    runs = per_run_values(store, experiment, profile, axes=axes)
+    factor = arm_world_field(store, experiment, profile, field, axes)
+    groups: dict[Any, list[str]] = defaultdict(list)
+    for arm in runs:
+        groups[factor[arm]].append(arm)
+    header = ["world." + field, "arms", "neighbour-users", "F(100)/F(20)", "F(20)"]
+    rows, counts, ratios = [], [], []
+    for value, arms in sorted(groups.items(), key=lambda kv: str(kv[0])):
+        every = [r for arm in arms for r in runs[arm].values()]
+        users = sum(math.isfinite(r["blind_gain"]) and r["blind_gain"] < 0 for r in every)
+        classed = sum(math.isfinite(r["blind_gain"]) for r in every)
+        counts.append((users, classed))
+        ratios.append(_finite([r["ratio"] for r in every]))
+        rows.append(
+            [
+                md_escape(str(value)),
+                md_escape(", ".join(arms)),
+                f"{users} of {classed}",
+                _fmt([r["ratio"] for r in every]),
+                _fmt([r["F20"] for r in every]),
+            ]
+        )
+    lines = [*markdown_table(header, rows), ""]
+    if len(groups) == 2:
+        (u0, n0), (u1, n1) = counts
+        fisher = scipy.stats.fisher_exact([[u0, n0 - u0], [u1, n1 - u1]]).pvalue
+        line = f"Users, Fisher's exact test (two-sided): p = {fisher:.2g}"
+        if min(map(len, ratios)) >= 2:
+            c = compare(ratios[1], ratios[0])
+            line += (
+                f"; F(100)/F(20), Welch: p = {c.welch.pvalue:.2g}, Hedges' g "
+                f"{c.hedges_g:.2f} [{c.g_ci_low:.2f}, {c.g_ci_high:.2f}] (second value - first)"
+            )
+        lines.append(line + ". n = runs; the grouping follows the arms' design, not outcomes.")
+    return "\n".join(lines)

@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
+import pytest
 from scipy import stats as sps
 from typer.testing import CliRunner
 
@@ -91,3 +92,74 @@ def test_per_run_ratio_and_blind_gain_follow_the_definition(tmp_path: Path):
     welch = sps.ttest_ind(u, i, equal_var=False).pvalue
     ratio_row = next(line for line in text.splitlines() if line.startswith("| F(100)/F(20) |"))
     assert f"{welch:.2g}" in ratio_row and f"(n = {len(u)})" in ratio_row
+
+
+BY_SPEC = """
+[experiment]
+name = "study"
+kind = "normal"
+seed = 6
+plugins = ["tests.fake_tasks"]
+
+[settings]
+n = 8
+shift = {"20" = 0.0, "100" = -0.3}
+means = {a = 1.0, b = 2.0}
+blind = {a = 1.5, b = -1.5}
+
+[matrix]
+variant = [
+  {label = "plain.0", method = "a"},
+  {label = "plain.1", method = "b"},
+  {label = "plain.2", method = "a"},
+  {label = "rounded.0", method = "b", "world.quantise" = true},
+  {label = "rounded.1", method = "b", "world.quantise" = true},
+]
+condition = ["20", "100"]
+sight = ["sighted", "blind"]
+"""
+
+
+def test_runs_grouped_by_a_world_field_follow_the_rule_and_scipy(tmp_path: Path):
+    from hebbx.study import arm_world_field, by_factor_markdown
+
+    spec = tmp_path / "study.toml"
+    spec.write_text(BY_SPEC)
+    results = tmp_path / "results"
+    res = CliRunner().invoke(app, ["run", str(spec), "--results", str(results), "-j", "0"])
+    assert res.exit_code == 0, res.output
+    axes = ("variant", "condition", "sight")
+    store = Store(results)
+    assert arm_world_field(store, "study", "default", "quantise", axes) == {
+        "plain": False,
+        "rounded": True,
+    }
+    rows = pq.read_table(results / "study" / "default" / "trials").to_pylist()
+    cell = {}
+    for r in rows:
+        cell.setdefault((r["variant"], r["condition"], r["sight"]), []).append(r["fitness"])
+    counts, ratios = {}, {}
+    for arm, labels in {
+        "plain": ["plain.0", "plain.1", "plain.2"],
+        "rounded": ["rounded.0", "rounded.1"],
+    }.items():
+        gains = [
+            np.mean(cell[(v, "100", "blind")]) - np.mean(cell[(v, "100", "sighted")])
+            for v in labels
+        ]
+        counts[arm] = sum(g < 0 for g in gains)
+        ratios[arm] = [
+            np.mean(cell[(v, "100", "sighted")]) / np.mean(cell[(v, "20", "sighted")])
+            for v in labels
+        ]
+    text = by_factor_markdown(store, "study", "default", "quantise", axes)
+    fisher = sps.fisher_exact(
+        [[counts["plain"], 3 - counts["plain"]], [counts["rounded"], 2 - counts["rounded"]]]
+    )
+    welch = sps.ttest_ind(ratios["rounded"], ratios["plain"], equal_var=False)
+    assert f"| False | plain | {counts['plain']} of 3 |" in text
+    assert f"| True | rounded | {counts['rounded']} of 2 |" in text
+    assert f"Fisher's exact test (two-sided): p = {fisher.pvalue:.2g}" in text
+    assert f"Welch: p = {welch.pvalue:.2g}" in text
+    with pytest.raises(ValueError, match="not a WorldConfig field"):
+        arm_world_field(store, "study", "default", "quantize", axes)

@@ -94,6 +94,13 @@ def study(
     ] = "paper",
     results: Annotated[Path, typer.Option(help="The results store.")] = Path("results"),
     reference: Annotated[str, typer.Option(help="The arm the others are tested against.")] = "text",
+    by: Annotated[
+        str | None,
+        typer.Option(
+            help="Also group the runs by a world field their arm ran under "
+            "(e.g. world.quantise) and test the groups."
+        ),
+    ] = None,
 ) -> None:
     """The reproduction study per arm: F(20), F(100), F(100)/F(20) and blind - sighted at 100
     robots, each run's best controller as the unit, tested against the reference arm."""
@@ -101,7 +108,14 @@ def study(
     from hebbx.store import Store
     from hebbx.study import summary_markdown
 
+    if by is not None and not by.startswith("world."):
+        checks.fail(f"--by: {by!r}: must name a world field, like world.quantise")
+    from hebbx.study import by_factor_markdown
+
     try:
         typer.echo(summary_markdown(Store(results), experiment, profile, reference))
+        if by is not None:
+            typer.echo("")
+            typer.echo(by_factor_markdown(Store(results), experiment, profile, by[6:]))
     except ValueError as exc:
         checks.fail(str(exc))
