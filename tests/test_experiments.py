@@ -32,6 +32,9 @@ PAPER_JOBS = {
     # 10 / 20 / 50 / 100 robots, sighted and blind
     "reproduction": 9 * 3,
     "reproduction_retest": 9 * 3 * 4 * 2,
+    # its confirmation: text, quant, code without quantisation x 6 runs, retested the same way
+    "reproduction_confirm": 3 * 6,
+    "reproduction_confirm_retest": 3 * 6 * 4 * 2,
 }
 
 
@@ -70,7 +73,7 @@ PAPER_CODE_SPECS = [p for p in SPECS if "paper-code" in load_spec(p).profile_nam
 
 def test_every_paper_swarm_experiment_has_the_authors_reading():
     names = {load_spec(p).name for p in PAPER_CODE_SPECS}
-    assert names == set(PAPER_JOBS) - {"marl", "reproduction", "reproduction_retest"}
+    assert names == {n for n in PAPER_JOBS if n != "marl" and not n.startswith("reproduction")}
 
 
 @pytest.mark.parametrize("path", PAPER_CODE_SPECS, ids=lambda p: p.stem)
