@@ -42,9 +42,18 @@ def main() -> None:
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--generations", type=int, default=5)
     parser.add_argument("--trial-s", type=float, default=600.0)
+    parser.add_argument(
+        "--threads-per-worker",
+        type=int,
+        default=None,
+        help="numba threads per worker (default: hebbx's, cores // workers: one worker then "
+        "already uses every core)",
+    )
     args = parser.parse_args()
     hebbx = Path(sys.executable).with_name("hebbx")
     print(f"cpu: {os.cpu_count()} cores; load average {os.getloadavg()[0]:.2f} at start")
+    threads = args.threads_per_worker or "cores // workers"
+    print(f"numba threads per worker: {threads}")
     times = {}
     with tempfile.TemporaryDirectory() as tmp:
         spec = Path(tmp) / "bench_workers.toml"
@@ -60,6 +69,8 @@ def main() -> None:
         for workers in args.workers:
             store = Path(tmp) / f"store-{workers}"
             cmd = [str(hebbx), "run", str(spec), "--results", str(store), "-j", str(workers)]
+            if args.threads_per_worker is not None:
+                cmd += ["--threads-per-worker", str(args.threads_per_worker)]
             started = time.perf_counter()
             subprocess.run([*cmd, "-q"], check=True)
             times[workers] = time.perf_counter() - started
