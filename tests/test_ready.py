@@ -38,6 +38,17 @@ controller = ["run:evo/0", "run:evo/1"]
 """
 
 
+def _evolved_with_run_1_unfinished(spec: Path, results: Path):
+    """Run the evolution spec, then make its run 1 "not finished" (its commit, the metadata
+    row, removed); its job."""
+    res = CliRunner().invoke(app, ["run", str(spec), "--results", str(results), "-j", "0"])
+    assert res.exit_code == 0, res.output
+    evo = build_plan(load_spec(spec), "default", Store(results))
+    run1 = next(j for j in evo.jobs if dict(j.point)["run"] == "1")
+    (results / "evo" / "default" / "metadata" / f"{run1.id}.parquet").unlink()
+    return run1
+
+
 def test_ready_runs_what_resolves_and_a_later_run_finishes(tmp_path: Path):
     runner = CliRunner()
     (tmp_path / "evo.toml").write_text(EVOLUTION)
@@ -46,14 +57,7 @@ def test_ready_runs_what_resolves_and_a_later_run_finishes(tmp_path: Path):
     retest = tmp_path / "retests" / "each.toml"
     retest.write_text(RETEST)
     results = tmp_path / "results"
-    res = runner.invoke(
-        app, ["run", str(tmp_path / "evo.toml"), "--results", str(results), "-j", "0"]
-    )
-    assert res.exit_code == 0, res.output
-    # run 1 "not finished": its commit (the metadata row) removed
-    evo = build_plan(load_spec(tmp_path / "evo.toml"), "default", Store(results))
-    run1 = next(j for j in evo.jobs if dict(j.point)["run"] == "1")
-    (results / "evo" / "default" / "metadata" / f"{run1.id}.parquet").unlink()
+    _evolved_with_run_1_unfinished(tmp_path / "evo.toml", results)
     strict = runner.invoke(app, ["run", str(retest), "--results", str(results), "-j", "0"])
     assert strict.exit_code == 2 and "run:evo/1" in strict.output
     assert not (results / "each").exists()
@@ -84,3 +88,24 @@ def test_each_experiment_of_a_run_counts_its_own_jobs(tmp_path: Path):
     assert len(finished) == 2
     for line in finished:
         assert "finished: 2 ok, 0 failed, 0 skipped, 0 left" in line, line
+
+
+def test_no_follow_runs_only_the_given_spec_and_leaves_its_references_alone(tmp_path: Path):
+    """Beside the spec it references (which `hebbx run` would otherwise run first),
+    --no-follow --ready runs the given spec's resolvable jobs only."""
+    (tmp_path / "evo.toml").write_text(EVOLUTION)
+    (tmp_path / "each.toml").write_text(RETEST)
+    results = tmp_path / "results"
+    runner = CliRunner()
+    run1 = _evolved_with_run_1_unfinished(tmp_path / "evo.toml", results)
+    args = ["run", str(tmp_path / "each.toml"), "--results", str(results), "-j", "0", "--ready"]
+    res = runner.invoke(app, [*args, "--no-follow"])
+    assert res.exit_code == 0, res.output
+    assert "evo[" not in res.output  # the evolution spec was not run, so run 1 stays missing
+    assert run1.id not in Store(results).completed("evo", "default")
+    assert len(Store(results).completed("each", "default")) == 1
+    # followed (the default), the missing evolution run is run first and every retest after
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0, res.output
+    assert run1.id in Store(results).completed("evo", "default")
+    assert len(Store(results).completed("each", "default")) == 2

@@ -194,6 +194,15 @@ def run(
             "the evolution runs that have finished); the others wait.",
         ),
     ] = False,
+    follow: Annotated[
+        bool,
+        typer.Option(
+            "--follow/--no-follow",
+            help="Also run the specs that the given ones reference (found beside them) "
+            "first; --no-follow runs only the given specs (e.g. retests with --ready beside "
+            "another runner that holds the referenced evolutions).",
+        ),
+    ] = True,
     compact_every: Annotated[
         int,
         typer.Option(
@@ -227,7 +236,7 @@ def run(
             f"not {stale_lock_s}"
         )
     checks.results_dir(results)
-    loaded = load_specs_or_fail(specs, profile, follow=True)
+    loaded = load_specs_or_fail(specs, profile, follow=follow)
     options = RunOptions(
         workers=workers,
         backend=backend,
