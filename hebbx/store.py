@@ -1222,6 +1222,32 @@ class Store:
                     n += 1
             return result
 
+    def slim(
+        self, experiment: str, profile: str, table: str, fitness: str, genome: str
+    ) -> list[str] | None:
+        """Keep ``genome`` only in each job's best row (first of its highest ``fitness``) in
+        every compacted part of ``table`` (hebbx/slim.py); per-job files are left as they
+        are, so compact first. Returns the parts rewritten; None when another process is
+        compacting this store."""
+        from hebbx.slim import slim_part
+
+        base = self.exp_dir(experiment, profile)
+        if not (base / table).is_dir():
+            return []
+        with _try_flock(base / "locks" / COMPACTION_LOCK) as held:
+            if not held:
+                return None
+            done = []
+            for path in sorted((base / table).glob("part-*.parquet")):
+                if part_number(path.name) is None:
+                    continue
+                try:
+                    if slim_part(path, fitness, genome):
+                        done.append(path.name)
+                except (OSError, pa.ArrowException) as exc:
+                    self._report(path, exc)
+            return done
+
     def _write_layout(self, experiment: str, profile: str) -> None:
         path = self.exp_dir(experiment, profile) / LAYOUT_FILE
         if not path.is_file():

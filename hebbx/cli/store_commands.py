@@ -156,6 +156,15 @@ def compact(
         str | None, typer.Option("--profile", "-p", help="Only this profile.")
     ] = None,
     results: ResultsOpt = Path("results"),
+    slim: Annotated[
+        bool,
+        typer.Option(
+            "--slim",
+            help="Also keep each evolution's genome only in its best generation (for "
+            "publishing a store: about 100x smaller; what references, retests, tables and "
+            "figures read is unchanged).",
+        ),
+    ] = False,
 ) -> None:
     """Move stored jobs' per-job files into a few part files per table.
 
@@ -180,7 +189,25 @@ def compact(
             typer.echo(f"{exp}[{prof}]: {result.jobs} jobs moved into {', '.join(result.parts)}")
         else:
             typer.echo(f"{exp}[{prof}]: nothing to compact")
+        if slim and result is not None:
+            _slim(store, exp, prof)
     print_store_warnings(store)
+
+
+def _slim(store, exp: str, prof: str) -> None:
+    from hebbx.slim import slim_genomes
+
+    try:
+        slimmed = slim_genomes(store, exp, prof)
+    except OSError as exc:
+        print_store_warnings(store)
+        checks.fail(f"{exp}[{prof}]: cannot slim ({exc}); the store is as it was", 1)
+    if slimmed is None:
+        typer.echo(f"{exp}[{prof}]: another process is compacting it; not slimmed")
+    elif slimmed:
+        typer.echo(
+            f"{exp}[{prof}]: genomes kept only in each job's best row in {', '.join(slimmed)}"
+        )
 
 
 # ----------------------------------------------------------------------------- export
