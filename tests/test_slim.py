@@ -16,22 +16,6 @@ from hebbx.genomes import stored_genome
 from hebbx.slim import SLIM_KEY, best_rows
 from hebbx.store import Store
 
-EVOLUTION = """
-[experiment]
-name = "evolution"
-kind = "evolve"
-seed = 5
-[settings]
-population = 4
-generations = 5
-repeats = 1
-swarm_size = 5
-world = {arena = "circular", trial_s = 10.0}
-[matrix]
-controller = ["hebbian", "baseline"]
-run = 2
-"""
-
 REFERENCES = ["best:evolution/hebbian", "run:evolution/hebbian/1", "best:evolution/baseline"]
 
 
@@ -40,10 +24,12 @@ def _rows(store: Store) -> list[dict]:
     return table.to_pylist()
 
 
-def test_slim_keeps_each_jobs_best_genome_only_and_readers_see_the_same(tmp_path: Path):
+def test_slim_keeps_each_jobs_best_genome_only_and_readers_see_the_same(
+    tmp_path: Path, tiny_evolution_spec
+):
     runner = CliRunner()
     spec = tmp_path / "evolution.toml"
-    spec.write_text(EVOLUTION)
+    spec.write_text(tiny_evolution_spec.replace("generations = 2", "generations = 5"))
     results = tmp_path / "results"
     res = runner.invoke(app, ["run", str(spec), "--results", str(results), "-j", "1"])
     assert res.exit_code == 0, res.output
