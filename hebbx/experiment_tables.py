@@ -49,7 +49,7 @@ def manifest_for(target: str | Path, profile: str, store: Store) -> dict:
     path = Path(target)
     if str(target).endswith(".toml") or path.is_file():
         spec = load_specs([path], profile)[0]
-        return build_plan(spec, profile, store).manifest()
+        return build_plan(spec, profile, store).columns_manifest()
     manifest = store.read_plan(str(target), profile, configs=False)
     if manifest is None:
         raise UnknownExperiment(

@@ -32,8 +32,10 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Literal, TypeVar
 
 import numpy as np
-import scipy.optimize
-import scipy.stats
+
+# The t, normal and noncentral-t distributions from scipy.special, the functions that
+# scipy.stats.t / norm / nct call: importing scipy.stats costs 0.5 s of every command.
+from scipy.special import nctdtr, ndtri, stdtr, stdtrit
 
 Correction = Literal["bonferroni", "holm"]
 GridScope = Literal["grid", "row", "column"]
@@ -100,7 +102,7 @@ def describe(values: Iterable[float] | np.ndarray, confidence: float = 0.95) -> 
         )
     std = float(np.std(x, ddof=1))
     sem = std / math.sqrt(n)
-    half = float(scipy.stats.t.ppf(0.5 + confidence / 2.0, n - 1)) * sem
+    half = float(stdtrit(n - 1, 0.5 + confidence / 2.0)) * sem
     return Summary(
         n, mean, std, sem, mean - half, mean + half, float(x.min()), float(x.max()), confidence
     )
@@ -167,22 +169,52 @@ def _infinite_p(diff: float, alternative: str) -> float:
 
 def _g_interval_normal(g: float, na: int, nb: int, confidence: float) -> tuple[float, float]:
     # Hedges & Olkin (1985), eq. 5.15: var(g) ~ (na + nb) / (na nb) + g^2 / (2 (na + nb)).
-    z = float(scipy.stats.norm.ppf(0.5 + confidence / 2.0))
+    z = float(ndtri(0.5 + confidence / 2.0))
     se = math.sqrt((na + nb) / (na * nb) + g * g / (2.0 * (na + nb)))
     return g - z * se, g + z * se
+
+
+def _bisect(f, lo: float, hi: float) -> float:
+    """The root of a decreasing ``f`` with f(lo) > 0 > f(hi), to 1e-12 (relative above 1).
+    nctdtr gives nan far below t_obs, where the cdf is 1 to double precision: a nan steers
+    the search as a positive value would, and the root is taken only if both ends of the
+    final bracket are real values of opposite sign (then it lies between them); otherwise
+    ValueError, and the caller falls back to the normal approximation."""
+    while hi - lo > 1e-12 * max(1.0, abs(lo), abs(hi)):
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        value = f(mid)
+        if value > 0 or math.isnan(value):
+            lo = mid
+        else:
+            hi = mid
+    if not f(lo) > 0 > f(hi):
+        raise ValueError("no sign change between real values of the cdf")
+    return 0.5 * (lo + hi)
+
+
+def _t_pvalue(t: float, df: float, alternative: Alternative) -> float:
+    """p of Student's t with ``df`` against ``alternative``, as scipy.stats.ttest_ind gives
+    it (t.sf(x) is stdtr(df, -x))."""
+    if alternative == "greater":
+        return float(stdtr(df, -t))
+    if alternative == "less":
+        return float(stdtr(df, t))
+    return float(min(1.0, 2.0 * stdtr(df, -abs(t))))
 
 
 def _ncp_for(t_obs: float, df: float, prob: float) -> float:
     """The noncentrality lambda with P(T <= t_obs | df, lambda) = prob (decreasing in lambda)."""
 
     def f(ncp: float) -> float:
-        return float(scipy.stats.nct.cdf(t_obs, df, ncp)) - prob
+        return float(nctdtr(df, ncp, t_obs)) - prob
 
     step = 2.0 + abs(t_obs) * 0.5
     lo, hi = t_obs - step, t_obs + step
     for _ in range(60):
         if f(lo) > 0 > f(hi):
-            return float(scipy.optimize.brentq(f, lo, hi, xtol=1e-12, rtol=1e-12))
+            return _bisect(f, lo, hi)
         step *= 2.0
         if not f(lo) > 0:
             lo -= step
@@ -278,29 +310,27 @@ def compare(
             stat,
             note="zero variance in both groups: statistic infinite",
         )
-    with warnings.catch_warnings():
-        # Near-constant data triggers a precision warning; the numbers are still what we report.
-        warnings.simplefilter("ignore", RuntimeWarning)
-        student = scipy.stats.ttest_ind(x, y, equal_var=True, alternative=alternative)
-        welch = scipy.stats.ttest_ind(x, y, equal_var=False, alternative=alternative)
     sa, sb = va / na, vb / nb
     df_welch = (sa + sb) ** 2 / (sa**2 / (na - 1) + sb**2 / (nb - 1))
     pooled_sd = math.sqrt(((na - 1) * va + (nb - 1) * vb) / df_student)
     root = math.sqrt(1 / na + 1 / nb)
     q = 0.5 + confidence / 2.0
-    half_student = float(scipy.stats.t.ppf(q, df_student)) * pooled_sd * root
-    half_welch = float(scipy.stats.t.ppf(q, df_welch)) * math.sqrt(sa + sb)
+    half_student = float(stdtrit(df_student, q)) * pooled_sd * root
+    half_welch = float(stdtrit(df_welch, q)) * math.sqrt(sa + sb)
 
-    def test(scipy_result, df: float, half: float) -> TTest:
-        stat, p = float(scipy_result.statistic), float(scipy_result.pvalue)
-        return TTest(stat, float(df), p, diff - half, diff + half)
+    def test(stat: float, df: float, half: float) -> TTest:
+        return TTest(stat, float(df), _t_pvalue(stat, df, alternative), diff - half, diff + half)
 
+    # the statistics as scipy.stats.ttest_ind writes them, operation for operation
+    pooled_var = ((na - 1) * va + (nb - 1) * vb) / df_student
+    student = test(diff / math.sqrt(pooled_var * (1.0 / na + 1.0 / nb)), df_student, half_student)
+    welch = test(diff / math.sqrt(sa + sb), df_welch, half_welch)
     d = diff / pooled_sd
     g_low, g_high, g_method = hedges_g_interval(diff / (pooled_sd * root), na, nb, confidence)
     return result(
         diff,
-        test(student, df_student, half_student),
-        test(welch, df_welch, half_welch),
+        student,
+        welch,
         float(d),
         float(d * _hedges_correction(df_student)),
         g_ci_low=float(g_low),

@@ -39,8 +39,6 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
-import pyarrow.csv as pacsv
-import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
 from hebbx.atomic import atomic_file, atomic_write, current_umask, fsync_dir
@@ -221,22 +219,43 @@ def read_parquet(
     columns: Sequence[str] | None = None,
 ) -> pa.Table:
     """One parquet file, every page's checksum verified (files without checksums read as
-    before); ``columns``: only these (read column by column: the others are not decoded)."""
-    if columns is not None and schema is not None:
-        schema = pa.schema([schema.field(c) for c in columns])
-    return pq.read_table(
-        path,
-        schema=schema,
-        columns=None if columns is None else list(columns),
-        page_checksum_verification=True,
-        use_threads=False,  # small files: threads cost more memory than they save time
-        pre_buffer=False,
+    before); ``columns``: only these (read column by column: the others are not decoded).
+    With ``schema``: its columns, cast to its types, null where the file has none (an older
+    file), the file's other columns dropped. Read through ParquetFile, not pq.read_table,
+    which imports pyarrow.dataset (20 ms of every command's start-up)."""
+    with pq.ParquetFile(path, page_checksum_verification=True, pre_buffer=False) as file:
+        have = file.schema_arrow.names
+        if schema is not None:
+            wanted = list(columns) if columns is not None else schema.names
+        else:
+            wanted = list(columns) if columns is not None else have
+        # small files: threads cost more memory than they save time
+        table = file.read(columns=[c for c in wanted if c in have], use_threads=False)
+    if schema is None:
+        return table
+    target = pa.schema([schema.field(c) for c in wanted])
+    return pa.Table.from_arrays(
+        [
+            table[f.name].cast(f.type)
+            if f.name in table.column_names
+            else pa.nulls(len(table), f.type)
+            for f in target
+        ],
+        schema=target,
     )
 
 
-_VERIFIED = ds.ParquetFileFormat(
-    default_fragment_scan_options=ds.ParquetFragmentScanOptions(page_checksum_verification=True)
-)
+def _verified_dataset(files: Sequence[str], schema: pa.Schema | None):
+    """A dataset over ``files`` that checks every page's checksum. pyarrow.dataset is
+    imported here, not at start-up: most commands never scan per-job files."""
+    import pyarrow.dataset as ds
+
+    verified = ds.ParquetFileFormat(
+        default_fragment_scan_options=ds.ParquetFragmentScanOptions(page_checksum_verification=True)
+    )
+    return ds.dataset(list(files), format=verified, schema=schema)
+
+
 # job_id read as a dictionary (read_table(dictionary_ids=True)): the files store it
 # dictionary-encoded, so 2.5 M rows of 100 000 jobs then need 100 000 strings, not 2.5 M
 _DICT_IDS = pa.dictionary(pa.int32(), pa.string())
@@ -601,7 +620,7 @@ class Store:
         for start in range(0, len(files), READ_BATCH):
             batch = files[start : start + READ_BATCH]
             try:
-                dataset = ds.dataset([str(f) for f in batch], format=_VERIFIED, schema=schema)
+                dataset = _verified_dataset([str(f) for f in batch], schema)
                 parts.append(dataset.to_table(columns=_present(columns, dataset.schema)))
                 continue
             except (OSError, pa.ArrowException):
@@ -1891,6 +1910,8 @@ def _write_batches(fh: Any, schema: pa.Schema, batches: Iterator[pa.Table], form
     for batch in batches:
         text = _json_columns(_conform(batch, schema))
         if writer is None:
+            import pyarrow.csv as pacsv
+
             writer = pacsv.CSVWriter(fh, text.schema)
         writer.write_table(text)
         rows += batch.num_rows

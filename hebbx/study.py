@@ -22,7 +22,6 @@ from collections import defaultdict
 from typing import Any
 
 import numpy as np
-import scipy.stats
 
 from hebbx.stats import compare
 from hebbx.tables import markdown_table, md_escape
@@ -135,7 +134,7 @@ def summary_markdown(
         if ref is not None and arm != reference and classed and _users(ref)[1]:
             ref_users, ref_classed = _users(ref)
             table = [[users, classed - users], [ref_users, ref_classed - ref_users]]
-            p_users = f"{scipy.stats.fisher_exact(table).pvalue:.3g}"
+            p_users = f"{_fisher(table):.3g}"
         each = ", ".join(f"{r['ratio']:.2f}" for r in by_run.values())
         rows.append(
             [
@@ -253,7 +252,7 @@ def by_factor_markdown(
     lines = [*markdown_table(header, rows), ""]
     if len(groups) == 2:
         (u0, n0), (u1, n1) = counts
-        fisher = scipy.stats.fisher_exact([[u0, n0 - u0], [u1, n1 - u1]]).pvalue
+        fisher = _fisher([[u0, n0 - u0], [u1, n1 - u1]])
         line = f"Users, Fisher's exact test (two-sided): p = {fisher:.2g}"
         if min(map(len, ratios)) >= 2:
             c = compare(ratios[1], ratios[0])
@@ -263,3 +262,11 @@ def by_factor_markdown(
             )
         lines.append(line + ". n = runs; the grouping follows the arms' design, not outcomes.")
     return "\n".join(lines)
+
+
+def _fisher(table: list[list[int]]) -> float:
+    """Fisher's exact test, two-sided. scipy.stats is imported here, not with the module:
+    it costs 0.5 s, which only this test needs."""
+    import scipy.stats
+
+    return float(scipy.stats.fisher_exact(table).pvalue)

@@ -461,7 +461,11 @@ def test_mean_difference_intervals_match_scipy(confidence, na, nb, sa, sb):
 
 
 @pytest.mark.parametrize(
-    "na,nb,shift", [(3, 3, 1.0), (5, 8, 2.5), (60, 60, 0.4), (60, 60, 12.0), (180, 180, 0.1)]
+    "na,nb,shift",
+    # (3, 3, 12.0) and (3, 3, 16.0): t of 12-15 on df = 4, where scipy's nct.cdf is nan
+    # for some noncentralities below t (the reproduction study's runs-as-unit tables)
+    [(3, 3, 1.0), (3, 3, 12.0), (3, 3, 16.0), (5, 8, 2.5), (60, 60, 0.4), (60, 60, 12.0)]
+    + [(180, 180, 0.1)],
 )
 def test_hedges_g_interval_is_the_noncentral_t_interval_times_j(na, nb, shift):
     # Independent statement: the limits L, U of delta satisfy

@@ -17,7 +17,7 @@ from hebbx.spec.identity import JobIds
 from hebbx.spec.models import DEFAULT_PROFILE, Axis, Spec
 from hebbx.spec.references import parse_reference, resolve_reference
 from hebbx.spec.schemas import schema_for
-from hebbx.store import SCHEMA_VERSION, Store, plan_digest
+from hebbx.store import SCHEMA_VERSION, PlanJobs, Store, plan_digest
 from hebbx.tasks import ConfigSchema
 
 
@@ -73,6 +73,18 @@ class Plan:
                 for j in self.jobs
             ],
         }
+
+    def columns_manifest(self) -> dict:
+        """manifest() without the jobs' configs, its jobs as columns (hebbx.store.PlanJobs,
+        what store.read_plan(configs=False) gives): what the analyses read, without one dict
+        per job (2 s at 100 000 jobs)."""
+        head = self._head()
+        jobs = self.jobs
+        if isinstance(jobs, Jobs):
+            index, positions = range(len(jobs)), [list(p) for p in jobs.positions()]
+        else:
+            index, positions = [j.index for j in jobs], [list(j.position) for j in jobs]
+        return {**head, "jobs": PlanJobs(head["axes"], self.ids, index, positions)}
 
     def digest(self) -> str | None:
         """``hebbx.store.plan_digest`` of ``manifest()``, without building it: a job's

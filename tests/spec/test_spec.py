@@ -428,6 +428,23 @@ def test_plan_digest_is_the_digest_of_its_manifest(path):
         assert plan.digest() == _manifest_digest(json.loads(json.dumps(manifest)))
 
 
+@pytest.mark.parametrize("path", sorted(EXPERIMENTS.glob("*.toml")), ids=lambda p: p.stem)
+def test_columns_manifest_is_the_manifest_without_configs(path):
+    """What the analyses of a spec file read (no dict per job) must be what they would read
+    from plan.json through the store, less the configs."""
+    spec = load_spec(path)
+    for profile in spec.profile_names:
+        plan = build_plan(spec, profile, None, strict=False)
+        full = json.loads(json.dumps(plan.manifest()))
+        light = plan.columns_manifest()
+        assert {k: v for k, v in full.items() if k != "jobs"} == json.loads(
+            json.dumps({k: v for k, v in light.items() if k != "jobs"})
+        )
+        assert [{k: v for k, v in j.items() if k != "config"} for j in full["jobs"]] == [
+            json.loads(json.dumps(j)) for j in light["jobs"]
+        ]
+
+
 def test_jobs_made_on_demand_are_the_matrix_in_order(tmp_path):
     """A plan keeps columns and makes each Job when asked: the jobs must be the matrix
     walked with the first axis outermost, whichever way they are reached."""
