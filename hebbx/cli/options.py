@@ -22,6 +22,10 @@ ProfileOpt = Annotated[
     ),
 ]
 ResultsOpt = Annotated[Path, typer.Option("--results", help=RESULTS_HELP)]
+LISTED_JOBS = 40  # rows of a job table unless --all: 100 000 rows take rich minutes
+AllJobsOpt = Annotated[
+    bool, typer.Option("--all", help=f"List every job, not only the first {LISTED_JOBS}.")
+]
 
 
 def load_specs_or_fail(paths: Sequence[Path], profile: str, follow: bool = False) -> list:

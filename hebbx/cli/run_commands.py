@@ -16,7 +16,7 @@ import typer
 
 from hebbx.cli import checks
 from hebbx.cli.app import app
-from hebbx.cli.options import ProfileOpt, ResultsOpt, load_specs_or_fail
+from hebbx.cli.options import LISTED_JOBS, AllJobsOpt, ProfileOpt, ResultsOpt, load_specs_or_fail
 
 
 @contextmanager
@@ -42,9 +42,7 @@ def plan(
     workers: Annotated[
         int | None, typer.Option(help="Workers assumed for the time estimate (default: cores).")
     ] = None,
-    all_jobs: Annotated[
-        bool, typer.Option("--all", help="List every job, not only the first 40.")
-    ] = False,
+    all_jobs: AllJobsOpt = False,
 ) -> None:
     """Show the jobs of each spec, which are stored already, and what the rest will cost.
 
@@ -73,7 +71,7 @@ def plan(
         table = Table(title=f"{spec.name} [{profile}] ({spec.path})")
         for col in ("#", "job id", *[a.name for a in the_plan.axes], "status", "cost"):
             table.add_column(col, no_wrap=col == "job id")
-        for js in status.jobs if all_jobs else status.jobs[:40]:
+        for js in status.jobs if all_jobs else status.jobs[:LISTED_JOBS]:
             table.add_row(
                 str(js.job.index),
                 js.job.id or "?",

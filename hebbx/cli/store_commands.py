@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import Counter
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -9,7 +10,13 @@ import typer
 
 from hebbx.cli import checks
 from hebbx.cli.app import app
-from hebbx.cli.options import ProfileOpt, ResultsOpt, print_store_warnings
+from hebbx.cli.options import (
+    LISTED_JOBS,
+    AllJobsOpt,
+    ProfileOpt,
+    ResultsOpt,
+    print_store_warnings,
+)
 
 
 def _stored_pairs(store, results: Path, experiment: str | None, profile: str | None) -> list:
@@ -41,12 +48,13 @@ def ls(
     errors: Annotated[
         bool, typer.Option("--errors", help="Print the tracebacks of failed jobs.")
     ] = False,
+    all_jobs: AllJobsOpt = False,
 ) -> None:
     """List experiments (jobs stored, failed, running, pending) or one experiment's jobs."""
     from rich.console import Console
     from rich.table import Table
 
-    from hebbx.store import Store
+    from hebbx.store import PlanJobs, Store
 
     checks.results_dir(results)
     store = Store(results)
@@ -98,26 +106,33 @@ def ls(
             "wall s",
         ):
             table.add_column(col, no_wrap=col == "job id")
-        for job in manifest["jobs"]:
+
+        def status(job_id: str, running=running, done=done, status_of=status_of) -> str:
+            if job_id in running:
+                return "running"
+            if job_id in done:
+                return "stored"
+            return status_of.get(job_id, "pending")
+
+        jobs = manifest["jobs"]
+        for job in jobs if all_jobs else jobs[:LISTED_JOBS]:
             known = job["id"] in records
-            status = (
-                "running"
-                if job["id"] in running
-                else "stored"
-                if job["id"] in done
-                else status_of[job["id"]]
-                if known
-                else "pending"
-            )
             table.add_row(
                 str(job["index"]),
                 job["id"],
                 *job["point"].values(),
-                status,
+                status(job["id"]),
                 str(attempt[job["id"]]) if known else "",
                 f"{wall[job['id']]:.1f}" if known and wall[job["id"]] else "",
             )
         console.print(table)
+        if len(jobs) > len(table.rows):
+            ids = jobs.ids if isinstance(jobs, PlanJobs) else [j["id"] for j in jobs]
+            counts = Counter(status(i) for i in ids)
+            console.print(
+                f"... {len(jobs) - len(table.rows)} more jobs (--all); {len(jobs)} jobs: "
+                + ", ".join(f"{n} {s}" for s, n in sorted(counts.items()))
+            )
         if errors:
             for job in manifest["jobs"]:
                 if status_of.get(job["id"]) == "failed":
