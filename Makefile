@@ -43,10 +43,15 @@ PAPER_SPECS := experiments/evolution.toml experiments/evolution_single.toml \
 	experiments/reality_gap.toml experiments/ratios.toml experiments/ratios_reservoir.toml \
 	experiments/dynamics.toml \
 	$(if $(filter paper-code,$(PROFILE)),,experiments/marl.toml)
+# The paper's budgets use the published store (results/published, committed: what is stored is
+# not run again, unfinished evolutions resume); the tables and figures go to results/ either way.
+RESULTS ?= $(if $(filter paper paper-code,$(PROFILE)),results/published,results)
 paper-tables: $(STAMP)
-	$(BIN)/hebbx run $(PAPER_SPECS) --profile $(PROFILE)
-	$(BIN)/hebbx tables $(PAPER_SPECS) --profile $(PROFILE)
-	$(BIN)/hebbx figures paper --profile $(PROFILE) $(if $(filter ci,$(PROFILE)),--trial-s 60)
+	$(BIN)/hebbx run $(PAPER_SPECS) --profile $(PROFILE) --results $(RESULTS)
+	$(BIN)/hebbx tables $(PAPER_SPECS) --profile $(PROFILE) --results $(RESULTS) \
+		--out results/tables/$(PROFILE)
+	$(BIN)/hebbx figures paper --profile $(PROFILE) --results $(RESULTS) \
+		--out results/figures/$(PROFILE) $(if $(filter ci,$(PROFILE)),--trial-s 60)
 
 lint: $(CORE_STAMP)
 	$(BIN)/ruff check hebbx tests benchmarks
