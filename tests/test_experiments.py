@@ -35,6 +35,9 @@ PAPER_JOBS = {
     # its confirmation: text, quant, code without quantisation x 6 runs, retested the same way
     "reproduction_confirm": 3 * 6,
     "reproduction_confirm_retest": 3 * 6 * 4 * 2,
+    # the leave-one-out: 4 arms x 4 runs; retested with the confirmation's 6 codenq runs
+    "reproduction_loo": 4 * 4,
+    "reproduction_loo_retest": (4 * 4 + 6) * 4 * 2,
 }
 
 
