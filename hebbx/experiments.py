@@ -126,6 +126,7 @@ class PlanStatus:
     jobs: Sequence[JobStatus]  # JobStatuses from plan_status
     seconds_per_cost: float | None
     waiting: tuple[str, ...] = field(default=())  # why jobs wait, one line per reason
+    rate_from: str = "stored jobs"  # whose wall time seconds_per_cost comes from
 
     @functools.cached_property
     def counts(self) -> dict[str, int]:
@@ -173,7 +174,11 @@ def plan_status(spec: Spec, profile: str, store: Store) -> PlanStatus:
         else:
             statuses.append("pending")
     jobs = JobStatuses(the_plan.jobs, statuses, the_plan.costs())
-    return PlanStatus(the_plan, jobs, seconds_per_cost(store, spec.name), tuple(waiting))
+    rate, rate_from = seconds_per_cost(store, spec.name), "stored jobs"
+    if rate is None:  # a new experiment: its kind's jobs in the others tell the cost of a unit
+        rate = seconds_per_cost(store, None, kind=spec.kind)
+        rate_from = f"stored {spec.kind} jobs of other experiments"
+    return PlanStatus(the_plan, jobs, rate, tuple(waiting), rate_from)
 
 
 class JobStatuses(Sequence[JobStatus]):
@@ -194,18 +199,21 @@ class JobStatuses(Sequence[JobStatus]):
 RATE_SAMPLE = 2000  # stored jobs per profile the time estimate looks at, at most
 
 
-def seconds_per_cost(store: Store, experiment: str) -> float | None:
+def seconds_per_cost(store: Store, experiment: str | None, kind: str | None = None) -> float | None:
     """Wall seconds per unit of cost over this experiment's stored jobs (any profile; of a
-    large store, RATE_SAMPLE of them evenly spread in job id order)."""
+    large store, RATE_SAMPLE of them evenly spread in job id order). ``experiment=None``:
+    over every experiment's stored jobs of ``kind`` instead."""
     wall = cost = 0.0
     for exp, prof in store.experiments():
-        if exp != experiment:
+        if experiment is not None and exp != experiment:
             continue
         done = store.completed(exp, prof, verify=False, columns=("kind", "config", "wall_s")).table
         if done.num_rows > RATE_SAMPLE:
             step = done.num_rows / RATE_SAMPLE
             done = done.take([int(i * step) for i in range(RATE_SAMPLE)])
         for rec in done.select(["kind", "config", "wall_s"]).to_pylist():
+            if kind is not None and rec["kind"] != kind:
+                continue
             job_cost = _record_cost(rec)
             if job_cost and rec["wall_s"]:
                 wall += rec["wall_s"]

@@ -103,3 +103,26 @@ def test_plan_command_on_the_whole_folder(tmp_path, profile):
     assert res.exit_code == 0, res.output
     for name in PAPER_JOBS:
         assert name in res.output
+
+
+def test_a_new_experiment_is_estimated_from_its_kinds_jobs_in_other_experiments(tmp_path):
+    """`hebbx plan` before a long batch: with nothing of the experiment stored yet, the time
+    comes from the stored jobs of the same kind elsewhere in the store (wall / cost, summed)."""
+    from hebbx.experiments import plan_status
+    from hebbx.runner import RunOptions, run_plan
+    from hebbx.store import Store
+    from tests.test_compaction import NORMALS
+
+    first = tmp_path / "normals.toml"
+    first.write_text(NORMALS)
+    store = Store(tmp_path / "results")
+    assert run_plan(build_plan(load_spec(first)), store, RunOptions(workers=0)).ok
+    second = tmp_path / "others.toml"
+    second.write_text(NORMALS.replace('name = "normals"', 'name = "others"'))
+    status = plan_status(load_spec(second), "default", Store(store.root))
+    rows = Store(store.root).metadata("normals", "default").to_pylist()
+    # the normal task declares no cost: a job is one unit
+    assert status.seconds_per_cost == pytest.approx(sum(r["wall_s"] for r in rows) / len(rows))
+    assert status.rate_from == "stored normal jobs of other experiments"
+    own = plan_status(load_spec(first), "default", Store(store.root))
+    assert own.rate_from == "stored jobs"

@@ -93,7 +93,7 @@ def plan(
         if estimate is not None:
             line += (
                 f", about {_human(estimate[0])} on {estimate[1]} workers (from the wall "
-                "time of stored jobs)"
+                f"time of {status.rate_from})"
             )
         elif status.pending_cost:
             line += " (no stored jobs yet to estimate time from)"
