@@ -98,12 +98,19 @@ def phase_breakdown(cfg, controller, state, per_step_of) -> dict:
     draws = full - per_step_of(cfg.replace(noise=False, fault_prob=0.0), controller)
     collide = full - per_step_of(cfg.replace(collisions=False), controller)
     rest = full - sense - forward - learn - draws - collide
-    return {
+    parts = {
         "step": full * 1e3,
         "sensing (neighbours, light)": sense * 1e3,
         "random numbers (noise, faults)": draws * 1e3,
         "network forward": forward * 1e3,
         "plasticity (ABCD)": learn * 1e3,
         "collisions": collide * 1e3,
-        "movement, readings, fitness (the rest)": rest * 1e3,
     }
+    # The phases timed alone and those found by switching one off (draws, collisions: with
+    # faults off a robot sees more neighbours) overlap in the fused step; when they add up to
+    # more than the step, what is left is not measurable this way: say so, not a negative.
+    if rest >= 0:
+        parts["movement, readings, fitness (the rest)"] = rest * 1e3
+    else:
+        parts["the parts above sum past the step by (overlap; rest not measurable)"] = -rest * 1e3
+    return parts
