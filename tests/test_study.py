@@ -50,12 +50,18 @@ sight = ["sighted", "blind"]
 AXES = ("method", "condition", "sight")
 
 
-def test_per_run_ratio_and_blind_gain_follow_the_definition(tmp_path: Path):
+def _stored(tmp_path: Path, spec_text: str) -> Path:
+    """The spec run into a fresh store under tmp_path; the store's root."""
     spec = tmp_path / "study.toml"
-    spec.write_text(SPEC)
+    spec.write_text(spec_text)
     results = tmp_path / "results"
     res = CliRunner().invoke(app, ["run", str(spec), "--results", str(results), "-j", "0"])
     assert res.exit_code == 0, res.output
+    return results
+
+
+def test_per_run_ratio_and_blind_gain_follow_the_definition(tmp_path: Path):
+    results = _stored(tmp_path, SPEC)
     rows = pq.read_table(results / "study" / "default" / "trials").to_pylist()
     cell = {}
     for r in rows:
@@ -123,11 +129,7 @@ sight = ["sighted", "blind"]
 def test_runs_grouped_by_a_world_field_follow_the_rule_and_scipy(tmp_path: Path):
     from hebbx.study import arm_world_field, by_factor_markdown
 
-    spec = tmp_path / "study.toml"
-    spec.write_text(BY_SPEC)
-    results = tmp_path / "results"
-    res = CliRunner().invoke(app, ["run", str(spec), "--results", str(results), "-j", "0"])
-    assert res.exit_code == 0, res.output
+    results = _stored(tmp_path, BY_SPEC)
     axes = ("variant", "condition", "sight")
     store = Store(results)
     assert arm_world_field(store, "study", "default", "quantise", axes) == {
