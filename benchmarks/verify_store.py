@@ -1,0 +1,119 @@
+"""Re-run stored jobs from their metadata rows and compare the tables bit for bit.
+
+    .venv/bin/python benchmarks/verify_store.py results/published reproduction_confirm_retest paper
+    .venv/bin/python benchmarks/verify_store.py results/published scalability paper-code \
+        --sample 4 --kind retest
+
+Each job runs in this process from what its metadata row stored (kind, config with the
+references resolved, seed entropy and spawn key), as a worker would have run it, and each of
+its tables is compared with the stored one column by column; timing columns are skipped. A
+job whose git_commit computed the simulator differently (docs: "Speed") may differ for
+that reason; the commit is printed with every row.
+
+Why: results are only as good as the code that made them. numba once served a kernel from
+its cache after a callee in another file had changed (hebbx/_jit.py), so a run could use
+older code than its git_commit says. This re-runs a sample with the current code and a
+fresh compile.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import random
+import sys
+import time
+
+import numpy as np
+import pyarrow as pa
+
+from hebbx.runner import pin_blas
+from hebbx.store import Store
+from hebbx.tasks import JobContext, get_task, load_builtin
+
+TIMING = {"wall_s", "elapsed_s", "seconds", "start", "end"}
+
+
+def _bits(values: list) -> list:
+    """Floats as their bit patterns (nan == nan), recursively through lists."""
+    out = []
+    for v in values:
+        if isinstance(v, float):
+            out.append(np.float64(v).view(np.int64).item())
+        elif isinstance(v, list):
+            out.append(_bits(v))
+        else:
+            out.append(v)
+    return out
+
+
+def _differs(stored: pa.Table, fresh: pa.Table) -> list[str]:
+    """Column names whose values are not identical, floats compared by their bits. Rows the
+    store holds as null where the fresh run has a value are left out: `hebbx compact --slim`
+    keeps an evolution's genome only in its best generation."""
+    out = []
+    for name in fresh.column_names:
+        if name in TIMING or name == "job_id" or name.endswith("_s"):
+            continue
+        if name not in stored.column_names:
+            out.append(f"{name} (not stored)")
+            continue
+        a = stored.column(name).to_pylist()
+        b = fresh.column(name).to_pylist()
+        if len(a) != len(b):
+            out.append(f"{name} ({len(a)} stored rows, {len(b)} now)")
+            continue
+        kept = [(x, y) for x, y in zip(a, b, strict=True) if x is not None or y is None]
+        if _bits([x for x, _ in kept]) != _bits([y for _, y in kept]):
+            out.append(name)
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("results")
+    ap.add_argument("experiment")
+    ap.add_argument("profile")
+    ap.add_argument("--sample", type=int, default=3, help="jobs to re-run (default 3)")
+    ap.add_argument("--kind", help="only jobs of this task kind (retest, evolve, ...)")
+    ap.add_argument("--seed", type=int, default=0, help="which jobs the sample draws")
+    args = ap.parse_args()
+
+    load_builtin()
+    store = Store(args.results)
+    meta = store.metadata(args.experiment, args.profile).to_pylist()
+    rows = [r for r in meta if r["status"] == "ok" and (not args.kind or r["kind"] == args.kind)]
+    if not rows:
+        print(f"{args.experiment}[{args.profile}]: no stored ok jobs to verify", file=sys.stderr)
+        return 2
+    picked = random.Random(args.seed).sample(rows, min(args.sample, len(rows)))
+    restore = pin_blas(1)  # as a worker runs a job
+    bad = 0
+    try:
+        for row in picked:
+            job = row["job_id"]
+            seed = np.random.SeedSequence(
+                int(row["seed_entropy"]), spawn_key=tuple(json.loads(str(row["spawn_key"])))
+            )
+            started = time.perf_counter()
+            fresh = get_task(row["kind"])(json.loads(row["config"]), seed, JobContext())
+            took = time.perf_counter() - started
+            problems = []
+            for table, got in fresh.items():
+                stored = store.read_table(args.experiment, args.profile, table, job_ids=[job])
+                if stored is None:
+                    problems.append(f"{table}: not stored")
+                    continue
+                problems += [f"{table}.{c}" for c in _differs(stored, got)]
+            bad += bool(problems)
+            verdict = "identical" if not problems else "DIFFERS: " + ", ".join(problems)
+            commit = str(row.get("git_commit") or "?")[:9]
+            print(f"{job} {row['point']} (commit {commit}, {took:.0f} s): {verdict}", flush=True)
+    finally:
+        restore()
+    print(f"{len(picked) - bad} of {len(picked)} identical")
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
