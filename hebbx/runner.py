@@ -21,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import errno
+import functools
 import importlib.metadata
 import json
 import multiprocessing
@@ -543,7 +544,12 @@ def _version(dist: str) -> str | None:
         return None
 
 
+@functools.cache
 def git_commit() -> str | None:
+    """The commit of the hebbx code this process runs: HEAD when first asked, so a `hebbx
+    run` of several specs records one commit even when commits land while it runs (its code
+    was loaded at the start); "+dirty" when the package's own files differ from it (a
+    changed store under results/ or README does not count)."""
     where = Path(hebbx.__file__).resolve().parent
     try:
         head = subprocess.run(
@@ -552,7 +558,7 @@ def git_commit() -> str | None:
         if head.returncode != 0:
             return None
         dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
+            ["git", "status", "--porcelain", "--untracked-files=no", "--", "."],
             cwd=where,
             capture_output=True,
             text=True,
