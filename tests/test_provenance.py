@@ -17,7 +17,8 @@ ASK_TWICE = """
 import subprocess, hebbx.runner as r
 first = r.git_commit()
 open("README.md", "a").write("more\\n")
-subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qam", "b"], check=True)
+who = ["-c", "user.name=t", "-c", "user.email=t@t"]
+subprocess.run(["git", *who, "commit", "-qam", "b"], check=True)
 print(first, r.git_commit())
 """
 
