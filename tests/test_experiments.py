@@ -38,6 +38,8 @@ PAPER_JOBS = {
     # the leave-one-out: 4 arms x 4 runs; retested with the confirmation's 6 codenq runs
     "reproduction_loo": 4 * 4,
     "reproduction_loo_retest": (4 * 4 + 6) * 4 * 2,
+    # every Hebbian and Baseline run of evolution.toml retested as the study retests
+    "evolution_runs": 2 * 10 * 4 * 2,
 }
 
 
