@@ -9,7 +9,9 @@ also holds every function it calls (network.py inside kernel.py's step) and the 
 constants it read. Edit network.py alone, or check out a commit that changes only it, and
 numba would keep running the old network inside the cached kernel. So the cache lives in a
 folder named by a hash of every source that compiled code is built from: any change there
-starts a fresh cache (a day unused, a folder is removed).
+starts a fresh cache (a day unused, a folder is removed). numba has one cache setting per
+process, so other cached numba code in a process that imports hebbx's kernels is cached
+there too, under its own path.
 """
 
 from __future__ import annotations
