@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections import defaultdict
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -85,11 +86,22 @@ def _fmt(values: list[float]) -> str:
 
 
 def summary_markdown(
-    store, experiment: str, profile: str, reference: str = "text", axes: tuple[str, str, str] = AXES
+    store,
+    experiment: str,
+    profile: str,
+    reference: str = "text",
+    axes: tuple[str, str, str] = AXES,
+    arms: Sequence[str] | None = None,
 ) -> str:
     """A Markdown table: per arm n runs, F(20), F(100), F(100)/F(20) and blind - sighted at
-    100 (mean ± sd over runs), each run's ratio, and Welch p against the reference arm."""
+    100 (mean ± sd over runs), each run's ratio, and Welch p against the reference arm.
+    ``arms``: only these (and the users-against-ignorers table over their runs only)."""
     runs = per_run_values(store, experiment, profile, axes=axes)
+    if arms:
+        missing = sorted(set(arms) - set(runs))
+        if missing:
+            raise ValueError(f"{experiment}: no arm {', '.join(map(repr, missing))} stored")
+        runs = {arm: by_run for arm, by_run in runs.items() if arm in arms}
     ref = runs.get(reference)
     header = [
         "arm",

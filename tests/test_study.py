@@ -165,3 +165,19 @@ def test_runs_grouped_by_a_world_field_follow_the_rule_and_scipy(tmp_path: Path)
     assert f"Welch: p = {welch.pvalue:.2g}" in text
     with pytest.raises(ValueError, match="not a WorldConfig field"):
         arm_world_field(store, "study", "default", "quantize", axes)
+
+
+def test_arm_option_keeps_only_that_arms_runs_everywhere(tmp_path: Path):
+    results = _stored(tmp_path, SPEC)
+    got = per_run_values(Store(results), "study", "default", axes=AXES)
+    text = summary_markdown(
+        Store(results), "study", "default", reference="text", axes=AXES, arms=["text"]
+    )
+    arm_rows = [line for line in text.splitlines() if line.startswith(("| text |", "| code |"))]
+    assert len(arm_rows) == 1 and arm_rows[0].startswith("| text |")
+    u = [got["text"][r]["ratio"] for r in "012" if got["text"][r]["blind_gain"] < 0]
+    i = [got["text"][r]["ratio"] for r in "012" if got["text"][r]["blind_gain"] >= 0]
+    ratio_row = next(line for line in text.splitlines() if line.startswith("| F(100)/F(20) |"))
+    assert f"(n = {len(u)})" in ratio_row and f"(n = {len(i)})" in ratio_row
+    with pytest.raises(ValueError, match="no arm 'nope'"):
+        summary_markdown(Store(results), "study", "default", axes=AXES, arms=["nope"])

@@ -101,6 +101,13 @@ def study(
             "(e.g. world.quantise) and test the groups."
         ),
     ] = None,
+    arm: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="Only this arm (repeat for several); the users-against-ignorers table then "
+            "counts only their runs."
+        ),
+    ] = None,
 ) -> None:
     """The reproduction study per arm: F(20), F(100), F(100)/F(20) and blind - sighted at 100
     robots, each run's best controller as the unit, tested against the reference arm."""
@@ -113,7 +120,7 @@ def study(
     from hebbx.study import by_factor_markdown
 
     try:
-        typer.echo(summary_markdown(Store(results), experiment, profile, reference))
+        typer.echo(summary_markdown(Store(results), experiment, profile, reference, arms=arm))
         if by is not None:
             typer.echo("")
             typer.echo(by_factor_markdown(Store(results), experiment, profile, by[6:]))
