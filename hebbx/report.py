@@ -43,30 +43,72 @@ def _cells(store, experiment: str, profile: str) -> dict:
     return {}
 
 
+def _made(records) -> tuple[set, list, set]:
+    """Hosts, start dates and short commits of ok metadata records."""
+    hosts, dates, commits = set(), [], set()
+    for rec in records:
+        if rec.get("status") != "ok":
+            continue
+        hosts.add(rec.get("worker_host") or rec.get("host") or "?")
+        if rec.get("start") is not None:
+            dates.append(str(rec["start"])[:10])
+        if rec.get("git_commit"):
+            commits.add(str(rec["git_commit"])[:7])
+    return hosts, dates, commits
+
+
+def _referenced(store, records) -> list[dict]:
+    """The metadata records of the stored jobs that these records' references resolved to
+    (the evolutions whose controllers a retest deployed)."""
+    wanted: dict[tuple[str, str], set[str]] = {}
+    for rec in records:
+        for source in json.loads(rec.get("sources") or "{}").values():
+            if isinstance(source, dict) and source.get("job_id") and source.get("experiment"):
+                key = (source["experiment"], source.get("profile") or "default")
+                wanted.setdefault(key, set()).add(source["job_id"])
+    out = []
+    for (experiment, profile), ids in sorted(wanted.items()):
+        try:
+            rows = store.metadata(experiment, profile).to_pylist()
+        except (OSError, ValueError):
+            continue
+        out += [r for r in rows if r["job_id"] in ids]
+    return out
+
+
 def _provenance(store, experiments: Sequence[str], profile: str) -> str:
-    """Hosts, dates, commits and world presets of the profile's stored jobs."""
-    hosts, dates, commits, presets = set(), [], set(), set()
+    """Hosts, dates, commits and world presets of the profile's stored jobs, and the commits
+    and dates of the evolutions their controllers came from."""
+    records, presets = [], set()
     for experiment in experiments:
         manifest = store.read_plan(experiment, profile) or {"jobs": []}
         configs = {j["id"]: j.get("config") or {} for j in manifest["jobs"]}
         for rec in store.metadata(experiment, profile).to_pylist():
             if rec.get("status") != "ok":
                 continue
-            hosts.add(rec.get("worker_host") or rec.get("host") or "?")
-            if rec.get("start") is not None:
-                dates.append(str(rec["start"])[:10])
-            if rec.get("git_commit"):
-                commits.add(str(rec["git_commit"])[:7])
+            records.append(rec)
             world = configs.get(rec["job_id"], {}).get("world") or {}
             if isinstance(world, str):
                 world = json.loads(world)
             presets.add(world.get("preset", "paper-text"))
+    hosts, dates, commits = _made(records)
     when = f"{min(dates)} to {max(dates)}" if dates else "no stored jobs"
-    return (
+    text = (
         f"`{profile}`: world preset {', '.join(sorted(presets)) or '-'}; made on "
         f"{', '.join(sorted(hosts)) or '-'} ({when}), hebbx commit(s) "
-        f"{', '.join(sorted(commits)) or '-'}."
+        f"{', '.join(sorted(commits)) or '-'}"
     )
+    sources = _referenced(store, records)
+    if sources:
+        s_hosts, s_dates, s_commits = _made(sources)
+        s_when = f"{min(s_dates)} to {max(s_dates)}" if s_dates else "dates not stored"
+        plural = "s" if len(sources) != 1 else ""
+        text += (
+            f"; its controllers come from {len(sources)} evolution{plural} made on "
+            f"{', '.join(sorted(s_hosts)) or '-'} ({s_when}), hebbx commit(s) "
+            f"{', '.join(sorted(s_commits)) or '-'}"
+        )
+    return text + "."
 
 
 def paper_vs_hebbx(

@@ -1,5 +1,6 @@
 """`hebbx figures paper` draws every figure from a small stored set of experiments."""
 
+import json
 from pathlib import Path
 
 from typer.testing import CliRunner
@@ -94,3 +95,10 @@ def test_report_sets_stored_numbers_beside_the_papers(tmp_path: Path, tiny_evolu
     hebbian_row = next(line for line in text.splitlines() if line.startswith("| Hebbian |"))
     assert f"0.77 ± 0.020 \\| {ours}" in hebbian_row  # paper's 10-robot cell beside ours
     assert "not run" in hebbian_row  # the 50/100/20 cells were not retested here
+    # provenance names the evolution behind the deployed controller, with its commit
+    source = json.loads(Store(results).metadata("scalability", "default").to_pylist()[0]["sources"])
+    evolution = Store(results).metadata("evolution", "default").to_pylist()
+    made = next(r for r in evolution if r["job_id"] == source["controller"]["job_id"])
+    line = next(x for x in text.splitlines() if x.startswith("- `default`:"))
+    assert "its controllers come from 1 evolution made on" in line
+    assert line.rstrip(".").endswith(str(made["git_commit"])[:7])
