@@ -4,9 +4,10 @@
     .venv/bin/python benchmarks/verify_store.py results/published scalability paper-code \
         --sample 4 --kind retest
 
-Each job runs in this process from what its metadata row stored (kind, config with the
-references resolved, seed entropy and spawn key), as a worker would have run it, and each of
-its tables is compared with the stored one column by column; timing columns are skipped. A
+Each job runs in this process through the runner's `execute_job`, from what its metadata
+row stored (kind, config with the references resolved, seed entropy and spawn key) and with
+a fresh checkpoint folder, and each of its tables is compared with the stored one column by
+column; wall times (`*_s`) are skipped. A
 job whose git_commit computed the simulator differently (docs: "Speed") may differ for
 that reason; the commit is printed with every row.
 
@@ -22,16 +23,13 @@ import argparse
 import json
 import random
 import sys
-import time
+import tempfile
 
 import numpy as np
 import pyarrow as pa
 
-from hebbx.runner import pin_blas
+from hebbx.runner import JobPayload, execute_job
 from hebbx.store import Store
-from hebbx.tasks import JobContext, get_task, load_builtin
-
-TIMING = {"wall_s", "elapsed_s", "seconds", "start", "end"}
 
 
 def _bits(values: list) -> list:
@@ -53,7 +51,7 @@ def _differs(stored: pa.Table, fresh: pa.Table) -> list[str]:
     keeps an evolution's genome only in its best generation."""
     out = []
     for name in fresh.column_names:
-        if name in TIMING or name == "job_id" or name.endswith("_s"):
+        if name == "job_id" or name.endswith("_s"):  # wall times
             continue
         if name not in stored.column_names:
             out.append(f"{name} (not stored)")
@@ -79,7 +77,6 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0, help="which jobs the sample draws")
     args = ap.parse_args()
 
-    load_builtin()
     store = Store(args.results)
     meta = store.metadata(args.experiment, args.profile).to_pylist()
     rows = [r for r in meta if r["status"] == "ok" and (not args.kind or r["kind"] == args.kind)]
@@ -87,30 +84,36 @@ def main() -> int:
         print(f"{args.experiment}[{args.profile}]: no stored ok jobs to verify", file=sys.stderr)
         return 2
     picked = random.Random(args.seed).sample(rows, min(args.sample, len(rows)))
-    restore = pin_blas(1)  # as a worker runs a job
     bad = 0
-    try:
-        for row in picked:
-            job = row["job_id"]
-            seed = np.random.SeedSequence(
-                int(row["seed_entropy"]), spawn_key=tuple(json.loads(str(row["spawn_key"])))
+    for row in picked:
+        job = row["job_id"]
+        with tempfile.TemporaryDirectory() as checkpoints:
+            outcome = execute_job(
+                JobPayload(
+                    job,
+                    row["kind"],
+                    json.loads(row["config"]),
+                    int(row["seed_entropy"]),
+                    tuple(json.loads(str(row["spawn_key"]))),
+                    checkpoints,
+                    (),
+                    0,
+                )
             )
-            started = time.perf_counter()
-            fresh = get_task(row["kind"])(json.loads(row["config"]), seed, JobContext())
-            took = time.perf_counter() - started
-            problems = []
-            for table, got in fresh.items():
-                stored = store.read_table(args.experiment, args.profile, table, job_ids=[job])
-                if stored is None:
-                    problems.append(f"{table}: not stored")
-                    continue
-                problems += [f"{table}.{c}" for c in _differs(stored, got)]
-            bad += bool(problems)
-            verdict = "identical" if not problems else "DIFFERS: " + ", ".join(problems)
-            commit = str(row.get("git_commit") or "?")[:9]
-            print(f"{job} {row['point']} (commit {commit}, {took:.0f} s): {verdict}", flush=True)
-    finally:
-        restore()
+        problems = []
+        if outcome.status != "ok":
+            problems.append("failed: " + (outcome.error or "no traceback").strip().splitlines()[-1])
+        for table, got in outcome.tables.items():
+            stored = store.read_table(args.experiment, args.profile, table, job_ids=[job])
+            if stored is None:
+                problems.append(f"{table}: not stored")
+                continue
+            problems += [f"{table}.{c}" for c in _differs(stored, got)]
+        bad += bool(problems)
+        verdict = "identical" if not problems else "DIFFERS: " + ", ".join(problems)
+        commit = str(row.get("git_commit") or "?")[:9]
+        took = outcome.end - outcome.start
+        print(f"{job} {row['point']} (commit {commit}, {took:.0f} s): {verdict}", flush=True)
     print(f"{len(picked) - bad} of {len(picked)} identical")
     return 1 if bad else 0
 
