@@ -46,10 +46,13 @@ PAPER_SPECS := experiments/evolution.toml experiments/evolution_single.toml \
 # The paper's budgets use the published store (results/published, committed: what is stored is
 # not run again, unfinished evolutions resume); the tables and figures go to results/ either way.
 RESULTS ?= $(if $(filter paper paper-code,$(PROFILE)),results/published,results)
+# RUN=stored redraws the tables and figures from what is stored, running nothing (an
+# experiment with nothing stored at this profile is reported and skipped).
+RUN ?= all
 paper-tables: $(STAMP)
-	$(BIN)/hebbx run $(PAPER_SPECS) --profile $(PROFILE) --results $(RESULTS)
+	$(if $(filter stored,$(RUN)),,$(BIN)/hebbx run $(PAPER_SPECS) --profile $(PROFILE) --results $(RESULTS))
 	$(BIN)/hebbx tables $(PAPER_SPECS) --profile $(PROFILE) --results $(RESULTS) \
-		--out results/tables/$(PROFILE)
+		--out results/tables/$(PROFILE) $(if $(filter stored,$(RUN)),--skip-unstored)
 	$(BIN)/hebbx figures paper --profile $(PROFILE) --results $(RESULTS) \
 		--out results/figures/$(PROFILE) $(if $(filter ci,$(PROFILE)),--trial-s 60)
 

@@ -39,6 +39,10 @@ class AnalysisError(ValueError):
     """A table that cannot be computed from what is stored (one line, naming the analysis)."""
 
 
+class NothingStored(AnalysisError):
+    """An analysis whose table has no rows at this profile yet (its jobs have not run)."""
+
+
 class UnknownExperiment(LookupError):
     """A target that is neither a spec file nor an experiment stored in the profile."""
 
@@ -99,7 +103,7 @@ def _source_values(
     }
     table = store.read_table(exp, prof, analysis["table"], job_ids=list(keep))
     if table is None:
-        raise AnalysisError(f"{where}: no stored rows in table {analysis['table']!r} yet")
+        raise NothingStored(f"{where}: no stored rows in table {analysis['table']!r} yet")
     if analysis["value"] not in table.column_names:
         raise AnalysisError(
             f"{where}: value: table {analysis['table']!r} has no column "
@@ -250,7 +254,7 @@ def _grouped_by_columns(
         dictionary_ids=True,
     )
     if table is None:
-        raise AnalysisError(f"{where}: no stored rows in table {analysis['table']!r} yet")
+        raise NothingStored(f"{where}: no stored rows in table {analysis['table']!r} yet")
     if analysis["value"] not in table.column_names:
         return None  # analysis_segments words the error
     column = table.column(analysis["value"])

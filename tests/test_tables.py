@@ -439,7 +439,7 @@ def test_a_stored_null_is_refused_and_the_stale_tables_are_removed(tmp_path):
     out = tmp_path / "tables"
     args = ["tables", "arms", "--results", str(store.root), "--out", str(out)]
     assert CliRunner().invoke(app, args).exit_code == 0
-    assert (out / "arms_by_run.md").exists()
+    assert (out / "arms_by_run.md").exists() and not any(out.glob("later_by_run*"))
     path = store.table_path("arms", "default", "trials", plan.jobs[0].id)
     table = pq.read_table(path)
     values = table["fitness"].to_pylist()
@@ -599,3 +599,35 @@ def test_read_table_orders_rows_as_a_stable_sort_by_job_id_and_reads_metadata_by
     assert some.to_pylist() == full.select(some.column_names).to_pylist()
     done = Store(store.root).completed("normals", "default", columns=())
     assert sorted(done) == sorted(Store(store.root).completed("normals", "default"))
+
+
+def test_skip_unstored_skips_only_experiments_with_nothing_stored(tmp_path):
+    """`tables --skip-unstored` (make paper-tables RUN=stored) draws what is stored and names
+    the rest; without it, or for any other error, the command fails."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    from typer.testing import CliRunner
+
+    from hebbx.cli import app
+
+    store, plan = _run_spec(tmp_path, RUNS_SPEC.format(extra=""), "arms")
+    never_run = tmp_path / "spec_not_run.toml"
+    later = RUNS_SPEC.format(extra="").replace('"arms"', '"later"').replace("arms_by", "later_by")
+    never_run.write_text(later)
+    out = tmp_path / "tables"
+    args = ["tables", "arms", str(never_run), "--results", str(store.root), "--out", str(out)]
+    strict = CliRunner().invoke(app, args)
+    assert strict.exit_code == 1 and "no stored rows" in strict.output
+    lenient = CliRunner().invoke(app, [*args, "--skip-unstored"])
+    assert lenient.exit_code == 0, lenient.output
+    assert "skipped: later" in lenient.output
+    assert (out / "arms_by_run.md").exists() and not any(out.glob("later_by_run*"))
+
+    path = store.table_path("arms", "default", "trials", plan.jobs[0].id)
+    table = pq.read_table(path)
+    values = table["fitness"].to_pylist()
+    values[0] = None
+    column = table.column_names.index("fitness")
+    pq.write_table(table.set_column(column, "fitness", pa.array(values, pa.float64())), path)
+    refused = CliRunner().invoke(app, [*args, "--skip-unstored"])
+    assert refused.exit_code == 1 and "refused like NaN" in refused.output

@@ -85,13 +85,22 @@ def tables(
     out: Annotated[
         Path | None, typer.Option(help="Output directory (default: RESULTS/tables/PROFILE).")
     ] = None,
+    skip_unstored: Annotated[
+        bool,
+        typer.Option(
+            "--skip-unstored",
+            help="Skip (and name) an analysis with nothing stored at this profile instead of "
+            "failing; any other error still fails.",
+        ),
+    ] = False,
 ) -> None:
     """Write the analysis tables as Markdown and LaTeX files.
 
     One <name>.md and <name>.tex per [[analysis]], laid out like the paper's tables, and
     <name>.details.md / .tex with every cell's CI and every test (CIs of the mean difference
-    and of Hedges' g). A table that cannot be computed has its old files removed."""
-    from hebbx.experiment_tables import AnalysisError, remove_stale, table_of
+    and of Hedges' g). A table that cannot be computed has its old files removed; with
+    --skip-unstored one whose experiment has nothing stored yet does not fail the command."""
+    from hebbx.experiment_tables import AnalysisError, NothingStored, remove_stale, table_of
     from hebbx.store import Store
 
     checks.results_dir(results)
@@ -103,10 +112,11 @@ def tables(
         try:
             table = table_of(store, manifest, spec_analysis)
         except AnalysisError as exc:
-            typer.echo(str(exc), err=True)
+            skipped = skip_unstored and isinstance(exc, NothingStored)
+            typer.echo(f"skipped: {exc}" if skipped else str(exc), err=True)
             for stale in remove_stale(target_dir, spec_analysis["name"]):
                 typer.echo(f"removed stale {stale}", err=True)
-            failed = True
+            failed = failed or not skipped
             continue
         typer.echo("\n".join(map(str, table.write(target_dir))))
         for note in table.notes:
