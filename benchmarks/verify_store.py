@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/verify_store.py results/published reproduction_confirm_retest paper
     .venv/bin/python benchmarks/verify_store.py results/published scalability paper-code \
-        --sample 4 --kind retest
+        --sample 4 --kind retest      (or --job ID, repeatable, for chosen jobs)
 
 Each job runs in this process through the runner's `execute_job`, from what its metadata
 row stored (kind, config with the references resolved, seed entropy and spawn key) and with
@@ -75,6 +75,9 @@ def main() -> int:
     ap.add_argument("--sample", type=int, default=3, help="jobs to re-run (default 3)")
     ap.add_argument("--kind", help="only jobs of this task kind (retest, evolve, ...)")
     ap.add_argument("--seed", type=int, default=0, help="which jobs the sample draws")
+    ap.add_argument(
+        "--job", action="append", default=[], help="this job id (repeatable) instead of a sample"
+    )
     args = ap.parse_args()
 
     store = Store(args.results)
@@ -83,7 +86,17 @@ def main() -> int:
     if not rows:
         print(f"{args.experiment}[{args.profile}]: no stored ok jobs to verify", file=sys.stderr)
         return 2
-    picked = random.Random(args.seed).sample(rows, min(args.sample, len(rows)))
+    if args.job:
+        by_id = {r["job_id"]: r for r in rows}
+        missing = [j for j in args.job if j not in by_id]
+        if missing:
+            print(
+                f"{args.experiment}[{args.profile}]: no stored ok job {missing[0]}", file=sys.stderr
+            )
+            return 2
+        picked = [by_id[j] for j in args.job]
+    else:
+        picked = random.Random(args.seed).sample(rows, min(args.sample, len(rows)))
     bad = 0
     for row in picked:
         job = row["job_id"]

@@ -18,9 +18,16 @@ from hebbx.store import Store
 SCRIPT = Path(__file__).resolve().parent.parent / "benchmarks" / "verify_store.py"
 
 
-def _verify(results: Path) -> subprocess.CompletedProcess:
+def _verify(results: Path, *which: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, str(SCRIPT), str(results), "evolution", "default", "--sample", "4"],
+        [
+            sys.executable,
+            str(SCRIPT),
+            str(results),
+            "evolution",
+            "default",
+            *(which or ("--sample", "4")),
+        ],
         capture_output=True,
         text=True,
     )
@@ -61,3 +68,15 @@ def test_one_changed_bit_is_found(tmp_path, tiny_evolution_spec):
     assert "3 of 4 identical" in done.stdout
     line = next(x for x in done.stdout.splitlines() if x.startswith(job))
     assert line.endswith("DIFFERS: generations.best")
+
+
+def test_chosen_jobs_are_the_ones_verified(tmp_path, tiny_evolution_spec):
+    results = _run(tmp_path, tiny_evolution_spec)
+    store = Store(results)
+    jobs = sorted(store.metadata("evolution", "default").column("job_id").to_pylist())
+    chosen = _verify(results, "--job", jobs[1], "--job", jobs[3])
+    assert chosen.returncode == 0, chosen.stdout + chosen.stderr
+    verified = [x.split()[0] for x in chosen.stdout.splitlines() if x.split()[0] in jobs]
+    assert verified == [jobs[1], jobs[3]] and "2 of 2 identical" in chosen.stdout
+    unknown = _verify(results, "--job", "0" * 20)
+    assert unknown.returncode == 2 and "no stored ok job" in unknown.stderr
