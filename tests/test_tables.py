@@ -631,3 +631,20 @@ def test_skip_unstored_skips_only_experiments_with_nothing_stored(tmp_path):
     pq.write_table(table.set_column(column, "fitness", pa.array(values, pa.float64())), path)
     refused = CliRunner().invoke(app, [*args, "--skip-unstored"])
     assert refused.exit_code == 1 and "refused like NaN" in refused.output
+
+
+def test_two_experiments_with_one_analysis_name_are_refused_before_writing(tmp_path):
+    from typer.testing import CliRunner
+
+    from hebbx.cli import app
+
+    store, _plan = _run_spec(tmp_path, RUNS_SPEC.format(extra=""), "arms")
+    _run_spec(tmp_path, RUNS_SPEC.format(extra="").replace('"arms"', '"twin"'), "twin")
+    out = tmp_path / "tables"
+    args = ["tables", "arms", "twin", "--results", str(store.root), "--out", str(out)]
+    refused = CliRunner().invoke(app, args)
+    assert refused.exit_code == 2
+    assert "'arms_by_run' is in both 'arms' and 'twin'" in refused.output
+    assert not out.exists() or not any(out.iterdir())
+    alone = CliRunner().invoke(app, ["tables", "arms", "arms", *args[3:]])
+    assert alone.exit_code == 0, alone.output

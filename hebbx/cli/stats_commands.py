@@ -71,6 +71,19 @@ def stats(
     print_store_warnings(store)
 
 
+def _refuse_shared_names(found, target_dir: Path) -> None:
+    """Files are named by the analysis alone, so two experiments' analyses of one name would
+    overwrite each other in one folder: refuse before anything is written."""
+    seen: dict[str, str] = {}
+    for manifest, spec_analysis in found:
+        name, exp = spec_analysis["name"], manifest["experiment"]
+        if seen.setdefault(name, exp) != exp:
+            checks.fail(
+                f"{target_dir}: analysis {name!r} is in both {seen[name]!r} and {exp!r}; their "
+                "files would overwrite each other (write them with separate --out folders)"
+            )
+
+
 @app.command(
     epilog="Example: hebbx tables --profile ci   (every stored experiment)   |   "
     "hebbx tables experiments/scalability.toml -p ci"
@@ -108,7 +121,9 @@ def tables(
     store = Store(results)
     target_dir = out or results / "tables" / profile
     failed = False
-    for manifest, spec_analysis in _analyses(targets or [], profile, store):
+    found = _analyses(targets or [], profile, store)
+    _refuse_shared_names(found, target_dir)
+    for manifest, spec_analysis in found:
         try:
             table = table_of(store, manifest, spec_analysis)
         except AnalysisError as exc:
