@@ -49,10 +49,11 @@ RESULTS ?= $(if $(filter paper paper-code,$(PROFILE)),results/published,results)
 # RUN=stored redraws the tables and figures from what is stored, running nothing (an
 # experiment with nothing stored at this profile is reported and skipped).
 RUN ?= all
+STORED_ONLY := $(filter stored,$(RUN))
 paper-tables: $(STAMP)
-	$(if $(filter stored,$(RUN)),,$(BIN)/hebbx run $(PAPER_SPECS) --profile $(PROFILE) --results $(RESULTS))
+	$(if $(STORED_ONLY),,$(BIN)/hebbx run $(PAPER_SPECS) --profile $(PROFILE) --results $(RESULTS))
 	$(BIN)/hebbx tables $(PAPER_SPECS) --profile $(PROFILE) --results $(RESULTS) \
-		--out results/tables/$(PROFILE) $(if $(filter stored,$(RUN)),--skip-unstored)
+		--out results/tables/$(PROFILE) $(if $(STORED_ONLY),--skip-unstored)
 	$(BIN)/hebbx figures paper --profile $(PROFILE) --results $(RESULTS) \
 		--out results/figures/$(PROFILE) $(if $(filter ci,$(PROFILE)),--trial-s 60)
 
