@@ -40,6 +40,9 @@ PAPER_JOBS = {
     "reproduction_loo_retest": (4 * 4 + 6) * 4 * 2,
     # every Hebbian and Baseline run of evolution.toml retested as the study retests
     "evolution_runs": 2 * 10 * 4 * 2,
+    # issue 19: the Scalability retest and every evolution run under 3 grown start rules
+    "scalability_start": 3 * 7 * 4 * 2,
+    "evolution_runs_start": 3 * 2 * 10 * 4 * 2,
 }
 
 

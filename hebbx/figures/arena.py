@@ -15,6 +15,7 @@ import numpy as np
 from hebbx.figures.common import DEFAULT_OUT, new_figure, save
 from hebbx.sim.config import WorldConfig, preset
 from hebbx.sim.maps import light_grid
+from hebbx.sim.world import spawn_side
 
 LIGHT_CMAP = "inferno"
 MAP_TITLES = {
@@ -52,8 +53,9 @@ def draw_light_map(ax, cfg: WorldConfig, t_step: int = 0, resolution: float | No
 
 def draw_start_region(ax, cfg: WorldConfig, colour: str = "#7fdbff") -> None:
     """Outline where robots can start under the arena's start rule (the union of the 3 x 3 m
-    boxes the rule can place; hebbx.sim.world.spawn)."""
-    half, arena = cfg.spawn_box / 2, cfg.arena_size
+    boxes the rule can place; hebbx.sim.world.spawn), for the swarm size the controllers
+    evolved with (a grown start's box is larger for larger swarms)."""
+    half, arena = spawn_side(cfg, cfg.spawn_growth_from) / 2, cfg.arena_size
     margin = arena / 10
     style = {"color": colour, "lw": 1.0, "ls": "--"}
     if cfg.spawn_mode == "circle":

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 LIGHT_MAPS = ("circular", "linear", "bimodal", "rosenbrock", "bimodal_gauss", "rosenbrock_log")
 SPAWN_MODES = ("circle", "edge", "uniform")
+SPAWN_SCALINGS = ("power", "rejection")
 OFFMAP_MODES = ("zero", "wrap")
 
 
@@ -63,6 +64,17 @@ class WorldConfig:
     spawn_radius: float = 12.0
     spawn_box: float = 3.0
     spawn_min_separation: float = 0.2
+    # How the box grows with the swarm size N (the paper never says what 50 or 100 robots
+    # start from; METHOD section 9). "power": side = spawn_box * (N / spawn_growth_from) **
+    # spawn_growth (0: the same box for every N, hebbx's start; 0.5: constant density, the
+    # authors' earlier `3 sqrt(N / 14)`; 1: side grows as N). "rejection": the side at which
+    # the authors' whole-set rejection (redraw until no pair is closer than
+    # spawn_min_separation) finishes a draw with chance spawn_rejection_chance, never below
+    # spawn_box (hebbx.sim.world.spawn_side).
+    spawn_scaling: str = "power"
+    spawn_growth: float = 0.0
+    spawn_growth_from: int = 20  # the swarm size the controllers evolved with
+    spawn_rejection_chance: float = 1e-4
 
     # Neighbour search switches from all-pairs to a cell grid above this swarm size.
     grid_threshold: int = 150  # measured crossover on 2 cores: all-pairs wins below
@@ -81,6 +93,18 @@ class WorldConfig:
             problems.append(f"offmap: unknown mode {self.offmap!r} (known: {OFFMAP_MODES})")
         if not self.switch_radius > 0:
             problems.append(f"switch_radius: must be > 0, got {self.switch_radius}")
+        if self.spawn_scaling not in SPAWN_SCALINGS:
+            problems.append(
+                f"spawn_scaling: unknown rule {self.spawn_scaling!r} (known: {SPAWN_SCALINGS})"
+            )
+        if not self.spawn_growth >= 0:
+            problems.append(f"spawn_growth: must be >= 0, got {self.spawn_growth}")
+        if not self.spawn_growth_from >= 1:
+            problems.append(f"spawn_growth_from: must be >= 1, got {self.spawn_growth_from}")
+        if not 0.0 < self.spawn_rejection_chance < 1.0:
+            problems.append(
+                f"spawn_rejection_chance: must be in (0, 1), got {self.spawn_rejection_chance}"
+            )
         if self.spawn_box > self.arena_size:
             problems.append(f"spawn_box: {self.spawn_box} m does not fit the arena")
         for name in ("arena_size", "dt", "trial_s", "robot_radius", "sensor_range", "track"):
@@ -132,6 +156,18 @@ ARENA_PRESETS: dict[str, dict] = {
     },
 }
 
+# What a swarm of N robots starts from (METHOD section 9; `world = {start = "linear"}` in a
+# spec): "fixed", hebbx's start, the evolved 3 m box at 0.2 m for every N; "sqrt", the box
+# grown to constant density (the authors' earlier swarm code, `3 sqrt(N / 14)`); "linear",
+# the side grown as N; "rejection", the smallest box in which the authors' whole-set
+# rejection finishes (chance 1e-4 per draw). The grown starts keep the authors' 0.4 m.
+START_PRESETS: dict[str, dict] = {
+    "fixed": {},
+    "sqrt": {"spawn_growth": 0.5, "spawn_min_separation": 0.4},
+    "linear": {"spawn_growth": 1.0, "spawn_min_separation": 0.4},
+    "rejection": {"spawn_scaling": "rejection", "spawn_min_separation": 0.4},
+}
+
 # Sensor and world readings: the paper's text (the defaults) or the authors' public code
 # (CrazyThymio `utils/Sensors.py`, EC_swarm `Hebbian`); the table is in the README. The code's
 # 20 Hz control (CrazyThymio) is the separate option dt = 0.05; its initial weights are the
@@ -148,16 +184,27 @@ WORLD_PRESETS: dict[str, dict] = {
 }
 
 
-def preset(name: str, world_preset: str = "paper-text", **overrides) -> WorldConfig:
-    """A named arena of the paper read under a named preset; `overrides` replace any field
-    afterwards."""
+def preset(
+    name: str, world_preset: str = "paper-text", start: str = "fixed", **overrides
+) -> WorldConfig:
+    """A named arena of the paper read under a named preset with a named start rule;
+    `overrides` replace any field afterwards."""
     if name not in ARENA_PRESETS:
         raise ValueError(f"arena: unknown arena {name!r} (known: {sorted(ARENA_PRESETS)})")
     if world_preset not in WORLD_PRESETS:
         raise ValueError(
             f"preset: unknown preset {world_preset!r} (known: {sorted(WORLD_PRESETS)})"
         )
-    return WorldConfig(**{**WORLD_PRESETS[world_preset], **ARENA_PRESETS[name], **overrides})
+    if start not in START_PRESETS:
+        raise ValueError(f"start: unknown start {start!r} (known: {sorted(START_PRESETS)})")
+    return WorldConfig(
+        **{
+            **WORLD_PRESETS[world_preset],
+            **ARENA_PRESETS[name],
+            **START_PRESETS[start],
+            **overrides,
+        }
+    )
 
 
 ARENAS = tuple(ARENA_PRESETS)

@@ -94,10 +94,50 @@ class SwarmState:
         return self.fitness_sum / max(self.t, 1)
 
 
+def _close_pair_chance(x: float) -> float:
+    """Chance that two uniform points of the unit square lie within distance x <= 1 of each
+    other: the area of the disc of radius x, less what the square's edges cut off."""
+    return math.pi * x**2 - 8.0 / 3.0 * x**3 + x**4 / 2.0
+
+
+def rejection_side(n_robots: int, separation: float, chance: float) -> float:
+    """The smallest square side in which a uniform draw of n_robots points keeps every pair
+    at least `separation` apart with probability `chance` (the authors' `random_start`
+    redraws the whole set until that holds, so below this side it rarely finishes).
+
+    Poisson approximation: the n (n - 1) / 2 pairs taken as independent, each too close with
+    the exact chance q(separation / side), so chance = exp(-pairs q); solved for the side by
+    bisection (q rises on [0, 1])."""
+    pairs = n_robots * (n_robots - 1) / 2.0
+    if pairs == 0 or separation == 0.0:
+        return 0.0
+    target = -math.log(chance) / pairs
+    if target >= _close_pair_chance(1.0):
+        return separation
+    lo, hi = 0.0, 1.0
+    for _ in range(100):
+        mid = (lo + hi) / 2.0
+        lo, hi = (mid, hi) if _close_pair_chance(mid) < target else (lo, mid)
+    return separation / hi
+
+
+def spawn_side(cfg: WorldConfig, n_robots: int) -> float:
+    """Side of the start box for a swarm of n_robots (WorldConfig.spawn_scaling)."""
+    if cfg.spawn_scaling == "rejection":
+        return max(
+            cfg.spawn_box,
+            rejection_side(n_robots, cfg.spawn_min_separation, cfg.spawn_rejection_chance),
+        )
+    if cfg.spawn_growth == 0.0:  # hebbx's start: the one box for every size, as stored
+        return cfg.spawn_box
+    return cfg.spawn_box * (n_robots / cfg.spawn_growth_from) ** cfg.spawn_growth
+
+
 def spawn(cfg: WorldConfig, n_robots: int, rng: np.random.Generator):
     """Start positions (N, 2) and headings (N,) of one world (METHOD section 4).
 
-    The 3 x 3 m box is centred by the arena's start rule (the authors' `random_start`):
+    The start box (3 x 3 m unless WorldConfig.spawn_scaling grows it with the swarm:
+    spawn_side) is centred by the arena's start rule (the authors' `random_start`):
     "circle", a uniform point on the spawn circle around the light centre; "edge",
     x = L - L/10, y ~ U[L/10, L - L/10]; "uniform", both ~ U[L/10, L - L/10] (L/10 = 3 m at
     L = 30). A box reaching outside the arena is shifted inside it, so every robot starts in
@@ -117,7 +157,7 @@ def spawn(cfg: WorldConfig, n_robots: int, rng: np.random.Generator):
         bx, by = arena - margin, rng.uniform(margin, arena - margin)
     else:
         bx, by = rng.uniform(margin, arena - margin), rng.uniform(margin, arena - margin)
-    half = cfg.spawn_box / 2
+    half = spawn_side(cfg, n_robots) / 2
     sep2 = cfg.spawn_min_separation**2
     pos = np.empty((n_robots, 2))
     # Which placed robots a candidate must keep clear of: all of them (numpy, fast for small

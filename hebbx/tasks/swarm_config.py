@@ -22,7 +22,7 @@ from hebbx import switching
 from hebbx.control import KINDS, make_controller
 from hebbx.control.registry import Controller
 from hebbx.sim import ARENAS, WorldConfig
-from hebbx.sim.config import ARENA_PRESETS, WORLD_PRESETS
+from hebbx.sim.config import ARENA_PRESETS, START_PRESETS, WORLD_PRESETS
 from hebbx.spec.errors import Problem, field_problem, short
 from hebbx.spec.references import parse_reference
 from hebbx.spec.schemas import plain, validated
@@ -141,10 +141,18 @@ def check_world(value: Any) -> dict:
         raise Problem(
             ("preset",), f"unknown preset {short(world_preset)} (known: {', '.join(WORLD_PRESETS)})"
         )
-    overrides = {k: v for k, v in value.items() if k not in ("arena", "preset")}
+    start = value.get("start", "fixed")
+    if not isinstance(start, str) or start not in START_PRESETS:
+        raise Problem(
+            ("start",), f"unknown start {short(start)} (known: {', '.join(START_PRESETS)})"
+        )
+    overrides = {k: v for k, v in value.items() if k not in ("arena", "preset", "start")}
     for name in overrides:
         if name not in WORLD_FIELDS:
             raise Problem((name,), "not a WorldConfig field (see hebbx.sim.WorldConfig)")
+    # A named start is stored as the fields it sets, so a job's identity is its world's
+    # fields, not what a name means today; the spec's own overrides still win.
+    overrides = {**START_PRESETS[start], **overrides}
     # the arena under its preset, then the overrides: hebbx.sim.preset's order
     table = {**WORLD_PRESETS[world_preset], **ARENA_PRESETS[arena], **overrides}
     world = validated(_world_adapter(), table, WORLD_FIELDS)

@@ -1,6 +1,7 @@
 """Light maps, fitness, kinematics, collisions and spawning against their definitions."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -184,3 +185,80 @@ def test_large_spawns_accept_exactly_what_the_all_pairs_check_accepts(monkeypatc
         d2 = ((fast[0][:, None] - fast[0][None]) ** 2).sum(-1)
         np.fill_diagonal(d2, np.inf)
         assert d2.min() >= sep**2
+
+
+@pytest.mark.parametrize("n", [10, 20, 100])
+def test_spawn_growth_zero_is_the_stored_start_draw_for_draw(n):
+    """The default (power rule, growth 0) must draw exactly today's start: stored jobs re-run
+    bit for bit. Spelled out: the 3 m box, whatever spawn_growth_from says."""
+    today = spawn(WorldConfig(), n, np.random.default_rng(n))
+    spelled = spawn(WorldConfig(spawn_growth=0.0, spawn_growth_from=7), n, np.random.default_rng(n))
+    np.testing.assert_array_equal(today[0], spelled[0])
+    np.testing.assert_array_equal(today[1], spelled[1])
+
+
+@pytest.mark.parametrize(("k", "n"), [(0.5, 50), (1.0, 100), (1.0, 10)])
+def test_spawn_box_side_grows_as_a_power_of_the_swarm_size(k, n):
+    cfg = WorldConfig(
+        spawn_growth=k, spawn_min_separation=0.4, spawn_mode="uniform", light_centre=(15, 15)
+    )
+    side = 3.0 * (n / 20) ** k
+    pos, _ = spawn(cfg, n, np.random.default_rng(5))
+    spread = np.ptp(pos, axis=0)
+    assert spread.max() <= side  # inside one box of that side
+    assert spread.min() >= 0.8 * side  # and filling it, not a smaller one
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
+    assert d[np.triu_indices(n, 1)].min() >= 0.4
+
+
+def _whole_set_draws_that_keep_apart(n, side, separation, draws, rng):
+    """The authors' `random_start` test, counted: uniform whole-set draws in a square of this
+    side in which no pair is closer than the separation."""
+    ok = 0
+    rows, cols = np.triu_indices(n, 1)
+    for start in range(0, draws, 5000):
+        pts = rng.uniform(0.0, side, (min(5000, draws - start), n, 2))
+        d2 = ((pts[:, rows] - pts[:, cols]) ** 2).sum(-1)
+        ok += int((d2.min(axis=1) >= separation**2).sum())
+    return ok
+
+
+@pytest.mark.parametrize(("n", "chance"), [(10, 0.1), (20, 0.02)])
+def test_rejection_side_is_where_the_authors_whole_set_draw_succeeds_that_often(n, chance):
+    """At the computed side the whole-set rejection succeeds about as often as asked (the
+    Poisson approximation is optimistic: within a factor 2 here), and a box 20% smaller
+    succeeds far less often: the side is the threshold, not a loose bound."""
+    from hebbx.sim.world import rejection_side
+
+    side = rejection_side(n, 0.4, chance)
+    rng = np.random.default_rng(11)
+    draws = 60_000
+    at_side = _whole_set_draws_that_keep_apart(n, side, 0.4, draws, rng) / draws
+    smaller = _whole_set_draws_that_keep_apart(n, 0.8 * side, 0.4, draws, rng) / draws
+    assert chance / 2 <= at_side <= chance * 1.2
+    assert smaller < at_side / 2
+
+
+def test_rejection_start_never_shrinks_below_the_box_and_grows_for_large_swarms():
+    from hebbx.sim.world import rejection_side, spawn_side
+
+    cfg = WorldConfig(spawn_scaling="rejection", spawn_min_separation=0.4)
+    assert spawn_side(cfg, 10) == 3.0  # 10 robots fit the 3 m box at 0.4 m easily
+    assert spawn_side(cfg, 100) == rejection_side(100, 0.4, 1e-4) > 3.0 * 100 / 20
+    pos, _ = spawn(cfg.replace(spawn_mode="uniform"), 100, np.random.default_rng(2))
+    assert np.ptp(pos, axis=0).max() <= spawn_side(cfg, 100)
+    assert spawn_side(cfg, 1) == 3.0
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("spawn_scaling", "grow", "spawn_scaling: unknown rule"),
+        ("spawn_growth", -1.0, "spawn_growth: must be >= 0"),
+        ("spawn_growth_from", 0, "spawn_growth_from: must be >= 1"),
+        ("spawn_rejection_chance", 1.0, "spawn_rejection_chance: must be in (0, 1)"),
+    ],
+)
+def test_bad_start_rules_name_their_field(field, value, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        WorldConfig(**{field: value})

@@ -59,3 +59,21 @@ def test_a_controller_table_keeps_its_options_typed_as_the_kind_takes_them():
     checked = check_controller(table, allow_ref=False)
     assert checked == {**table, "mu": 1.0, "switch_probs": [0.0, 1.0, 1.0, 1.0]}
     assert isinstance(checked["mu"], float) and isinstance(checked["depth"], int)
+
+
+def test_a_named_start_is_stored_as_the_fields_it_sets_and_overrides_win():
+    """Job identity rests on the world's fields, not on what a start's name means today."""
+    from hebbx.sim.config import START_PRESETS
+
+    checked = check_world({"arena": "circular", "start": "linear"})
+    assert checked == {"arena": "circular", **START_PRESETS["linear"]}
+    assert "start" not in checked
+    own = check_world({"arena": "circular", "start": "linear", "spawn_min_separation": 0.3})
+    assert own["spawn_min_separation"] == 0.3 and own["spawn_growth"] == 1.0
+    assert check_world({"arena": "circular", "start": "fixed"}) == {"arena": "circular"}
+
+
+def test_an_unknown_start_names_the_key():
+    with pytest.raises(Problem) as info:
+        check_world({"arena": "circular", "start": "wide"})
+    assert info.value.key == ("start",) and "unknown start 'wide'" in info.value.message
