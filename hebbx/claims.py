@@ -125,16 +125,17 @@ class _Cells:
     """The stored cells {condition: {method: values}} of each experiment's [[analysis]] of
     the same name in one profile, read once."""
 
-    def __init__(self, store, profile: str) -> None:
+    def __init__(self, store, profile: str, source=None) -> None:
         self.store, self.profile = store, profile
+        # experiment -> (experiment, analysis) its cells are read from (report.Column.source)
+        self.source = source or (lambda experiment: (experiment, experiment))
         self._cache: dict[str, dict] = {}
 
     def get(self, experiment: str) -> dict:
         if experiment not in self._cache:
-            manifest = self.store.read_plan(experiment, self.profile)
-            analyses = [
-                a for a in (manifest or {}).get("analysis", []) if a.get("name") == experiment
-            ]
+            stored, name = self.source(experiment)
+            manifest = self.store.read_plan(stored, self.profile)
+            analyses = [a for a in (manifest or {}).get("analysis", []) if a.get("name") == name]
             grouped = None
             if analyses:
                 try:
@@ -155,8 +156,10 @@ class _Cells:
         return (np.concatenate(parts) if parts else np.empty(0)), missing
 
 
-def check_claims(store, profile: str, tests: list[Test]) -> list[Outcome]:
-    cells = _Cells(store, profile)
+def check_claims(store, profile: str, tests: list[Test], source=None) -> list[Outcome]:
+    """Each test on the profile's stored cells; `source(experiment)` may name another
+    (experiment, analysis) to read an experiment's cells from (report.Column)."""
+    cells = _Cells(store, profile, source)
     out = []
     for test in tests:
         a, missing_a = cells.sample(test.a)

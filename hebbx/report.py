@@ -12,9 +12,11 @@ between the markers below.
 from __future__ import annotations
 
 import json
+import math
 import socket
 import tomllib
 from collections.abc import Sequence
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -30,11 +32,54 @@ START = "<!-- paper-vs-hebbx:start -->"
 END = "<!-- paper-vs-hebbx:end -->"
 
 
-def _cells(store, experiment: str, profile: str) -> dict:
-    """{condition: {method: values}} of the experiment's [[analysis]] named like it."""
+@dataclass(frozen=True)
+class Column:
+    """One column of the report: a stored profile, where some of the paper's tables may be
+    read from another experiment's [[analysis]] (one condition of a sensitivity experiment,
+    e.g. Scalability under another start rule): (experiment, source experiment, analysis)."""
+
+    profile: str
+    substitutes: tuple[tuple[str, str, str], ...] = ()
+
+    @property
+    def label(self) -> str:
+        if not self.substitutes:
+            return self.profile
+        return f"{self.profile}, " + ", ".join(f"{src}/{name}" for _, src, name in self.substitutes)
+
+    def source(self, experiment: str) -> tuple[str, str]:
+        """The (experiment, analysis name) this column reads the paper's table `experiment`
+        from."""
+        for table, src, name in self.substitutes:
+            if table == experiment:
+                return src, name
+        return experiment, experiment
+
+
+def parse_column(text: str) -> Column:
+    """'PROFILE' or 'PROFILE:EXPERIMENT=SOURCE/ANALYSIS[,EXPERIMENT=SOURCE/ANALYSIS...]'."""
+    profile, _, rest = text.partition(":")
+    if not profile:
+        raise ValueError(f"--column {text!r}: no profile before ':'")
+    substitutes = []
+    for part in filter(None, rest.split(",")):
+        table, eq, source = part.partition("=")
+        src, slash, name = source.partition("/")
+        if not (eq and slash and table and src and name):
+            raise ValueError(
+                f"--column {text!r}: {part!r} is not EXPERIMENT=SOURCE_EXPERIMENT/ANALYSIS"
+            )
+        substitutes.append((table, src, name))
+    return Column(profile, tuple(substitutes))
+
+
+def _cells(store, experiment: str, profile: str, name: str | None = None) -> dict:
+    """{condition: {method: values}} of the experiment's [[analysis]] named `name` (default:
+    named like the experiment)."""
+    name = experiment if name is None else name
     manifest = store.read_plan(experiment, profile)
     for analysis in (manifest or {}).get("analysis", []):
-        if analysis.get("name") == experiment:
+        if analysis.get("name") == name:
             try:
                 grouped, _notes = analysis_cells(store, manifest, analysis)
             except AnalysisError:
@@ -76,7 +121,7 @@ def _referenced(store, records) -> list[dict]:
     return out
 
 
-def _provenance(store, experiments: Sequence[str], profile: str) -> str:
+def _provenance(store, experiments: Sequence[str], profile: str, label: str | None = None) -> str:
     """Hosts, dates, commits and world presets of the profile's stored jobs, and the commits
     and dates of the evolutions their controllers came from."""
     records, presets = [], set()
@@ -94,7 +139,7 @@ def _provenance(store, experiments: Sequence[str], profile: str) -> str:
     hosts, dates, commits = _made(records)
     when = f"{min(dates)} to {max(dates)}" if dates else "no stored jobs"
     text = (
-        f"`{profile}`: world preset {', '.join(sorted(presets)) or '-'}; made on "
+        f"`{label or profile}`: world preset {', '.join(sorted(presets)) or '-'}; made on "
         f"{', '.join(sorted(hosts)) or '-'} ({when}), hebbx commit(s) "
         f"{', '.join(sorted(commits)) or '-'}"
     )
@@ -111,19 +156,52 @@ def _provenance(store, experiments: Sequence[str], profile: str) -> str:
     return text + "."
 
 
+def _rms_error_rows(table: dict, ours: dict[str, dict], labels: list[str]) -> list[list[str]]:
+    """Per method and over every cell: the root mean square of hebbx's cell mean less the
+    paper's, over the cells stored in each column (their count in brackets)."""
+    rows = []
+    every: dict[str, list[float]] = {label: [] for label in labels}
+    for method, cells in table["values"].items():
+        row = [md_escape(method_label(method))]
+        for label in labels:
+            errors = []
+            for cond, (mean, _std) in zip(table["conditions"], cells, strict=True):
+                values = ours[label].get(cond, {}).get(method)
+                if values is not None and len(values):
+                    errors.append(describe(values).mean - mean)
+            every[label] += errors
+            row.append(_rms(errors))
+        rows.append(row)
+    rows.append(["all cells", *(_rms(every[label]) for label in labels)])
+    return rows
+
+
+def _rms(errors: list[float]) -> str:
+    if not errors:
+        return "not run"
+    return f"{math.sqrt(math.fsum(e * e for e in errors) / len(errors)):.3f} ({len(errors)})"
+
+
 def paper_vs_hebbx(
     store,
-    profiles: str | Sequence[str],
+    profiles: str | Column | Sequence[str | Column],
     values_file: Path = PAPER_VALUES,
     claims_file: Path | None = PAPER_CLAIMS,
 ) -> str:
-    profiles = [profiles] if isinstance(profiles, str) else list(profiles)
+    """The report for these columns (a profile name, or a Column reading some tables from a
+    sensitivity experiment), side by side."""
+    profiles = [profiles] if isinstance(profiles, str | Column) else list(profiles)
+    columns = [c if isinstance(c, Column) else Column(c) for c in profiles]
+    labels = [c.label for c in columns]
     paper = tomllib.loads(Path(values_file).read_text())
-    shown = " | ".join(f"hebbx `{p}`" for p in profiles)
+    shown = " | ".join(f"hebbx `{label}`" for label in labels)
     lines: list[str] = []
     for name, table in paper.items():
         experiment = table["experiment"]
-        ours = {p: _cells(store, experiment, p) for p in profiles}
+        ours = {
+            c.label: _cells(store, c.source(experiment)[0], c.profile, c.source(experiment)[1])
+            for c in columns
+        }
         lines.append(f"**{name.capitalize()}** (paper | {shown}; mean ± std, N per cell)")
         lines.append("")
         header = [md_escape(h) for h in ["method", *table["conditions"]]]
@@ -132,8 +210,8 @@ def paper_vs_hebbx(
             row = [md_escape(method_label(method))]
             for cond, (mean, std) in zip(table["conditions"], cells, strict=True):
                 parts = [f"{mean:.2f} ± {std:.3f}"]
-                for p in profiles:
-                    values = ours[p].get(cond, {}).get(method)
+                for label in labels:
+                    values = ours[label].get(cond, {}).get(method)
                     if values is None or len(values) == 0:
                         parts.append("not run")
                     else:
@@ -142,23 +220,40 @@ def paper_vs_hebbx(
                 row.append(" \\| ".join(parts))
             rows.append(row)
         lines += [*markdown_table(header, rows), ""]
+        if len(columns) > 1 or columns[0].substitutes:
+            lines.append(
+                f"{name.capitalize()}: error to the paper (root mean square of hebbx's cell "
+                "mean less the paper's, over the stored cells; their count in brackets)"
+            )
+            lines.append("")
+            error_header = ["method", *(f"`{label}`" for label in labels)]
+            lines += [*markdown_table(error_header, _rms_error_rows(table, ours, labels)), ""]
     if claims_file is not None:
         tests = load_claims(claims_file)
-        outcomes = {p: check_claims(store, p, tests) for p in profiles}
+        outcomes = {
+            c.label: check_claims(store, c.profile, tests, source=c.source) for c in columns
+        }
         lines.append(
             "**The paper's claims of significance** (one-sided Student t-tests on the cells "
             "above, as the paper's df show; a - b with its 95% CI)"
         )
         lines.append("")
         lines += [*claims_markdown(outcomes), ""]
-    experiments = [t["experiment"] for t in paper.values()]
     lines.append("hebbx numbers:")
     lines.append("")
-    lines += [f"- {_provenance(store, experiments, p)}" for p in profiles]
+    for c in columns:
+        experiments = list(dict.fromkeys(c.source(t["experiment"])[0] for t in paper.values()))
+        lines.append(f"- {_provenance(store, experiments, c.profile, c.label)}")
     lines.append("")
+    command = " ".join(
+        f"--column {c.profile}:" + ",".join(f"{t}={src}/{n}" for t, src, n in c.substitutes)
+        if c.substitutes
+        else f"--profile {c.profile}"
+        for c in columns
+    )
     lines.append(
         f"Generated {datetime.now(UTC):%Y-%m-%d} on {socket.gethostname()} by "
-        f"`hebbx report {' '.join('--profile ' + p for p in profiles)}`."
+        f"`hebbx report {command}`."
     )
     return "\n".join(lines)
 

@@ -23,6 +23,8 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
 
 from hebbx.stats import compare
 from hebbx.tables import markdown_table, md_escape
@@ -37,15 +39,25 @@ def per_run_values(
     small: str = "20",
     large: str = "100",
     axes: tuple[str, str, str] = AXES,
+    where: dict[str, Sequence[str]] | None = None,
 ) -> dict[str, dict[str, dict[str, float]]]:
     """{arm: {run: {"F20": .., "F100": .., "ratio": .., "blind_gain": ..}}} from the store
-    (a missing cell gives nan in the values that need it)."""
+    (a missing cell gives nan in the values that need it). ``where``: only the trials whose
+    other axes have these labels (e.g. {"world.start": ["linear"]}: one condition of a
+    sensitivity experiment, whose runs would otherwise pool over its conditions)."""
     table = store.read_table(experiment, profile, "trials")
     if table is None:
         raise ValueError(f"{experiment}[{profile}]: no stored trials")
-    missing = [a for a in axes if a not in table.column_names]
+    missing = [a for a in (*axes, *(where or {})) if a not in table.column_names]
     if missing:
         raise ValueError(f"{experiment}[{profile}]: no axis {', '.join(missing)} in its trials")
+    for axis, labels in (where or {}).items():
+        keep = pc.is_in(pc.cast(table.column(axis), pa.string()), pa.array(labels, pa.string()))
+        table = table.filter(keep)
+        if table.num_rows == 0:
+            raise ValueError(
+                f"{experiment}[{profile}]: no stored trials with {axis} in {', '.join(labels)}"
+            )
     cells: dict[tuple[str, str, str], list[float]] = defaultdict(list)
     for variant, size, sight, fitness in zip(
         *(table.column(a).to_pylist() for a in axes),
@@ -92,11 +104,13 @@ def summary_markdown(
     reference: str = "text",
     axes: tuple[str, str, str] = AXES,
     arms: Sequence[str] | None = None,
+    where: dict[str, Sequence[str]] | None = None,
 ) -> str:
     """A Markdown table: per arm n runs, F(20), F(100), F(100)/F(20) and blind - sighted at
     100 (mean ± sd over runs), each run's ratio, and Welch p against the reference arm.
-    ``arms``: only these (and the users-against-ignorers table over their runs only)."""
-    runs = per_run_values(store, experiment, profile, axes=axes)
+    ``arms``: only these (and the users-against-ignorers table over their runs only);
+    ``where``: only these labels of the other axes (per_run_values)."""
+    runs = per_run_values(store, experiment, profile, axes=axes, where=where)
     if arms:
         missing = sorted(set(arms) - set(runs))
         if missing:

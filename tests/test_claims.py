@@ -36,6 +36,15 @@ value = "fitness"
 method = "controller"
 condition = "swarm_size"
 reference = "hebbian"
+
+[[analysis]]
+name = "scalability_blind"
+where = {world = ["blind"]}
+table = "trials"
+value = "fitness"
+method = "controller"
+condition = "swarm_size"
+reference = "hebbian"
 """
 
 CLAIMS = """
@@ -90,11 +99,11 @@ def stored(tmp_path_factory, tiny_evolution_spec):
     return _store(tmp, tiny_evolution_spec), tmp / "claims.toml"
 
 
-def _sighted(results: Path, controller: str, size: str) -> np.ndarray:
+def _sighted(results: Path, controller: str, size: str, sight: str = "sighted") -> np.ndarray:
     trials = Store(results).read_table("scalability", "default", "trials")
     keep = pc.and_(
         pc.and_(
-            pc.equal(trials.column("world"), "sighted"),
+            pc.equal(trials.column("world"), sight),
             pc.equal(trials.column("controller"), controller),
         ),
         pc.equal(pc.cast(trials.column("swarm_size"), "string"), size),
@@ -184,3 +193,49 @@ def test_a_bad_claims_file_names_the_file_and_key(tmp_path):
     bad.write_text(CLAIMS.replace("alpha = 0.2", "alpha = 2.0"))
     with pytest.raises(ValueError, match=r"claims.toml: claim\[2\].alpha: must be in \(0, 1\)"):
         load_claims(bad)
+
+
+def test_a_column_reads_a_table_and_its_claims_from_another_analysis(stored):
+    """--column PROFILE:scalability=scalability/scalability_blind: the Scalability cells and
+    the claims on them come from the blind analysis; the error to the paper is the root mean
+    square of cell mean less the paper's mean over the stored cells (here 10 and 20)."""
+    results, claims = stored
+    res = CliRunner().invoke(
+        app,
+        ["report", "-p", "default", "--results", str(results), "--claims", str(claims)]
+        + ["--column", "default:scalability=scalability/scalability_blind"],
+    )
+    assert res.exit_code == 0, res.output
+    lines = res.output.splitlines()
+    sighted, blind = (_sighted(results, "hebbian", "10", s) for s in ("sighted", "blind"))
+    cell = [f"{v.mean():.2f} ± {np.std(v, ddof=1):.3f} (N=6)" for v in (sighted, blind)]
+    row = next(line for line in lines if line.startswith("| Hebbian |"))
+    assert f"0.77 ± 0.020 \\| {cell[0]} \\| {cell[1]}" in row
+    errors = next(
+        line
+        for line in lines[lines.index(row) :]
+        if line.startswith("| Hebbian |") and "(2)" in line
+    )
+    paper = {"10": 0.77, "20": 0.77}  # hebbx/paper_values.toml, Hebbian
+    rms = [
+        np.sqrt(
+            np.mean([(_sighted(results, "hebbian", n, s).mean() - paper[n]) ** 2 for n in paper])
+        )
+        for s in ("sighted", "blind")
+    ]
+    assert errors == f"| Hebbian | {rms[0]:.3f} (2) | {rms[1]:.3f} (2) |"
+    a, b = _sighted(results, "hebbian", "10", "blind"), _sighted(results, "baseline", "10", "blind")
+    p = sps.ttest_ind(a, b, alternative="greater").pvalue
+    claim = next(line for line in lines if line.startswith("| Hebbian beats Baseline | 10 |"))
+    verdicts = claim.split(" | ")
+    shown = f"{p:.1e}" if p < 0.001 else f"{p:.3f}"
+    assert f"p = {shown}" in verdicts[-2]
+
+
+def test_a_malformed_column_is_one_line_exit_2(stored):
+    results, _claims = stored
+    res = CliRunner().invoke(
+        app, ["report", "--results", str(results), "--column", "default:scalability=nowhere"]
+    )
+    assert res.exit_code == 2
+    assert "is not EXPERIMENT=SOURCE_EXPERIMENT/ANALYSIS" in res.output

@@ -181,3 +181,32 @@ def test_arm_option_keeps_only_that_arms_runs_everywhere(tmp_path: Path):
     assert f"(n = {len(u)})" in ratio_row and f"(n = {len(i)})" in ratio_row
     with pytest.raises(ValueError, match="no arm 'nope'"):
         summary_markdown(Store(results), "study", "default", axes=AXES, arms=["nope"])
+
+
+def test_where_keeps_one_condition_of_another_axis(tmp_path: Path):
+    """--where start=b: each run's values from the trials of that condition only (pooled
+    over both conditions they would differ)."""
+    spec = SPEC.replace(
+        'sight = ["sighted", "blind"]', 'sight = ["sighted", "blind"]\nstart = ["a", "b"]'
+    )
+    results = _stored(tmp_path, spec)
+    rows = pq.read_table(results / "study" / "default" / "trials").to_pylist()
+    cell = {}
+    for r in rows:
+        if r["start"] == "b":
+            cell.setdefault((r["method"], r["condition"], r["sight"]), []).append(r["fitness"])
+    got = per_run_values(Store(results), "study", "default", axes=AXES, where={"start": ["b"]})
+    pooled = per_run_values(Store(results), "study", "default", axes=AXES)
+    for arm in ("text", "code"):
+        for run in "012":
+            label = f"{arm}.{run}"
+            f100 = np.mean(cell[(label, "100", "sighted")])
+            want = f100 / np.mean(cell[(label, "20", "sighted")])
+            assert math.isclose(got[arm][run]["ratio"], want, rel_tol=1e-12)
+            assert got[arm][run]["F100"] != pooled[arm][run]["F100"]
+    with pytest.raises(ValueError, match="no stored trials with start in nowhere"):
+        per_run_values(Store(results), "study", "default", axes=AXES, where={"start": ["nowhere"]})
+    res = CliRunner().invoke(
+        app, ["study", "study", "-p", "default", "--results", str(results), "--where", "b"]
+    )
+    assert res.exit_code == 2 and "must be AXIS=LABEL" in res.output

@@ -61,18 +61,31 @@ def report(
         Path | None,
         typer.Option(help="Rewrite this file's paper-vs-hebbx section (else print it)."),
     ] = None,
+    column: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="A further column: PROFILE:EXPERIMENT=SOURCE/ANALYSIS reads the paper's "
+            "EXPERIMENT table (and its claims) from SOURCE's [[analysis]] ANALYSIS, e.g. "
+            "paper:scalability=scalability_start/scalability_linear; repeatable."
+        ),
+    ] = None,
 ) -> None:
     """The paper's swarm tables beside hebbx's numbers from the store, and whether each of
     the paper's claims of significance reproduces, for the README."""
-    profiles = profile or ["paper"]
-    for p in profiles:
-        checks.stored_profile(results, p)  # else a table of dashes would be written
-    from hebbx.report import PAPER_CLAIMS, PAPER_VALUES, paper_vs_hebbx, update_readme
+    from hebbx.report import PAPER_CLAIMS, PAPER_VALUES, paper_vs_hebbx, parse_column, update_readme
+
+    try:
+        columns = [parse_column(p) for p in (profile or ([] if column else ["paper"]))]
+        columns += [parse_column(c) for c in column or []]
+    except ValueError as exc:
+        checks.fail(str(exc))
+    for c in columns:
+        checks.stored_profile(results, c.profile)  # else a table of dashes would be written
     from hebbx.store import Store
 
     try:
         text = paper_vs_hebbx(
-            Store(results), profiles, values or PAPER_VALUES, claims or PAPER_CLAIMS
+            Store(results), columns, values or PAPER_VALUES, claims or PAPER_CLAIMS
         )
         if readme is None:
             typer.echo(text)
@@ -108,6 +121,13 @@ def study(
             "counts only their runs."
         ),
     ] = None,
+    where: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="Only the trials with this label of another axis, AXIS=LABEL (e.g. "
+            "world.start=linear in evolution_runs_start); repeat for several labels or axes."
+        ),
+    ] = None,
 ) -> None:
     """The reproduction study per arm: F(20), F(100), F(100)/F(20) and blind - sighted at 100
     robots, each run's best controller as the unit, tested against the reference arm."""
@@ -117,10 +137,22 @@ def study(
 
     if by is not None and not by.startswith("world."):
         checks.fail(f"--by: {by!r}: must name a world field, like world.quantise")
+    only: dict[str, list[str]] = {}
+    for item in where or []:
+        axis, eq, label = item.partition("=")
+        if not (eq and axis and label):
+            checks.fail(f"--where: {item!r}: must be AXIS=LABEL, like world.start=linear")
+        only.setdefault(axis, []).append(label)
+    if by is not None and only:
+        checks.fail("--by and --where: give one (--by groups every stored trial)")
     from hebbx.study import by_factor_markdown
 
     try:
-        typer.echo(summary_markdown(Store(results), experiment, profile, reference, arms=arm))
+        typer.echo(
+            summary_markdown(
+                Store(results), experiment, profile, reference, arms=arm, where=only or None
+            )
+        )
         if by is not None:
             typer.echo("")
             typer.echo(by_factor_markdown(Store(results), experiment, profile, by[6:]))
