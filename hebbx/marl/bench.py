@@ -1,14 +1,21 @@
-"""Measure MARL training speed: ``python -m hebbx.marl.bench --env multiwalker --steps 5000``.
+"""MARL training cost against the bare env, side by side in one run:
+``python -m hebbx.marl.bench --env multiwalker --steps 3000 --rounds 3``.
 
-Prints environment-only steps/s (uniform random actions), training steps/s with the given
-config (exploration, buffer, updates every ``learn_step``; evaluation excluded) and the cost of
-one update. Timings are for reports, never for tests.
+Rounds alternate the bare env (uniform random actions through the same stacking and action
+glue as training) and MADDPG or MATD3 training (exploration, buffer, an update every
+``learn_step``; evaluation excluded), so the machine's noise falls on both alike; each keeps
+its best round. Printed: steps/s of both by wall time and by this process's CPU time (on a
+shared machine loaded past its cores the CPU-time figures hold better), the cost ratio
+train / env (issue 20's target: <= 1.3), the cost of one update, and what acting costs per
+step through the numpy actors against one torch call per layer and agent (the previous way).
+Timings are for reports, never for tests.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import platform
 import time
 
 import numpy as np
@@ -19,11 +26,17 @@ from hebbx.marl.envs import env_spec, make_env, run_episode
 from hebbx.marl.train import make_learner, train
 
 
-def env_rate(name: str, steps: int, seed: int = 0) -> float:
+def _timed(fn) -> tuple[float, float]:
+    wall, cpu = time.perf_counter(), time.process_time()
+    fn()
+    return time.perf_counter() - wall, time.process_time() - cpu
+
+
+def env_steps(name: str, steps: int, seed: int = 0) -> None:
     env = make_env(name)
     spec = env_spec(env)
     rng = np.random.default_rng(seed)
-    done, t0, episode = 0, time.perf_counter(), 0
+    done, episode = 0, 0
     while done < steps:
         _, n = run_episode(
             env,
@@ -33,17 +46,18 @@ def env_rate(name: str, steps: int, seed: int = 0) -> float:
         )
         done, episode = done + n, episode + 1
     env.close()
-    return steps / (time.perf_counter() - t0)
+
+
+def train_steps(name: str, cfg: MARLConfig, steps: int, device: str) -> int:
+    # evaluation kept out of the timing: one one-step evaluation at step 0 and at the end
+    rec = train(
+        name, cfg, np.random.SeedSequence(0), steps, steps, 1, device=device, eval_max_steps=1
+    )
+    return int(rec["n_updates"][-1])
 
 
 def update_cost(name: str, cfg: MARLConfig, device: str, repeats: int = 50) -> float:
-    env = make_env(name)
-    spec = env_spec(env)
-    env.close()
-    learner = make_learner(
-        cfg, spec.n_agents, spec.obs_dim, spec.act_dim, np.random.SeedSequence(0), device
-    )
-    rng = np.random.default_rng(0)
+    learner, rng, spec = _learner(name, cfg, device)
     n, b = spec.n_agents, cfg.batch_size
     batch = {
         "obs": rng.normal(size=(b, n, spec.obs_dim)).astype(np.float32),
@@ -62,11 +76,55 @@ def update_cost(name: str, cfg: MARLConfig, device: str, repeats: int = 50) -> f
     return (time.perf_counter() - t0) / repeats
 
 
+def acting_cost(name: str, cfg: MARLConfig, repeats: int = 2000) -> dict[str, float]:
+    """Microseconds per step of acting: the learner's numpy actors, and one torch call per
+    layer and agent as hebbx acted before (the same actors, float32)."""
+    learner, rng, spec = _learner(name, cfg, "cpu")
+    obs = rng.normal(size=(spec.n_agents, spec.obs_dim)).astype(np.float32)
+
+    @torch.no_grad()
+    def torch_act() -> np.ndarray:
+        x = torch.as_tensor(obs)
+        return torch.stack([a(x[i]) for i, a in enumerate(learner.actors)]).numpy()
+
+    out = {}
+    for label, fn in (("numpy_actors_us", lambda: learner.act(obs)), ("torch_calls_us", torch_act)):
+        fn()
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            fn()
+        out[label] = round(1e6 * (time.perf_counter() - t0) / repeats, 1)
+    return out
+
+
+def _learner(name: str, cfg: MARLConfig, device: str):
+    env = make_env(name)
+    spec = env_spec(env)
+    env.close()
+    learner = make_learner(
+        cfg, spec.n_agents, spec.obs_dim, spec.act_dim, np.random.SeedSequence(0), device
+    )
+    return learner, np.random.default_rng(0), spec
+
+
+def _cpu_name() -> str:
+    try:
+        with open("/proc/cpuinfo") as fh:
+            lines = fh.read().splitlines()
+    except OSError:
+        return platform.processor() or "unknown"
+    name = next((ln.split(":", 1)[1].strip() for ln in lines if ln.startswith("model name")), "")
+    flags = next((ln.split(":", 1)[1].split() for ln in lines if ln.startswith("flags")), [])
+    simd = "AVX-512" if "avx512f" in flags else "AVX2" if "avx2" in flags else "SSE"
+    return f"{name or platform.processor()} ({simd})"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="multiwalker")
     parser.add_argument("--algorithm", default="maddpg", choices=["maddpg", "matd3"])
-    parser.add_argument("--steps", type=int, default=5000)
+    parser.add_argument("--steps", type=int, default=3000)
+    parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--learn-step", type=int, default=None, help="override cfg.learn_step")
@@ -75,31 +133,35 @@ def main() -> None:
     cfg = MARLConfig(algorithm=args.algorithm)
     if args.learn_step is not None:
         cfg = MARLConfig(**{**cfg.to_dict(), "learn_step": args.learn_step})
-    env_sps = env_rate(args.env, args.steps)
-    # evaluation kept out of the timing: one tiny evaluation at step 0 and at the end
-    t0 = time.perf_counter()
-    rec = train(
-        args.env,
-        cfg,
-        np.random.SeedSequence(0),
-        args.steps,
-        args.steps,
-        1,
-        device=args.device,
-        eval_max_steps=1,
-    )
-    train_sps = args.steps / (time.perf_counter() - t0)
+    env_wall = env_cpu = train_wall = train_cpu = float("inf")
+    updates: list[int] = []
+
+    def train_round() -> None:
+        updates.append(train_steps(args.env, cfg, args.steps, args.device))
+
+    for _ in range(args.rounds):
+        wall, cpu = _timed(lambda: env_steps(args.env, args.steps))
+        env_wall, env_cpu = min(env_wall, wall), min(env_cpu, cpu)
+        wall, cpu = _timed(train_round)
+        train_wall, train_cpu = min(train_wall, wall), min(train_cpu, cpu)
     report = {
+        "cpu": _cpu_name(),
         "env": args.env,
         "algorithm": args.algorithm,
         "device": args.device,
         "threads": args.threads,
         "learn_step": cfg.learn_step,
         "steps": args.steps,
-        "updates": int(rec["n_updates"][-1]),
-        "env_only_steps_per_s": round(env_sps, 1),
-        "train_steps_per_s": round(train_sps, 1),
+        "rounds": args.rounds,
+        "updates": updates[-1],
+        "env_only_steps_per_s": round(args.steps / env_wall, 1),
+        "train_steps_per_s": round(args.steps / train_wall, 1),
+        "cost_ratio_wall": round(train_wall / env_wall, 3),
+        "env_only_steps_per_cpu_s": round(args.steps / env_cpu, 1),
+        "train_steps_per_cpu_s": round(args.steps / train_cpu, 1),
+        "cost_ratio_cpu": round(train_cpu / env_cpu, 3),
         "update_ms": round(1e3 * update_cost(args.env, cfg, args.device), 3),
+        **acting_cost(args.env, cfg),
     }
     print(json.dumps(report))
 

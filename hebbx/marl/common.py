@@ -1,4 +1,4 @@
-"""Shared parts of MADDPG and MATD3: networks, replay buffer, exploration noise.
+"""Shared parts of MADDPG and MATD3: replay buffer, exploration noise, target updates.
 
 ``MARLConfig`` (the hyper-parameters, with their sources) lives in ``hebbx.marl.config`` and
 is re-exported here. Network sizes come from the paper, not AgileRL:
@@ -8,11 +8,12 @@ obs->400->300->act and critic(s) (all obs + all actions)->400->300->1, with bias
 exactly 3 x (134,304 + 163,001) = 891,915 and 3 x (134,304 + 2 x 163,001) = 1,380,918 for
 multiwalker, and 5 x (218,102 + 609,001) = 4,135,515 for waterworld; the paper's 7,180,250
 for MATD3 on waterworld is 7,180,520 with two digits swapped. Target networks are not counted.
+The networks themselves (AgileRL's construction at the paper's date, or plain) are built in
+``hebbx.marl.networks``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -28,35 +29,10 @@ __all__ = [
     "NoiseKind",
     "ReplayBuffer",
     "ActionNoise",
-    "mlp",
-    "make_actor",
-    "make_critic",
     "critic_input",
     "soft_update",
     "init_seed",
 ]
-
-
-def mlp(sizes: Sequence[int], output_tanh: bool) -> nn.Sequential:
-    """Linear layers with ReLU between them (AgileRL's default activation), tanh at the end."""
-    layers: list[nn.Module] = []
-    for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
-        layers.append(nn.Linear(n_in, n_out))
-        if i < len(sizes) - 2:
-            layers.append(nn.ReLU())
-    if output_tanh:
-        layers.append(nn.Tanh())
-    return nn.Sequential(*layers)
-
-
-def make_actor(obs_dim: int, act_dim: int, hidden: Sequence[int]) -> nn.Sequential:
-    """Deterministic actor mu_i(o_i) in [-1, 1]^act_dim."""
-    return mlp([obs_dim, *hidden, act_dim], output_tanh=True)
-
-
-def make_critic(n_agents: int, obs_dim: int, act_dim: int, hidden: Sequence[int]) -> nn.Sequential:
-    """Centralised critic Q_i(o_1..o_n, a_1..a_n): input is all obs then all actions, flat."""
-    return mlp([n_agents * (obs_dim + act_dim), *hidden, 1], output_tanh=False)
 
 
 def critic_input(obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
@@ -66,9 +42,13 @@ def critic_input(obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
 
 @torch.no_grad()
 def soft_update(net: nn.Module, target: nn.Module, tau: float) -> None:
-    """Polyak averaging: theta' <- tau * theta + (1 - tau) * theta'."""
-    for p, tp in zip(net.parameters(), target.parameters(), strict=True):
-        tp.mul_(1.0 - tau).add_(p, alpha=tau)
+    """Polyak averaging: theta' <- tau * theta + (1 - tau) * theta'. One multi-tensor call per
+    operation instead of two per parameter: the same elementwise arithmetic, bit for bit."""
+    params, targets = list(net.parameters()), list(target.parameters())
+    if len(params) != len(targets):
+        raise ValueError("soft_update: the networks differ in their parameters")
+    torch._foreach_mul_(targets, 1.0 - tau)
+    torch._foreach_add_(targets, params, alpha=tau)
 
 
 def init_seed(seed_sequence: np.random.SeedSequence) -> int:

@@ -12,6 +12,8 @@ from typing import Any, Literal
 
 Algorithm = Literal["maddpg", "matd3"]
 NoiseKind = Literal["ou", "gaussian"]
+InitKind = Literal["orthogonal", "torch"]
+CriticActions = Literal["latent", "input"]
 
 
 @dataclass(frozen=True)
@@ -40,11 +42,31 @@ class MARLConfig:
     theta: float = 0.15  # tutorials THETA (OU mean reversion)
     dt: float = 0.01  # tutorials DT (OU time step)
     policy_freq: int = 2  # MATD3 tutorial POLICY_FREQ (TD3's d = 2); MADDPG ignores it
-    # Target policy smoothing, MATD3 only. Ackermann et al. 2019 / Fujimoto et al. 2018 (TD3):
-    # sigma = 0.2, clip c = 0.5 (action range 1). AgileRL's MATD3 (2025-06) omits smoothing;
-    # set target_noise = 0 to reproduce that.
-    target_noise: float = 0.2
+    # Target policy smoothing, MATD3 only: AgileRL's MATD3 at 03307c7 has none (target actions
+    # are the target actors' outputs, agilerl/algorithms/matd3.py L603-606), so 0. TD3 /
+    # Ackermann et al. 2019 smooth with sigma = 0.2, clip c = 0.5 (action range 1).
+    target_noise: float = 0.0
     target_noise_clip: float = 0.5
+    # How the networks are built (hebbx.marl.networks), AgileRL 2.2.8 = commit 03307c7:
+    # LayerNorm after every hidden Linear, before ReLU (EvolvableMLP layer_norm=True,
+    # agilerl/utils/evolvable_networks.py L559-567);
+    layer_norm: bool = True
+    # every Linear orthogonal with gain sqrt(2), bias 0 (evolvable_networks.py L296-326);
+    # "torch": PyTorch's default (kaiming-uniform) initialisation;
+    init: InitKind = "orthogonal"
+    # the output layer's weights then times 0.1 (output_vanish, evolvable_networks.py
+    # L554-588);
+    output_scale: float = 0.1
+    # the joint action joins the critic after its observation encoder, through a
+    # parameter-free layer norm (agilerl/networks/q_networks.py L355-409); "input": with the
+    # observations at the first layer. hebbx's earlier networks: layer_norm = false,
+    # init = "torch", output_scale = 1.0, critic_actions = "input".
+    critic_actions: CriticActions = "latent"
+    # ... normalised first by a parameter-free layer norm over all agents' action dimensions
+    # whenever the encoder has LayerNorm (q_networks.py L362-367, L404-406: added 2025-03-24
+    # for AgileRL issue #337, removed 2026-02 for issue #468 because it discards the actions'
+    # scale and made learning unstable; in force on the paper's date). Latent critics only.
+    critic_action_norm: bool = True
 
     # How pydantic.TypeAdapter(MARLConfig) reads a spec's [maddpg] / [matd3] table
     # (hebbx.tasks.marl_task): no unknown keys, finite numbers only.
@@ -66,6 +88,9 @@ class MARLConfig:
             "expl_noise": self.expl_noise >= 0,
             "target_noise": self.target_noise >= 0,
             "target_noise_clip": self.target_noise_clip >= 0,
+            "init": self.init in ("orthogonal", "torch"),
+            "output_scale": self.output_scale > 0,
+            "critic_actions": self.critic_actions in ("latent", "input"),
             "actor_hidden": all(h >= 1 for h in self.actor_hidden),
             "critic_hidden": all(h >= 1 for h in self.critic_hidden),
         }

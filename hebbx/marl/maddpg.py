@@ -25,14 +25,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from hebbx.marl.common import (
-    MARLConfig,
-    critic_input,
-    init_seed,
-    make_actor,
-    make_critic,
-    soft_update,
-)
+from hebbx.marl.acting import StackedActors
+from hebbx.marl.common import MARLConfig, critic_input, init_seed, soft_update
+from hebbx.marl.networks import make_actor, make_critic
 
 
 class MADDPG:
@@ -56,12 +51,9 @@ class MADDPG:
         # CPU so that every device starts from the same numbers.
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(init_seed(seed_sequence))
-            self.actors = [make_actor(obs_dim, act_dim, cfg.actor_hidden) for _ in range(n_agents)]
+            self.actors = [make_actor(obs_dim, act_dim, cfg) for _ in range(n_agents)]
             self.critics = [
-                [
-                    make_critic(n_agents, obs_dim, act_dim, cfg.critic_hidden)
-                    for _ in range(self.n_critics)
-                ]
+                [make_critic(n_agents, obs_dim, act_dim, cfg) for _ in range(self.n_critics)]
                 for _ in range(n_agents)
             ]
         for net in self._all_nets(self.actors, self.critics):
@@ -70,22 +62,24 @@ class MADDPG:
         self.critic_targets = [[copy.deepcopy(q) for q in qs] for qs in self.critics]
         for net in self._all_nets(self.actor_targets, self.critic_targets):
             net.requires_grad_(False)
+        # fused: Adam's update in one vectorised pass per step instead of eight elementwise
+        # torch calls per parameter (a third of the time; equal to float32 rounding)
         self.actor_optimizers = [
-            torch.optim.Adam(a.parameters(), lr=cfg.lr_actor) for a in self.actors
+            torch.optim.Adam(a.parameters(), lr=cfg.lr_actor, fused=True) for a in self.actors
         ]
         self.critic_optimizers = [
-            torch.optim.Adam([p for q in qs for p in q.parameters()], lr=cfg.lr_critic)
+            torch.optim.Adam([p for q in qs for p in q.parameters()], lr=cfg.lr_critic, fused=True)
             for qs in self.critics
         ]
         self.n_updates = 0
+        self._acting = StackedActors(self.actors)
 
     # ----- acting -------------------------------------------------------------------------
-    @torch.no_grad()
     def act(self, obs: np.ndarray, noise: np.ndarray | None = None) -> np.ndarray:
-        """Actions ``(n_agents, act_dim)`` for stacked observations; noise added, then clipped."""
-        x = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device)
-        actions = torch.stack([actor(x[i]) for i, actor in enumerate(self.actors)])
-        out = actions.cpu().numpy().astype(np.float64)
+        """Actions ``(n_agents, act_dim)`` for stacked observations; noise added, then clipped.
+        Computed by numpy copies of the actors (hebbx.marl.acting), refreshed whenever the
+        actors change."""
+        out = self._acting(obs).astype(np.float64)
         if noise is not None:
             out = np.clip(out + noise, -1.0, 1.0)
         return out
@@ -107,6 +101,7 @@ class MADDPG:
                 losses[f"actor_{i}"] = self._actor_step(i, t)
         if update_actor:
             self._soft_update_targets()
+            self._acting.refresh(self.actors)
         return losses
 
     def target_actions(self, next_obs: torch.Tensor, rng: np.random.Generator) -> torch.Tensor:
@@ -139,10 +134,18 @@ class MADDPG:
         actions = torch.cat(
             [t["actions"][:, :i], a_i.unsqueeze(1), t["actions"][:, i + 1 :]], dim=1
         )
-        loss = -self.critics[i][0](critic_input(t["obs"], actions)).mean()
-        opt = self.actor_optimizers[i]
-        opt.zero_grad()
-        loss.backward()
+        critic = self.critics[i][0]
+        # The actor's gradient flows through the critic's inputs only: the critic's weight
+        # gradients would be computed and then dropped (its next step zeroes them), so they
+        # are not computed. The actor's gradient is the same, op for op.
+        critic.requires_grad_(False)
+        try:
+            loss = -critic(critic_input(t["obs"], actions)).mean()
+            opt = self.actor_optimizers[i]
+            opt.zero_grad()
+            loss.backward()
+        finally:
+            critic.requires_grad_(True)
         opt.step()
         return float(loss.item())
 
@@ -180,6 +183,7 @@ class MADDPG:
             for opt, sd in zip(opts, state[key], strict=True):
                 opt.load_state_dict(sd)
         self.n_updates = int(state["n_updates"])
+        self._acting.refresh(self.actors)
 
     @staticmethod
     def _all_nets(actors: list[nn.Module], critics: list[list[nn.Module]]) -> list[nn.Module]:

@@ -228,20 +228,21 @@ class _Run:
                 self.noise.reset()
                 episode_return = np.zeros(spec.n_agents)
                 episode_steps = 0
+                stacked_next = stack_obs(obs, agents, spec.obs_dim)
             live = list(env.agents)
             alive = np.array([a in live for a in agents])
-            stacked = stack_obs(obs, agents, spec.obs_dim, live=live)
+            # the previous step's stacked next observations (the buffer holds its own copy);
+            # an agent that finished on it gives no input now (stack_obs's `live`)
+            stacked = stacked_next
+            stacked[~alive] = 0.0
             actions = self.learner.act(stacked, self.noise.sample(self.rng))
             actions[~alive] = 0.0
             next_obs, rewards, terms, _, _ = env.step(action_dict(actions, agents, live, spec))
             reward = stack_values(rewards, agents)
             done = np.where(alive, stack_values(terms, agents, missing=1.0), 1.0)
+            stacked_next = stack_obs(next_obs, agents, spec.obs_dim)
             self.buffer.add(
-                obs=stacked,
-                actions=actions,
-                rewards=reward,
-                next_obs=stack_obs(next_obs, agents, spec.obs_dim),
-                dones=done,
+                obs=stacked, actions=actions, rewards=reward, next_obs=stacked_next, dones=done
             )
             episode_return += reward
             self.step += 1

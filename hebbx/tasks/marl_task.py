@@ -543,10 +543,6 @@ def _run_rl(cfg: dict, seed: np.random.SeedSequence, ctx: JobContext):
 
 def _rl_param_count(cfg, n_agents: int, obs_dim: int, act_dim: int) -> int:
     """Actor and critic parameters of all agents, targets not counted (the paper's count)."""
+    from hebbx.marl.networks import parameter_count
 
-    def mlp(sizes: list[int]) -> int:
-        return sum((a + 1) * b for a, b in zip(sizes[:-1], sizes[1:], strict=True))
-
-    actor = mlp([obs_dim, *cfg.actor_hidden, act_dim])
-    critic = mlp([n_agents * (obs_dim + act_dim), *cfg.critic_hidden, 1])
-    return n_agents * (actor + (2 if cfg.algorithm == "matd3" else 1) * critic)
+    return parameter_count(cfg, n_agents, obs_dim, act_dim)

@@ -25,6 +25,9 @@ TOY_LENGTH = 10
 ZERO_POLICY_RETURN = -TOY_LENGTH * 1.5**2 / 3
 
 
+PLAIN = dict(layer_norm=False, init="torch", output_scale=1.0, critic_actions="input")
+
+
 def toy_cfg(algorithm: str, **kw) -> MARLConfig:
     base = dict(
         algorithm=algorithm,
@@ -37,6 +40,9 @@ def toy_cfg(algorithm: str, **kw) -> MARLConfig:
         expl_noise=0.3,
         lr_actor=1e-3,
         lr_critic=1e-3,
+        # plain networks: this file tests the training loop, not AgileRL's construction
+        # (whose action norm hides the summed action this toy task rewards)
+        **PLAIN,
     )
     base.update(kw)
     return MARLConfig(**base)

@@ -65,6 +65,12 @@ def cfg(algorithm: str, **kw) -> MARLConfig:
         tau=TAU,
         batch_size=B,
         buffer_size=10,
+        # the plain construction, whose forward the formulas below write out (AgileRL's is
+        # tested in test_marl_networks.py)
+        layer_norm=False,
+        init="torch",
+        output_scale=1.0,
+        critic_actions="input",
     )
     base.update(kw)
     return MARLConfig(**base)

@@ -1,0 +1,115 @@
+"""Acting through numpy copies of the actors against the actors' own torch forward."""
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from hebbx.marl.acting import StackedActors
+from hebbx.marl.common import MARLConfig
+from hebbx.marl.train import make_learner
+
+
+def _torch_actions(actors, obs: np.ndarray) -> np.ndarray:
+    with torch.no_grad():
+        x = torch.as_tensor(obs)
+        return np.stack([a(x[i]).numpy() for i, a in enumerate(actors)])
+
+
+def _actors(n: int, layer_norm: bool, seed: int) -> list[nn.Module]:
+    torch.manual_seed(seed)
+    out = []
+    for _ in range(n):
+        layers: list[nn.Module] = [nn.Linear(7, 16)]
+        if layer_norm:
+            layers.append(nn.LayerNorm(16))
+        layers += [nn.ReLU(), nn.Linear(16, 12), nn.ReLU(), nn.Linear(12, 3), nn.Tanh()]
+        out.append(nn.Sequential(*layers))
+    return out
+
+
+@pytest.mark.parametrize("layer_norm", [False, True])
+def test_stacked_actors_compute_each_agents_own_network(layer_norm):
+    actors = _actors(3, layer_norm, seed=1)
+    if layer_norm:  # non-trivial affine parameters, so they are used
+        for a in actors:
+            a[1].weight.data.uniform_(0.5, 1.5)
+            a[1].bias.data.uniform_(-0.2, 0.2)
+    obs = np.random.default_rng(0).normal(size=(3, 7)).astype(np.float32)
+    got = StackedActors(actors)(obs)
+    assert got.dtype == np.float32 and got.shape == (3, 3)
+    # float32 arithmetic in another summation order: equal to float32 rounding
+    np.testing.assert_allclose(got, _torch_actions(actors, obs), rtol=1e-5, atol=1e-6)
+    swapped = StackedActors(actors[::-1])(obs)  # agent i really goes through actor i
+    assert not np.allclose(swapped, got)
+
+
+def test_stacked_actors_refuse_a_layer_they_cannot_compute():
+    actors = [nn.Sequential(nn.Linear(4, 4), nn.GELU(), nn.Linear(4, 2))]
+    with pytest.raises(ValueError, match="no numpy form for layer GELU"):
+        StackedActors(actors)
+
+
+@pytest.mark.parametrize("algorithm", ["maddpg", "matd3"])
+def test_learner_acts_with_its_current_actors_after_updates_and_loads(algorithm):
+    cfg = MARLConfig(algorithm=algorithm, actor_hidden=(16, 8), critic_hidden=(16, 8), batch_size=8)
+    learner = make_learner(cfg, 3, 5, 2, np.random.SeedSequence(4))
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(3, 5)).astype(np.float32)
+    before = learner.act(obs)
+    batch = {
+        "obs": rng.normal(size=(8, 3, 5)).astype(np.float32),
+        "actions": rng.uniform(-1, 1, (8, 3, 2)).astype(np.float32),
+        "rewards": rng.normal(size=(8, 3)).astype(np.float32),
+        "next_obs": rng.normal(size=(8, 3, 5)).astype(np.float32),
+        "dones": np.zeros((8, 3), np.float32),
+    }
+    for _ in range(2):  # MATD3 updates its actors on the second call
+        learner.update(batch, rng)
+    after = learner.act(obs)
+    want = _torch_actions(learner.actors, obs).astype(np.float64)
+    np.testing.assert_allclose(after, want, rtol=1e-5, atol=1e-6)
+    assert not np.allclose(after, before)
+    fresh = make_learner(cfg, 3, 5, 2, np.random.SeedSequence(9))
+    fresh.load_state_dict(learner.state_dict())
+    np.testing.assert_array_equal(fresh.act(obs), after)
+
+
+def test_soft_update_is_the_per_parameter_arithmetic_bit_for_bit():
+    from hebbx.marl.common import soft_update
+
+    torch.manual_seed(3)
+    net, target = _actors(1, True, 3)[0], _actors(1, True, 4)[0]
+    want = [
+        tp.detach().clone().mul_(1 - 0.01).add_(p.detach(), alpha=0.01)
+        for p, tp in zip(net.parameters(), target.parameters(), strict=True)
+    ]
+    soft_update(net, target, 0.01)
+    assert all(torch.equal(w, tp) for w, tp in zip(want, target.parameters(), strict=True))
+
+
+def test_actor_step_without_critic_weight_gradients_learns_the_same_bit_for_bit(monkeypatch):
+    """The actor step leaves the critic's weight gradients uncomputed; with them computed (as
+    before: requires_grad_ made a no-op) the actors and critics end bit for bit the same."""
+    cfg = MARLConfig(actor_hidden=(16, 8), critic_hidden=(16, 8), batch_size=8)
+
+    def trained(keep_critic_grads: bool):
+        learner = make_learner(cfg, 3, 5, 2, np.random.SeedSequence(4))
+        if keep_critic_grads:
+            for qs in learner.critics:
+                monkeypatch.setattr(qs[0], "requires_grad_", lambda flag=True, q=qs[0]: q)
+        rng = np.random.default_rng(0)
+        for _ in range(3):
+            batch = {
+                "obs": rng.normal(size=(8, 3, 5)).astype(np.float32),
+                "actions": rng.uniform(-1, 1, (8, 3, 2)).astype(np.float32),
+                "rewards": rng.normal(size=(8, 3)).astype(np.float32),
+                "next_obs": rng.normal(size=(8, 3, 5)).astype(np.float32),
+                "dones": np.zeros((8, 3), np.float32),
+            }
+            learner.update(batch, rng)
+        nets = [*learner.actors, *(q for qs in learner.critics for q in qs)]
+        return [p.detach().clone() for n in nets for p in n.parameters()]
+
+    leaner, before = trained(False), trained(True)
+    assert all(torch.equal(a, b) for a, b in zip(leaner, before, strict=True))
