@@ -16,6 +16,17 @@ def _torch_actions(actors, obs: np.ndarray) -> np.ndarray:
         return np.stack([a(x[i]).numpy() for i, a in enumerate(actors)])
 
 
+def _batch(rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """A batch of 8 transitions of 3 agents with 5 observations and 2 actions."""
+    return {
+        "obs": rng.normal(size=(8, 3, 5)).astype(np.float32),
+        "actions": rng.uniform(-1, 1, (8, 3, 2)).astype(np.float32),
+        "rewards": rng.normal(size=(8, 3)).astype(np.float32),
+        "next_obs": rng.normal(size=(8, 3, 5)).astype(np.float32),
+        "dones": np.zeros((8, 3), np.float32),
+    }
+
+
 def _actors(n: int, layer_norm: bool, seed: int) -> list[nn.Module]:
     torch.manual_seed(seed)
     out = []
@@ -57,13 +68,7 @@ def test_learner_acts_with_its_current_actors_after_updates_and_loads(algorithm)
     rng = np.random.default_rng(0)
     obs = rng.normal(size=(3, 5)).astype(np.float32)
     before = learner.act(obs)
-    batch = {
-        "obs": rng.normal(size=(8, 3, 5)).astype(np.float32),
-        "actions": rng.uniform(-1, 1, (8, 3, 2)).astype(np.float32),
-        "rewards": rng.normal(size=(8, 3)).astype(np.float32),
-        "next_obs": rng.normal(size=(8, 3, 5)).astype(np.float32),
-        "dones": np.zeros((8, 3), np.float32),
-    }
+    batch = _batch(rng)
     for _ in range(2):  # MATD3 updates its actors on the second call
         learner.update(batch, rng)
     after = learner.act(obs)
@@ -100,14 +105,7 @@ def test_actor_step_without_critic_weight_gradients_learns_the_same_bit_for_bit(
                 monkeypatch.setattr(qs[0], "requires_grad_", lambda flag=True, q=qs[0]: q)
         rng = np.random.default_rng(0)
         for _ in range(3):
-            batch = {
-                "obs": rng.normal(size=(8, 3, 5)).astype(np.float32),
-                "actions": rng.uniform(-1, 1, (8, 3, 2)).astype(np.float32),
-                "rewards": rng.normal(size=(8, 3)).astype(np.float32),
-                "next_obs": rng.normal(size=(8, 3, 5)).astype(np.float32),
-                "dones": np.zeros((8, 3), np.float32),
-            }
-            learner.update(batch, rng)
+            learner.update(_batch(rng), rng)
         nets = [*learner.actors, *(q for qs in learner.critics for q in qs)]
         return [p.detach().clone() for n in nets for p in n.parameters()]
 
