@@ -154,6 +154,13 @@ class PlanStatus:
         parallel = min(workers, max(1, len(self.jobs) - self.counts["stored"]))
         return self.seconds_per_cost * self.pending_cost / parallel, parallel
 
+    @property
+    def core_hours(self) -> float | None:
+        """What the jobs not stored cost in core-hours, at the same rate; None without one."""
+        if self.seconds_per_cost is None:
+            return None
+        return self.seconds_per_cost * self.pending_cost / 3600.0
+
 
 def plan_status(spec: Spec, profile: str, store: Store) -> PlanStatus:
     """The plan of ``spec`` (unresolved references left waiting) against ``store``."""
@@ -178,6 +185,9 @@ def plan_status(spec: Spec, profile: str, store: Store) -> PlanStatus:
     if rate is None:  # a new experiment: its kind's jobs in the others tell the cost of a unit
         rate = seconds_per_cost(store, None, kind=spec.kind)
         rate_from = f"stored {spec.kind} jobs of other experiments"
+    schema = schema_for(spec.kind)
+    if rate is None and schema.rate is not None:  # none stored: the kind's benchmark
+        rate, rate_from = schema.rate, schema.rate_from
     return PlanStatus(the_plan, jobs, rate, tuple(waiting), rate_from)
 
 
@@ -232,6 +242,25 @@ def _record_cost(record: dict) -> float | None:
 # ----------------------------------------------------------------------------- run
 
 
+def check_only(the_plan, only) -> None:
+    """RunOptions.only names axes of the plan and labels on them (a SpecError otherwise)."""
+    axes = {a.name: a for a in the_plan.axes}
+    for name, labels in only:
+        if name not in axes:
+            raise the_plan.spec.error(
+                "--where",
+                f"no axis {name!r} (axes: {', '.join(axes)}; to run only the given specs, "
+                "not those they reference: --no-follow)",
+            )
+        unknown = [label for label in labels if label not in axes[name].labels]
+        if unknown:
+            raise the_plan.spec.error(
+                "--where",
+                f"{name}: no label {', '.join(map(repr, unknown))} "
+                f"(labels: {', '.join(axes[name].labels)})",
+            )
+
+
 def run_specs(
     specs: Sequence[Spec],
     profile: str,
@@ -252,6 +281,7 @@ def run_specs(
     options = options or RunOptions()
     for spec in specs:
         the_plan = build_plan(spec, profile, store, strict=not ready)
+        check_only(the_plan, options.only)
         if ready:
             the_plan, waiting = the_plan.resolved_only()
             if waiting and note is not None:

@@ -480,6 +480,9 @@ class RunOptions:
     # Compact the stored jobs' per-job files into parts (Store.compact) whenever this many
     # are loose, during the run and at its end; 0: never (`hebbx compact` then does it).
     compact_every: int = 1000
+    # Run only the jobs with these labels: ((axis, (label, ...)), ...); every job of the plan
+    # is still planned (plan.json, tables' partial notes), the others just wait.
+    only: tuple[tuple[str, tuple[str, ...]], ...] = ()
 
 
 class StoreUnwritable(RuntimeError):
@@ -713,11 +716,12 @@ class _Run:
         # Read before writing anything: a complete store (even a read-only one) needs no
         # write, and a backend that cannot start must leave the store as it was.
         done = self.store.completed(exp, prof, deep=self.options.verify, columns=())
-        jobs = self.plan.jobs
-        pending = [jobs[i] for i, job_id in enumerate(self.plan.ids) if job_id not in done]
+        jobs, ids = self.plan.jobs, self.plan.ids
+        chosen = self._chosen()
+        pending = [jobs[i] for i in chosen if ids[i] not in done]
         if not pending:
-            self.summary.already = len(self.plan.jobs)
-            self.progress.begin(f"{exp}[{prof}]", len(self.plan.jobs), self.summary.already, 0)
+            self.summary.already = len(chosen)
+            self.progress.begin(f"{exp}[{prof}]", len(chosen), self.summary.already, 0)
             self._write_plan_if_changed()
             for problem in dict.fromkeys(self.store.problems):
                 self.progress.note(f"warning: {problem}")
@@ -742,9 +746,9 @@ class _Run:
             raise
         attempts = self.store.records(exp, prof, ["attempt"]).column("attempt")
         self.attempts = {j: a or 0 for j, a in attempts.items()}
-        todo = deque(jobs[i] for i, job_id in enumerate(self.plan.ids) if job_id not in done)
-        self.summary.already = len(self.plan.jobs) - len(todo)
-        self.progress.begin(f"{exp}[{prof}]", len(self.plan.jobs), self.summary.already, len(todo))
+        todo = deque(jobs[i] for i in chosen if ids[i] not in done)
+        self.summary.already = len(chosen) - len(todo)
+        self.progress.begin(f"{exp}[{prof}]", len(chosen), self.summary.already, len(todo))
         for problem in dict.fromkeys(self.store.problems):
             self.progress.note(f"warning: {problem}")
         if not todo:
@@ -752,6 +756,20 @@ class _Run:
             self.progress.end()
             return self.summary
         return self._loop(pool, todo)
+
+    def _chosen(self) -> list[int]:
+        """Indices of the plan's jobs this run may run: all, or those with the labels of
+        RunOptions.only (checked against the axes by hebbx.experiments.check_only)."""
+        n = len(self.plan.ids)
+        if not self.options.only:
+            return list(range(n))
+        names = [a.name for a in self.plan.axes]
+        allowed = []
+        for name, labels in self.options.only:
+            k = names.index(name)
+            allowed.append((k, {self.plan.axes[k].labels.index(label) for label in labels}))
+        jobs = self.plan.jobs
+        return [i for i in range(n) if all(jobs[i].position[k] in ok for k, ok in allowed)]
 
     def _loop(self, pool: _Pool, todo: deque[Job]) -> RunSummary:
         opts = self.options

@@ -678,3 +678,47 @@ def test_run_follows_references_to_specs_beside_it_within_one_profile(tmp_path):
     assert store.read_plan("evolution", "default") is None
     shown = runner.invoke(app, ["stats", "retest_small", "-p", "ci", "--results", str(results)])
     assert shown.exit_code == 0, shown.output
+
+
+def test_run_where_runs_only_the_chosen_labels_and_keeps_the_whole_plan(tmp_path):
+    spec = fake_spec(tmp_path, tags=("a", "b", "c"), runs=3)
+    results = tmp_path / "results"
+    runner = CliRunner()
+    res = runner.invoke(
+        app,
+        ["run", str(spec), "--results", str(results), "-j", "0"]
+        + ["--where", "tag=a,c", "--where", "run=1"],
+    )
+    assert res.exit_code == 0, res.output
+    plan = build_plan(load_spec(spec), "default", Store(results))
+    meta = Store(results).metadata("fakeexp", "default").to_pylist()
+    stored = sorted((json.loads(r["point"])["tag"], json.loads(r["point"])["run"]) for r in meta)
+    assert stored == [("a", "1"), ("c", "1")]
+    expected = expected_values(plan)
+    got = stored_values(Store(results), plan)
+    assert got == {j: expected[j] for j in got}  # the jobs' own numbers
+    manifest = json.loads((results / "fakeexp" / "default" / "plan.json").read_text())
+    assert len(manifest["jobs"]) == 9  # every job stays planned
+    res = runner.invoke(app, ["run", str(spec), "--results", str(results), "-j", "0"])
+    assert res.exit_code == 0 and len(Store(results).metadata("fakeexp", "default")) == 9
+
+
+@pytest.mark.parametrize(
+    ("where", "message"),
+    [
+        ("colour=a", "--where: no axis 'colour' (axes: tag, run"),
+        ("tag=z", "tag: no label 'z'"),
+        ("tag", "must be AXIS=LABEL"),
+    ],
+)
+def test_run_where_with_a_bad_axis_or_label_is_one_line_and_writes_nothing(
+    tmp_path, where, message
+):
+    spec = fake_spec(tmp_path)
+    results = tmp_path / "results"
+    res = CliRunner().invoke(
+        app, ["run", str(spec), "--results", str(results), "-j", "0", "--where", where]
+    )
+    assert res.exit_code == 2
+    assert message in res.output and len(res.output.strip().splitlines()) == 1
+    assert not (results / "fakeexp").exists()

@@ -92,8 +92,8 @@ def plan(
         estimate = status.estimate(workers or cores())
         if estimate is not None:
             line += (
-                f", about {_human(estimate[0])} on {estimate[1]} workers (from the wall "
-                f"time of {status.rate_from})"
+                f", {status.core_hours:.3g} core-hours: about {_human(estimate[0])} on "
+                f"{estimate[1]} workers (from the wall time of {status.rate_from})"
             )
         elif status.pending_cost:
             line += " (no stored jobs yet to estimate time from)"
@@ -210,6 +210,14 @@ def run(
             "`hebbx compact`).",
         ),
     ] = 1000,
+    where: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="Run only the jobs with these labels, AXIS=LABEL[,LABEL...] (e.g. "
+            "env=multiwalker, run=0,1,2,3,4); repeat for several axes. The rest stay "
+            "planned, unrun."
+        ),
+    ] = None,
 ) -> None:
     """Run every job of the specs that is not stored yet, and store the results.
 
@@ -233,6 +241,12 @@ def run(
             f"--stale-lock-s: must be at least 3 s (locks are touched every second), "
             f"not {stale_lock_s}"
         )
+    only = []
+    for item in where or []:
+        axis, eq, labels = item.partition("=")
+        if not (eq and axis and labels):
+            checks.fail(f"--where: {item!r}: must be AXIS=LABEL[,LABEL...], like env=multiwalker")
+        only.append((axis, tuple(label.strip() for label in labels.split(","))))
     checks.results_dir(results)
     loaded = load_specs_or_fail(specs, profile, follow=follow)
     options = RunOptions(
@@ -246,6 +260,7 @@ def run(
         lock_stale_s=stale_lock_s,
         verify=verify,
         compact_every=compact_every,
+        only=tuple(only),
     )
     summaries: list = []
     try:

@@ -47,6 +47,10 @@ class ConfigSchema:
     cost: Callable[[dict], float] | None = None  # for `hebbx plan`; None: 1 per job
     references: bool = False  # may its controller be "best:..." / "run:..."?
     cost_unit: str = "cost units"
+    # Seconds per unit of cost on one core, from a benchmark, for `hebbx plan` before any
+    # job of the kind is stored (stored jobs' wall time replaces it); and where it is from.
+    rate: float | None = None
+    rate_from: str = ""
 
 
 # The registry: kind -> task function, and kind -> its config schema (kinds registered

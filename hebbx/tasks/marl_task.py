@@ -280,7 +280,34 @@ def _marl_config(method: str, table: dict):
     return MARLConfig(algorithm=method, **kw)
 
 
-SCHEMA = ConfigSchema(_canonical, cost=lambda c: float(c["budget_steps"]), cost_unit="env steps")
+# Seconds per env step on one core by env and method: `python -m hebbx.marl.bench` (MADDPG /
+# MATD3 training, updates included) and benchmarks/bench_marl.py (the evolved methods: env
+# step + controller + glue), on the 2-core AMD EPYC (AVX2) VM, 2026-12-18, torch 1 thread.
+STEP_SECONDS = {
+    ("multiwalker", "hebbian"): 1.06e-3,
+    ("multiwalker", "baseline"): 1.06e-3,
+    ("multiwalker", "maddpg"): 1.36e-3,
+    ("multiwalker", "matd3"): 1.25e-3,
+    ("waterworld", "hebbian"): 4.8e-3,
+    ("waterworld", "baseline"): 4.8e-3,
+    ("waterworld", "maddpg"): 6.6e-3,
+    ("waterworld", "matd3"): 7.1e-3,
+}
+
+
+def _cost(config: dict) -> float:
+    """A job's env steps weighted by what a step of its env and method costs (STEP_SECONDS):
+    core-seconds on the benchmark machine."""
+    return float(config["budget_steps"]) * STEP_SECONDS[(config["env"], config["method"])]
+
+
+SCHEMA = ConfigSchema(
+    _canonical,
+    cost=_cost,
+    cost_unit="benchmark core-seconds",
+    rate=1.0,
+    rate_from="the benchmarked step rates (hebbx/tasks/marl_task.py STEP_SECONDS, AMD EPYC)",
+)
 
 
 # ----------------------------------------------------------------------------- task

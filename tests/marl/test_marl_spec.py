@@ -66,3 +66,21 @@ def test_ci_jobs_run_into_the_store(spec, tmp_path):
     assert set(final.column("step").to_pylist()) >= {400}
     curve = Store(tmp_path).read_table("marl", "ci", "curve")
     assert {"run", "method", "env", "step", "episode_return"} <= set(curve.column_names)
+
+
+def test_plan_prints_the_paper_budget_in_core_hours_at_the_benchmarked_rates(tmp_path):
+    """Before any MARL job is stored, `hebbx plan` prices each job at its env's and method's
+    benchmarked seconds per step: 30 runs x 5.4M steps of each (env, method)."""
+    from typer.testing import CliRunner
+
+    from hebbx.cli import app
+    from hebbx.tasks.marl_task import STEP_SECONDS
+
+    res = CliRunner().invoke(
+        app,
+        ["plan", str(SPEC), "--profile", "paper", "--results", str(tmp_path)],
+        env={"COLUMNS": "200"},
+    )
+    assert res.exit_code == 0, res.output
+    hours = sum(30 * 5_400_000 * s for s in STEP_SECONDS.values()) / 3600
+    assert f"{hours:.3g} core-hours" in " ".join(res.output.split())
