@@ -41,6 +41,7 @@ class Test:
     test: str
     a: tuple[tuple[str, str, str], ...]  # (experiment, method, condition) cells pooled
     b: tuple[tuple[str, str, str], ...]
+    unit: str = "trial"  # "run": one value per run; the report adds Welch's p and g
 
 
 @dataclass(frozen=True)
@@ -54,6 +55,9 @@ class Outcome:
     df: float = math.nan
     pvalue: float = math.nan
     missing: tuple[str, ...] = ()
+    welch_p: float = math.nan  # one-sided, beside the claim's own test
+    g: float = math.nan  # Hedges' g (a - b) with its 95% CI
+    g_ci: tuple[float, float] = (math.nan, math.nan)
 
 
 def _fail(path: Path, where: str, problem: str) -> ValueError:
@@ -87,6 +91,9 @@ def load_claims(path: Path = PAPER_CLAIMS) -> list[Test]:
         test = claim.get("test", "student")
         if test not in _TESTS:
             raise _fail(path, f"{at}.test", f"must be one of {', '.join(_TESTS)}")
+        unit = claim.get("unit", "trial")
+        if unit not in ("trial", "run"):
+            raise _fail(path, f"{at}.unit", "must be trial or run")
         experiments = claim["experiment"]
         if isinstance(experiments, str):
             experiments = [experiments]
@@ -116,6 +123,7 @@ def load_claims(path: Path = PAPER_CLAIMS) -> list[Test]:
                     test,
                     _cells_of(claim["a"], members),
                     _cells_of(claim["b"], members),
+                    unit,
                 )
             )
     return tests
@@ -176,9 +184,66 @@ def check_claims(store, profile: str, tests: list[Test], source=None) -> list[Ou
             p_rev = (opposite.student if test.test == "student" else opposite.welch).pvalue
             verdict = "reversed, significant" if p_rev <= test.alpha else "reversed"
         out.append(
-            Outcome(test, verdict, c.n_a, c.n_b, c.mean_diff, (t.ci_low, t.ci_high), t.df, t.pvalue)
+            Outcome(
+                test,
+                verdict,
+                c.n_a,
+                c.n_b,
+                c.mean_diff,
+                (t.ci_low, t.ci_high),
+                t.df,
+                t.pvalue,
+                welch_p=c.welch.pvalue,
+                g=c.hedges_g,
+                g_ci=(c.g_ci_low, c.g_ci_high),
+            )
         )
     return out
+
+
+def effects_markdown(outcomes_by_profile: dict[str, list[Outcome]]) -> list[str]:
+    """The claims tested with the run as the unit (unit = "run"), one row per test and
+    profile: n per side, a - b, the claim's one-sided p, Welch's, Hedges' g with its 95% CI,
+    and the verdict. Empty when there are none."""
+    rows = []
+    for profile, outcomes in outcomes_by_profile.items():
+        for o in outcomes:
+            if o.test.unit != "run":
+                continue
+            if o.verdict == "not run":
+                cells = ["-", "-", "-", "-", "-"]
+            else:
+                low, high = o.g_ci
+                cells = [
+                    f"{o.n_a} / {o.n_b}",
+                    f"{o.diff:+.2f}",
+                    _p(o.pvalue),
+                    _p(o.welch_p),
+                    f"{o.g:+.2f} [{low:+.2f}, {high:+.2f}]",
+                ]
+            rows.append(
+                [
+                    md_escape(o.test.claim),
+                    md_escape(o.test.paper),
+                    f"`{profile}`",
+                    *cells,
+                    o.verdict,
+                ]
+            )
+    if not rows:
+        return []
+    header = [
+        "claim",
+        "paper",
+        "profile",
+        "runs a / b",
+        "a - b",
+        "p (Student)",
+        "p (Welch)",
+        "Hedges' g [95% CI]",
+        "reproduces?",
+    ]
+    return markdown_table([md_escape(h) for h in header], rows)
 
 
 def _p(p: float) -> str:

@@ -21,7 +21,13 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from hebbx.atomic import atomic_write_text
-from hebbx.claims import PAPER_CLAIMS, check_claims, claims_markdown, load_claims
+from hebbx.claims import (
+    PAPER_CLAIMS,
+    check_claims,
+    claims_markdown,
+    effects_markdown,
+    load_claims,
+)
 from hebbx.experiment_tables import AnalysisError, analysis_cells
 from hebbx.methods import method_label
 from hebbx.stats import describe
@@ -156,12 +162,30 @@ def _provenance(store, experiments: Sequence[str], profile: str, label: str | No
     return text + "."
 
 
+def _paper_cells(table: dict) -> dict[str, list[tuple[float, float]]]:
+    """The paper's (mean, std) per method and condition, in hebbx's units: divided by the
+    table's `divide_by` of the condition (the paper's MARL sums over agents -> per agent)."""
+    divide = table.get("divide_by", {})
+    return {
+        method: [
+            (mean / divide.get(cond, 1), std / divide.get(cond, 1))
+            for cond, (mean, std) in zip(table["conditions"], cells, strict=True)
+        ]
+        for method, cells in table["values"].items()
+    }
+
+
+def _formats(table: dict) -> tuple[str, str]:
+    decimals = table.get("decimals")
+    return (".2f", ".3f") if decimals is None else (f".{decimals}f", f".{decimals}f")
+
+
 def _rms_error_rows(table: dict, ours: dict[str, dict], labels: list[str]) -> list[list[str]]:
     """Per method and over every cell: the root mean square of hebbx's cell mean less the
     paper's, over the cells stored in each column (their count in brackets)."""
     rows = []
     every: dict[str, list[float]] = {label: [] for label in labels}
-    for method, cells in table["values"].items():
+    for method, cells in _paper_cells(table).items():
         row = [md_escape(method_label(method))]
         for label in labels:
             errors = []
@@ -202,27 +226,29 @@ def paper_vs_hebbx(
             c.label: _cells(store, c.source(experiment)[0], c.profile, c.source(experiment)[1])
             for c in columns
         }
-        lines.append(f"**{name.capitalize()}** (paper | {shown}; mean ± std, N per cell)")
+        title = table.get("title", name.capitalize())
+        lines.append(f"**{title}** (paper | {shown}; mean ± std, N per cell)")
         lines.append("")
         header = [md_escape(h) for h in ["method", *table["conditions"]]]
         rows = []
-        for method, cells in table["values"].items():
+        mean_f, std_f = _formats(table)
+        for method, cells in _paper_cells(table).items():
             row = [md_escape(method_label(method))]
             for cond, (mean, std) in zip(table["conditions"], cells, strict=True):
-                parts = [f"{mean:.2f} ± {std:.3f}"]
+                parts = [f"{mean:{mean_f}} ± {std:{std_f}}"]
                 for label in labels:
                     values = ours[label].get(cond, {}).get(method)
                     if values is None or len(values) == 0:
                         parts.append("not run")
                     else:
                         s = describe(values)
-                        parts.append(f"{s.mean:.2f} ± {s.std:.3f} (N={s.n})")
+                        parts.append(f"{s.mean:{mean_f}} ± {s.std:{std_f}} (N={s.n})")
                 row.append(" \\| ".join(parts))
             rows.append(row)
         lines += [*markdown_table(header, rows), ""]
         if len(columns) > 1 or columns[0].substitutes:
             lines.append(
-                f"{name.capitalize()}: error to the paper (root mean square of hebbx's cell "
+                f"{title}: error to the paper (root mean square of hebbx's cell "
                 "mean less the paper's, over the stored cells; their count in brackets)"
             )
             lines.append("")
@@ -239,6 +265,14 @@ def paper_vs_hebbx(
         )
         lines.append("")
         lines += [*claims_markdown(outcomes), ""]
+        effects = effects_markdown(outcomes)
+        if effects:
+            lines.append(
+                "**The paper's claims with the run as the unit** (one value per run: its final "
+                "performance; one-sided tests, Hedges' g of a - b)"
+            )
+            lines.append("")
+            lines += [*effects, ""]
     lines.append("hebbx numbers:")
     lines.append("")
     for c in columns:

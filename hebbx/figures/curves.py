@@ -278,7 +278,7 @@ def plot_marl_curves(
         draw_curves(ax, curves, colours, {m: method_label(m) for m in curves}, best="line")
         ax.set_title(str(env), fontsize=10)
         ax.set_xlabel("timesteps")
-        ax.set_ylabel("episode return")
+        ax.set_ylabel("return per agent (evaluation episodes)")
         ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 3))
         handles, _ = ax.get_legend_handles_labels()
         handles.append(Line2D([], [], color="#555555", ls=":", label="best run"))
