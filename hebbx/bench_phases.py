@@ -14,7 +14,7 @@ from hebbx.sim.world import _kernel_params
 
 
 @jit()
-def _sense_worlds(pos, heading, fp, ip, reps):
+def _sense_worlds(pos, heading, fp, ip, raster, reps):
     n = pos.shape[1]
     use_grid = n > ip[K.I_GRID_THRESHOLD]
     f, best_d2, best_j, inputs, act, acc, out, cell_start, cell_ids, dims, scan, ident, anchor = (
@@ -45,6 +45,8 @@ def _sense_worlds(pos, heading, fp, ip, reps):
                 fp[K.F_CY],
                 fp[K.F_RADIUS],
                 0,
+                raster,
+                fp[K.F_CELLS_PER_M],
             )
 
 
@@ -73,12 +75,12 @@ def _best(fn, *args, repeats=5):
 def phase_breakdown(cfg, controller, state, per_step_of) -> dict:
     """ms per batched step of each phase (1 thread: the phases run inside one world's loop).
     per_step_of(cfg, controller) times a whole step of a variant of this batch."""
-    fp, ip = _kernel_params(cfg, controller, 1)
+    fp, ip, raster = _kernel_params(cfg, controller, 1)
     sizes = np.asarray(controller.sizes, dtype=np.int64)
     acts = np.asarray(controller.activation_codes, dtype=np.int64)
     reps = 50
     full = per_step_of(cfg, controller)
-    sense = _best(_sense_worlds, state.pos, state.heading, fp, ip, reps)
+    sense = _best(_sense_worlds, state.pos, state.heading, fp, ip, raster, reps)
     forward = _best(
         _network_worlds, state.weights.copy(), state.rules, sizes, acts, False, controller.mu, reps
     )

@@ -95,6 +95,7 @@ class JobPayload:
     plugins: tuple[str, ...]
     threads: int  # 0: leave thread settings alone
     channel: Any = None  # None: the process worker's queue
+    sources: dict = field(default_factory=dict)  # the job's (JobContext.sources)
 
 
 @dataclass
@@ -231,6 +232,7 @@ def execute_job(payload: JobPayload) -> JobOutcome:
             note=lambda text: _send(
                 payload.channel, {"job": job, "event": "note", "text": str(text)}
             ),
+            sources=payload.sources,
         )
         seed = np.random.SeedSequence(payload.entropy, spawn_key=payload.spawn_key)
         tables = _check_tables(task(copy.deepcopy(payload.config), seed, ctx))
@@ -674,6 +676,7 @@ class _Run:
             self.plan.spec.plugins,
             pool.threads,
             pool.channel,
+            job.sources,
         )
 
     def record(self, job: Job, outcome: JobOutcome) -> bool:

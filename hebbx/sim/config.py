@@ -9,7 +9,15 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-LIGHT_MAPS = ("circular", "linear", "bimodal", "rosenbrock", "bimodal_gauss", "rosenbrock_log")
+LIGHT_MAPS = (
+    "circular",
+    "linear",
+    "bimodal",
+    "rosenbrock",
+    "bimodal_gauss",
+    "rosenbrock_log",
+    "raster",
+)
 SPAWN_MODES = ("circle", "edge", "uniform")
 OFFMAP_MODES = ("zero", "wrap")
 
@@ -22,6 +30,13 @@ class WorldConfig:
     light_centre: tuple[float, float] | None = None  # None: the arena centre
     light_radius: float = 15.0  # circular map: light reaches 0 at this distance
     offmap: str = "zero"  # light off the map: 0; "wrap": the authors' index wrap (see maps)
+    # light_map = "raster": the array in light_file (hebbx.sim.raster), known by the SHA-256
+    # of the file's bytes; a job config holds only the hash (the file's place is the job's
+    # source, so moving the file keeps its jobs). light_cell: the side of a cell in metres
+    # (None: arena_size / columns, as the authors' maps are made).
+    light_file: str | None = None
+    light_sha256: str | None = None
+    light_cell: float | None = None
     # Dynamic switch: at switch_time_s the source moves: from then on the light is the circular
     # map around switch_centre with switch_radius (authors: the corner, 30 m; text: (3, 3)).
     switch_time_s: float | None = None
@@ -79,6 +94,7 @@ class WorldConfig:
             problems.append(f"spawn_mode: unknown mode {self.spawn_mode!r} (known: {SPAWN_MODES})")
         if self.offmap not in OFFMAP_MODES:
             problems.append(f"offmap: unknown mode {self.offmap!r} (known: {OFFMAP_MODES})")
+        problems += _raster_problems(self)
         if not self.switch_radius > 0:
             problems.append(f"switch_radius: must be > 0, got {self.switch_radius}")
         if self.spawn_box > self.arena_size:
@@ -112,6 +128,24 @@ class WorldConfig:
 
     def replace(self, **changes) -> WorldConfig:
         return dataclasses.replace(self, **changes)
+
+
+def _raster_problems(cfg: WorldConfig) -> list[str]:
+    if cfg.light_map != "raster":
+        return [
+            f"{name}: only for light_map = 'raster'"
+            for name in ("light_file", "light_sha256", "light_cell")
+            if getattr(cfg, name) is not None
+        ]
+    problems = []
+    if cfg.light_file is None and cfg.light_sha256 is None:
+        problems.append("light_file: required with light_map = 'raster'")
+    sha = cfg.light_sha256
+    if sha is not None and not (len(sha) == 64 and all(c in "0123456789abcdef" for c in sha)):
+        problems.append(f"light_sha256: not a SHA-256 (64 lower-case hex digits): {sha!r}")
+    if cfg.light_cell is not None and not cfg.light_cell > 0:
+        problems.append(f"light_cell: must be > 0, got {cfg.light_cell}")
+    return problems
 
 
 # Arenas: the map and its start rule (authors' `random_start`).

@@ -54,8 +54,9 @@ from hebbx.sim.rng import load_state, normal_t, store_state, uniform_t
     F_FAULT_P,
     F_MU,
     F_SW_RADIUS,
+    F_CELLS_PER_M,
     N_FP,
-) = range(22)
+) = range(23)
 # int parameters
 (
     I_MAP,
@@ -167,6 +168,8 @@ def _geometry(
     lcy,
     lradius,
     offmap,
+    raster,
+    scale,
 ):
     """Robots lo..hi, each on its own: heading's sin / cos, nearest neighbour per quadrant
     (on the grid: the robots at places lo..hi of the cell order), true light."""
@@ -195,7 +198,7 @@ def _geometry(
             lo, hi, n, f[3], f[4], ident, f[0], f[1], range2, best_d2, best_j, scan[0], scan[1]
         )
     for i in range(lo, hi):
-        f[2, i] = light_at(kind, p[i, 0], p[i, 1], arena, lcx, lcy, lradius, offmap)
+        f[2, i] = light_at(kind, p[i, 0], p[i, 1], arena, lcx, lcy, lradius, offmap, raster, scale)
 
 
 @jit()
@@ -388,6 +391,7 @@ def run_steps(
     n_steps,
     fp,
     ip,
+    raster,
     sizes,
     acts,
     switch_thresholds,
@@ -403,7 +407,8 @@ def run_steps(
     Shapes: pos (W, N, 2), heading (W, N), prev_out (W, 2, N), weights (W, P, N) (robot
     innermost, see hebbx.control.network), rules (W, 4 * P) or (W, 0), weight_sets (W, G, P)
     (G = 0 unless switching), acts (n_layers,) activation codes, group (W, N), rng (W, 4)
-    uint64, fitness_sum (W,); records (W, R, N, ...) with R = 0 when off, else one row per
+    uint64, fitness_sum (W,), raster (rows, columns) a raster map's light (1 x 1 for a formula
+    map); records (W, R, N, ...) with R = 0 when off, else one row per
     `record_every` steps (weights and network inputs as at the start of the step, before its
     update).
     """
@@ -457,6 +462,8 @@ def run_steps(
                 lcy,
                 lradius,
                 ip[I_OFFMAP],
+                raster,
+                fp[F_CELLS_PER_M],
             )
             total = _readings(
                 step,
@@ -516,6 +523,7 @@ def run_steps_wide(
     n_steps,
     fp,
     ip,
+    raster,
     sizes,
     acts,
     switch_thresholds,
@@ -584,6 +592,8 @@ def run_steps_wide(
                     lcy,
                     lradius,
                     ip[I_OFFMAP],
+                    raster,
+                    fp[F_CELLS_PER_M],
                 )
             total = _readings(
                 step,

@@ -22,10 +22,14 @@ implements formulas fitted to them. Arena side L, centre c = (cx, cy), p = (x, y
 - rosenbrock_log:  hebbx's first reading (255 (1 - log(1 + f) / log(1 + f_max)), a bright
                    banana valley), an option.
 
+- raster:          an array from a file (hebbx.sim.raster), read as the authors' code reads
+                   theirs (`raster_at`): row ceil(y s), column ceil(x s), s cells per metre.
+
 Off the map (x or y outside [0, L]) the light is 0 (`offmap = "zero"`, the default); with
 `offmap = "wrap"` it reads as the authors' code does: an index outside the array becomes
 index 0, so the out-of-range coordinate is read as 0 (on the linear map: the brightest
-column).
+column). A raster applies the same two modes to its indices: an index outside the array
+reads light 0 ("zero") or index 0 ("wrap").
 """
 
 from __future__ import annotations
@@ -35,8 +39,9 @@ import math
 import numpy as np
 
 from hebbx._jit import jit
+from hebbx.sim.raster import lookup
 
-CIRCULAR, LINEAR, BIMODAL, ROSENBROCK, BIMODAL_GAUSS, ROSENBROCK_LOG = range(6)
+CIRCULAR, LINEAR, BIMODAL, ROSENBROCK, BIMODAL_GAUSS, ROSENBROCK_LOG, RASTER = range(7)
 MAP_CODES = {
     "circular": CIRCULAR,
     "linear": LINEAR,
@@ -44,6 +49,7 @@ MAP_CODES = {
     "rosenbrock": ROSENBROCK,
     "bimodal_gauss": BIMODAL_GAUSS,
     "rosenbrock_log": ROSENBROCK_LOG,
+    "raster": RASTER,
 }
 OFFMAP_CODES = {"zero": 0, "wrap": 1}
 
@@ -67,6 +73,25 @@ def _rosen(x, y, arena):
 
 
 @jit(inline="always")
+def raster_at(raster, scale, x, y, offmap):
+    """The authors' reading of an array (EC_swarm `Sensors.grad_sensor`): row ceil(y s),
+    column ceil(x s), s = cells per metre (their 750 / 30 m = 25), so column j holds
+    x in ((j - 1) / s, j / s]; an index outside the array reads 0 ("zero") or index 0
+    ("wrap"). Indices stay floats until checked: far off the map no integer overflows."""
+    col = np.ceil(x * scale)
+    row = np.ceil(y * scale)
+    if not (0.0 <= col < raster.shape[1]):
+        if offmap == 0:
+            return 0.0
+        col = 0.0
+    if not (0.0 <= row < raster.shape[0]):
+        if offmap == 0:
+            return 0.0
+        row = 0.0
+    return raster[int(row), int(col)]
+
+
+@jit(inline="always")
 def light_at(
     kind: int,
     x: float,
@@ -75,8 +100,14 @@ def light_at(
     cx: float,
     cy: float,
     radius: float,
-    offmap: int = 0,
+    offmap: int,
+    raster,
+    scale: float,
 ):
+    """Light at (x, y); `raster` and `scale` are a raster map's array and cells per metre
+    (a formula map never reads them)."""
+    if kind == RASTER:
+        return raster_at(raster, scale, x, y, offmap)
     if x < 0.0 or x > arena:
         if offmap == 0:
             return 0.0
@@ -109,18 +140,20 @@ def light_at(
 
 
 @jit()
-def _light_many(kind, xs, ys, arena, cx, cy, radius, offmap, out):
+def _light_many(kind, xs, ys, arena, cx, cy, radius, offmap, raster, scale, out):
     for k in range(xs.size):
-        out[k] = light_at(kind, xs[k], ys[k], arena, cx, cy, radius, offmap)
+        out[k] = light_at(kind, xs[k], ys[k], arena, cx, cy, radius, offmap, raster, scale)
 
 
 def light(cfg, x, y, t_step: int = 0) -> np.ndarray:
     """Light at points (any broadcastable shapes) for a WorldConfig at control step `t_step`."""
     xs, ys = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
     kind, cx, cy, radius = map_params(cfg, t_step)
+    raster, scale = lookup(cfg)
     out = np.empty(xs.size)
+    offmap = OFFMAP_CODES[cfg.offmap]
     _light_many(
-        kind, xs.ravel(), ys.ravel(), cfg.arena_size, cx, cy, radius, OFFMAP_CODES[cfg.offmap], out
+        kind, xs.ravel(), ys.ravel(), cfg.arena_size, cx, cy, radius, offmap, raster, scale, out
     )
     return out.reshape(xs.shape)
 
@@ -139,7 +172,13 @@ def map_params(cfg, t_step: int) -> tuple[int, float, float, float]:
 
 
 def light_grid(cfg, resolution: float = 0.1, t_step: int = 0):
-    """(xs, ys, values[y, x]) over the arena, for figures."""
+    """(xs, ys, values[y, x]) over the arena, for figures. A raster is sampled at the centre
+    of each of its cells (and of the cell before the first), one point per cell."""
+    if map_params(cfg, t_step)[0] == RASTER:
+        scale = lookup(cfg)[1]
+        xs = (np.arange(math.ceil(cfg.arena_size * scale) + 1) - 0.5) / scale
+        gx, gy = np.meshgrid(xs, xs)
+        return xs, xs, light(cfg, gx, gy, t_step)
     xs = np.arange(0.0, cfg.arena_size + 1e-9, resolution)
     gx, gy = np.meshgrid(xs, xs)
     return xs, xs, light(cfg, gx, gy, t_step)

@@ -19,6 +19,7 @@ from hebbx.seeding import child, children
 from hebbx.sim import kernel as K
 from hebbx.sim.config import WorldConfig
 from hebbx.sim.maps import MAP_CODES, OFFMAP_CODES
+from hebbx.sim.raster import lookup
 from hebbx.sim.rng import seed_states
 
 _SPAWN_BATCH = 64  # candidate positions drawn at once per robot
@@ -234,6 +235,7 @@ def _kernel_params(cfg: WorldConfig, controller: Controller, record_every: int):
     )
     fp[K.F_FAULT_P], fp[K.F_MU] = cfg.fault_prob, controller.mu
     fp[K.F_SW_RADIUS] = cfg.switch_radius
+    raster, fp[K.F_CELLS_PER_M] = lookup(cfg)
     ip = np.zeros(K.N_IP, dtype=np.int64)
     ip[K.I_MAP], ip[K.I_SWITCH_STEP] = MAP_CODES[cfg.light_map], cfg.switch_step
     ip[K.I_COLLISIONS], ip[K.I_COLL_ITERS] = int(cfg.collisions), cfg.collision_iterations
@@ -246,7 +248,7 @@ def _kernel_params(cfg: WorldConfig, controller: Controller, record_every: int):
         switch_steps = max(int(round(controller.switch_interval_s / cfg.dt)), 1)
     ip[K.I_SWITCH_INTERVAL], ip[K.I_RECORD_EVERY] = switch_steps, record_every
     ip[K.I_GREEN] = controller.green_set
-    return fp, ip
+    return fp, ip, raster
 
 
 def rollout(
@@ -275,7 +277,7 @@ def rollout(
     rec_light = np.zeros((w, n_rec, n))
     rec_weights = np.zeros((w, n_rec if record and record.weights else 0, n, p))
     rec_inputs = np.zeros((w, n_rec if record and record.inputs else 0, n, controller.sizes[0]))
-    fp, ip = _kernel_params(cfg, controller, every)
+    fp, ip, raster = _kernel_params(cfg, controller, every)
     # Fewer worlds than threads: parallel over robots instead (same numbers, see run_steps_wide)
     wide = w < numba.get_num_threads() and n > cfg.grid_threshold
     run = K.run_steps_wide if wide else K.run_steps
@@ -293,6 +295,7 @@ def rollout(
         n_steps,
         fp,
         ip,
+        raster,
         np.asarray(controller.sizes, dtype=np.int64),
         np.asarray(controller.activation_codes, dtype=np.int64),
         np.asarray(controller.switch_thresholds, dtype=np.float64),

@@ -16,7 +16,7 @@ from typing import Any
 from hebbx.spec.errors import Problem, format_key
 from hebbx.spec.models import DEFAULT_PROFILE, REPLICATE_AXIS, VARIANT_AXIS, Axis, Spec
 from hebbx.spec.references import parse_ref_label
-from hebbx.spec.schemas import schema_for
+from hebbx.spec.schemas import schema_for, validate_from
 from hebbx.tasks import ConfigSchema
 
 _SEGMENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -288,7 +288,7 @@ def _expand(spec: Spec, profile: str) -> Expanded:
                 if not axis.replicate:
                     for path, v in axis.settings_of(value):
                         _set_path(config, path, v)
-            config = schema.validate(config)
+            config = validate_from(schema, config, spec.path.parent)
         except Problem as p:
             raise spec.error(origin_of(p.key, draft, axes, profile, overrides), p.message) from None
         expanded.configs[expanded.key(position)] = config

@@ -280,8 +280,9 @@ def _resolve(
     schema: ConfigSchema,
     cache: dict[str, tuple[dict, list, dict]],
 ) -> tuple[dict, dict, Problem | None, JobIds | None]:
-    """One draft config with its references and switch table resolved: (config, sources,
-    None, its JobIds), or (the config so far, {}, the problem, None)."""
+    """One draft config with its references and switch table resolved and its files located
+    (ConfigSchema.locate): (config, sources, None, its JobIds), or (the config so far, {},
+    the problem, None)."""
     sources: dict = {}
     ctrl = config.get("controller")
     if schema.references and isinstance(ctrl, dict) and "ref" in ctrl:
@@ -307,4 +308,7 @@ def _resolve(
         return config, {}, p, None
     if table_record is not None:
         sources = {**sources, "switch_probs": table_record}
+    if schema.locate is not None:
+        config, places = schema.locate(config)
+        sources = {**sources, **places}
     return config, sources, None, JobIds(spec.kind, config)

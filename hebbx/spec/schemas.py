@@ -8,6 +8,8 @@ import importlib
 import json
 import os
 from collections.abc import Callable, Collection, Sequence
+from contextvars import ContextVar
+from pathlib import Path
 from typing import Any
 
 from pydantic import TypeAdapter, ValidationError
@@ -16,6 +18,9 @@ from hebbx.spec.errors import Problem, from_pydantic
 from hebbx.spec.identity import canonical_json
 from hebbx.tasks import SCHEMAS, TASKS, ConfigSchema, get_task, load_builtin
 
+# Where a relative path in a config (a raster world's light_file) starts: the spec's folder
+# while hebbx.spec.expansion checks the spec's configs, else the working directory.
+CONFIG_DIR: ContextVar[Path] = ContextVar("config_dir", default=Path())
 PLUGINS_ENV = "HEBBX_TASK_PLUGINS"  # comma-separated modules that register extra tasks
 # The registry's schema half under the name plugins written for hebbx 0.1 fill in.
 CONFIG_SCHEMAS = SCHEMAS
@@ -40,6 +45,21 @@ def validated(adapter: TypeAdapter, table: dict, fields: Collection[str] = ()) -
 def plain(value: Any) -> Any:
     """A validated value as a job config holds it (JSON types: tuples become lists)."""
     return json.loads(json.dumps(value))
+
+
+def config_path(text: str) -> Path:
+    """A path written in a config, absolute (a relative one from CONFIG_DIR)."""
+    path = Path(text).expanduser()
+    return (path if path.is_absolute() else CONFIG_DIR.get() / path).resolve()
+
+
+def validate_from(schema: ConfigSchema, config: dict, folder: Path) -> dict:
+    """``schema.validate(config)`` with the config's relative paths starting at ``folder``."""
+    token = CONFIG_DIR.set(folder)
+    try:
+        return schema.validate(config)
+    finally:
+        CONFIG_DIR.reset(token)
 
 
 def nested(key: str, check: Callable[[Any], dict], value: Any) -> dict:

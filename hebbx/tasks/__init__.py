@@ -18,6 +18,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -32,6 +33,9 @@ class JobContext:
     checkpoint_dir: Path | None = None  # private to the job; None: no checkpoints
     report: Callable[[dict], None] = field(default=_ignore)  # progress, e.g. {"generation": 3}
     note: Callable[[str], None] = field(default=_ignore)  # a line for the user (a warning)
+    # the job's sources (hebbx.spec.Job.sources): what its plan resolved, and where the
+    # files that its config names by content are (ConfigSchema.locate)
+    sources: Mapping[str, Any] = field(default_factory=dict)
 
 
 Task = Callable[[dict, np.random.SeedSequence, JobContext], dict[str, pa.Table]]
@@ -46,6 +50,10 @@ class ConfigSchema:
     shorthands: Mapping[str, Callable[[str], dict]] = field(default_factory=dict)
     cost: Callable[[dict], float] | None = None  # for `hebbx plan`; None: 1 per job
     references: bool = False  # may its controller be "best:..." / "run:..."?
+    # (config) -> (config, {source name: path}): moves the places of the files a validated
+    # config names by content (a hash) out of it, into the job's sources, so a job's id does
+    # not depend on where its files are; None: a config names no files
+    locate: Callable[[dict], tuple[dict, dict]] | None = None
     cost_unit: str = "cost units"
 
 

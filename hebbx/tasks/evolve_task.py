@@ -15,7 +15,13 @@ from hebbx.spec.models import Strict
 from hebbx.spec.schemas import nested
 from hebbx.tasks import ConfigSchema, JobContext, register
 from hebbx.tasks.swarm import controller_from, evaluate, world_from
-from hebbx.tasks.swarm_config import SHORTHANDS, check_controller, check_world, n_steps
+from hebbx.tasks.swarm_config import (
+    SHORTHANDS,
+    check_controller,
+    check_world,
+    locate_world_file,
+    n_steps,
+)
 
 if TYPE_CHECKING:
     from hebbx.cmaes import CMAConfig
@@ -66,6 +72,7 @@ SCHEMA = ConfigSchema(
         c["population"] * c["generations"] * c["repeats"] * c["swarm_size"] * n_steps(c["world"])
     ),
     cost_unit="robot-steps",
+    locate=locate_world_file,
 )
 
 
@@ -87,7 +94,7 @@ def evolve_task(
     config: dict, seed: np.random.SeedSequence, ctx: JobContext, stop_after: int | None = None
 ) -> dict[str, pa.Table]:
     controller = controller_from(config["controller"])
-    world = world_from(config.get("world", {}))
+    world = world_from(config.get("world", {}), ctx.sources)
     swarm_size = int(config.get("swarm_size", SWARM_SIZE))
     repeats = int(config.get("repeats", REPEATS))
     cma_cfg = cma_config(config)

@@ -20,6 +20,7 @@ from hebbx.tasks.swarm_config import (
     check_controller,
     check_world,
     controller_genome_size,
+    locate_world_file,
     n_steps,
 )
 
@@ -71,13 +72,14 @@ SCHEMA = ConfigSchema(
     cost=lambda c: float(c["repetitions"] * c["swarm_size"] * n_steps(c["world"])),
     references=True,
     cost_unit="robot-steps",
+    locate=locate_world_file,
 )
 
 
 @register("retest", schema=SCHEMA)
 def retest_task(config: dict, seed: np.random.SeedSequence, ctx: JobContext) -> dict[str, pa.Table]:
     controller = controller_from(config["controller"])
-    world = world_from(config.get("world", {}))
+    world = world_from(config.get("world", {}), ctx.sources)
     genome = np.asarray(config["genome"], dtype=np.float64)
     reps = int(config.get("repetitions", REPETITIONS))
     fit = trial_fitness(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -74,10 +75,13 @@ def controller_from(spec: dict) -> Controller:
     return make_controller(kind, **spec)
 
 
-def world_from(spec: dict) -> WorldConfig:
+def world_from(spec: dict, sources: Mapping[str, Any] | None = None) -> WorldConfig:
     """{"arena": "linear", "preset": "authors-code", "noise": false, ...} -> WorldConfig (the
-    arena under a preset, then overrides)."""
+    arena under a preset, then overrides). ``sources``: a job's (JobContext.sources), which
+    say where the file of a raster world that its config names by SHA-256 is."""
     spec = dict(spec)
+    if sources and "light_file" in sources:
+        spec.setdefault("light_file", sources["light_file"])
     arena = spec.pop("arena", "circular")
     world_preset = spec.pop("preset", "paper-text")
     for key in ("light_centre", "switch_centre"):

@@ -21,11 +21,11 @@ from typing_extensions import TypedDict
 from hebbx import switching
 from hebbx.control import KINDS, make_controller
 from hebbx.control.registry import Controller
-from hebbx.sim import ARENAS, WorldConfig
+from hebbx.sim import ARENAS, WorldConfig, raster
 from hebbx.sim.config import ARENA_PRESETS, WORLD_PRESETS
 from hebbx.spec.errors import Problem, field_problem, short
 from hebbx.spec.references import parse_reference
-from hebbx.spec.schemas import plain, validated
+from hebbx.spec.schemas import config_path, plain, validated
 from hebbx.tasks.swarm import world_from, world_problem
 
 WORLD_FIELDS = tuple(f.name for f in dataclasses.fields(WorldConfig))
@@ -151,7 +151,42 @@ def check_world(value: Any) -> dict:
     if (problem := world_problem(world)) is not None:
         raise Problem(("trial_s",), problem)
     named = {"arena": arena} if "preset" not in value else {"arena": arena, "preset": world_preset}
-    return {**named, **plain({name: getattr(world, name) for name in overrides})}
+    keys = list(overrides)
+    if world.light_map == "raster":
+        world = _raster_read(world)
+        keys += [k for k in ("light_file", "light_sha256") if k not in overrides]
+    return {**named, **plain({name: getattr(world, name) for name in keys})}
+
+
+def _raster_read(world: WorldConfig) -> WorldConfig:
+    """A raster world with its file read and checked: the path absolute (a relative one
+    from the spec's folder), the SHA-256 of its bytes (which must be a pinned one's)."""
+    if world.light_file is None:
+        raise Problem(("light_file",), "required with light_map = 'raster' (.mat, .npy, .png)")
+    path = config_path(world.light_file)
+    try:
+        array, sha = raster.read(path)
+        raster.cells_per_metre(array.shape, world.arena_size, world.light_cell)
+    except raster.RasterError as exc:
+        raise Problem(("light_file",), str(exc)) from None
+    except ValueError as exc:  # the shape does not fit the arena
+        raise Problem(("light_file",), f"{path}: {exc}") from None
+    if world.light_sha256 not in (None, sha):
+        raise Problem(
+            ("light_sha256",),
+            f"{path} has SHA-256 {sha}, not this one: the file changed since it was pinned",
+        )
+    return world.replace(light_file=str(path), light_sha256=sha)
+
+
+def locate_world_file(config: dict) -> tuple[dict, dict]:
+    """ConfigSchema.locate of the swarm tasks: a raster world's file leaves the config (its
+    SHA-256 stays) for the job's sources, where world_from finds it."""
+    world = config.get("world")
+    if not isinstance(world, dict) or "light_file" not in world:
+        return config, {}
+    kept = {k: v for k, v in world.items() if k != "light_file"}
+    return {**config, "world": kept}, {"light_file": world["light_file"]}
 
 
 def n_steps(world: dict) -> int:
