@@ -5,11 +5,11 @@
         --sample 4 --kind retest      (or --job ID, repeatable, for chosen jobs)
 
 Each job runs in this process through the runner's `execute_job`, from what its metadata
-row stored (kind, config with the references resolved, seed entropy and spawn key) and with
-a fresh checkpoint folder, and each of its tables is compared with the stored one column by
-column; wall times (`*_s`) are skipped. A
-job whose git_commit computed the simulator differently (docs: "Speed") may differ for
-that reason; the commit is printed with every row.
+row stored (kind, config with the references resolved, seed entropy and spawn key, sources:
+where a raster world's file was) and with a fresh checkpoint folder, and each of its tables
+is compared with the stored one column by column; wall times (`*_s`) are skipped. A job
+whose git_commit computed the simulator differently (docs: "Speed") may differ for that
+reason; the commit is printed with every row.
 
 Why: results are only as good as the code that made them. numba once served a kernel from
 its cache after a callee in another file had changed (hebbx/_jit.py), so a run could use
@@ -111,6 +111,7 @@ def main() -> int:
                     checkpoints,
                     (),
                     0,
+                    sources=json.loads(row.get("sources") or "{}"),  # a raster world's file
                 )
             )
         problems = []

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import platform
+import tempfile
 import time
 from collections.abc import Callable
 
@@ -75,6 +76,33 @@ def _per_step(cfg, controller, n_worlds, n_robots, steps, seed=0, repeats=3, war
     return best / steps
 
 
+def raster_vs_formula(steps: int, repeats: int = 7, n_worlds: int = 90, n_robots: int = 20):
+    """(formula, raster) best ms per step and the median of their ratios over rounds: the
+    evolution batch on the circular map and on that map as an array of 750 x 750 cells (the
+    authors' size for 30 m), each world starting from the same state. Both run in turns
+    within each round, so that a busy machine slows both alike."""
+    from hebbx.sim.maps import light
+
+    controller = make_controller("hebbian")
+    formula = WorldConfig()
+    cells = 750
+    centres = (np.arange(cells) - 0.5) * formula.arena_size / cells  # column j: x <= j cell
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "circle.npy")
+        np.save(path, light(formula, *np.meshgrid(centres, centres)))
+        raster = formula.replace(light_map="raster", light_file=path)
+        start = _state(formula, controller, n_worlds, n_robots)
+        rollout(raster, controller, start, 10)  # compiles the raster's path
+        times: dict[str, list[float]] = {"formula": [], "raster": []}
+        for _ in range(repeats):
+            for name, cfg in (("formula", formula), ("raster", raster)):
+                started = time.perf_counter()
+                rollout(cfg, controller, start, steps)
+                times[name].append((time.perf_counter() - started) / steps)
+    ratios = np.divide(times["raster"], times["formula"])
+    return min(times["formula"]) * 1e3, min(times["raster"]) * 1e3, float(np.median(ratios))
+
+
 def run_bench(
     steps: int = 600,
     threads: int | None = None,
@@ -115,6 +143,17 @@ def run_bench(
         rate = n_worlds * n_robots / per_step
         figures[label] = {"ms_per_step": per_step * 1e3, "robot_steps_per_s": rate}
         echo(f"{label:32s} {per_step * 1e3:8.3f} ms/step {rate / 1e6:8.2f} M robot-steps/s")
+    formula_ms, raster_ms, ratio = raster_vs_formula(steps)
+    figures["raster_vs_formula"] = {
+        "formula_ms_per_step": formula_ms,
+        "raster_ms_per_step": raster_ms,
+        "ratio": ratio,
+    }
+    echo(
+        f"raster map (circular as 750 x 750 cells) vs formula, batch 90 x 20: {raster_ms:.3f} vs "
+        f"{formula_ms:.3f} ms/step, ratio {ratio:.3f} (median of 7 alternating rounds; "
+        f"target <= 1.1: {'met' if ratio <= 1.1 else 'NOT met'})"
+    )
     try:
         figures["threading_layer"] = numba.threading_layer()
     except ValueError:

@@ -15,6 +15,8 @@ import typer
 from hebbx.budget import SWARM_SIZE
 from hebbx.cli import checks
 from hebbx.cli.app import app
+from hebbx.cli.options import ProfileOpt as SpecProfileOpt
+from hebbx.cli.options import load_specs_or_fail
 
 figures_app = typer.Typer(help="Draw the paper's figures (PNG and PDF).", no_args_is_help=True)
 app.add_typer(figures_app, name="figures")
@@ -63,12 +65,31 @@ def _written(paths) -> None:
         typer.echo(f"wrote {path}")
 
 
-@figures_app.command(epilog="Example: hebbx figures maps --out results/figures")
-def maps(out: Annotated[Path, typer.Option(help=OUT_HELP)] = DEFAULT_FIG_DIR) -> None:
-    """The four light maps side by side: circular, linear, bi-modal, Rosenbrock."""
-    from hebbx.figures import plot_light_maps
+@figures_app.command(
+    epilog="Examples: hebbx figures maps --out results/figures; "
+    "hebbx figures maps docs/examples/two_lights.toml"
+)
+def maps(
+    specs: Annotated[
+        list[Path] | None,
+        typer.Argument(help="Specs whose worlds to draw, rasters included (default: the paper's)."),
+    ] = None,
+    profile: SpecProfileOpt = "default",
+    out: Annotated[Path, typer.Option(help=OUT_HELP)] = DEFAULT_FIG_DIR,
+) -> None:
+    """The light maps side by side: the paper's four and the moved light, or every world of
+    the specs given (one figure per spec, light_maps_NAME)."""
+    from hebbx.figures import plot_light_maps, plot_worlds, spec_worlds
 
-    _written(plot_light_maps(out))
+    checks.out_dir(out)
+    if not specs:
+        _written(plot_light_maps(out))
+        return
+    for spec in load_specs_or_fail(specs, profile):
+        panels = spec_worlds(spec, profile)
+        if not panels:
+            checks.fail(f"{spec.path}: its jobs have no swarm world to draw")
+        _written(plot_worlds(panels, out, f"light_maps_{spec.name}"))
 
 
 @figures_app.command(

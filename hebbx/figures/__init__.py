@@ -3,7 +3,14 @@
 Every function takes plain arrays or long-form pyarrow tables and returns the paths written.
 """
 
-from hebbx.figures.arena import Trajectory, draw_light_map, plot_light_maps, plot_trajectories
+from hebbx.figures.arena import (
+    Trajectory,
+    draw_light_map,
+    plot_light_maps,
+    plot_trajectories,
+    plot_worlds,
+    spec_worlds,
+)
 from hebbx.figures.bars import plot_reality_gap
 from hebbx.figures.common import DEFAULT_OUT, save
 from hebbx.figures.curves import (
@@ -30,7 +37,9 @@ __all__ = [
     "plot_reality_gap",
     "plot_trajectories",
     "plot_weight_dynamics",
+    "plot_worlds",
     "save",
+    "spec_worlds",
     "step_curves",
     "trial_from_records",
 ]

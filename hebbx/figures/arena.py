@@ -6,6 +6,7 @@ each over the map in force then; robots' positions at the switch are marked in b
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,10 +30,11 @@ SWITCH_STYLE = {"marker": "X", "s": 22, "c": "#00bfff", "edgecolors": "k", "line
 
 
 def draw_light_map(ax, cfg: WorldConfig, t_step: int = 0, resolution: float | None = None):
-    """The light map in force at control step t_step as an image; returns the image."""
+    """The light map in force at control step t_step as an image; returns the image. A
+    raster is drawn cell by cell (light_grid samples it at its cells' centres)."""
     res = resolution or cfg.arena_size / 300
     xs, ys, values = light_grid(cfg, res, t_step)
-    half = res / 2
+    half = (xs[1] - xs[0]) / 2 if xs.size > 1 else res / 2
     image = ax.imshow(
         values,
         origin="lower",
@@ -79,20 +81,53 @@ def plot_light_maps(
 ) -> list[Path]:
     """The light maps side by side with one shared colour bar, each with its start region
     (dashed); "dynamic" shows the moved light (after the switch)."""
-    fig = new_figure(3.0 * len(arenas) + 0.8, 3.2)
-    axes = fig.subplots(1, len(arenas), squeeze=False)[0]
-    image = None
-    for ax, arena in zip(axes, arenas, strict=True):
+    panels = []
+    for arena in arenas:
         cfg = preset(arena)
-        moved = cfg.switch_step >= 0
-        image = draw_light_map(ax, cfg, cfg.switch_step if moved else 0)
-        if not moved:
+        if cfg.switch_step >= 0:
+            panels.append((f"Moved light (after {cfg.switch_time_s:g} s)", cfg, cfg.switch_step))
+        else:
+            panels.append((MAP_TITLES.get(cfg.light_map, arena), cfg, 0))
+    return plot_worlds(panels, out_dir, name)
+
+
+def spec_worlds(spec, profile: str) -> list[tuple[str, WorldConfig, int]]:
+    """Panels for plot_worlds: every distinct world of a swarm spec's jobs in ``profile``
+    (a raster titled by its file), and the moved light of one with a switch."""
+    from hebbx.spec.expansion import expand
+    from hebbx.tasks.swarm import world_from
+
+    tables = {}
+    for config in expand(spec, profile).configs.values():
+        world = config.get("world")
+        if isinstance(world, dict):
+            tables.setdefault(json.dumps(world, sort_keys=True), world)
+    panels = []
+    for world in tables.values():
+        cfg = world_from(world)
+        title = Path(cfg.light_file).name if cfg.light_file else world.get("arena", "circular")
+        panels.append((title, cfg, 0))
+        if cfg.switch_step >= 0:
+            panels.append((f"{title} after {cfg.switch_time_s:g} s", cfg, cfg.switch_step))
+    return panels
+
+
+def plot_worlds(
+    panels: Sequence[tuple[str, WorldConfig, int]],
+    out_dir: str | Path = DEFAULT_OUT,
+    name: str = "light_maps",
+) -> list[Path]:
+    """(title, world, control step) panels side by side with one shared colour bar; a panel
+    at step 0 shows its start region (dashed)."""
+    if not panels:
+        raise ValueError("light maps: no worlds to draw")
+    fig = new_figure(3.0 * len(panels) + 0.8, 3.2)
+    axes = fig.subplots(1, len(panels), squeeze=False)[0]
+    image = None
+    for ax, (title, cfg, t_step) in zip(axes, panels, strict=True):
+        image = draw_light_map(ax, cfg, t_step)
+        if t_step == 0:
             draw_start_region(ax, cfg)
-        title = (
-            f"Moved light (after {cfg.switch_time_s:g} s)"
-            if moved
-            else MAP_TITLES.get(cfg.light_map, arena)
-        )
         ax.set_title(title, fontsize=10)
     fig.colorbar(image, ax=list(axes), label="light (0..255)", shrink=0.85)
     return save(fig, out_dir, name)

@@ -25,7 +25,10 @@ import numpy as np
 
 SUFFIXES = (".mat", ".npy", ".png")
 MAT_VARIABLE = "I"  # the authors' name for the array in their .mat files
-NO_RASTER = np.zeros((1, 1))  # what the kernel gets for a formula map (never read)
+# What the kernel gets for a formula map (never read): read-only like every array read,
+# so that both kinds of map run one compiled kernel (numba types read-only arrays apart).
+NO_RASTER = np.zeros((1, 1))
+NO_RASTER.setflags(write=False)
 
 
 class RasterError(ValueError):
