@@ -13,23 +13,11 @@ import pytest
 import scipy.io
 from PIL import Image
 
+from tests.tasks.test_raster_jobs import SPEC
+
 REPO = Path(__file__).resolve().parents[2]
 EXAMPLE = REPO / "docs" / "examples" / "two_lights.toml"
 HEBBX = [sys.executable, "-c", "from hebbx.cli import app; app()"]
-
-SPEC = """
-[experiment]
-name = "arena"
-kind = "evolve"
-seed = 3
-[settings]
-controller = "hebbian"
-population = 3
-generations = 1
-repeats = 1
-swarm_size = 4
-world = {{arena = "circular", light_map = "raster", light_file = "{name}", trial_s = 2.0{extra}}}
-"""
 
 
 def hebbx(*args: str, cwd: Path) -> subprocess.CompletedProcess:
@@ -85,7 +73,7 @@ def bad_place(tmp_path_factory) -> Path:
 def test_a_bad_light_map_file_is_one_line_and_exit_2(bad_place, case):
     name, extra, message = BAD[case]
     spec = bad_place / f"{case.replace(' ', '_')}.toml"
-    spec.write_text(SPEC.format(name=name, extra=extra))
+    spec.write_text(SPEC.format(path=name, extra=extra))
     for command in ("plan", "run"):
         results = bad_place / f"results-{spec.stem}"
         done = hebbx(command, str(spec), "--results", str(results), cwd=bad_place)

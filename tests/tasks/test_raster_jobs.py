@@ -24,7 +24,7 @@ population = 3
 generations = 1
 repeats = 1
 swarm_size = 4
-world = {{arena = "circular", light_map = "raster", light_file = "{path}", trial_s = 2.0}}
+world = {{arena = "circular", light_map = "raster", light_file = "{path}", trial_s = 2.0{extra}}}
 [matrix]
 run = 2
 """
@@ -32,7 +32,7 @@ run = 2
 
 def _plan(folder, path: str):
     spec_path = folder / "arena.toml"
-    spec_path.write_text(SPEC.format(path=path))
+    spec_path.write_text(SPEC.format(path=path, extra=""))
     return build_plan(load_spec(spec_path))
 
 
@@ -68,11 +68,11 @@ def test_moving_the_file_keeps_the_ids_and_editing_it_makes_new_ones(place):
 
 def test_a_pinned_hash_that_the_file_no_longer_has_is_a_spec_error(place):
     sha = hashlib.sha256((place / "maps" / "a.npy").read_bytes()).hexdigest()
-    pinned = SPEC.replace("trial_s = 2.0}}", f'trial_s = 2.0, light_sha256 = "{sha}"}}}}')
-    (place / "arena.toml").write_text(pinned.format(path="maps/a.npy"))
+    pinned = SPEC.format(path="maps/a.npy", extra=f', light_sha256 = "{sha}"')
+    (place / "arena.toml").write_text(pinned)
     pinned_ids = build_plan(load_spec(place / "arena.toml")).ids
     assert pinned_ids == _plan(place, "maps/a.npy").ids  # a pin is a check, not identity
-    (place / "arena.toml").write_text(pinned.format(path="maps/a.npy"))
+    (place / "arena.toml").write_text(pinned)
     np.save(place / "maps" / "a.npy", np.zeros((6, 6)))
     with pytest.raises(SpecError, match="the file changed since it was pinned") as info:
         load_spec(place / "arena.toml")
