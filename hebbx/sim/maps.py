@@ -21,7 +21,6 @@ implements formulas fitted to them. Arena side L, centre c = (cx, cy), p = (x, y
 - bimodal_gauss:   hebbx's first reading (two Gaussians of 255, midpoint 150), an option.
 - rosenbrock_log:  hebbx's first reading (255 (1 - log(1 + f) / log(1 + f_max)), a bright
                    banana valley), an option.
-
 - raster:          an array from a file (hebbx.sim.raster), read as the authors' code reads
                    theirs (`raster_at`): row ceil(y s), column ceil(x s), s cells per metre.
 
