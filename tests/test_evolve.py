@@ -197,14 +197,64 @@ def test_a_checkpoint_written_when_the_module_was_hebbx_evolve_resumes(tmp_path,
     assert [(g.best, g.best_genome) for g in resumed] == [(g.best, g.best_genome) for g in straight]
 
 
-def test_the_published_stores_checkpoints_load():
-    """The in-flight evolutions in results/published (written by whichever hebbx ran them)
-    load, so a fresh clone resumes them."""
-    from pathlib import Path
+TINY_EVOLUTION = """
+[experiment]
+name = "tiny"
+kind = "evolve"
+seed = 7
 
-    import hebbx.cmaes as cmaes
+[settings]
+controller = {kind = "hebbian"}
+world = {arena = "circular", trial_s = 10.0}
+swarm_size = 4
+repeats = 1
+population = 6
+generations = 4
+"""
 
-    published = Path(__file__).parents[1] / "results" / "published"
-    for path in sorted(published.glob("*/*/checkpoints/*/" + cmaes.CHECKPOINT_NAME)):
-        saved = cmaes.load_checkpoint(path)
-        assert saved["records"], path
+
+def test_a_checkpoint_in_the_store_loads_in_a_fresh_interpreter_and_is_resumed(tmp_path):
+    """An evolution stopped after 2 of its 4 generations leaves its checkpoint where a store
+    keeps an in-flight job's (<experiment>/<profile>/checkpoints/<job id>/cmaes.pkl, as
+    results/published held them while its runs were in flight): it loads in a fresh
+    interpreter (what a fresh clone does), and the runner resumes the job from it."""
+    import json
+    import subprocess
+    import sys
+
+    from hebbx.cmaes import CHECKPOINT_NAME
+    from hebbx.runner import RunOptions, run_plan
+    from hebbx.spec import build_plan, load_spec
+    from hebbx.store import Store
+
+    (tmp_path / "tiny.toml").write_text(TINY_EVOLUTION)
+    plan = build_plan(load_spec(tmp_path / "tiny.toml"))
+    (job,) = plan.jobs
+    store = Store(tmp_path / "results")
+    # what a worker killed after its second generation leaves behind
+    ckpt_dir = store.checkpoint_dir("tiny", plan.profile, job.id)
+    evolve_task(job.config, job.seed_sequence(), JobContext(checkpoint_dir=ckpt_dir), stop_after=2)
+    found = sorted(store.root.glob("*/*/checkpoints/*/" + CHECKPOINT_NAME))
+    assert found == [ckpt_dir / CHECKPOINT_NAME]  # not vacuous: there is one to load
+
+    load = (
+        "import json, sys; from hebbx.cmaes import load_checkpoint; "
+        "saved = load_checkpoint(__import__('pathlib').Path(sys.argv[1])); "
+        "print(json.dumps([[r.generation, r.best, r.wall_s] for r in saved['records']]))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", load, str(found[0])], capture_output=True, text=True, check=True
+    )
+    saved = json.loads(out.stdout)
+    whole = evolve_task(job.config, job.seed_sequence(), JobContext())["generations"]
+    assert [g for g, _, _ in saved] == [0, 1]
+    assert [b for _, b, _ in saved] == whole.column("best").to_pylist()[:2]
+
+    summary = run_plan(plan, store, RunOptions(workers=0))
+    assert summary.ok and summary.completed == 1
+    stored = store.read_table("tiny", plan.profile, "generations")
+    columns = [c for c in whole.column_names if c != "wall_s"]
+    assert stored.select(columns).equals(whole.select(columns))
+    # resumed, not run again: the first two generations keep the wall times measured before
+    assert stored.column("wall_s").to_pylist()[:2] == [w for _, _, w in saved]
+    assert not ckpt_dir.exists()  # committed: the checkpoint is gone
