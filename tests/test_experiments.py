@@ -64,16 +64,28 @@ def test_spec_plans_with_the_papers_design(path, profile):
             assert job.config
 
 
+# The fields that set a job's cost and its statistics (the paper's budget), by kind.
+BUDGET = {
+    "evolve": ("world", "swarm_size", "repeats", "population", "generations", "sigma0"),
+    "retest": ("world", "swarm_size", "repetitions"),
+}
+
+
 @pytest.mark.parametrize("path", [p for p in SPECS if p.stem != "marl"], ids=lambda p: p.stem)
 def test_quick_profile_keeps_the_paper_budget(path):
-    """Swarm specs: quick = the paper's settings with fewer evolution runs."""
+    """Swarm specs: quick = the paper's settings with fewer evolution runs. Every job is
+    checked, with an id or not (a retest's jobs get theirs only against a store): its budget
+    fields are there and are the paper's, and so is the rest of its config."""
     spec = load_spec(path)
     paper = build_plan(spec, "paper", strict=False).jobs
     quick = build_plan(spec, "quick", strict=False).jobs
+    assert 0 < len(quick) <= len(paper)
     by_point = {j.point: j.config for j in paper}
     for job in quick:
-        if job.id:
-            assert job.config == by_point[job.point]
+        expected = by_point[job.point]  # a quick job is one of the paper's points
+        for key in BUDGET[spec.kind]:
+            assert job.config[key] == expected[key], (job.point, key)
+        assert job.config == expected, job.point
 
 
 PAPER_CODE_SPECS = [p for p in SPECS if "paper-code" in load_spec(p).profile_names]
