@@ -188,14 +188,30 @@ def test_weights_are_per_agent_and_redrawn_every_episode(envs):
 
 
 def test_a_plastic_policy_restarts_with_its_episode(envs):
-    """Same episode seed twice: same return, although the first run changed the weights."""
+    """One policy, two episodes from the same seed: the first episode changes its weights,
+    and reset() puts back the weights the episode's seed draws, so the second episode is the
+    first again (the hand loop's, which starts fresh)."""
     env = envs["multiwalker"]
-    controller = controller_for("hebbian", env_spec(env))
+    spec = env_spec(env)
+    controller = controller_for("hebbian", spec)
     genome = np.random.default_rng(3).uniform(-1, 1, controller.genome_size)
     seed = np.random.SeedSequence(5)
-    assert play_episode(env, controller, genome, seed, 60) == play_episode(
-        env, controller, genome, seed, 60
+    expected, expected_steps, _ = hand_episode(
+        env, "hebbian", genome, seed, (spec.obs_dim, 16, spec.act_dim), 60
     )
+    policy = EvolvedPolicy(controller, genome, spec.n_agents)
+    reset_seed, rng = episode_start(seed)
+    policy.reset(rng)
+    start = policy.weights.copy()
+    first = run_episode(env, policy, reset_seed, 60)
+    assert not np.allclose(policy.weights, start)  # the episode changed the weights
+    reset_seed, rng = episode_start(seed)
+    policy.reset(rng)  # the same policy object: nothing may carry over
+    np.testing.assert_array_equal(policy.weights, start)
+    second = run_episode(env, policy, reset_seed, 60)
+    assert second == first
+    assert first[1] == expected_steps
+    assert first[0] == pytest.approx(expected, rel=1e-9, abs=1e-9)
 
 
 def test_population_fitness_is_mean_over_member_episodes_for_any_worker_count(envs):
