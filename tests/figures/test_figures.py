@@ -318,10 +318,51 @@ def test_figures_dynamics_refuses_a_fixed_weight_controller(tmp_path, stored_run
     assert "plastic" in result.output
 
 
-def test_figures_curves_command_pools_runs_per_controller(tmp_path, stored_runs):
-    result = _invoke(["figures", "curves", *map(str, stored_runs.values()), "--out", str(tmp_path)])
-    assert "learning_curves.png" in result.output
-    assert_valid_png(tmp_path / "learning_curves.png")
+def test_figures_curves_command_pools_runs_per_controller(tmp_path, stored_runs, monkeypatch):
+    """Two Hebbian runs and one Baseline run: two curves, each the mean (line), 95% t band
+    and max (dots) over its controller's runs per generation of the stored tables, in
+    whichever order the runs are named."""
+    import pyarrow.parquet as pq
+
+    import hebbx.figures.curves as curves_module
+
+    best = {}  # legend label -> [run][generation] of the stored "best"
+    for (controller, _seed), run in stored_runs.items():
+        table = pq.read_table(run / "generations.parquet")
+        assert table.column("generation").to_pylist() == [0, 1]
+        best.setdefault(controller.capitalize(), []).append(table.column("best").to_pylist())
+    drawn = []  # the figures the command saves, to read their curves back
+    save = curves_module.save
+
+    def keep(fig, *args, **kwargs):
+        drawn.append(fig)
+        return save(fig, *args, **kwargs)
+
+    monkeypatch.setattr(curves_module, "save", keep)
+    for runs in (list(stored_runs.values()), list(stored_runs.values())[::-1]):
+        _invoke(["figures", "curves", *map(str, runs), "--out", str(tmp_path)])
+        assert_valid_png(tmp_path / "learning_curves.png")
+        (ax,) = drawn.pop().axes
+        means = [line for line in ax.lines if not line.get_label().startswith("_")]
+        assert sorted(line.get_label() for line in means) == sorted(best)  # one per controller
+        assert len(ax.lines) == 2 * len(best)  # each mean line followed by its dots
+        for k, mean in enumerate(means):
+            values = np.array(best[mean.get_label()])
+            dots = ax.lines[ax.lines.index(mean) + 1]
+            np.testing.assert_allclose(mean.get_xdata(), [0, 1])
+            np.testing.assert_allclose(mean.get_ydata(), values.mean(axis=0), rtol=1e-12)
+            np.testing.assert_allclose(dots.get_ydata(), values.max(axis=0), rtol=1e-12)
+            if len(values) > 1:  # the band: Student t interval of the runs' mean
+                band = ax.collections[k].get_paths()[0].vertices
+                for g in (0, 1):
+                    lo, hi = stats.t.interval(
+                        0.95,
+                        len(values) - 1,
+                        loc=values[:, g].mean(),
+                        scale=stats.sem(values[:, g]),
+                    )
+                    ys = band[band[:, 0] == g, 1]
+                    assert (ys.min(), ys.max()) == pytest.approx((lo, hi))
 
 
 def test_replay_command_writes_a_gif(tmp_path, stored_runs):
