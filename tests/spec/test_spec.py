@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import itertools
 import json
 import os
 import subprocess
@@ -17,7 +19,7 @@ from typer.testing import CliRunner
 from hebbx.cli import app
 from hebbx.control import make_controller
 from hebbx.spec import SpecError, build_plan, load_spec
-from hebbx.store import Store
+from hebbx.store import SCHEMA_VERSION, Store
 
 CORPUS = sorted((Path(__file__).parent / "spec_corpus").glob("*.toml"))
 
@@ -373,21 +375,49 @@ EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
 PUBLISHED = Path(__file__).resolve().parents[2] / "results" / "published"
 
 
+def written_out_job_id(kind: str, config: dict, entropy: int, spawn_key) -> str:
+    """A job's content address as docs/spec-format.md states it: the first 20 hex digits of the
+    SHA-256 of the canonical JSON (sorted keys, no spaces, ASCII) of schema, kind, config
+    and seed."""
+    identity = {
+        "schema": SCHEMA_VERSION,
+        "kind": kind,
+        "config": config,
+        "seed": {"entropy": entropy, "spawn_key": list(spawn_key)},
+    }
+    text = json.dumps(identity, sort_keys=True, separators=(",", ":"), ensure_ascii=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
 @pytest.mark.parametrize("path", sorted(EXPERIMENTS.glob("*.toml")), ids=lambda p: p.stem)
 def test_plan_ids_are_job_id_of_each_job(path):
     """build_plan hashes a point's config once for its replicates (JobIds): every id must be
-    exactly job_id's over the job's own config and seed, in every profile, references
-    resolved against the published store where they can be."""
-    from hebbx.spec import job_id
+    the content address of the spec's kind, the job's config and the spec's seed with the
+    job's position as spawn key (its index in mixed radix over the axes, first axis
+    outermost), in every profile, references resolved against the published store where
+    they can be. Jobs are made field by field (hebbx.spec.plan.Jobs): each has every field
+    of a Job."""
+    from hebbx.spec.plan import Job
 
     spec = load_spec(path)
+    fields = {f.name for f in dataclasses.fields(Job)}
+    checked = 0
     for profile in spec.profile_names:
         for store in (None, Store(PUBLISHED)):
-            jobs = [j for j in build_plan(spec, profile, store, strict=False).jobs if j.id]
-            for job in jobs:
-                assert job.id == job_id(job.kind, job.config, job.entropy, job.spawn_key)
-                assert job == dataclasses.replace(job)  # built as Job(...) would build it
-            assert len({j.id for j in jobs}) == len(jobs)
+            plan = build_plan(spec, profile, store, strict=False)
+            positions = list(itertools.product(*(range(len(a.values)) for a in plan.axes)))
+            assert len(plan.jobs) == len(positions)
+            ids = []
+            for job, position in zip(plan.jobs, positions, strict=True):
+                assert set(vars(job)) == fields
+                assert (job.kind, job.entropy) == (spec.kind, spec.seed)
+                assert job.position == job.spawn_key == position
+                if job.id:  # "" for a reference not resolved yet
+                    assert job.id == written_out_job_id(spec.kind, job.config, spec.seed, position)
+                    ids.append(job.id)
+            assert len(set(ids)) == len(ids)
+            checked += len(ids)
+    assert checked  # every spec has jobs with ids in some profile
 
 
 def test_published_plan_ids_are_unchanged():
