@@ -8,7 +8,9 @@ is how the tests see how often a job really ran. It raises when the file named b
 `fail_if_exists` setting exists (``{tag}`` in the name is replaced by the job's tag). When
 the file named by `die_if_exists` exists, the worker process itself ends after the first
 step, the way `die` says: "sigkill" (what the OOM killer sends), "exit" (os._exit(3)),
-"segv" (a real segmentation fault) or "hang" (sleeps for ever).
+"segv" (a real segmentation fault) or "hang" (sleeps for ever). With `rendezvous` (a folder)
+and `peers` (a count), a job first leaves its tag there and waits until `peers` jobs have
+(raising after a minute): jobs that only finish when that many run at once.
 
 ``normal``: `n` samples of N(means[method] + shift[condition] (+ blind[method] when sight is
 "blind"), 1) as a "trials" table.
@@ -47,6 +49,8 @@ def fake(config: dict, seed: np.random.SeedSequence, ctx: JobContext) -> dict[st
         step, values = saved["step"], saved["values"]
         rng.bit_generator.state = saved["rng"]
     _log(f"start {tag} {step}")
+    if config.get("rendezvous"):
+        _meet(Path(config["rendezvous"]), tag, config["peers"])
     while step < config.get("steps", 3):
         time.sleep(config.get("sleep", 0.0))
         values.extend(rng.random(config.get("rows", 2)).tolist())
@@ -75,6 +79,15 @@ def fake(config: dict, seed: np.random.SeedSequence, ctx: JobContext) -> dict[st
             }
         )
     }
+
+
+def _meet(folder: Path, tag: str, peers: int, wait_s: float = 60.0) -> None:
+    (folder / tag).touch()
+    deadline = time.monotonic() + wait_s
+    while len(list(folder.iterdir())) < peers:
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"rendezvous: {tag} waited {wait_s:.0f} s for {peers} jobs")
+        time.sleep(0.05)
 
 
 def _die(how: str) -> None:

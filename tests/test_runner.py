@@ -144,7 +144,28 @@ def test_same_records_with_1_and_2_workers_inline_and_on_dask(tmp_path, monkeypa
     assert stored_values(store, plan) == expected
     meta = store.metadata(plan.spec.name, plan.profile).to_pylist()
     assert {m["backend"] for m in meta} == {"dask"}
-    assert len({m["worker_pid"] for m in meta}) >= 1
+    assert os.getpid() not in {m["worker_pid"] for m in meta}  # run by the workers
+
+
+@pytest.mark.parametrize("backend", ["process", "dask"])
+def test_two_workers_run_two_jobs_at_once_in_two_processes(tmp_path, monkeypatch, backend):
+    """Asked for 2 workers, the runner runs 2 jobs at the same time in 2 worker processes:
+    each job waits until the other has started (a rendezvous one worker alone never
+    completes), and the two are recorded with two pids, neither the runner's."""
+    meet = tmp_path / "meet"
+    meet.mkdir()
+    extra = f'rendezvous = "{meet}"\npeers = 2'
+    plan = build_plan(load_spec(fake_spec(tmp_path, tags=("a", "b"), runs=None, extra=extra)))
+    # dask workers import the test plugin from tests/ like any installed module
+    monkeypatch.setenv("PYTHONPATH", f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
+    store = Store(tmp_path / "results")
+    summary = run_plan(plan, store, RunOptions(workers=2, backend=backend))
+    assert summary.ok and summary.completed == 2
+    meta = store.metadata(plan.spec.name, plan.profile).to_pylist()
+    assert {m["backend"] for m in meta} == {backend}
+    pids = {m["worker_pid"] for m in meta}
+    assert len(pids) == 2 and os.getpid() not in pids
+    assert sorted(p.name for p in meet.iterdir()) == ["a", "b"]
 
 
 def test_metadata_says_what_made_each_record(tmp_path):
