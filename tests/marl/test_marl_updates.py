@@ -309,6 +309,49 @@ def test_same_seed_same_initial_weights_and_global_rng_untouched():
     assert torch.equal(wa, wb) and not torch.equal(wa, wc)
 
 
+class _NoActing:
+    """Stands in for the actors' numpy copies (hebbx.marl.acting), which read the weights'
+    values: a meta tensor has none."""
+
+    def __init__(self, actors) -> None:
+        pass
+
+    def refresh(self, actors) -> None:
+        pass
+
+
+@pytest.mark.filterwarnings("ignore:for .*copying from a non-meta parameter:UserWarning")
+@pytest.mark.parametrize("device", ["meta", torch.device("meta")], ids=["str", "torch.device"])
+def test_device_argument_puts_every_tensor_on_that_device(monkeypatch, device):
+    """Runs in every torch build: on the meta device (shapes without data), not the CPU
+    default, are every parameter and buffer of the actors, critics and their targets, the
+    parameters the optimizers step (the networks' own), and the optimizers' state once a
+    checkpoint written on the CPU is loaded."""
+    import hebbx.marl.maddpg as maddpg
+
+    monkeypatch.setattr(maddpg, "StackedActors", _NoActing)
+    cpu = MATD3(N, OBS, ACT, cfg("matd3", policy_freq=2), np.random.SeedSequence(3))
+    for _ in range(2):  # the second update also steps the actors: every optimizer has state
+        cpu.update(make_batch(), np.random.default_rng(0))
+    learner = MATD3(N, OBS, ACT, cfg("matd3", policy_freq=2), np.random.SeedSequence(3), device)
+    learner.load_state_dict(cpu.state_dict())
+    meta = torch.device("meta")
+    assert learner.device == meta
+    critics = [q for qs in learner.critics for q in qs]
+    targets = [*learner.actor_targets, *(q for qs in learner.critic_targets for q in qs)]
+    assert len(learner.actors) == N and len(critics) == len(targets) - N == 2 * N
+    nets = (*learner.actors, *critics, *targets)
+    tensors = [t for net in nets for t in net.state_dict().values()]  # parameters and buffers
+    assert tensors and {t.device for t in tensors} == {meta}
+    online = {id(p) for net in (*learner.actors, *critics) for p in net.parameters()}
+    for opt in (*learner.actor_optimizers, *learner.critic_optimizers):
+        params = [p for group in opt.param_groups for p in group["params"]]
+        assert params and all(id(p) in online for p in params)
+        assert len(opt.state) == len(params)
+        state = [v for s in opt.state.values() for v in s.values() if torch.is_tensor(v)]
+        assert state and {v.device for v in state} == {meta}
+
+
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
 def test_device_argument_is_respected():
     cpu = MATD3(N, OBS, ACT, cfg("matd3"), np.random.SeedSequence(3))
