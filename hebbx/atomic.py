@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -68,3 +69,26 @@ def atomic_write(path: str | os.PathLike[str], write: Callable[[BinaryIO], objec
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
     atomic_write(path, lambda fh: fh.write(text.encode("utf-8")))
+
+
+@contextlib.contextmanager
+def staged_dir(target: str | os.PathLike[str]) -> Iterator[Path]:
+    """A folder to write a set of files into that appear in ``target`` together when the
+    block ends, or not at all if it raises (a command refused half-way writes nothing).
+    The stage is a dot-folder beside the nearest existing ancestor of ``target`` (one
+    filesystem: the files are renamed, not copied); ``target`` is made only at the end."""
+    target = Path(target)
+    anchor = target.parent
+    while not anchor.exists() and anchor != anchor.parent:
+        anchor = anchor.parent
+    stage = Path(tempfile.mkdtemp(prefix=".hebbx-stage-", dir=anchor))
+    try:
+        yield stage
+        for path in sorted(stage.rglob("*")):
+            if path.is_file():
+                dest = target / path.relative_to(stage)
+                dest.parent.mkdir(parents=True, exist_ok=True)
+                os.replace(path, dest)
+                fsync_dir(dest.parent)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +21,7 @@ from hebbx.experiments import load_specs
 from hebbx.spec import AnalysisModel, build_plan
 from hebbx.stats import analyse_family, analyse_grid
 from hebbx.store import PlanJobs, Store, job_runs, runs_to_rows
+from hebbx.store_damage import left_out_note
 from hebbx.tables import (
     TableFormat,
     TableResult,
@@ -544,8 +545,16 @@ class ExperimentTable:
 
 
 def table_of(store: Store, manifest: dict, analysis: dict) -> ExperimentTable:
-    """Compute one [[analysis]] of a stored experiment. Raises AnalysisError."""
+    """Compute one [[analysis]] of a stored experiment. Raises AnalysisError, and
+    hebbx.store_damage.DamagedData for damaged stored files; a store that skips them
+    (``Store(root, skip_damaged=True)``) gives a table whose footnote and notes say which
+    jobs were left out."""
+    start = len(store.damaged)
     result, fmt, notes = run_analysis(store, manifest, analysis)
+    left_out = left_out_note(store.damaged[start:], store.root)
+    if left_out is not None:
+        left_out = f"N counts only the jobs read: {left_out}."
+        fmt, notes = replace(fmt, left_out=left_out), [*notes, left_out]
     return ExperimentTable(
         manifest["experiment"], manifest["profile"], analysis["name"], result, fmt, tuple(notes)
     )

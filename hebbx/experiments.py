@@ -165,8 +165,9 @@ class PlanStatus:
 def plan_status(spec: Spec, profile: str, store: Store) -> PlanStatus:
     """The plan of ``spec`` (unresolved references left waiting) against ``store``."""
     the_plan = build_plan(spec, profile, store, strict=False)
-    records = store.records(spec.name, profile, ["status"])
-    done = store.completed(spec.name, profile, columns=())
+    # A status, not a result: a damaged job shows as one to run (`hebbx run` reruns it).
+    records = store.records(spec.name, profile, ["status"], skip_damaged=True)
+    done = store.completed(spec.name, profile, columns=(), skip_damaged=True)
     jobs, waiting = [], {}
     done, records = set(done), set(records)
     statuses = []
@@ -217,7 +218,9 @@ def seconds_per_cost(store: Store, experiment: str | None, kind: str | None = No
     for exp, prof in store.experiments():
         if experiment is not None and exp != experiment:
             continue
-        done = store.completed(exp, prof, verify=False, columns=("kind", "config", "wall_s")).table
+        done = store.completed(
+            exp, prof, verify=False, columns=("kind", "config", "wall_s"), skip_damaged=True
+        ).table  # an estimate: the jobs that can be read are enough
         if done.num_rows > RATE_SAMPLE:
             step = done.num_rows / RATE_SAMPLE
             done = done.take([int(i * step) for i in range(RATE_SAMPLE)])

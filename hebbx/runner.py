@@ -717,8 +717,11 @@ class _Run:
         resolve_task_in_parent(self.plan)
         exp, prof = self.exp, self.profile
         # Read before writing anything: a complete store (even a read-only one) needs no
-        # write, and a backend that cannot start must leave the store as it was.
-        done = self.store.completed(exp, prof, deep=self.options.verify, columns=())
+        # write, and a backend that cannot start must leave the store as it was. Damaged
+        # jobs count as not done: the runner is the repair (below, they are set aside).
+        done = self.store.completed(
+            exp, prof, deep=self.options.verify, columns=(), skip_damaged=True
+        )
         jobs, ids = self.plan.jobs, self.plan.ids
         chosen = self._chosen()
         pending = [jobs[i] for i in chosen if ids[i] not in done]
@@ -747,7 +750,7 @@ class _Run:
         except BaseException:
             pool.close(stop=True)
             raise
-        attempts = self.store.records(exp, prof, ["attempt"]).column("attempt")
+        attempts = self.store.records(exp, prof, ["attempt"], skip_damaged=True).column("attempt")
         self.attempts = {j: a or 0 for j, a in attempts.items()}
         todo = deque(jobs[i] for i in chosen if ids[i] not in done)
         self.summary.already = len(chosen) - len(todo)

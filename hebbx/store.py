@@ -14,7 +14,8 @@ Layout (see docs/store.md)::
 A job counts as stored when its metadata row says ``status = "ok"`` and every table it lists
 is readable. Table files whose job has no such row (a crash between the table and metadata
 writes) are ignored by every reader and replaced when the job runs again, so no job is ever
-counted twice. Nothing here imports the rest of hebbx.
+counted twice. A reader that meets a damaged file raises DamagedData (hebbx.store_damage)
+once its read is done, unless the Store skips damage. Nothing here imports the rest of hebbx.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from hebbx.atomic import atomic_file, atomic_write, current_umask, fsync_dir
+from hebbx.store_damage import Damage, DamagedData
 
 # Part of every job id. 2: the authors' world (issue 8): bi-modal and Rosenbrock maps and
 # their starts, the moved light at the corner, faulty readings exact, Baseline-A's switch.
@@ -402,11 +404,23 @@ def _check_name(name: str, what: str) -> str:
 
 
 class Store:
-    """A results directory. ``problems`` collects unreadable files met while reading."""
+    """A results directory. ``problems`` collects unreadable files met while reading (as
+    lines), ``damaged`` the same as `Damage` records.
 
-    def __init__(self, root: str | os.PathLike[str] = "results") -> None:
+    The readers (read_plan, metadata, records, completed, read_table, export_table) raise
+    DamagedData for the damaged or missing files they met, after reading what they could:
+    a result computed without them would look right and be wrong. ``skip_damaged=True``
+    leaves those files' jobs out instead (``damaged`` says which). Whatever this is, the
+    runner's reads (``completed(quarantine=True)``, is_completed) and compaction never
+    raise: they set damaged files aside so their jobs rerun."""
+
+    def __init__(
+        self, root: str | os.PathLike[str] = "results", skip_damaged: bool = False
+    ) -> None:
         self.root = Path(root)
+        self.skip_damaged = skip_damaged
         self.problems: list[str] = []
+        self.damaged: list[Damage] = []
         self._parts: dict[Path, tuple[tuple[int, int, int], pa.Table]] = {}  # metadata parts
         self._part_pos: dict[tuple[Path, int], dict[str, int]] = {}
         self._known_parts: dict[Path, set[int]] = {}
@@ -427,9 +441,29 @@ class Store:
     def checkpoint_dir(self, experiment: str, profile: str, job_id: str) -> Path:
         return self.exp_dir(experiment, profile) / "checkpoints" / job_id
 
-    def _report(self, path: Path, exc: BaseException) -> None:
+    def _report(self, path: Path, exc: BaseException, jobs: Iterable[str] = ()) -> None:
+        """An unreadable file met while reading (``jobs``: whose data it holds)."""
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         self.problems.append(f"{path}: unreadable ({first}); skipped")
+        self.damaged.append(Damage(path, f"unreadable ({first})", tuple(jobs)))
+
+    def _missing(self, path: Path, jobs: Sequence[str], consequence: str) -> None:
+        """A file that a metadata row says is there and is not."""
+        self.problems.append(f"{path}: missing; {consequence}")
+        self.damaged.append(Damage(path, "missing", tuple(jobs)))
+
+    def _refuse(self, start: int, skip: bool | None = None) -> None:
+        """Raise DamagedData for the damage met since ``damaged[start]``, unless skipping
+        it (``skip``; None: as this Store does)."""
+        if self.skip_damaged if skip is None else skip:
+            return
+        if len(self.damaged) > start:
+            raise DamagedData(self.damaged[start:], self.root)
+
+    @staticmethod
+    def _file_jobs(path: Path) -> tuple[str, ...]:
+        """The job a per-job file belongs to; () for a part (its rows say which)."""
+        return () if part_number(path.name) is not None else (path.stem,)
 
     # ------------------------------------------------------------------ plans
 
@@ -557,6 +591,7 @@ class Store:
             return None
         except (OSError, ValueError) as exc:
             self._report(path, exc)
+            self._refuse(len(self.damaged) - 1)
             return None
 
     def _plan_without_configs(self, experiment: str, profile: str) -> dict[str, Any] | None:
@@ -630,13 +665,13 @@ class Store:
                     table = read_parquet(f, schema=schema)
                     cols = _present(columns, table.schema)
                     parts.append(table if cols is None else table.select(cols))
-                except FileNotFoundError as exc:
+                except FileNotFoundError:
                     if gone is None:
-                        self._report(f, exc)
+                        self._missing(f, self._file_jobs(f), "its job will rerun")
                     else:
                         gone.append(f)
                 except (OSError, pa.ArrowException) as exc:
-                    self._report(f, exc)
+                    self._report(f, exc, self._file_jobs(f))
                     if bad is not None:
                         bad.append(f)
         parts = [p for p in parts if p.num_rows or len(parts) == 1]
@@ -799,7 +834,7 @@ class Store:
         except FileNotFoundError:
             return None
         except (OSError, pa.ArrowException) as exc:
-            self._report(path, exc)
+            self._report(path, exc)  # which jobs it commits, no reader can tell now
             return None
         self._parts[path] = (key, table)
         return table if wanted is None else table.select(wanted)
@@ -853,12 +888,20 @@ class Store:
         return table.filter(keep)
 
     def metadata(
-        self, experiment: str, profile: str, columns: Sequence[str] | None = None
+        self,
+        experiment: str,
+        profile: str,
+        columns: Sequence[str] | None = None,
+        skip_damaged: bool | None = None,
     ) -> pa.Table:
         """Every readable metadata row of an experiment/profile (failed jobs included), one
         per job, sorted by job id, from the per-job files and the compacted parts.
-        ``columns``: only these (and job_id); the parts are then read by column."""
+        ``columns``: only these (and job_id); the parts are then read by column.
+        ``skip_damaged``: whether unreadable metadata files raise DamagedData (False) or
+        leave their jobs out (True); None: as the Store does."""
+        start = len(self.damaged)
         view = self._view(experiment, profile, columns=columns)
+        self._refuse(start, skip_damaged)
         return view.drop_columns(["_part"])
 
     def refresh_index(self, experiment: str, profile: str) -> None:
@@ -905,10 +948,16 @@ class Store:
             with contextlib.suppress(FileNotFoundError):
                 path.unlink()
 
-    def records(self, experiment: str, profile: str, columns: Sequence[str] | None = None) -> Rows:
+    def records(
+        self,
+        experiment: str,
+        profile: str,
+        columns: Sequence[str] | None = None,
+        skip_damaged: bool | None = None,
+    ) -> Rows:
         """job_id -> metadata row as a dict (built when asked for); ``columns``: only these
-        (and job_id)."""
-        return Rows(self.metadata(experiment, profile, columns))
+        (and job_id); ``skip_damaged`` as for metadata."""
+        return Rows(self.metadata(experiment, profile, columns, skip_damaged))
 
     def _tables_readable(
         self,
@@ -929,9 +978,9 @@ class Store:
             except (OSError, pa.ArrowException) as exc:
                 ok = False
                 if isinstance(exc, FileNotFoundError):
-                    self.problems.append(f"{path}: missing; job {record['job_id']} will rerun")
+                    self._missing(path, [record["job_id"]], f"job {record['job_id']} will rerun")
                 else:
-                    self._report(path, exc)
+                    self._report(path, exc, [record["job_id"]])
                     if quarantine:
                         self.quarantine(experiment, profile, path)
         return ok
@@ -944,7 +993,7 @@ class Store:
         tables: Iterable[str],
         quarantine: bool,
         deep: bool,
-        jobs: int,
+        jobs: Sequence[str],
     ) -> bool:
         """Whether every table file of part ``n`` is whole (``deep``: every page reads).
         A damaged part is moved aside whole (``quarantine``), so its jobs rerun and no
@@ -960,9 +1009,9 @@ class Store:
                     _check_parquet_ends(path)
             except (OSError, pa.ArrowException) as exc:
                 if isinstance(exc, FileNotFoundError):
-                    self.problems.append(f"{path}: missing; its {jobs} jobs will rerun")
+                    self._missing(path, jobs, f"its {len(jobs)} jobs will rerun")
                 else:
-                    self._report(path, exc)
+                    self._report(path, exc, jobs)
                 if quarantine:
                     self._quarantine_part(experiment, profile, n)
                 return False
@@ -1015,7 +1064,7 @@ class Store:
             else:
                 names = pc.unique(pc.list_flatten(sub["tables"])).to_pylist()
                 if not self._part_readable(
-                    experiment, profile, int(n), names, quarantine, deep, len(rows)
+                    experiment, profile, int(n), names, quarantine, deep, sub["job_id"].to_pylist()
                 ):
                     keep[rows] = False
         return view.filter(pa.array(keep))
@@ -1029,6 +1078,7 @@ class Store:
         quarantine: bool = False,
         deep: bool = False,
         columns: Sequence[str] | None = None,
+        skip_damaged: bool | None = None,
     ) -> Rows:
         """Jobs stored with status ok (and, with ``verify``, readable table footers).
 
@@ -1036,11 +1086,15 @@ class Store:
         ``deep`` reads every page of every table file (checksums included) instead of only
         checking that each file is whole (`hebbx run --verify`). ``columns``: the rows hold
         only these (and job_id, status, tables): what a membership test needs is read by
-        column, not every column of every part.
+        column, not every column of every part. Damaged files raise DamagedData unless
+        ``skip_damaged`` (None: as the Store does) or ``quarantine`` (which sets them aside)
+        leave their jobs out.
         """
+        start = len(self.damaged)
         view = self._completed_view(
             experiment, profile, verify=verify, quarantine=quarantine, deep=deep, columns=columns
         )
+        self._refuse(start, True if quarantine else skip_damaged)
         return Rows(view.drop_columns(["_part"]))
 
     def is_completed(self, experiment: str, profile: str, job_id: str) -> bool:
@@ -1050,7 +1104,7 @@ class Store:
         except FileNotFoundError:
             return self._part_completed(experiment, profile, job_id)
         except (OSError, pa.ArrowException) as exc:
-            self._report(path, exc)
+            self._report(path, exc, [job_id])
             return False
         return (
             bool(rows)
@@ -1083,7 +1137,7 @@ class Store:
                 continue
             row = table.slice(i, 1).to_pylist()[0]
             return row["status"] == "ok" and self._part_readable(
-                experiment, profile, n, row["tables"] or [], False, False, 1
+                experiment, profile, n, row["tables"] or [], False, False, [job_id]
             )
         return False
 
@@ -1099,7 +1153,7 @@ class Store:
             except FileNotFoundError:
                 continue
             except (OSError, pa.ArrowException) as exc:
-                self._report(path, exc)
+                self._report(path, exc, self._file_jobs(path))
                 n = part_number(path.name)
                 if n is None:
                     self.quarantine(experiment, profile, path)
@@ -1577,8 +1631,9 @@ class Store:
         order (saves sorting millions of rows). ``columns``: only these (those the files
         have) and job_id. ``dictionary_ids``: job_id as dictionary<int32, string> (as the
         files hold it: no string per row is made; chunks may have different
-        dictionaries). Unreadable files are reported in ``problems`` and skipped. None
-        when there are no rows."""
+        dictionaries). Unreadable and missing files raise DamagedData once the rest is read
+        (or, with the Store's ``skip_damaged``, are left out; ``problems`` and ``damaged``
+        name them). None when there are no rows."""
         if columns is not None:
             columns = ["job_id", *(c for c in columns if c != "job_id")]
         found = None if all_jobs else self.plan_ids(experiment, profile)
@@ -1590,7 +1645,9 @@ class Store:
             if planned is not None:
                 meta = meta.filter(pc.is_in(meta["job_id"], pa.array(planned, pa.string())))
             return meta if meta.num_rows else None
-        for _attempt in range(5):
+        start = len(self.damaged)
+        attempts = 5
+        for attempt in range(attempts):
             # read_table orders the rows itself (by part, then job id)
             view = self._completed_view(
                 experiment, profile, verify=False, ordered=False, columns=()
@@ -1603,10 +1660,16 @@ class Store:
             ids = view["job_id"]
             pieces: list[pa.Table] = []
             gone: list[Path] = []
+            lost: list[str] = []  # jobs whose metadata lists this table, with no file for it
             for n in np.unique(part):
                 sub = ids.take(pa.array(np.flatnonzero(part == n)))
                 if n == LOOSE:
                     files = self._files(directory, sorted(sub.to_pylist()))  # id order
+                    lost = _without_file(view.filter(pa.array(part == n)), table, files)
+                    if lost and attempt < attempts - 1:
+                        break  # perhaps compacted meanwhile: look again
+                    for job in lost:
+                        self._missing(directory / f"{job}.parquet", [job], "its job will rerun")
                     read = self._read_files(files, gone=gone, columns=columns)
                     if read is not None and dictionary_ids:
                         i = read.schema.get_field_index("job_id")
@@ -1623,8 +1686,9 @@ class Store:
                     )
                 if read is not None:
                     pieces.append(read)
-            if not gone:
+            if not gone and not (lost and attempt < attempts - 1):
                 break  # else a compaction moved files meanwhile: look again
+        self._refuse(start)
         pieces = [p for p in pieces if p.num_rows]
         if not pieces:
             return None
@@ -1650,13 +1714,17 @@ class Store:
         or None (nothing written) when there are no rows. Written ``batch_jobs`` jobs at a
         time: memory is bounded by a batch and the job ids, not by the rows. The table
         parts are merged as they are read (each holds its jobs in job id order); a part
-        that does not (written by hand) makes this read the table whole instead."""
-        start = len(self.problems)
-        skip: dict[int, tuple[Path, BaseException]] = {}  # damaged parts: left out
+        that does not (written by hand) makes this read the table whole instead. Damaged
+        files raise DamagedData before anything is written (with the Store's
+        ``skip_damaged``: their jobs are left out)."""
+        start, start_damage = len(self.problems), len(self.damaged)
+        skip: dict[int, tuple[Path, BaseException, list[str]]] = {}  # damaged parts
         for _attempt in range(5):
             del self.problems[start:]
-            for path_, exc in skip.values():
-                self._report(path_, exc)
+            del self.damaged[start_damage:]
+            for path_, exc, jobs in skip.values():
+                self._report(path_, exc, jobs)
+            self._refuse(start_damage)
             try:
                 if table == METADATA:
                     stream = self._metadata_stream(experiment, profile, batch_jobs)
@@ -1666,10 +1734,12 @@ class Store:
                 data = self.read_table(experiment, profile, table)
                 stream = None if data is None else (data.schema, iter([data]))
             if stream is None:
+                self._refuse(start_damage)
                 return None
             try:
                 with atomic_file(path) as fh:
                     rows = _write_batches(fh, *stream, format)
+                    self._refuse(start_damage)  # inside: the file is not written
                     if not rows:
                         raise _NoRows
                 return rows
@@ -1722,13 +1792,14 @@ class Store:
             if n == LOOSE or int(n) in skip:
                 continue
             path = directory / part_name(int(n))
+            jobs = ids.filter(pa.array(part == n))
             try:
-                stream = _PartStream(path, ids.filter(pa.array(part == n)), int(n))
+                stream = _PartStream(path, jobs, int(n))
             except FileNotFoundError:
-                self.problems.append(f"{path}: missing; its jobs will rerun")
+                self._missing(path, jobs.to_pylist(), "its jobs will rerun")
                 continue
             except (OSError, pa.ArrowException) as exc:
-                self._report(path, exc)
+                self._report(path, exc, jobs.to_pylist())
                 continue
             if stream.rows:
                 streams.append(stream)
@@ -1803,16 +1874,18 @@ class Store:
                 return table
             return table.filter(pc.is_in(table.column("job_id"), value_set=jobs))
         except FileNotFoundError:
-            self.problems.append(f"{path}: missing; its jobs will rerun")
+            self._missing(path, jobs.to_pylist(), "its jobs will rerun")
         except (OSError, pa.ArrowException) as exc:
-            self._report(path, exc)
+            self._report(path, exc, jobs.to_pylist())
         return None
 
 
 class _Retry(Exception):
     """export_table: start again (leaving out the damaged ``parts``)."""
 
-    def __init__(self, parts: Mapping[int, tuple[Path, BaseException]] | None = None) -> None:
+    def __init__(
+        self, parts: Mapping[int, tuple[Path, BaseException, list[str]]] | None = None
+    ) -> None:
         super().__init__()
         self.parts = dict(parts or {})
 
@@ -1830,7 +1903,7 @@ class _PartStream:
     batch by batch; the part's other rows (jobs stored elsewhere since) are dropped."""
 
     def __init__(self, path: Path, jobs: pa.Array, n: int) -> None:
-        self.path, self.n = path, n
+        self.path, self.n, self.jobs = path, n, jobs
         self.file = pq.ParquetFile(
             path, read_dictionary=["job_id"], pre_buffer=False, page_checksum_verification=True
         )
@@ -1870,9 +1943,10 @@ class _PartStream:
                 self.pending.append(batch)
                 got += len(batch)
         except StopIteration:  # fewer rows than its job_id column said
-            raise _Retry({self.n: (self.path, pa.ArrowInvalid("rows missing"))}) from None
+            lost = pa.ArrowInvalid("rows missing")
+            raise _Retry({self.n: (self.path, lost, self.jobs.to_pylist())}) from None
         except (OSError, pa.ArrowException) as exc:
-            raise _Retry({self.n: (self.path, exc)}) from exc
+            raise _Retry({self.n: (self.path, exc, self.jobs.to_pylist())}) from exc
         table = pa.Table.from_batches(self.pending, self.file.schema_arrow)
         self.pending = table.slice(want).to_batches()
         table = table.slice(0, want)
@@ -1930,6 +2004,19 @@ def _json_columns(table: pa.Table) -> pa.Table:
             )
             table = table.set_column(i, f.name, text)
     return table
+
+
+def _without_file(view: pa.Table, table: str, files: Sequence[Path]) -> list[str]:
+    """The jobs of ``view`` (job_id, tables) whose metadata lists ``table`` but that have
+    no file among ``files``: a file deleted or lost, which a reader must not pass over."""
+    lists = view["tables"].combine_chunks() if view.num_rows else None
+    if lists is None or not len(lists):
+        return []
+    listed = pc.fill_null(pc.equal(pc.list_flatten(lists), table), False)
+    listed = listed.to_numpy(zero_copy_only=False)
+    rows = np.unique(pc.list_parent_indices(lists).to_numpy()[listed])
+    have = {f.stem for f in files}
+    return [j for j in view["job_id"].take(pa.array(rows)).to_pylist() if j not in have]
 
 
 def _present(columns: list[str] | None, schema: pa.Schema) -> list[str] | None:

@@ -46,6 +46,7 @@ class TableFormat:
     show_std: bool = True
     marker: str = "*"
     unit: str = "samples"  # what one sample is, for "over N=... <unit> per cell": trials, runs
+    left_out: str = ""  # a last sentence of the footnote: data left out (damaged files)
 
 
 @dataclass(frozen=True)
@@ -216,8 +217,10 @@ def _grid_note(result: GridResult, fmt: TableFormat, pm: str, alpha: str) -> str
 
 def _note(result: TableResult, fmt: TableFormat, pm: str, alpha: str) -> str:
     if isinstance(result, FamilyResult):
-        return _family_note(result, fmt, pm, alpha)
-    return _grid_note(result, fmt, pm, alpha)
+        note = _family_note(result, fmt, pm, alpha)
+    else:
+        note = _grid_note(result, fmt, pm, alpha)
+    return f"{note} {fmt.left_out}" if fmt.left_out else note
 
 
 # ----------------------------------------------------------------------------- numbers

@@ -22,6 +22,7 @@ from hebbx.cli import app
 from hebbx.runner import RunOptions, run_plan
 from hebbx.spec import build_plan, load_spec
 from hebbx.store import LAYOUT_FILE, LAYOUT_VERSION, Store, StoreError, part_name
+from hebbx.store_damage import DamagedData
 
 NORMALS = """
 [experiment]
@@ -200,7 +201,11 @@ def test_a_damaged_part_is_reported_moved_aside_whole_and_its_jobs_rerun(tmp_pat
     bad = base / "trials" / part_name(2)
     data = bytearray(bad.read_bytes())
     bad.write_bytes(bytes(data[: len(data) // 2]))  # truncated
-    reader = Store(store.root)
+    with pytest.raises(DamagedData) as refused:
+        Store(store.root).completed("normals", "default")
+    (damage,) = refused.value.damage
+    assert damage.path == bad and len(damage.jobs) == 6  # the part's jobs
+    reader = Store(store.root, skip_damaged=True)
     assert len(reader.completed("normals", "default")) == 6
     assert any(str(bad) in p and "unreadable" in p for p in reader.problems)
     summary = run_plan(plan, Store(store.root), RunOptions(workers=0, compact_every=0))
@@ -221,7 +226,9 @@ def test_bit_flips_inside_a_part_are_found_by_run_verify(tmp_path):
     for i in range(8, 72):  # inside the first data page; the footer is intact
         data[i] ^= 0xFF
     part.write_bytes(bytes(data))
-    reader = Store(store.root)
+    with pytest.raises(DamagedData, match="part-000001.parquet: unreadable"):
+        Store(store.root).read_table("normals", "default", "trials")
+    reader = Store(store.root, skip_damaged=True)
     assert reader.read_table("normals", "default", "trials") is None
     assert any("unreadable" in p for p in reader.problems)
     summary = run_plan(plan, Store(store.root), RunOptions(workers=0, verify=True))

@@ -17,6 +17,7 @@ from typer.testing import CliRunner
 import hebbx.store
 from hebbx.cli import app
 from hebbx.store import Store, part_name
+from hebbx.store_damage import DamagedData
 from tests.test_compaction import stored
 
 
@@ -139,9 +140,14 @@ def test_a_damaged_part_is_reported_and_left_out_as_read_table_does(tmp_path):
     data = bytearray(damaged.read_bytes())
     data[len(data) // 3 : len(data) // 3 + 64] = bytes(64)  # inside the pages, footer intact
     damaged.write_bytes(bytes(data))
-    plain = Store(store.root).read_table("normals", "default", "trials")
+    before = sorted(p.name for p in tmp_path.iterdir())
+    plain = Store(store.root, skip_damaged=True).read_table("normals", "default", "trials")
     path = tmp_path / "trials.parquet"
-    streamed = Store(store.root)
+    with pytest.raises(DamagedData) as refused:
+        Store(store.root).export_table("normals", "default", "trials", path, batch_jobs=2)
+    assert [d.path for d in refused.value.damage] == [damaged]
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing written
+    streamed = Store(store.root, skip_damaged=True)
     assert streamed.export_table("normals", "default", "trials", path, batch_jobs=2)
     assert pq.read_table(path).equals(plain)
     assert any(part_name(2) in p for p in streamed.problems)

@@ -296,30 +296,41 @@ def test_bit_flips_inside_a_table_file_are_reported_and_run_verify_reruns_the_jo
     before = bad.stat().st_size
     flip(bad, 200)  # inside the first data page; header, footer and magic bytes intact
     assert bad.stat().st_size == before and bad.read_bytes()[-4:] == b"PAR1"
-    fresh = Store(store.root)
+    fresh = Store(store.root, skip_damaged=True)
     table = fresh.read_table("fakeexp", "default", "samples")
     assert set(table["job_id"].to_pylist()) == {plan.jobs[0].id}  # the damaged job left out
     assert any(str(bad) in p and "unreadable" in p for p in fresh.problems), fresh.problems
-    code, out, err = finish(
-        subprocess.Popen(
-            [
-                str(HEBBX),
-                "export",
-                "fakeexp",
-                "--results",
-                str(store.root),
-                "--out",
-                str(tmp_path / "x"),
-            ],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            env=env_for(tmp_path / "log"),
+
+    def export() -> tuple[int, str, str]:
+        return finish(
+            subprocess.Popen(
+                [
+                    str(HEBBX),
+                    "export",
+                    "fakeexp",
+                    "--results",
+                    str(store.root),
+                    "--out",
+                    str(tmp_path / "x"),
+                ],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+                env=env_for(tmp_path / "log"),
+            )
         )
-    )
-    assert code == 0 and f"warning: {bad}: unreadable" in err, err
+
+    code, out, err = export()  # refused: one line naming the file and the repair
+    assert code == 1 and err.splitlines() == [
+        f"{bad}: unreadable (could not verify page integrity, CRC checksum verification "
+        f"failed for page_ordinal 0); repair: hebbx run {spec} --profile default "
+        f"--results {store.root} --verify"
+    ], err
+    assert not (tmp_path / "x").exists()
     code, out, err = finish(start_run(spec, store.root, tmp_path / "log", "-j", "1", "--verify"))
     assert code == 0, err
+    code, out, err = export()
+    assert code == 0 and not err, err
     assert (
         store.exp_dir("fakeexp", "default") / "corrupt" / "samples" / f"{job.id}.parquet"
     ).is_file()

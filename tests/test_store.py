@@ -12,10 +12,12 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
+import pytest
 from typer.testing import CliRunner
 
 from hebbx.cli import app
 from hebbx.store import METADATA_SCHEMA, Store
+from hebbx.store_damage import DamagedData
 
 
 def _manifest(ids: list[str]) -> dict:
@@ -116,14 +118,22 @@ def test_failed_job_is_recorded_but_not_completed(tmp_path):
     assert set(store.completed("exp", "ci")) == set(ids)
 
 
-def test_truncated_table_file_is_reported_and_skipped(tmp_path):
+def test_a_truncated_table_file_is_refused_unless_damage_is_skipped(tmp_path):
     store, ids = _filled(tmp_path)
     bad = store.table_path("exp", "ci", "samples", "job01")
     bad.write_bytes(bad.read_bytes()[:40])
-    table = store.read_table("exp", "ci", "samples")
+    with pytest.raises(DamagedData) as refused:
+        store.read_table("exp", "ci", "samples")
+    assert [d.path for d in refused.value.damage] == [bad]
+    assert refused.value.damage[0].jobs == ("job01",)
+    (line,) = refused.value.lines
+    assert line.startswith(f"{bad}: unreadable (") and line.endswith("--verify")
+    lenient = Store(store.root, skip_damaged=True)
+    table = lenient.read_table("exp", "ci", "samples")
     assert sorted(set(table["job_id"].to_pylist())) == ["job00", "job02"]
-    assert any(str(bad) in p and "unreadable" in p for p in store.problems)
-    # the export command says so on stderr and still writes the good rows
+    assert any(str(bad) in p and "unreadable" in p for p in lenient.problems)
+    assert [d.jobs for d in lenient.damaged] == [("job01",)]
+    # the export command says so on stderr and, with --skip-damaged, writes the good rows
     result = CliRunner().invoke(
         app,
         [
@@ -135,12 +145,27 @@ def test_truncated_table_file_is_reported_and_skipped(tmp_path):
             str(tmp_path / "results"),
             "--out",
             str(tmp_path / "x"),
+            "--skip-damaged",
         ],
     )
-    assert result.exit_code == 0
+    assert result.exit_code == 0, result.output
     assert f"warning: {bad}: unreadable" in result.output
     csv_lines = (tmp_path / "x" / "samples.csv").read_text().strip().splitlines()
     assert len(csv_lines) == 1 + 4
+
+
+def test_a_table_file_deleted_under_its_metadata_row_is_missing_not_passed_over(tmp_path):
+    store, ids = _filled(tmp_path)
+    store.table_path("exp", "ci", "samples", "job02").unlink()
+    with pytest.raises(DamagedData) as refused:
+        Store(store.root).read_table("exp", "ci", "samples")
+    (damage,) = refused.value.damage
+    assert damage.problem == "missing" and damage.jobs == ("job02",)
+    lenient = Store(store.root, skip_damaged=True)
+    assert set(lenient.read_table("exp", "ci", "samples")["job_id"].to_pylist()) == {
+        "job00",
+        "job01",
+    }
 
 
 def test_run_time_check_moves_a_corrupt_file_aside_so_the_job_reruns(tmp_path):
@@ -153,13 +178,27 @@ def test_run_time_check_moves_a_corrupt_file_aside_so_the_job_reruns(tmp_path):
     assert moved.read_bytes() == b"not parquet at all"
 
 
-def test_truncated_metadata_file_is_reported_and_the_job_counts_as_missing(tmp_path):
+def test_truncated_metadata_file_is_refused_or_with_skip_damaged_its_job_counts_as_missing(
+    tmp_path,
+):
     store, ids = _filled(tmp_path)
     meta = tmp_path / "results" / "exp" / "ci" / "metadata" / "job00.parquet"
     meta.write_bytes(meta.read_bytes()[:-30])
-    assert set(store.completed("exp", "ci")) == {"job01", "job02"}
-    assert any(str(meta) in p for p in store.problems)
-    assert store.read_table("exp", "ci", "samples").num_rows == 4
+    for read in (
+        lambda s: s.completed("exp", "ci"),
+        lambda s: s.metadata("exp", "ci"),
+        lambda s: s.records("exp", "ci"),
+        lambda s: s.read_table("exp", "ci", "samples"),
+    ):
+        with pytest.raises(DamagedData) as refused:
+            read(Store(store.root))
+        assert [(d.path, d.jobs) for d in refused.value.damage] == [(meta, ("job00",))]
+    lenient = Store(store.root, skip_damaged=True)
+    assert set(lenient.completed("exp", "ci")) == {"job01", "job02"}
+    assert any(str(meta) in p for p in lenient.problems)
+    assert lenient.read_table("exp", "ci", "samples").num_rows == 4
+    # the runner's own reads never refuse: they are how the job gets rerun
+    assert set(Store(store.root).completed("exp", "ci", quarantine=True)) == {"job01", "job02"}
 
 
 LOCK_HOLDER = """

@@ -2,8 +2,26 @@
 they import it without importing the package that imports them)."""
 
 import typer
+from typer.core import TyperGroup
+
+from hebbx.store_damage import DamagedData
+
+
+class _Commands(TyperGroup):
+    """Every command's damaged-store refusal, said the one way: a line per damaged file
+    (naming it and the repair), exit code 1 (a bad input is 2)."""
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except DamagedData as exc:
+            for line in exc.lines:
+                typer.echo(line, err=True)
+            raise typer.Exit(1) from None
+
 
 app = typer.Typer(
+    cls=_Commands,
     help="hebbx: evolve Hebbian swarm controllers, run the paper's experiments, get its tables.",
     no_args_is_help=True,
     add_completion=False,

@@ -23,6 +23,15 @@ ProfileOpt = Annotated[
 ]
 ResultsOpt = Annotated[Path, typer.Option("--results", help=RESULTS_HELP)]
 LISTED_JOBS = 40  # rows of a job table unless --all: 100 000 rows take rich minutes
+SkipDamagedOpt = Annotated[
+    bool,
+    typer.Option(
+        "--skip-damaged",
+        help="Leave out the jobs of damaged stored files (named on stderr and in each "
+        "table's notes) instead of refusing with exit code 1; `hebbx run SPEC --verify` "
+        "repairs them.",
+    ),
+]
 AllJobsOpt = Annotated[
     bool, typer.Option("--all", help=f"List every job, not only the first {LISTED_JOBS}.")
 ]

@@ -33,12 +33,15 @@ def paper(
     checks.seconds(trial_s, "--trial-s")
     checks.out_dir(out)
     checks.stored_profile(results, profile)  # else only figures of nothing get drawn
+    from hebbx.atomic import staged_dir
     from hebbx.figures.paper import paper_figures
     from hebbx.store import Store
 
     out_dir = out if out is not None else results / "figures" / profile
-    for path in paper_figures(Store(results), profile, out_dir, trial_s, echo=typer.echo):
-        typer.echo(f"wrote {path}")
+    with staged_dir(out_dir) as stage:  # a damaged store found half-way writes no figure
+        paths = paper_figures(Store(results), profile, stage, trial_s, echo=typer.echo)
+    for path in paths:
+        typer.echo(f"wrote {out_dir / path.relative_to(stage)}")
 
 
 @app.command(epilog="Example: hebbx report --profile paper-code --profile paper --readme README.md")

@@ -16,7 +16,14 @@ import typer
 
 from hebbx.cli import checks
 from hebbx.cli.app import app
-from hebbx.cli.options import LISTED_JOBS, AllJobsOpt, ProfileOpt, ResultsOpt, load_specs_or_fail
+from hebbx.cli.options import (
+    LISTED_JOBS,
+    AllJobsOpt,
+    ProfileOpt,
+    ResultsOpt,
+    load_specs_or_fail,
+    print_store_warnings,
+)
 
 
 @contextmanager
@@ -98,6 +105,7 @@ def plan(
         elif status.pending_cost:
             line += " (no stored jobs yet to estimate time from)"
         console.print(line)
+    print_store_warnings(store)  # damaged jobs show as to run: say which files, and why
 
 
 _STATUS_TEXT = {
@@ -229,6 +237,7 @@ def run(
     from hebbx.runner import PoolUnavailable, RunOptions, StoreUnwritable
     from hebbx.spec import SpecError
     from hebbx.store import Store
+    from hebbx.store_damage import DamagedData
 
     if backend not in ("process", "dask"):
         checks.fail(f"--backend: unknown backend {backend!r} (use process or dask)")
@@ -281,6 +290,9 @@ def run(
     except (SpecError, StoreUnwritable, PoolUnavailable) as exc:
         _report(summaries)
         checks.fail(str(exc), 2 if isinstance(exc, SpecError) else 1)
+    except DamagedData:  # a reference read from a damaged store: its lines, exit code 1
+        _report(summaries)
+        raise
     _report(summaries)
     if any(s.interrupted for s in summaries):
         raise typer.Exit(130)

@@ -10,7 +10,7 @@ import typer
 
 from hebbx.cli import checks
 from hebbx.cli.app import app
-from hebbx.cli.options import ProfileOpt, ResultsOpt, print_store_warnings
+from hebbx.cli.options import ProfileOpt, ResultsOpt, SkipDamagedOpt, print_store_warnings
 
 # ----------------------------------------------------------------------------- stats / tables
 
@@ -44,24 +44,28 @@ def stats(
             "g.",
         ),
     ] = False,
+    skip_damaged: SkipDamagedOpt = False,
 ) -> None:
     """Print an experiment's analysis tables in the terminal.
 
     Per method and condition: mean ± std, Student and Welch t-tests corrected over the
-    family the spec declares, the best in bold with its significance marker."""
+    family the spec declares, the best in bold with its significance marker. A damaged
+    stored file refuses the tables (exit code 1, the repair named), unless --skip-damaged."""
     from rich.console import Console
 
     from hebbx.experiment_tables import AnalysisError, table_of
     from hebbx.store import Store
 
     checks.results_dir(results)
-    store = Store(results)
+    store = Store(results, skip_damaged=skip_damaged)
     console = Console()
+    computed = []
     for manifest, spec_analysis in _analyses([target], profile, store, analysis):
         try:
-            table = table_of(store, manifest, spec_analysis)
+            computed.append(table_of(store, manifest, spec_analysis))
         except AnalysisError as exc:
             checks.fail(str(exc))
+    for table in computed:  # each table only once all are known good
         console.print(table.to_rich())
         if details:
             for section in table.details_rich():
@@ -106,29 +110,36 @@ def tables(
             "failing; any other error still fails.",
         ),
     ] = False,
+    skip_damaged: SkipDamagedOpt = False,
 ) -> None:
     """Write the analysis tables as Markdown and LaTeX files.
 
     One <name>.md and <name>.tex per [[analysis]], laid out like the paper's tables, and
     <name>.details.md / .tex with every cell's CI and every test (CIs of the mean difference
     and of Hedges' g). A table that cannot be computed has its old files removed; with
-    --skip-unstored one whose experiment has nothing stored yet does not fail the command."""
+    --skip-unstored one whose experiment has nothing stored yet does not fail the command.
+    A damaged stored file refuses every table before any file is written or removed (exit
+    code 1, the repair named), unless --skip-damaged."""
     from hebbx.experiment_tables import AnalysisError, NothingStored, remove_stale, table_of
     from hebbx.store import Store
 
     checks.results_dir(results)
     checks.out_dir(out)
-    store = Store(results)
+    store = Store(results, skip_damaged=skip_damaged)
     target_dir = out or results / "tables" / profile
     failed = False
     found = _analyses(targets or [], profile, store)
     _refuse_shared_names(found, target_dir)
+    computed = []  # every table first: damage found half-way must leave the files as they are
     for manifest, spec_analysis in found:
         try:
-            table = table_of(store, manifest, spec_analysis)
+            computed.append((spec_analysis, table_of(store, manifest, spec_analysis)))
         except AnalysisError as exc:
-            skipped = skip_unstored and isinstance(exc, NothingStored)
-            typer.echo(f"skipped: {exc}" if skipped else str(exc), err=True)
+            computed.append((spec_analysis, exc))
+    for spec_analysis, table in computed:
+        if isinstance(table, AnalysisError):
+            skipped = skip_unstored and isinstance(table, NothingStored)
+            typer.echo(f"skipped: {table}" if skipped else str(table), err=True)
             for stale in remove_stale(target_dir, spec_analysis["name"]):
                 typer.echo(f"removed stale {stale}", err=True)
             failed = failed or not skipped

@@ -15,6 +15,7 @@ from hebbx.cli.options import (
     AllJobsOpt,
     ProfileOpt,
     ResultsOpt,
+    SkipDamagedOpt,
     print_store_warnings,
 )
 
@@ -57,7 +58,7 @@ def ls(
     from hebbx.store import PlanJobs, Store
 
     checks.results_dir(results)
-    store = Store(results)
+    store = Store(results, skip_damaged=True)  # a status: damaged jobs show, warned of
     console = Console()
     pairs = _stored_pairs(store, results, experiment, profile)
     if experiment is None:
@@ -242,17 +243,21 @@ def export(
         Path | None,
         typer.Option(help="Output directory (default: RESULTS/exports/EXPERIMENT/PROFILE)."),
     ] = None,
+    skip_damaged: SkipDamagedOpt = False,
 ) -> None:
     """Write an experiment's stored tables as one file per table (only committed jobs).
 
-    List columns (genomes) become JSON text in CSV."""
+    List columns (genomes) become JSON text in CSV. A damaged stored file stops the export
+    before any file is written (exit code 1, the repair named), unless --skip-damaged."""
+    from hebbx.atomic import staged_dir
     from hebbx.store import Store
+    from hebbx.store_damage import left_out_note
 
     if format not in ("csv", "parquet"):
         checks.fail(f"--format: unknown format {format!r} (use csv or parquet)")
     checks.results_dir(results)
     checks.out_dir(out)
-    store = Store(results)
+    store = Store(results, skip_damaged=skip_damaged)
     if store.plan_ids(experiment, profile) is None:  # from plan-digest.json: no configs parsed
         checks.fail(f"{results}: {experiment}: no such experiment in profile {profile!r}")
     have = [*store.table_names(experiment, profile), "metadata"]
@@ -263,12 +268,21 @@ def export(
             )
     names = table or have
     target = out or results / "exports" / experiment / profile
+    written, notes = [], []
+    with staged_dir(target) as stage:  # every file, or (refused) none
+        for name in names:
+            start = len(store.damaged)
+            rows = store.export_table(experiment, profile, name, stage / f"{name}.{format}", format)
+            note = left_out_note(store.damaged[start:], store.root)
+            if note is not None:
+                notes.append(f"note: {name}.{format}: {note}")
+            if rows is None:
+                typer.echo(f"{name}: no rows; skipped", err=True)
+                continue
+            written.append(f"{target / f'{name}.{format}'}: {rows} rows")
     target.mkdir(parents=True, exist_ok=True)
-    for name in names:
-        path = target / f"{name}.{format}"
-        rows = store.export_table(experiment, profile, name, path, format)
-        if rows is None:
-            typer.echo(f"{name}: no rows; skipped", err=True)
-            continue
-        typer.echo(f"{path}: {rows} rows")
+    for line in written:
+        typer.echo(line)
+    for line in notes:
+        typer.echo(line, err=True)
     print_store_warnings(store)
