@@ -32,6 +32,7 @@ import shutil
 import socket
 import tempfile
 import time
+from collections import Counter
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,7 +44,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from hebbx.atomic import atomic_file, atomic_write, current_umask, fsync_dir
-from hebbx.store_damage import Damage, DamagedData
+from hebbx.store_damage import Damage, DamagedData, first_line
 
 # Part of every job id. 2: the authors' world (issue 8): bi-modal and Rosenbrock maps and
 # their starts, the moved light at the corner, faulty readings exact, Baseline-A's switch.
@@ -443,14 +444,16 @@ class Store:
 
     def _report(self, path: Path, exc: BaseException, jobs: Iterable[str] = ()) -> None:
         """An unreadable file met while reading (``jobs``: whose data it holds)."""
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        self.problems.append(f"{path}: unreadable ({first}); skipped")
-        self.damaged.append(Damage(path, f"unreadable ({first})", tuple(jobs)))
+        self._damaged(path, f"unreadable ({first_line(exc)})", jobs)
 
     def _missing(self, path: Path, jobs: Sequence[str], consequence: str) -> None:
         """A file that a metadata row says is there and is not."""
         self.problems.append(f"{path}: missing; {consequence}")
         self.damaged.append(Damage(path, "missing", tuple(jobs)))
+
+    def _damaged(self, path: Path, problem: str, jobs: Iterable[str] = ()) -> None:
+        self.problems.append(f"{path}: {problem}; skipped")
+        self.damaged.append(Damage(path, problem, tuple(jobs)))
 
     def _refuse(self, start: int, skip: bool | None = None) -> None:
         """Raise DamagedData for the damage met since ``damaged[start]``, unless skipping
@@ -967,23 +970,50 @@ class Store:
         quarantine: bool,
         deep: bool = False,
     ) -> bool:
+        """Whether every table file of a per-job record is whole (``deep``: every page reads
+        and it holds the rows its ``rows`` says)."""
         ok = True
+        job = record["job_id"]
         for table in record["tables"] or []:
-            path = self.table_path(experiment, profile, table, record["job_id"])
+            path = self.table_path(experiment, profile, table, job)
             try:
                 if deep:
-                    read_parquet(path)  # every page: checksums and decoding
+                    said = {job: rows_said(record.get("rows"), table)}
+                    wrong = row_count_errors(job_row_counts(path), said)
+                    if wrong:
+                        self._damaged(path, f"row counts differ ({wrong})", [job])
                 else:
                     _check_parquet_ends(path)
-            except (OSError, pa.ArrowException) as exc:
+                    wrong = None
+            except FileNotFoundError:
+                self._missing(path, [job], f"job {job} will rerun")
                 ok = False
-                if isinstance(exc, FileNotFoundError):
-                    self._missing(path, [record["job_id"]], f"job {record['job_id']} will rerun")
-                else:
-                    self._report(path, exc, [record["job_id"]])
-                    if quarantine:
-                        self.quarantine(experiment, profile, path)
+                continue
+            except (OSError, pa.ArrowException) as exc:
+                self._report(path, exc, [job])
+                wrong = "unreadable"
+            if wrong:
+                ok = False
+                if quarantine:
+                    self.quarantine(experiment, profile, path)
         return ok
+
+    def _lost_files(
+        self, experiment: str, profile: str, view: pa.Table, table: str, files: Sequence[Path]
+    ) -> bool:
+        """Report as missing the per-job table files that ``view``'s loose rows (job_id,
+        tables, _part) list and ``files`` lacks; False instead when a compaction moved
+        them meanwhile (their per-job metadata files went first): the caller looks again."""
+        lost = _without_file(view.filter(pc.equal(view["_part"], LOOSE)), table, files)
+        if not lost:
+            return True
+        loose, _parts = self._scan_metadata(experiment, profile)
+        if any(job not in loose for job in lost):
+            return False
+        directory = self.exp_dir(experiment, profile) / table
+        for job in lost:
+            self._missing(directory / f"{job}.parquet", [job], "its job will rerun")
+        return True
 
     def _part_readable(
         self,
@@ -994,17 +1024,22 @@ class Store:
         quarantine: bool,
         deep: bool,
         jobs: Sequence[str],
+        rows: Sequence[str | None] | None = None,
     ) -> bool:
-        """Whether every table file of part ``n`` is whole (``deep``: every page reads).
-        A damaged part is moved aside whole (``quarantine``), so its jobs rerun and no
-        reader, hebbx or a glob, sees their rows twice."""
+        """Whether every table file of part ``n`` is whole (``deep``: every page reads
+        and holds the rows that ``rows``, the jobs' metadata, says). A damaged part is
+        moved aside whole (``quarantine``), so its jobs rerun and no reader, hebbx or a
+        glob, sees their rows twice."""
         base = self.exp_dir(experiment, profile)
         for table in sorted(tables):
             path = base / table / part_name(n)
+            wrong = None
             try:
                 if deep:
-                    for _ in pq.ParquetFile(path, page_checksum_verification=True).iter_batches():
-                        pass
+                    said = {j: rows_said(r, table) for j, r in zip(jobs, rows or [], strict=False)}
+                    wrong = row_count_errors(job_row_counts(path), said)
+                    if wrong:
+                        self._damaged(path, f"row counts differ ({wrong})", jobs)
                 else:
                     _check_parquet_ends(path)
             except (OSError, pa.ArrowException) as exc:
@@ -1012,6 +1047,8 @@ class Store:
                     self._missing(path, jobs, f"its {len(jobs)} jobs will rerun")
                 else:
                     self._report(path, exc, jobs)
+                wrong = "unreadable"
+            if wrong:
                 if quarantine:
                     self._quarantine_part(experiment, profile, n)
                 return False
@@ -1043,8 +1080,8 @@ class Store:
         tables always)."""
         if quarantine:
             self._quarantine_bad_metadata(experiment, profile)
-        if columns is not None:
-            columns = ["job_id", "status", "tables", *columns]
+        if columns is not None:  # deep: the row counts are checked too
+            columns = ["job_id", "status", "tables", *(["rows"] if deep else []), *columns]
         view = self._view(experiment, profile, ordered, columns)
         view = view.filter(pc.fill_null(pc.equal(view["status"], "ok"), False))
         if not verify or not view.num_rows:
@@ -1054,17 +1091,18 @@ class Store:
         for n in np.unique(part):
             rows = np.flatnonzero(part == n)
             sub = view.take(pa.array(rows))
+            said = sub["rows"].to_pylist() if deep else [None] * len(rows)
             if n == LOOSE:
-                for i, job, tables in zip(
-                    rows, sub["job_id"].to_pylist(), sub["tables"].to_pylist(), strict=True
+                for i, job, tables, counts in zip(
+                    rows, sub["job_id"].to_pylist(), sub["tables"].to_pylist(), said, strict=True
                 ):
-                    keep[i] = self._tables_readable(
-                        experiment, profile, {"job_id": job, "tables": tables}, quarantine, deep
-                    )
+                    record = {"job_id": job, "tables": tables, "rows": counts}
+                    keep[i] = self._tables_readable(experiment, profile, record, quarantine, deep)
             else:
                 names = pc.unique(pc.list_flatten(sub["tables"])).to_pylist()
+                jobs = sub["job_id"].to_pylist()
                 if not self._part_readable(
-                    experiment, profile, int(n), names, quarantine, deep, sub["job_id"].to_pylist()
+                    experiment, profile, int(n), names, quarantine, deep, jobs, said
                 ):
                     keep[rows] = False
         return view.filter(pa.array(keep))
@@ -1646,8 +1684,7 @@ class Store:
                 meta = meta.filter(pc.is_in(meta["job_id"], pa.array(planned, pa.string())))
             return meta if meta.num_rows else None
         start = len(self.damaged)
-        attempts = 5
-        for attempt in range(attempts):
+        for _attempt in range(5):
             # read_table orders the rows itself (by part, then job id)
             view = self._completed_view(
                 experiment, profile, verify=False, ordered=False, columns=()
@@ -1660,16 +1697,13 @@ class Store:
             ids = view["job_id"]
             pieces: list[pa.Table] = []
             gone: list[Path] = []
-            lost: list[str] = []  # jobs whose metadata lists this table, with no file for it
             for n in np.unique(part):
                 sub = ids.take(pa.array(np.flatnonzero(part == n)))
                 if n == LOOSE:
                     files = self._files(directory, sorted(sub.to_pylist()))  # id order
-                    lost = _without_file(view.filter(pa.array(part == n)), table, files)
-                    if lost and attempt < attempts - 1:
-                        break  # perhaps compacted meanwhile: look again
-                    for job in lost:
-                        self._missing(directory / f"{job}.parquet", [job], "its job will rerun")
+                    if not self._lost_files(experiment, profile, view, table, files):
+                        gone.append(directory)  # moved meanwhile: look again
+                        break
                     read = self._read_files(files, gone=gone, columns=columns)
                     if read is not None and dictionary_ids:
                         i = read.schema.get_field_index("job_id")
@@ -1686,7 +1720,7 @@ class Store:
                     )
                 if read is not None:
                     pieces.append(read)
-            if not gone and not (lost and attempt < attempts - 1):
+            if not gone:
                 break  # else a compaction moved files meanwhile: look again
         self._refuse(start)
         pieces = [p for p in pieces if p.num_rows]
@@ -1733,6 +1767,8 @@ class Store:
             except _Unsorted:
                 data = self.read_table(experiment, profile, table)
                 stream = None if data is None else (data.schema, iter([data]))
+            except _Retry:  # compacted while it was looked at
+                continue
             if stream is None:
                 self._refuse(start_damage)
                 return None
@@ -1807,6 +1843,10 @@ class Store:
         loose = part == LOOSE
         loose_ids = ids.filter(pa.array(loose)).to_pylist()
         files = self._files(directory, loose_ids)
+        if not self._lost_files(experiment, profile, view.filter(pa.array(loose)), table, files):
+            for s in streams:
+                s.close()
+            raise _Retry()
         for first in files[::READ_BATCH]:  # read_table takes each scan's first file's schema
             try:
                 schemas.append(pq.read_schema(first))
@@ -2004,6 +2044,43 @@ def _json_columns(table: pa.Table) -> pa.Table:
             )
             table = table.set_column(i, f.name, text)
     return table
+
+
+def job_row_counts(path: str | os.PathLike[str]) -> Counter:
+    """Rows per job_id of a table file, read to its last page (every checksum verified);
+    raises as the readers do for a damaged file."""
+    counts: Counter = Counter()
+    with pq.ParquetFile(path, page_checksum_verification=True, pre_buffer=False) as file:
+        has_ids = "job_id" in file.schema_arrow.names
+        for batch in file.iter_batches(batch_size=65_536, use_threads=False):
+            if has_ids:
+                found = batch.column("job_id").value_counts()
+                names, ns = found.field(0).to_pylist(), found.field(1).to_pylist()
+                counts.update(dict(zip(names, ns, strict=True)))
+    return counts
+
+
+def rows_said(rows: str | None, table: str) -> int | None:
+    """A metadata row's count of its rows in ``table`` (its ``rows`` JSON); None: unknown."""
+    try:
+        value = json.loads(rows or "{}").get(table)
+    except (ValueError, AttributeError):
+        return None
+    return value if isinstance(value, int) and not isinstance(value, bool) else None
+
+
+def row_count_errors(counts: Mapping[str, int], said: Mapping[str, int | None]) -> str | None:
+    """'job X has 33 rows, its metadata row says 36; ...' for each job whose count differs
+    (the first few), or None."""
+    wrong = [
+        f"job {job} has {counts.get(job, 0)} rows, its metadata row says {n}"
+        for job, n in sorted(said.items())
+        if n is not None and counts.get(job, 0) != n
+    ]
+    if not wrong:
+        return None
+    more = f"; and {len(wrong) - 3} more jobs" if len(wrong) > 3 else ""
+    return "; ".join(wrong[:3]) + more
 
 
 def _without_file(view: pa.Table, table: str, files: Sequence[Path]) -> list[str]:

@@ -37,6 +37,12 @@ class DamagedData(Exception):
         super().__init__("\n".join(self.lines))
 
 
+def first_line(exc: BaseException) -> str:
+    """A reader's error in one line (pyarrow's run to several)."""
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
 def describe(damage: Damage, root: Path) -> str:
     """'<path>: <problem>; repair: hebbx run <spec> --profile <p> --verify'."""
     return f"{damage.path}: {damage.problem}; repair: {repair_command(damage.path, root)}"

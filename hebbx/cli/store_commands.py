@@ -1,4 +1,4 @@
-"""Store commands: ls, compact, export."""
+"""Store commands: ls, compact, check, export."""
 
 from __future__ import annotations
 
@@ -224,6 +224,38 @@ def _slim(store, exp: str, prof: str) -> None:
         typer.echo(
             f"{exp}[{prof}]: genomes kept only in each job's best row in {', '.join(slimmed)}"
         )
+
+
+# ----------------------------------------------------------------------------- check
+
+
+@app.command(epilog="Example: hebbx check   |   hebbx check evolution --profile ci")
+def check(
+    experiment: Annotated[str | None, typer.Argument(help="Only this experiment.")] = None,
+    profile: Annotated[
+        str | None, typer.Option("--profile", "-p", help="Only this profile.")
+    ] = None,
+    results: ResultsOpt = Path("results"),
+) -> None:
+    """Verify a whole store, changing nothing (like `git fsck` or a ZFS scrub).
+
+    Reads every stored parquet file to its last page (page checksums) and checks every
+    commit: each metadata row, each table it names, present and with the rows it says.
+    Lists each damaged file with its jobs and the command that repairs it (`hebbx run SPEC
+    --verify`). Exit code 1 when anything is damaged."""
+    from hebbx.store import Store
+    from hebbx.store_check import check_store
+
+    checks.results_dir(results)
+    found = check_store(Store(results), experiment, profile, echo=typer.echo)
+    if experiment is not None and not found.folders:
+        checks.fail(
+            f"{results}: {experiment}: no such experiment"
+            + (f" in profile {profile!r}" if profile else "")
+        )
+    typer.echo(found.total())
+    if found.damaged:
+        raise typer.Exit(1)
 
 
 # ----------------------------------------------------------------------------- export
