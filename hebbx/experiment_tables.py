@@ -8,6 +8,7 @@ too), `run_analysis` runs its tests (hebbx.stats) and says how to render them (h
 from __future__ import annotations
 
 import re
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -50,11 +51,22 @@ class UnknownExperiment(LookupError):
 
 def manifest_for(target: str | Path, profile: str, store: Store) -> dict:
     """A spec path -> its current plan; an experiment name -> the plan stored with it.
-    Raises SpecError for a bad spec, UnknownExperiment for a name the store lacks."""
+    A spec whose references resolve only in part (a study half run) -> the plan of the
+    jobs that resolve, with "unresolved": {why: number of jobs}. Raises SpecError for a bad
+    spec or one none of whose references resolve, UnknownExperiment for a name the store
+    lacks."""
     path = Path(target)
     if str(target).endswith(".toml") or path.is_file():
         spec = load_specs([path], profile)[0]
-        return build_plan(spec, profile, store).columns_manifest()
+        plan = build_plan(spec, profile, store, strict=False)
+        resolved, waiting = plan.resolved_only()
+        if not resolved.jobs:
+            build_plan(spec, profile, store)  # raises the SpecError naming the reference
+        manifest = resolved.columns_manifest()
+        if waiting:
+            why = [j.sources["unresolved"] for j in plan.jobs if not j.id]
+            manifest["unresolved"] = dict(Counter(why))
+        return manifest
     manifest = store.read_plan(str(target), profile, configs=False)
     if manifest is None:
         raise UnknownExperiment(
@@ -551,6 +563,14 @@ def table_of(store: Store, manifest: dict, analysis: dict) -> ExperimentTable:
     jobs were left out."""
     start = len(store.damaged)
     result, fmt, notes = run_analysis(store, manifest, analysis)
+    where = f"{manifest['experiment']}[{manifest['profile']}]"
+    notes = [
+        *notes,
+        *(
+            f"{where}: {n} jobs left out, their reference unresolved: {why}"
+            for why, n in (manifest.get("unresolved") or {}).items()
+        ),
+    ]
     left_out = left_out_note(store.damaged[start:], store.root)
     if left_out is not None:
         left_out = f"N counts only the jobs read: {left_out}."

@@ -40,7 +40,10 @@ def load_genome(
         meta = table.schema.metadata or {}
         spec = json.loads(meta[CONFIG_KEY])["controller"] if CONFIG_KEY in meta else None
     elif path.suffix == ".npy":
-        genome, spec = np.load(path).astype(np.float64).ravel(), None
+        try:
+            genome, spec = np.load(path).astype(np.float64).ravel(), None
+        except (EOFError, ValueError) as exc:  # numpy's EOFError: an empty file
+            raise ValueError(f"not a .npy genome file ({exc or 'empty'})") from None
     elif path.suffix == ".json":
         data = json.loads(path.read_text())
         genome = np.asarray(data["genome"] if isinstance(data, dict) else data, dtype=float)

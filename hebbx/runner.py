@@ -289,6 +289,49 @@ class PoolUnavailable(RuntimeError):
     """The backend could not be started (e.g. the dask scheduler is unreachable)."""
 
 
+# A worker process that is re-running the caller's main module (the "spawn" start method
+# imports it first) and meets a hebbx run there ends with this code, before touching the
+# store; the runner then stops with MAIN_REIMPORT_HINT instead of restarting pools.
+MAIN_REIMPORTED = 97
+MAIN_REIMPORT_HINT = (
+    "worker processes: each re-ran the calling script's top level, which starts hebbx.run "
+    'again; put the calls under `if __name__ == "__main__":` (README, "Python API")'
+)
+
+
+def _refuse_in_bootstrap() -> None:
+    """End a spawned worker that reached a run while importing the parent's main module
+    (what multiprocessing's own check tests), quietly: the parent says why."""
+    if getattr(multiprocessing.current_process(), "_inheriting", False):
+        raise SystemExit(MAIN_REIMPORTED)
+
+
+def _unimportable_main() -> str | None:
+    """The path of the caller's main module where spawned workers could not import it (a
+    program read from standard input has ``__file__ == "<stdin>"``), else None: found as
+    multiprocessing finds it (multiprocessing.spawn.get_preparation_data)."""
+    main = sys.modules.get("__main__")
+    if getattr(getattr(main, "__spec__", None), "name", None) is not None:
+        return None
+    path = getattr(main, "__file__", None)
+    if path is None:
+        return None
+    where = os.path.join(multiprocessing.process.ORIGINAL_DIR or "", path)
+    return None if os.path.isfile(where) else path
+
+
+DASK_MISSING = "--backend dask: dask.distributed is not installed (pip install 'hebbx[dist]')"
+
+
+def dask_installed() -> bool:
+    """Whether the dask backend can start here (its extra is installed)."""
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 def describe_exit(code: int | None) -> str:
     """Why a worker process ended, from its exit code (negative: killed by that signal)."""
     if code is None:
@@ -337,6 +380,13 @@ class _Pool:
             self._start_processes()
 
     def _start_processes(self) -> None:
+        main = _unimportable_main()
+        if main is not None:  # each worker would die re-importing it: say so instead
+            raise PoolUnavailable(
+                f"worker processes: they start by importing the calling program's main "
+                f"module, and {main} is not a file (a program read from standard input?): "
+                "save it as a script and run that, or run in this process (workers=0)"
+            )
         ctx = multiprocessing.get_context("spawn")
         self._mp_queue = ctx.Queue()
         self._procs = {}
@@ -348,7 +398,10 @@ class _Pool:
         )
 
     def _start_dask(self, workers: int) -> None:
-        from distributed import Client, LocalCluster
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise PoolUnavailable(DASK_MISSING) from None
 
         try:
             if self.scheduler:
@@ -885,6 +938,11 @@ class _Run:
                     in_flight.clear()
                     pool.settle()
                     self.forward(pool)
+                    if MAIN_REIMPORTED in pool.exit_codes().values():
+                        for _job, lock in broken:  # nothing ran: no job failed
+                            heartbeat.remove(lock)
+                            lock.release()
+                        raise PoolUnavailable(MAIN_REIMPORT_HINT)
                     for job, outcome in self._blame(pool, broken, timed_out, losses):
                         lock = next(lk for j, lk in broken if j is job)
                         try:
@@ -1089,6 +1147,7 @@ def run_plan(
     progress: ProgressSink | None = None,
 ) -> RunSummary:
     """Run every job of ``plan`` not yet stored; returns counts (see RunSummary)."""
+    _refuse_in_bootstrap()
     return _Run(plan, store, options or RunOptions(), progress or ProgressSink()).run()
 
 

@@ -9,9 +9,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import shutil
-import subprocess
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -19,67 +16,14 @@ import pytest
 
 import hebbx
 from hebbx.store_damage import DamagedData
-from tests.conftest import TINY_EVOLUTION
-from tests.test_runner import HEBBX, REPO
+from tests.conftest import hebbx_cli
 
-EVOLUTION = (
-    TINY_EVOLUTION
-    + """
-[[analysis]]
-name = "evolution_best"
-table = "generations"
-value = "best_so_far"
-per_job = "last"
-method = "controller"
-reference = "hebbian"
-"""
-)
-# A retest named as the paper's, so that `hebbx report` reads it too.
-SCALABILITY = """
-[experiment]
-name = "scalability"
-kind = "retest"
-seed = 3
-[settings]
-repetitions = 3
-world = {arena = "circular", trial_s = 2.0}
-[matrix]
-controller = ["best:evolution/hebbian", "best:evolution/baseline"]
-swarm_size = [2, 3]
-[[analysis]]
-name = "scalability"
-table = "trials"
-value = "fitness"
-method = "controller"
-condition = "swarm_size"
-reference = "hebbian"
-"""
 REPAIR = "repair: hebbx run evolution.toml --profile default --verify"
 
 
-def hebbx_cli(cwd: Path, *args: str) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
-    return subprocess.run(
-        [str(HEBBX), *args], cwd=cwd, capture_output=True, text=True, env=env, timeout=300
-    )
-
-
-@pytest.fixture(scope="module")
-def made(tmp_path_factory) -> Path:
-    """A folder with the two specs and their store results/, as `hebbx run` made them."""
-    place = tmp_path_factory.mktemp("made")
-    (place / "evolution.toml").write_text(EVOLUTION)
-    (place / "scalability.toml").write_text(SCALABILITY)
-    done = hebbx_cli(place, "run", "scalability.toml", "-j", "1", "-q", "--compact-every", "0")
-    assert done.returncode == 0, done.stderr
-    return place
-
-
 @pytest.fixture
-def place(made, tmp_path) -> Path:
-    copy = tmp_path / "place"
-    shutil.copytree(made, copy)
-    return copy
+def place(small_store) -> Path:
+    return small_store
 
 
 def tree(root: Path) -> dict[str, str]:

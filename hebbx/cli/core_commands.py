@@ -88,7 +88,8 @@ def simulate(
         str,
         typer.Argument(
             help="A stored best or run (best:EXPERIMENT/LABEL, "
-            "run:EXPERIMENT/LABEL/RUN), a `hebbx evolve` "
+            "run:EXPERIMENT/LABEL/RUN; the label may be left out only where the experiment "
+            "has one method), a `hebbx evolve` "
             "run folder or generations.parquet, or a "
             ".json/.npy genome file."
         ),

@@ -26,7 +26,8 @@ DEFAULT_FIG_DIR = Path("results/figures")
 SourceArg = Annotated[
     str,
     typer.Argument(
-        help="A stored best or run (best:EXPERIMENT/LABEL, run:EXPERIMENT/LABEL/RUN), a run "
+        help="A stored best or run (best:EXPERIMENT/LABEL, run:EXPERIMENT/LABEL/RUN; the "
+        "label may be left out only where the experiment has one method), a run "
         "folder or generations.parquet (best genome), or a .json/.npy genome file."
     ),
 ]

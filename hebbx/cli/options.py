@@ -22,6 +22,7 @@ ProfileOpt = Annotated[
     ),
 ]
 ResultsOpt = Annotated[Path, typer.Option("--results", help=RESULTS_HELP)]
+PIPED_WIDTH = 100_000  # columns when not on a terminal: a table is only as wide as its cells
 LISTED_JOBS = 40  # rows of a job table unless --all: 100 000 rows take rich minutes
 SkipDamagedOpt = Annotated[
     bool,
@@ -45,6 +46,20 @@ def load_specs_or_fail(paths: Sequence[Path], profile: str, follow: bool = False
         return load_specs(paths, profile, follow)
     except SpecError as exc:
         checks.fail(str(exc))
+
+
+def console():
+    """A rich Console for tables: the terminal's width on a terminal; piped (``| grep``, a
+    file), as wide as the tables are, so that no name is cut to fit 80 columns (COLUMNS,
+    when set, still decides)."""
+    import os
+
+    from rich.console import Console
+
+    out = Console()
+    if out.is_terminal or "COLUMNS" in os.environ:
+        return out
+    return Console(width=PIPED_WIDTH)
 
 
 def print_store_warnings(store) -> None:

@@ -14,7 +14,7 @@ from typing import Annotated
 
 import typer
 
-from hebbx.cli import checks
+from hebbx.cli import checks, options
 from hebbx.cli.app import app
 from hebbx.cli.options import (
     LISTED_JOBS,
@@ -56,7 +56,6 @@ def plan(
     Nothing is written. Cost is in robot-steps for evolve and retest (robots x control
     steps x trials); the time estimate uses the wall time per unit of cost of this
     experiment's jobs stored so far (any profile)."""
-    from rich.console import Console
     from rich.table import Table
 
     from hebbx.experiments import plan_status
@@ -68,7 +67,7 @@ def plan(
         checks.fail(f"--workers: must be at least 1, not {workers}")
     checks.results_dir(results)
     store = Store(results)
-    console = Console()
+    console = options.console()
     for spec in load_specs_or_fail(specs, profile, follow=True):
         try:
             status = plan_status(spec, profile, store)
@@ -234,7 +233,13 @@ def run(
     `hebbx ls EXPERIMENT --errors`) and make the exit code 1."""
     from hebbx.experiments import run_specs
     from hebbx.progress import make_progress
-    from hebbx.runner import PoolUnavailable, RunOptions, StoreUnwritable
+    from hebbx.runner import (
+        DASK_MISSING,
+        PoolUnavailable,
+        RunOptions,
+        StoreUnwritable,
+        dask_installed,
+    )
     from hebbx.spec import SpecError
     from hebbx.store import Store
     from hebbx.store_damage import DamagedData
@@ -243,6 +248,8 @@ def run(
         checks.fail(f"--backend: unknown backend {backend!r} (use process or dask)")
     if scheduler and backend != "dask":
         checks.fail("--scheduler: needs --backend dask")
+    if backend == "dask" and not dask_installed():
+        checks.fail(DASK_MISSING)
     if timeout is not None and not 0 < timeout < float("inf"):
         checks.fail(f"--timeout: must be a positive number of seconds, not {timeout}")
     if not 3 <= stale_lock_s < float("inf"):

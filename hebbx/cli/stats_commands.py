@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from hebbx.cli import checks
+from hebbx.cli import checks, options
 from hebbx.cli.app import app
 from hebbx.cli.options import ProfileOpt, ResultsOpt, SkipDamagedOpt, print_store_warnings
 
@@ -51,14 +51,13 @@ def stats(
     Per method and condition: mean ± std, Student and Welch t-tests corrected over the
     family the spec declares, the best in bold with its significance marker. A damaged
     stored file refuses the tables (exit code 1, the repair named), unless --skip-damaged."""
-    from rich.console import Console
 
     from hebbx.experiment_tables import AnalysisError, table_of
     from hebbx.store import Store
 
     checks.results_dir(results)
     store = Store(results, skip_damaged=skip_damaged)
-    console = Console()
+    console = options.console()
     computed = []
     for manifest, spec_analysis in _analyses([target], profile, store, analysis):
         try:

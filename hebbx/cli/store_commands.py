@@ -8,7 +8,7 @@ from typing import Annotated, Any
 
 import typer
 
-from hebbx.cli import checks
+from hebbx.cli import checks, options
 from hebbx.cli.app import app
 from hebbx.cli.options import (
     LISTED_JOBS,
@@ -52,14 +52,13 @@ def ls(
     all_jobs: AllJobsOpt = False,
 ) -> None:
     """List experiments (jobs stored, failed, running, pending) or one experiment's jobs."""
-    from rich.console import Console
     from rich.table import Table
 
     from hebbx.store import PlanJobs, Store
 
     checks.results_dir(results)
     store = Store(results, skip_damaged=True)  # a status: damaged jobs show, warned of
-    console = Console()
+    console = options.console()
     pairs = _stored_pairs(store, results, experiment, profile)
     if experiment is None:
         table = Table(title=f"experiments in {results}")

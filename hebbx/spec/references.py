@@ -78,6 +78,24 @@ def resolve_reference(ref: Reference, profile: str, store: Store) -> tuple[dict,
             f"{where}: {len(ref.labels)} labels given but the experiment has "
             f"{len(labelled)} axes ({', '.join(labelled) or 'none'})",
         )
+    ambiguous = [a for a in manifest["axes"] if not a["replicate"] and len(a["labels"]) > 1]
+    if not ref.labels and ambiguous:  # the best of every method is seldom what is meant
+        before = []  # the labels of the axes up to the first with several (one each)
+        for a in (a for a in manifest["axes"] if not a["replicate"]):
+            if a is ambiguous[0]:
+                break
+            before.append(a["labels"][0])
+        tail = "" if ref.run is None else f"/{ref.run}"
+        options = [
+            f"{ref.mode}:{'/'.join([ref.experiment, *before, lab])}{tail}"
+            for lab in ambiguous[0]["labels"]
+        ]
+        shown = ", ".join(options[:8]) + (f", ... ({len(options)})" if len(options) > 8 else "")
+        raise Problem(
+            (),
+            f"{where}: names no label, and the experiment's jobs differ in "
+            f"{ambiguous[0]['name']}: name the one meant ({shown})",
+        )
     has_run = any(a["replicate"] for a in manifest["axes"])
     if ref.run is not None and not has_run:
         raise Problem((), f"{where}: experiment {ref.experiment!r} has no run axis")
