@@ -32,7 +32,6 @@ import shutil
 import socket
 import tempfile
 import time
-from collections import Counter
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,7 +43,15 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from hebbx.atomic import atomic_file, atomic_write, current_umask, fsync_dir
-from hebbx.store_damage import Damage, DamagedData, first_line
+from hebbx.store_damage import (
+    Damage,
+    DamagedData,
+    first_line,
+    job_row_counts,
+    listed_without_file,
+    row_count_errors,
+    rows_said,
+)
 
 # Part of every job id. 2: the authors' world (issue 8): bi-modal and Rosenbrock maps and
 # their starts, the moved light at the corner, faulty readings exact, Baseline-A's switch.
@@ -1004,7 +1011,7 @@ class Store:
         """Report as missing the per-job table files that ``view``'s loose rows (job_id,
         tables, _part) list and ``files`` lacks; False instead when a compaction moved
         them meanwhile (their per-job metadata files went first): the caller looks again."""
-        lost = _without_file(view.filter(pc.equal(view["_part"], LOOSE)), table, files)
+        lost = listed_without_file(view.filter(pc.equal(view["_part"], LOOSE)), table, files)
         if not lost:
             return True
         loose, _parts = self._scan_metadata(experiment, profile)
@@ -2044,56 +2051,6 @@ def _json_columns(table: pa.Table) -> pa.Table:
             )
             table = table.set_column(i, f.name, text)
     return table
-
-
-def job_row_counts(path: str | os.PathLike[str]) -> Counter:
-    """Rows per job_id of a table file, read to its last page (every checksum verified);
-    raises as the readers do for a damaged file."""
-    counts: Counter = Counter()
-    with pq.ParquetFile(path, page_checksum_verification=True, pre_buffer=False) as file:
-        has_ids = "job_id" in file.schema_arrow.names
-        for batch in file.iter_batches(batch_size=65_536, use_threads=False):
-            if has_ids:
-                found = batch.column("job_id").value_counts()
-                names, ns = found.field(0).to_pylist(), found.field(1).to_pylist()
-                counts.update(dict(zip(names, ns, strict=True)))
-    return counts
-
-
-def rows_said(rows: str | None, table: str) -> int | None:
-    """A metadata row's count of its rows in ``table`` (its ``rows`` JSON); None: unknown."""
-    try:
-        value = json.loads(rows or "{}").get(table)
-    except (ValueError, AttributeError):
-        return None
-    return value if isinstance(value, int) and not isinstance(value, bool) else None
-
-
-def row_count_errors(counts: Mapping[str, int], said: Mapping[str, int | None]) -> str | None:
-    """'job X has 33 rows, its metadata row says 36; ...' for each job whose count differs
-    (the first few), or None."""
-    wrong = [
-        f"job {job} has {counts.get(job, 0)} rows, its metadata row says {n}"
-        for job, n in sorted(said.items())
-        if n is not None and counts.get(job, 0) != n
-    ]
-    if not wrong:
-        return None
-    more = f"; and {len(wrong) - 3} more jobs" if len(wrong) > 3 else ""
-    return "; ".join(wrong[:3]) + more
-
-
-def _without_file(view: pa.Table, table: str, files: Sequence[Path]) -> list[str]:
-    """The jobs of ``view`` (job_id, tables) whose metadata lists ``table`` but that have
-    no file among ``files``: a file deleted or lost, which a reader must not pass over."""
-    lists = view["tables"].combine_chunks() if view.num_rows else None
-    if lists is None or not len(lists):
-        return []
-    listed = pc.fill_null(pc.equal(pc.list_flatten(lists), table), False)
-    listed = listed.to_numpy(zero_copy_only=False)
-    rows = np.unique(pc.list_parent_indices(lists).to_numpy()[listed])
-    have = {f.stem for f in files}
-    return [j for j in view["job_id"].take(pa.array(rows)).to_pylist() if j not in have]
 
 
 def _present(columns: list[str] | None, schema: pa.Schema) -> list[str] | None:

@@ -31,14 +31,18 @@ from hebbx.store import (
     RESERVED_DIRS,
     RESERVED_EXPERIMENTS,
     Store,
-    job_row_counts,
     part_name,
     part_number,
     read_parquet,
+)
+from hebbx.store_damage import (
+    Damage,
+    describe,
+    first_line,
+    job_row_counts,
     row_count_errors,
     rows_said,
 )
-from hebbx.store_damage import Damage, describe, first_line
 
 LISTED_JOBS = 5  # job ids named per damaged file; the rest counted
 _ROW_COLUMNS = ("job_id", "status", "tables", "rows")  # what a commit is checked by

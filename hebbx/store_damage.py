@@ -4,17 +4,26 @@ A reader that meets an unreadable or missing file records a `Damage` (``Store.da
 and, unless the store skips damage (``Store(root, skip_damaged=True)``), raises
 `DamagedData` once the read is done: a table computed without that file would look right
 and be wrong. `hebbx run SPEC --verify` is the repair: it moves the damaged files aside
-and reruns their jobs (to the same numbers). Only the standard library here: the CLI
-imports this at start-up to turn `DamagedData` into its lines and exit code 1.
+and reruns their jobs (to the same numbers). Also the checks the store's readers, `hebbx
+run --verify` and `hebbx check` share: rows per job of a file, those a metadata row says,
+the files a metadata row names and that are not there. Nothing here imports the rest of
+hebbx.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import shlex
-from collections.abc import Iterable, Sequence
+from collections import Counter
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
 
 
 @dataclass(frozen=True)
@@ -56,10 +65,9 @@ def repair_command(path: Path, root: Path) -> str:
     except ValueError:  # not under the store (cannot happen for a reader's damage)
         return "hebbx run SPEC --verify"
     spec = _spec_path(Path(root) / experiment / profile)
-    if spec is None or spec.startswith("<"):  # `hebbx evolve`'s one-job spec has no file
-        spec = f"SPEC (the spec of experiment {experiment})"
-    else:
-        spec = shlex.quote(spec)
+    if spec is not None and spec.startswith("<hebbx evolve"):  # its one-job spec is no file
+        return f"remove {Path(root) / experiment / profile} and run that hebbx evolve again"
+    spec = f"SPEC (the spec of {experiment})" if spec is None else shlex.quote(spec)
     words = [f"hebbx run {spec}", f"--profile {shlex.quote(profile)}"]
     if Path(root) != Path("results"):
         words.append(f"--results {shlex.quote(str(root))}")
@@ -94,3 +102,53 @@ def left_out_note(damage: Iterable[Damage], root: Path) -> str | None:
     if unknown:
         count += f" and those of {unknown} damaged metadata part{'s' * (unknown != 1)}"
     return f"{count} left out (--skip-damaged): " + "; ".join(describe(d, root) for d in damage)
+
+
+def job_row_counts(path: str | os.PathLike[str]) -> Counter:
+    """Rows per job_id of a table file, read to its last page (every checksum verified);
+    raises as the readers do for a damaged file."""
+    counts: Counter = Counter()
+    with pq.ParquetFile(path, page_checksum_verification=True, pre_buffer=False) as file:
+        has_ids = "job_id" in file.schema_arrow.names
+        for batch in file.iter_batches(batch_size=65_536, use_threads=False):
+            if has_ids:
+                found = batch.column("job_id").value_counts()
+                names, ns = found.field(0).to_pylist(), found.field(1).to_pylist()
+                counts.update(dict(zip(names, ns, strict=True)))
+    return counts
+
+
+def rows_said(rows: str | None, table: str) -> int | None:
+    """A metadata row's count of its rows in ``table`` (its ``rows`` JSON); None: unknown."""
+    try:
+        value = json.loads(rows or "{}").get(table)
+    except (ValueError, AttributeError):
+        return None
+    return value if isinstance(value, int) and not isinstance(value, bool) else None
+
+
+def row_count_errors(counts: Mapping[str, int], said: Mapping[str, int | None]) -> str | None:
+    """'job X has 33 rows, its metadata row says 36; ...' for each job whose count differs
+    (the first few), or None."""
+    wrong = [
+        f"job {job} has {counts.get(job, 0)} rows, its metadata row says {n}"
+        for job, n in sorted(said.items())
+        if n is not None and counts.get(job, 0) != n
+    ]
+    if not wrong:
+        return None
+    more = f"; and {len(wrong) - 3} more jobs" if len(wrong) > 3 else ""
+    return "; ".join(wrong[:3]) + more
+
+
+def listed_without_file(view: pa.Table, table: str, files: Sequence[Path]) -> list[str]:
+    """The jobs of ``view`` (job_id, tables) whose metadata lists ``table`` but that have
+    no file among ``files``: a file deleted or lost, which a reader must not pass over."""
+    lists = view["tables"].combine_chunks() if view.num_rows else None
+    if lists is None or not len(lists):
+        return []
+    listed = pc.fill_null(pc.equal(pc.list_flatten(lists), table), False)
+    listed = listed.to_numpy(zero_copy_only=False)
+    rows = np.unique(pc.list_parent_indices(lists).to_numpy()[listed])
+    have = {f.stem for f in files}
+    return [j for j in view["job_id"].take(pa.array(rows)).to_pylist() if j not in have]

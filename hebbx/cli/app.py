@@ -4,8 +4,6 @@ they import it without importing the package that imports them)."""
 import typer
 from typer.core import TyperGroup
 
-from hebbx.store_damage import DamagedData
-
 
 class _Commands(TyperGroup):
     """Every command's damaged-store refusal, said the one way: a line per damaged file
@@ -14,7 +12,12 @@ class _Commands(TyperGroup):
     def invoke(self, ctx):
         try:
             return super().invoke(ctx)
-        except DamagedData as exc:
+        except Exception as exc:
+            # imported only now: it imports pyarrow, which `hebbx --help` need not load
+            from hebbx.store_damage import DamagedData
+
+            if not isinstance(exc, DamagedData):
+                raise
             for line in exc.lines:
                 typer.echo(line, err=True)
             raise typer.Exit(1) from None
