@@ -14,9 +14,16 @@ from typing import Annotated
 
 import typer
 
-from hebbx.cli import checks
+from hebbx.cli import checks, options
 from hebbx.cli.app import app
-from hebbx.cli.options import LISTED_JOBS, AllJobsOpt, ProfileOpt, ResultsOpt, load_specs_or_fail
+from hebbx.cli.options import (
+    LISTED_JOBS,
+    AllJobsOpt,
+    ProfileOpt,
+    ResultsOpt,
+    load_specs_or_fail,
+    print_store_warnings,
+)
 
 
 @contextmanager
@@ -49,7 +56,6 @@ def plan(
     Nothing is written. Cost is in robot-steps for evolve and retest (robots x control
     steps x trials); the time estimate uses the wall time per unit of cost of this
     experiment's jobs stored so far (any profile)."""
-    from rich.console import Console
     from rich.table import Table
 
     from hebbx.experiments import plan_status
@@ -61,7 +67,7 @@ def plan(
         checks.fail(f"--workers: must be at least 1, not {workers}")
     checks.results_dir(results)
     store = Store(results)
-    console = Console()
+    console = options.console()
     for spec in load_specs_or_fail(specs, profile, follow=True):
         try:
             status = plan_status(spec, profile, store)
@@ -98,6 +104,7 @@ def plan(
         elif status.pending_cost:
             line += " (no stored jobs yet to estimate time from)"
         console.print(line)
+    print_store_warnings(store)  # damaged jobs show as to run: say which files, and why
 
 
 _STATUS_TEXT = {
@@ -226,14 +233,23 @@ def run(
     `hebbx ls EXPERIMENT --errors`) and make the exit code 1."""
     from hebbx.experiments import run_specs
     from hebbx.progress import make_progress
-    from hebbx.runner import PoolUnavailable, RunOptions, StoreUnwritable
+    from hebbx.runner import (
+        DASK_MISSING,
+        PoolUnavailable,
+        RunOptions,
+        StoreUnwritable,
+        dask_installed,
+    )
     from hebbx.spec import SpecError
     from hebbx.store import Store
+    from hebbx.store_damage import DamagedData
 
     if backend not in ("process", "dask"):
         checks.fail(f"--backend: unknown backend {backend!r} (use process or dask)")
     if scheduler and backend != "dask":
         checks.fail("--scheduler: needs --backend dask")
+    if backend == "dask" and not dask_installed():
+        checks.fail(DASK_MISSING)
     if timeout is not None and not 0 < timeout < float("inf"):
         checks.fail(f"--timeout: must be a positive number of seconds, not {timeout}")
     if not 3 <= stale_lock_s < float("inf"):
@@ -281,6 +297,9 @@ def run(
     except (SpecError, StoreUnwritable, PoolUnavailable) as exc:
         _report(summaries)
         checks.fail(str(exc), 2 if isinstance(exc, SpecError) else 1)
+    except DamagedData:  # a reference read from a damaged store: its lines, exit code 1
+        _report(summaries)
+        raise
     _report(summaries)
     if any(s.interrupted for s in summaries):
         raise typer.Exit(130)

@@ -1,4 +1,4 @@
-"""Store commands: ls, compact, export."""
+"""Store commands: ls, compact, check, export."""
 
 from __future__ import annotations
 
@@ -8,13 +8,14 @@ from typing import Annotated, Any
 
 import typer
 
-from hebbx.cli import checks
+from hebbx.cli import checks, options
 from hebbx.cli.app import app
 from hebbx.cli.options import (
     LISTED_JOBS,
     AllJobsOpt,
     ProfileOpt,
     ResultsOpt,
+    SkipDamagedOpt,
     print_store_warnings,
 )
 
@@ -51,14 +52,13 @@ def ls(
     all_jobs: AllJobsOpt = False,
 ) -> None:
     """List experiments (jobs stored, failed, running, pending) or one experiment's jobs."""
-    from rich.console import Console
     from rich.table import Table
 
     from hebbx.store import PlanJobs, Store
 
     checks.results_dir(results)
-    store = Store(results)
-    console = Console()
+    store = Store(results, skip_damaged=True)  # a status: damaged jobs show, warned of
+    console = options.console()
     pairs = _stored_pairs(store, results, experiment, profile)
     if experiment is None:
         table = Table(title=f"experiments in {results}")
@@ -225,6 +225,38 @@ def _slim(store, exp: str, prof: str) -> None:
         )
 
 
+# ----------------------------------------------------------------------------- check
+
+
+@app.command(epilog="Example: hebbx check   |   hebbx check evolution --profile ci")
+def check(
+    experiment: Annotated[str | None, typer.Argument(help="Only this experiment.")] = None,
+    profile: Annotated[
+        str | None, typer.Option("--profile", "-p", help="Only this profile.")
+    ] = None,
+    results: ResultsOpt = Path("results"),
+) -> None:
+    """Verify a whole store, changing nothing (like `git fsck` or a ZFS scrub).
+
+    Reads every stored parquet file to its last page (page checksums) and checks every
+    commit: each metadata row, each table it names, present and with the rows it says.
+    Lists each damaged file with its jobs and the command that repairs it (`hebbx run SPEC
+    --verify`). Exit code 1 when anything is damaged."""
+    from hebbx.store import Store
+    from hebbx.store_check import check_store
+
+    checks.results_dir(results)
+    found = check_store(Store(results), experiment, profile, echo=typer.echo)
+    if experiment is not None and not found.folders:
+        checks.fail(
+            f"{results}: {experiment}: no such experiment"
+            + (f" in profile {profile!r}" if profile else "")
+        )
+    typer.echo(found.total())
+    if found.damaged:
+        raise typer.Exit(1)
+
+
 # ----------------------------------------------------------------------------- export
 
 
@@ -242,17 +274,21 @@ def export(
         Path | None,
         typer.Option(help="Output directory (default: RESULTS/exports/EXPERIMENT/PROFILE)."),
     ] = None,
+    skip_damaged: SkipDamagedOpt = False,
 ) -> None:
     """Write an experiment's stored tables as one file per table (only committed jobs).
 
-    List columns (genomes) become JSON text in CSV."""
+    List columns (genomes) become JSON text in CSV. A damaged stored file stops the export
+    before any file is written (exit code 1, the repair named), unless --skip-damaged."""
+    from hebbx.atomic import staged_dir
     from hebbx.store import Store
+    from hebbx.store_damage import left_out_note
 
     if format not in ("csv", "parquet"):
         checks.fail(f"--format: unknown format {format!r} (use csv or parquet)")
     checks.results_dir(results)
     checks.out_dir(out)
-    store = Store(results)
+    store = Store(results, skip_damaged=skip_damaged)
     if store.plan_ids(experiment, profile) is None:  # from plan-digest.json: no configs parsed
         checks.fail(f"{results}: {experiment}: no such experiment in profile {profile!r}")
     have = [*store.table_names(experiment, profile), "metadata"]
@@ -263,12 +299,21 @@ def export(
             )
     names = table or have
     target = out or results / "exports" / experiment / profile
+    written, notes = [], []
+    with staged_dir(target) as stage:  # every file, or (refused) none
+        for name in names:
+            start = len(store.damaged)
+            rows = store.export_table(experiment, profile, name, stage / f"{name}.{format}", format)
+            note = left_out_note(store.damaged[start:], store.root)
+            if note is not None:
+                notes.append(f"note: {name}.{format}: {note}")
+            if rows is None:
+                typer.echo(f"{name}: no rows; skipped", err=True)
+                continue
+            written.append(f"{target / f'{name}.{format}'}: {rows} rows")
     target.mkdir(parents=True, exist_ok=True)
-    for name in names:
-        path = target / f"{name}.{format}"
-        rows = store.export_table(experiment, profile, name, path, format)
-        if rows is None:
-            typer.echo(f"{name}: no rows; skipped", err=True)
-            continue
-        typer.echo(f"{path}: {rows} rows")
+    for line in written:
+        typer.echo(line)
+    for line in notes:
+        typer.echo(line, err=True)
     print_store_warnings(store)
