@@ -253,12 +253,15 @@ def plot_marl_curves(
     run_col: str = "run",
     methods: Sequence[str] | None = None,
     smooth: int = 1,
+    env_order: Sequence[str] = ("multiwalker", "waterworld"),
 ) -> list[Path]:
-    """One panel per environment: mean return over runs (line) with 95% CI (band), the best
-    run dotted. Table columns: method, env, run, step, episode_return."""
+    """One panel per environment (the paper's order first, then any other in table order):
+    mean return over runs (line) with 95% CI (band), the best run dotted. Table columns:
+    method, env, run, step, episode_return."""
     envs, meths = column(table, env_col), column(table, method_col)
     runs, xs, ys = column(table, run_col), column(table, x_col), column(table, value)
-    env_names = unique_in_order(envs.tolist())
+    seen = unique_in_order(envs.tolist())
+    env_names = [e for e in env_order if e in seen] + [e for e in seen if e not in env_order]
     all_methods = list(methods) if methods else unique_in_order(meths.tolist())
     colours = method_colours(all_methods, marl=True)
     fig = new_figure(4.2 * len(env_names), 3.4)
