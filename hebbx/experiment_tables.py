@@ -22,7 +22,7 @@ from hebbx.experiments import load_specs
 from hebbx.spec import AnalysisModel, build_plan
 from hebbx.stats import analyse_family, analyse_grid
 from hebbx.store import PlanJobs, Store, job_runs, runs_to_rows
-from hebbx.store_damage import left_out_note
+from hebbx.store.damage import left_out_note
 from hebbx.tables import (
     TableFormat,
     TableResult,
@@ -558,7 +558,7 @@ class ExperimentTable:
 
 def table_of(store: Store, manifest: dict, analysis: dict) -> ExperimentTable:
     """Compute one [[analysis]] of a stored experiment. Raises AnalysisError, and
-    hebbx.store_damage.DamagedData for damaged stored files; a store that skips them
+    hebbx.store.damage.DamagedData for damaged stored files; a store that skips them
     (``Store(root, skip_damaged=True)``) gives a table whose footnote and notes say which
     jobs were left out."""
     start = len(store.damaged)

@@ -14,7 +14,7 @@ import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
-import hebbx.store
+import hebbx.store.export
 from hebbx.cli import app
 from hebbx.store import Store, part_name
 from hebbx.store_damage import DamagedData
@@ -118,7 +118,7 @@ def test_an_export_stopped_midway_leaves_no_file_and_keeps_the_old_one(tmp_path,
     path = tmp_path / "trials.parquet"
     path.write_bytes(b"the previous export")
     calls = []
-    real = hebbx.store._conform
+    real = hebbx.store.export._conform
 
     def crash(table, schema):
         calls.append(1)
@@ -126,7 +126,7 @@ def test_an_export_stopped_midway_leaves_no_file_and_keeps_the_old_one(tmp_path,
             raise KeyboardInterrupt
         return real(table, schema)
 
-    monkeypatch.setattr(hebbx.store, "_conform", crash)
+    monkeypatch.setattr(hebbx.store.export, "_conform", crash)
     with pytest.raises(KeyboardInterrupt):
         store.export_table("normals", "default", "trials", path, "parquet", batch_jobs=2)
     assert path.read_bytes() == b"the previous export"

@@ -303,9 +303,9 @@ def _metadata_files_read(monkeypatch) -> list[str]:
 
 
 def test_commits_are_appended_to_the_index_and_nothing_is_rewritten(tmp_path, monkeypatch):
-    import hebbx.store
+    import hebbx.store.index
 
-    monkeypatch.setattr(hebbx.store, "INDEX_FLUSH", 4)
+    monkeypatch.setattr(hebbx.store.index, "INDEX_FLUSH", 4)
     store, ids = _filled(tmp_path, n=10)  # 10 commits: two segments of 4, 2 rows pending
     base = tmp_path / "results" / "exp" / "ci"
     segments = sorted((base / ".metadata-index").glob("seg-*.parquet"))
@@ -333,9 +333,9 @@ def test_commits_are_appended_to_the_index_and_nothing_is_rewritten(tmp_path, mo
 
 
 def test_a_compacted_store_folds_its_index_into_the_current_files(tmp_path, monkeypatch):
-    import hebbx.store
+    import hebbx.store.index
 
-    monkeypatch.setattr(hebbx.store, "INDEX_FLUSH", 4)
+    monkeypatch.setattr(hebbx.store.index, "INDEX_FLUSH", 4)
     store, ids = _filled(tmp_path, n=10)
     store.refresh_index("exp", "ci")
     store.compact("exp", "ci")

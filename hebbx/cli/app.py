@@ -14,7 +14,7 @@ class _Commands(TyperGroup):
             return super().invoke(ctx)
         except Exception as exc:
             # imported only now: it imports pyarrow, which `hebbx --help` need not load
-            from hebbx.store_damage import DamagedData
+            from hebbx.store.damage import DamagedData
 
             if not isinstance(exc, DamagedData):
                 raise

@@ -242,7 +242,7 @@ def run(
     )
     from hebbx.spec import SpecError
     from hebbx.store import Store
-    from hebbx.store_damage import DamagedData
+    from hebbx.store.damage import DamagedData
 
     if backend not in ("process", "dask"):
         checks.fail(f"--backend: unknown backend {backend!r} (use process or dask)")

@@ -243,7 +243,7 @@ def check(
     Lists each damaged file with its jobs and the command that repairs it (`hebbx run SPEC
     --verify`). Exit code 1 when anything is damaged."""
     from hebbx.store import Store
-    from hebbx.store_check import check_store
+    from hebbx.store.check import check_store
 
     checks.results_dir(results)
     found = check_store(Store(results), experiment, profile, echo=typer.echo)
@@ -282,7 +282,7 @@ def export(
     before any file is written (exit code 1, the repair named), unless --skip-damaged."""
     from hebbx.atomic import staged_dir
     from hebbx.store import Store
-    from hebbx.store_damage import left_out_note
+    from hebbx.store.damage import left_out_note
 
     if format not in ("csv", "parquet"):
         checks.fail(f"--format: unknown format {format!r} (use csv or parquet)")
