@@ -63,6 +63,6 @@ def test_dirty_means_the_package_changed_not_the_results_or_readme(tmp_path):
     head = _git(repo, "rev-parse", "HEAD").strip()
     (repo / "README.md").write_text("edited\n")
     assert _python(repo, ASK) == head
-    with (repo / "hebbx" / "runner.py").open("a") as fh:
+    with (repo / "hebbx" / "runner" / "versions.py").open("a") as fh:
         fh.write("# edited\n")
     assert _python(repo, ASK) == head + "+dirty"

@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-import hebbx.runner
+import hebbx.runner.versions
 import hebbx.spec
 import hebbx.spec.identity
 import hebbx.spec.plan
@@ -40,7 +40,7 @@ def test_a_version_1_store_plans_and_keeps_its_files(tmp_path: Path, monkeypatch
     assert current >= 2
     with monkeypatch.context() as m:  # what hebbx 0.1 (schema 1) wrote
         # every module that stamps the schema version (job ids, plan.json, metadata rows)
-        for module in (hebbx.store, hebbx.spec.identity, hebbx.spec.plan, hebbx.runner):
+        for module in (hebbx.store, hebbx.spec.identity, hebbx.spec.plan, hebbx.runner.versions):
             m.setattr(module, "SCHEMA_VERSION", 1)
         res = runner.invoke(app, ["run", str(spec_path), "--results", str(results), "-j", "0"])
         assert res.exit_code == 0, res.output
