@@ -14,6 +14,9 @@ parallel (prange) and each draws only from its own random stream. One step, for 
 Fitness accumulates the swarm's mean true light / 255 at the sensed positions of each step.
 Parameters travel as two flat arrays (floats `fp`, ints `ip`, indexed by the constants below)
 so the kernel has a single compiled signature.
+
+Kept whole (over 600 lines): the step's phases share the parameter indices and are compiled
+together into one kernel; split across modules they would only be imported back here.
 """
 
 from __future__ import annotations
