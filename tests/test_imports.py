@@ -113,3 +113,77 @@ def test_planning_a_swarm_spec_imports_neither_numba_nor_scipy(tmp_path):
         "assert not heavy, heavy\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, cwd=tmp_path)
+
+
+# The pipeline's layers, lowest first: a module imports (at module level) only from its own
+# layer or those below it. The root package `hebbx` is exempt: it is a lazy namespace that
+# every import of a submodule runs first anyway.
+LAYERS = {
+    "science": (  # the simulator, controllers, learning: knows nothing of specs or stores
+        "hebbx.sim",
+        "hebbx.control",
+        "hebbx.cmaes",
+        "hebbx.marl",
+        "hebbx.seeding",
+        "hebbx._fastmath",
+        "hebbx._jit",
+        "hebbx._simd",
+        "hebbx.budget",
+        "hebbx.methods",
+        "hebbx.switching",
+        "hebbx.atomic",
+    ),
+    "pipeline": (  # specs to jobs, jobs through the runner into the store
+        "hebbx.spec",
+        "hebbx.tasks",
+        "hebbx.runner",
+        "hebbx.store",
+        "hebbx.store_check",
+        "hebbx.store_damage",
+        "hebbx.experiments",
+        "hebbx.progress",
+        "hebbx.slim",
+        "hebbx.genomes",
+        "hebbx.adhoc",
+    ),
+    "analysis": (  # stored rows to tests and tables
+        "hebbx.stats",
+        "hebbx.tables",
+        "hebbx.experiment_tables",
+        "hebbx.claims",
+        "hebbx.report",
+        "hebbx.study",
+        "hebbx.analysis",
+    ),
+    "faces": ("hebbx.api", "hebbx.cli", "hebbx.figures", "hebbx.bench", "hebbx.bench_phases"),
+}
+
+
+def _layer(module: str) -> int | None:
+    """The index of the module's layer (the longest matching prefix), None if unassigned."""
+    best, rank = "", None
+    for i, prefixes in enumerate(LAYERS.values()):
+        for p in prefixes:
+            if (module == p or module.startswith(p + ".")) and len(p) > len(best):
+                best, rank = p, i
+    return rank
+
+
+def test_every_module_has_a_layer():
+    missing = [m for m in _modules() if m != "hebbx" and _layer(m) is None]
+    assert not missing, f"give these modules a layer in LAYERS: {missing}"
+
+
+def test_imports_flow_down_the_layers():
+    modules = _modules()
+    names = list(LAYERS)
+    upward = []
+    for name, path in modules.items():
+        if name == "hebbx":
+            continue
+        for dep in _top_level_imports(name, path, set(modules)):
+            if dep != "hebbx" and _layer(dep) > _layer(name):
+                upward.append(
+                    f"{name} ({names[_layer(name)]}) imports {dep} ({names[_layer(dep)]})"
+                )
+    assert not upward, "imports against the layer order: " + "; ".join(sorted(upward))
