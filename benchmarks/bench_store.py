@@ -71,7 +71,7 @@ def build(root: Path, n_jobs: int, compact_every: int = 0) -> tuple[Path, dict]:
     sys.path.insert(0, str(ROOT))  # tests.fake_tasks
     import numpy as np
 
-    import hebbx.atomic
+    import hebbx.core.atomic
     import tests.fake_tasks  # noqa: F401  (registers "normal")
     from hebbx.runner import provenance
     from hebbx.spec import build_plan, load_spec
@@ -84,8 +84,8 @@ def build(root: Path, n_jobs: int, compact_every: int = 0) -> tuple[Path, dict]:
     store = Store(root / "results")
     store.write_plan("normals", "default", plan.manifest())
     base = provenance()
-    real_fsync = hebbx.atomic.os.fsync
-    hebbx.atomic.os.fsync = lambda fd: None  # building only; the timed commands fsync
+    real_fsync = hebbx.core.atomic.os.fsync
+    hebbx.core.atomic.os.fsync = lambda fd: None  # building only; the timed commands fsync
     t0 = time.process_time()
     try:
         for job in plan.jobs:
@@ -112,7 +112,7 @@ def build(root: Path, n_jobs: int, compact_every: int = 0) -> tuple[Path, dict]:
         if compact_every:
             store.compact("normals", "default")
     finally:
-        hebbx.atomic.os.fsync = real_fsync
+        hebbx.core.atomic.os.fsync = real_fsync
     built = time.process_time() - t0
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     t0 = time.process_time()

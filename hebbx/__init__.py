@@ -1,10 +1,10 @@
 """hebbx: reproduce and extend "Emergent Heterogeneous Swarm Control Through Hebbian Learning".
 
-The public API (hebbx.api; README "Python API"): Store, run, plan, best, retest, preset,
+The public API (hebbx.faces.api; README "Python API"): Store, run, plan, best, retest, preset,
 analyse, evolve, SpecError. They load on first use, so `import hebbx` (every worker process,
 `hebbx --help`) stays cheap.
 
-The CMA-ES module is hebbx.cmaes (it was hebbx.evolve before that name became the API's).
+The CMA-ES module is hebbx.core.cmaes (it was hebbx.evolve before that name became the API's).
 """
 
 __version__ = "0.1.0"
@@ -15,7 +15,7 @@ _HOME = {
     "Store": "hebbx.store",
     "SpecError": "hebbx.spec",
     **{
-        name: "hebbx.api"
+        name: "hebbx.faces.api"
         for name in ("analyse", "best", "evolve", "plan", "preset", "retest", "run")
     },
 }

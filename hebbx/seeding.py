@@ -1,24 +1,7 @@
-"""Deterministic child seeds that never mutate their parent.
+"""Kept so old imports and pickles load: see hebbx/core/seeding.py"""
 
-`SeedSequence.spawn` advances a counter inside the parent, so spawning twice from the same
-object gives different children; these helpers derive children from (entropy, spawn_key)
-alone, so the same parent always yields the same streams.
-"""
+import sys
 
-from __future__ import annotations
+from hebbx.core import seeding as _module
 
-import numpy as np
-
-
-def as_seed_sequence(seed) -> np.random.SeedSequence:
-    if isinstance(seed, np.random.SeedSequence):
-        return seed
-    return np.random.SeedSequence(seed)
-
-
-def child(seed: np.random.SeedSequence, *key: int) -> np.random.SeedSequence:
-    return np.random.SeedSequence(seed.entropy, spawn_key=(*seed.spawn_key, *key))
-
-
-def children(seed: np.random.SeedSequence, n: int) -> list[np.random.SeedSequence]:
-    return [child(seed, k) for k in range(n)]
+sys.modules[__name__] = _module  # the same module object under its old name

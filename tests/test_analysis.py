@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from hebbx import analysis
+from hebbx.analysis import weights as analysis
 
 
 def _weights(t=9, n=3, p=4, seed=0):

@@ -78,7 +78,7 @@ def test_a_second_run_resumes_and_runs_nothing_and_plan_says_everything_is_store
 def test_best_is_the_stored_genome_with_the_highest_best_fitness(ran):
     _root, store, _ = ran
     controller, genome = hebbx.best(store, "best:evo/hebbian")
-    assert isinstance(controller, hebbx.api.Controller) and controller.kind == "hebbian"
+    assert isinstance(controller, hebbx.faces.api.Controller) and controller.kind == "hebbian"
     manifest = store.read_plan("evo", "default")
     (job,) = [j for j in manifest["jobs"] if j["point"]["controller"] == "hebbian"]
     gens = store.read_table("evo", "default", "generations", job_ids=[job["id"]])
@@ -118,7 +118,7 @@ def test_analyse_gives_the_tables_of_a_stored_experiment(ran, tmp_path):
     (table,) = hebbx.analyse(store, "scal")
     assert table.name == "scal" and table.result.methods == ("baseline", "hebbian")
     markdown = table.to_markdown()
-    # no method_labels in the spec: the table of methods' labels (hebbx/methods.py)
+    # no method_labels in the spec: the table of methods' labels (hebbx/core/methods.py)
     assert "| Hebbian" in markdown.replace("**", "") and "| Baseline" in markdown
     assert "trials" in table.details_markdown()
     written = table.write(tmp_path / "tables")
@@ -140,7 +140,7 @@ def test_a_bad_spec_raises_a_spec_error_naming_file_and_key(tmp_path):
 
 def test_import_hebbx_is_cheap_and_the_api_never_loads_the_cli():
     code = (
-        "import sys, hebbx; assert 'hebbx.api' not in sys.modules; "
+        "import sys, hebbx; assert 'hebbx.faces.api' not in sys.modules; "
         "hebbx.preset('linear'); hebbx.analyse, hebbx.run, hebbx.best; "
         "assert 'hebbx.cli' not in sys.modules, sorted(sys.modules)"
     )
@@ -164,7 +164,7 @@ def test_evolve_stores_a_run_and_a_second_call_returns_the_stored_one(tmp_path):
     assert table.column("generation").to_pylist() == [0, 1]
     assert first.best == table.column("best_so_far").to_pylist()[-1]
     written = first.path.stat().st_mtime_ns
-    # the first call imported the CMA-ES module (hebbx.cmaes): the name still calls the API
+    # the first call imported the CMA-ES module (hebbx.core.cmaes): the name still calls the API
     again = hebbx.evolve("hebbian", store=hebbx.Store(tmp_path), **EVOLVE_ARGS)
     assert again.already and again.best == first.best
     assert again.path.stat().st_mtime_ns == written  # returned, not rerun

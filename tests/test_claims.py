@@ -9,7 +9,7 @@ import pytest
 from scipy import stats as sps
 from typer.testing import CliRunner
 
-from hebbx.claims import check_claims, claims_markdown, load_claims
+from hebbx.analysis.claims import check_claims, claims_markdown, load_claims
 from hebbx.cli import app
 from hebbx.store import Store
 

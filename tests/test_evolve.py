@@ -3,8 +3,8 @@
 import numba
 import numpy as np
 
-from hebbx.cmaes import CMAConfig, run_cmaes
 from hebbx.control import make_controller
+from hebbx.core.cmaes import CMAConfig, run_cmaes
 from hebbx.sim import WorldConfig, reset, rollout, step
 from hebbx.tasks import JobContext
 from hebbx.tasks.evolve_task import evolve_task
@@ -177,7 +177,7 @@ def test_a_checkpoint_written_when_the_module_was_hebbx_evolve_resumes(tmp_path,
     import pickletools
     import sys
 
-    import hebbx.cmaes as cmaes
+    import hebbx.core.cmaes as cmaes
 
     cfg = CMAConfig(population=8, generations=8)
     seed = np.random.SeedSequence(4)
@@ -222,7 +222,7 @@ def test_a_checkpoint_in_the_store_loads_in_a_fresh_interpreter_and_is_resumed(t
     import subprocess
     import sys
 
-    from hebbx.cmaes import CHECKPOINT_NAME
+    from hebbx.core.cmaes import CHECKPOINT_NAME
     from hebbx.runner import RunOptions, run_plan
     from hebbx.spec import build_plan, load_spec
     from hebbx.store import Store
@@ -238,7 +238,7 @@ def test_a_checkpoint_in_the_store_loads_in_a_fresh_interpreter_and_is_resumed(t
     assert found == [ckpt_dir / CHECKPOINT_NAME]  # not vacuous: there is one to load
 
     load = (
-        "import json, sys; from hebbx.cmaes import load_checkpoint; "
+        "import json, sys; from hebbx.core.cmaes import load_checkpoint; "
         "saved = load_checkpoint(__import__('pathlib').Path(sys.argv[1])); "
         "print(json.dumps([[r.generation, r.best, r.wall_s] for r in saved['records']]))"
     )
@@ -258,3 +258,29 @@ def test_a_checkpoint_in_the_store_loads_in_a_fresh_interpreter_and_is_resumed(t
     # resumed, not run again: the first two generations keep the wall times measured before
     assert stored.column("wall_s").to_pylist()[:2] == [w for _, _, w in saved]
     assert not ckpt_dir.exists()  # committed: the checkpoint is gone
+
+
+def test_checkpoints_name_the_old_module_path_and_load_through_it(tmp_path):
+    """The module moved to hebbx/core/cmaes.py; its pickled classes keep the path hebbx.cmaes
+    (so a checkpoint written here loads in an older checkout, and one written there loads
+    here): a fresh interpreter that imports only the old path loads it and resumes."""
+    import pickletools
+    import subprocess
+    import sys
+
+    import hebbx.core.cmaes as cmaes
+
+    cfg = CMAConfig(population=8, generations=6)
+    run_cmaes(_toy, 10, (-5, 5), cfg, np.random.SeedSequence(4), tmp_path, stop_after=2)
+    path = tmp_path / cmaes.CHECKPOINT_NAME
+    names = {a for _op, a, _pos in pickletools.genops(path.read_bytes()[40:]) if isinstance(a, str)}
+    assert "hebbx.cmaes" in names and "hebbx.core.cmaes" not in names
+    code = (
+        "import sys\n"
+        "from hebbx.cmaes import load_checkpoint\n"
+        f"saved = load_checkpoint(__import__('pathlib').Path({str(path)!r}))\n"
+        "record = saved['records'][0]\n"
+        "assert type(record) is sys.modules['hebbx.core.cmaes'].Generation, type(record)\n"
+        "assert len(saved['records']) == 2\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)

@@ -125,7 +125,7 @@ def test_plan_command_on_the_whole_folder(tmp_path, profile):
 def test_a_new_experiment_is_estimated_from_its_kinds_jobs_in_other_experiments(tmp_path):
     """`hebbx plan` before a long batch: with nothing of the experiment stored yet, the time
     comes from the stored jobs of the same kind elsewhere in the store (wall / cost, summed)."""
-    from hebbx.experiments import plan_status
+    from hebbx.pipeline.experiments import plan_status
     from hebbx.runner import RunOptions, run_plan
     from hebbx.store import Store
     from tests.test_compaction import NORMALS

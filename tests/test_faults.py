@@ -22,7 +22,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from hebbx.cmaes import CHECKPOINT_NAME, CMAConfig, run_cmaes
+from hebbx.core.cmaes import CHECKPOINT_NAME, CMAConfig, run_cmaes
 from hebbx.runner import RunOptions, run_plan
 from hebbx.spec import build_plan, load_spec
 from hebbx.store import Store

@@ -2,6 +2,7 @@
 imports first in a fresh interpreter, in either order."""
 
 import ast
+import importlib
 import subprocess
 import sys
 from pathlib import Path
@@ -91,7 +92,7 @@ def test_spec_and_tasks_import_first_each_alone():
         "hebbx.tasks.retest_task",
         "hebbx.tasks.evolve_task",
         "hebbx.spec.plan",
-        "hebbx.api",
+        "hebbx.faces.api",
     ):
         subprocess.run([sys.executable, "-c", f"import {name}"], check=True, cwd=ROOT.parent)
 
@@ -122,41 +123,39 @@ LAYERS = {
     "science": (  # the simulator, controllers, learning: knows nothing of specs or stores
         "hebbx.sim",
         "hebbx.control",
-        "hebbx.cmaes",
         "hebbx.marl",
-        "hebbx.seeding",
-        "hebbx._fastmath",
-        "hebbx._jit",
-        "hebbx._simd",
-        "hebbx.budget",
-        "hebbx.methods",
-        "hebbx.switching",
-        "hebbx.atomic",
+        "hebbx.core",
     ),
     "pipeline": (  # specs to jobs, jobs through the runner into the store
         "hebbx.spec",
         "hebbx.tasks",
         "hebbx.runner",
         "hebbx.store",
-        "hebbx.store_check",
-        "hebbx.store_damage",
-        "hebbx.experiments",
-        "hebbx.progress",
-        "hebbx.slim",
-        "hebbx.genomes",
-        "hebbx.adhoc",
+        "hebbx.pipeline",
     ),
     "analysis": (  # stored rows to tests and tables
         "hebbx.stats",
-        "hebbx.tables",
-        "hebbx.experiment_tables",
-        "hebbx.claims",
-        "hebbx.report",
-        "hebbx.study",
         "hebbx.analysis",
     ),
-    "faces": ("hebbx.api", "hebbx.cli", "hebbx.figures", "hebbx.bench", "hebbx.bench_phases"),
+    "faces": ("hebbx.faces", "hebbx.cli", "hebbx.figures"),
 }
+
+# The old top-level modules, kept so old imports and pickles load: each makes its old name
+# the module at the new path (hebbx.analysis, the old weight-dynamics module, is now the
+# analysis package, which lends the names of hebbx.analysis.weights). They have no layer:
+# nothing inside hebbx imports them.
+SHIMS = {
+    **{f"hebbx.{m}": f"hebbx.core.{m}" for m in ("cmaes", "seeding", "budget", "methods")},
+    **{f"hebbx.{m}": f"hebbx.core.{m}" for m in ("atomic", "switching")},
+    **{f"hebbx.{m}": f"hebbx.core.{m}" for m in ("_jit", "_fastmath", "_simd")},
+    **{f"hebbx.{m}": f"hebbx.pipeline.{m}" for m in ("experiments", "progress", "slim")},
+    **{f"hebbx.{m}": f"hebbx.pipeline.{m}" for m in ("genomes", "adhoc")},
+    **{f"hebbx.{m}": f"hebbx.analysis.{m}" for m in ("tables", "experiment_tables", "claims")},
+    **{f"hebbx.{m}": f"hebbx.analysis.{m}" for m in ("report", "study")},
+    **{f"hebbx.{m}": f"hebbx.faces.{m}" for m in ("api", "bench", "bench_phases")},
+}
+# Older shims that re-export names rather than alias the module.
+RE_EXPORTS = {"hebbx.store_check": "hebbx.store.check", "hebbx.store_damage": "hebbx.store.damage"}
 
 
 def _layer(module: str) -> int | None:
@@ -170,7 +169,11 @@ def _layer(module: str) -> int | None:
 
 
 def test_every_module_has_a_layer():
-    missing = [m for m in _modules() if m != "hebbx" and _layer(m) is None]
+    missing = [
+        m
+        for m in _modules()
+        if m != "hebbx" and m not in {**SHIMS, **RE_EXPORTS} and _layer(m) is None
+    ]
     assert not missing, f"give these modules a layer in LAYERS: {missing}"
 
 
@@ -179,7 +182,7 @@ def test_imports_flow_down_the_layers():
     names = list(LAYERS)
     upward = []
     for name, path in modules.items():
-        if name == "hebbx":
+        if name == "hebbx" or name in {**SHIMS, **RE_EXPORTS}:
             continue
         for dep in _top_level_imports(name, path, set(modules)):
             if dep != "hebbx" and _layer(dep) > _layer(name):
@@ -187,3 +190,68 @@ def test_imports_flow_down_the_layers():
                     f"{name} ({names[_layer(name)]}) imports {dep} ({names[_layer(dep)]})"
                 )
     assert not upward, "imports against the layer order: " + "; ".join(sorted(upward))
+
+
+def _all_imports(path: Path) -> set[str]:
+    """Every module named by an import anywhere in the file (function bodies too)."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            found.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            found.add(node.module)
+            found.update(f"{node.module}.{a.name}" for a in node.names)
+    return found
+
+
+def test_nothing_inside_hebbx_imports_an_old_path():
+    shims = {**SHIMS, **RE_EXPORTS}
+    used = []
+    for name, path in _modules().items():
+        if name not in shims:
+            used += [f"{name} imports {old}" for old in sorted(_all_imports(path) & set(shims))]
+    assert not used, "import from the new paths: " + "; ".join(used)
+
+
+def test_every_top_level_module_is_a_shim_or_the_root():
+    loose = sorted(n for n, p in _modules().items() if p.parent == ROOT and n != "hebbx")
+    assert loose == sorted({**SHIMS, **RE_EXPORTS}), loose
+
+
+def test_each_old_path_is_the_module_at_its_new_path():
+    """A fresh interpreter per shim: the old name is the new module itself (monkeypatches,
+    private names and pickles by module path all reach the real one), whichever comes first."""
+    for old, new in SHIMS.items():
+        path = ROOT.parent / (old.replace(".", "/") + ".py")
+        assert path.read_text().startswith(
+            '"""Kept so old imports and pickles load: see ' + new.replace(".", "/") + '.py"""'
+        ), old
+        for first, second in ((old, new), (new, old)):
+            code = (
+                "import importlib, sys\n"
+                f"a = importlib.import_module({first!r})\n"
+                f"b = importlib.import_module({second!r})\n"
+                f"assert a is b is sys.modules[{old!r}] is sys.modules[{new!r}]\n"
+                f"assert getattr(sys.modules['hebbx'], {old.split('.')[1]!r}) is a\n"
+            )
+            subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT.parent)
+
+
+def test_the_old_weight_dynamics_module_names_still_load():
+    import hebbx.analysis
+    from hebbx.analysis import weights
+
+    public = [n for n in vars(weights) if not n.startswith("__")]
+    assert public and all(getattr(hebbx.analysis, n) is getattr(weights, n) for n in public)
+    from hebbx.analysis import across_robot_std, tables  # an old name, and a submodule
+
+    assert across_robot_std is weights.across_robot_std
+    assert tables.__name__ == "hebbx.analysis.tables"
+
+
+def test_the_public_names_stay_where_they_were():
+    from hebbx.faces import api
+
+    for name in hebbx.__all__:
+        assert getattr(hebbx, name) is getattr(importlib.import_module(hebbx._HOME[name]), name)
+    assert hebbx.run is api.run and hebbx.Store is importlib.import_module("hebbx.store").Store

@@ -10,7 +10,7 @@ import textwrap
 from pathlib import Path
 
 import hebbx
-from hebbx._jit import sources_key
+from hebbx.core._jit import sources_key
 
 PACKAGE = Path(hebbx.__file__).resolve().parent
 
@@ -19,8 +19,8 @@ PACKAGE = Path(hebbx.__file__).resolve().parent
 PROBE = textwrap.dedent(
     """
     import numba
-    from hebbx._fastmath import fast_tanh
-    from hebbx._jit import jit
+    from hebbx.core._fastmath import fast_tanh
+    from hebbx.core._jit import jit
 
     @jit()
     def probe(x):
@@ -60,7 +60,7 @@ def test_a_changed_callee_is_recompiled_not_served_from_the_cache(tmp_path):
     assert abs(value - 0.46211715726000974) < 1e-15  # math.tanh(0.5)
     again, hits, same_dir = _run_probe(root)
     assert (again, same_dir) == (value, first_dir) and hits == 1  # from the cache
-    fastmath = root / "hebbx" / "_fastmath.py"
+    fastmath = root / "hebbx" / "core" / "_fastmath.py"
     src = fastmath.read_text()
     edited = src.replace(
         "    return math.copysign(t, v)\n", "    return math.copysign(t, v) + 1.0\n"
@@ -79,7 +79,15 @@ def test_the_key_follows_every_compiled_source_and_nothing_else(tmp_path):
     assert sources_key(root) == key
     (root / "cli" / "__init__.py").write_text("# not compiled\n")
     assert sources_key(root) == key
-    for source in ["_simd.py", "control/network.py", "sim/kernel.py", "sim/maps.py"]:
+    for source in [
+        "core/_simd.py",
+        "core/_fastmath.py",
+        "core/_jit.py",
+        "faces/bench_phases.py",
+        "control/network.py",
+        "sim/kernel.py",
+        "sim/maps.py",
+    ]:
         path = root / source
         original = path.read_bytes()
         path.write_bytes(original + b"\n")

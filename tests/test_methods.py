@@ -1,8 +1,9 @@
 """The one table of methods: figures, report and tables spell and colour a method alike."""
 
-from hebbx import methods, tables
+from hebbx.analysis import tables
+from hebbx.core import methods
+from hebbx.core.methods import BY_KEY, SWARM_ORDER, method_label
 from hebbx.figures.common import method_colours
-from hebbx.methods import BY_KEY, SWARM_ORDER, method_label
 
 
 def test_every_swarm_method_has_a_best_and_the_paper_order():

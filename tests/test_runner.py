@@ -20,9 +20,9 @@ import scipy.stats
 from rich.console import Console
 from typer.testing import CliRunner
 
+from hebbx.analysis.experiment_tables import run_analysis
 from hebbx.cli import app
-from hebbx.experiment_tables import run_analysis
-from hebbx.progress import LogProgress, RichProgress
+from hebbx.pipeline.progress import LogProgress, RichProgress
 from hebbx.runner import RunOptions, run_plan
 from hebbx.spec import build_plan, load_spec
 from hebbx.store import Store

@@ -12,8 +12,8 @@ import pyarrow.parquet as pq
 from typer.testing import CliRunner
 
 from hebbx.cli import app
-from hebbx.genomes import stored_genome
-from hebbx.slim import SLIM_KEY, best_rows
+from hebbx.pipeline.genomes import stored_genome
+from hebbx.pipeline.slim import SLIM_KEY, best_rows
 from hebbx.store import Store
 
 REFERENCES = ["best:evolution/hebbian", "run:evolution/hebbian/1", "best:evolution/baseline"]

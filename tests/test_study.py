@@ -9,9 +9,9 @@ import pytest
 from scipy import stats as sps
 from typer.testing import CliRunner
 
+from hebbx.analysis.study import per_run_values, summary_markdown
 from hebbx.cli import app
 from hebbx.store import Store
-from hebbx.study import per_run_values, summary_markdown
 
 SPEC = """
 [experiment]
@@ -127,7 +127,7 @@ sight = ["sighted", "blind"]
 
 
 def test_runs_grouped_by_a_world_field_follow_the_rule_and_scipy(tmp_path: Path):
-    from hebbx.study import arm_world_field, by_factor_markdown
+    from hebbx.analysis.study import arm_world_field, by_factor_markdown
 
     results = _stored(tmp_path, BY_SPEC)
     axes = ("variant", "condition", "sight")

@@ -9,7 +9,7 @@ import pytest
 from typer.testing import CliRunner
 
 from hebbx.cli import app
-from hebbx.switching import SwitchTableError, derive, parse
+from hebbx.core.switching import SwitchTableError, derive, parse
 
 THRESHOLDS = (127.0, 178.0, 229.0)
 

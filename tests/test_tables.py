@@ -1,4 +1,4 @@
-"""hebbx.tables: bold best cell, significance marker, valid Markdown and LaTeX shapes."""
+"""hebbx.analysis.tables: bold best cell, significance marker, valid Markdown and LaTeX shapes."""
 
 from __future__ import annotations
 
@@ -10,7 +10,8 @@ import pytest
 import scipy.stats
 from rich.console import Console
 
-from hebbx import stats, tables
+from hebbx import stats
+from hebbx.analysis import tables
 
 ORDER = ["Baseline", "Baseline_A", "Hebbian"]
 
@@ -347,8 +348,8 @@ def _job_samples(store, plan, experiment):
 def test_unit_run_tests_per_run_means_with_n_runs(tmp_path):
     from typer.testing import CliRunner
 
+    from hebbx.analysis.experiment_tables import run_analysis
     from hebbx.cli import app
-    from hebbx.experiment_tables import run_analysis
 
     store, plan = _run_spec(tmp_path, RUNS_SPEC.format(extra=""), "arms")
     samples = _job_samples(store, plan, "arms")
@@ -383,7 +384,7 @@ def test_unit_run_tests_per_run_means_with_n_runs(tmp_path):
 
 
 def test_unit_run_refuses_labels_without_a_run_suffix(tmp_path):
-    from hebbx.experiment_tables import AnalysisError, run_analysis
+    from hebbx.analysis.experiment_tables import AnalysisError, run_analysis
 
     text = (
         RUNS_SPEC.format(extra="")
@@ -400,8 +401,8 @@ def test_unit_run_refuses_labels_without_a_run_suffix(tmp_path):
 def test_pooled_test_across_two_experiments_uses_the_papers_m(tmp_path):
     from typer.testing import CliRunner
 
+    from hebbx.analysis.experiment_tables import run_analysis
     from hebbx.cli import app
-    from hebbx.experiment_tables import run_analysis
 
     store, plan_one = _run_spec(tmp_path, POOL_ONE, "one")
     _store, plan_two = _run_spec(tmp_path, POOL_TWO, "two")
@@ -464,7 +465,7 @@ def test_column_wise_grouping_gives_the_row_by_row_groups(dtype):
     scattered over the table."""
     import pyarrow as pa
 
-    from hebbx.experiment_tables import _job_values, _row_values
+    from hebbx.analysis.experiment_tables import _job_values, _row_values
 
     rng = np.random.default_rng(3)
     jobs = {
@@ -489,7 +490,7 @@ def test_grouped_segments_are_what_group_values_makes_of_the_long_form(tmp_path)
     """run_analysis hands hebbx.stats the samples grouped segment by segment: they must be
     exactly group_values over analysis_data's long form (keys, order and every value), for
     per-row values, per-run reductions, pooled experiments and a grid."""
-    from hebbx.experiment_tables import _normalised, analysis_data, analysis_grouped
+    from hebbx.analysis.experiment_tables import _normalised, analysis_data, analysis_grouped
 
     (tmp_path / "runs").mkdir()
     (tmp_path / "pool").mkdir()
@@ -524,7 +525,7 @@ def test_grouped_segments_are_what_group_values_makes_of_the_long_form(tmp_path)
 def test_column_wise_grouping_of_a_partial_store_is_the_job_by_job_one(tmp_path):
     """The column-wise grouping (analysis_grouped's common case) must give what the job
     by job segments give when jobs are missing, compacted and not, with a `where`."""
-    from hebbx.experiment_tables import _normalised, analysis_data, analysis_grouped
+    from hebbx.analysis.experiment_tables import _normalised, analysis_data, analysis_grouped
     from hebbx.store import Store
     from tests.test_compaction import NORMALS
 

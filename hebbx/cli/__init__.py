@@ -1,5 +1,5 @@
 """The `hebbx` command line. Each submodule registers its commands on `app`; each command is
-argument checks, one library call (hebbx.api and the modules under it) and printing."""
+argument checks, one library call (hebbx.faces.api and the modules under it) and printing."""
 
 # Command modules register themselves on import (help lists them in this order).
 from hebbx.cli import (  # noqa: F401

@@ -90,7 +90,7 @@ def genome(values, ctrl, what: str):
 
 def load(source: str, controller_kind: str | None, profile: str, results: Path):
     """(genome, controller) from any SOURCE `hebbx simulate` takes, fully checked."""
-    from hebbx.genomes import load_genome
+    from hebbx.pipeline.genomes import load_genome
 
     try:
         values, spec = load_genome(source, controller_kind, profile, results)

@@ -9,9 +9,9 @@ from typing import Annotated
 
 import typer
 
-from hebbx.budget import GENERATIONS, POPULATION, REPEATS, SWARM_SIZE
 from hebbx.cli import checks
 from hebbx.cli.app import app
+from hebbx.core.budget import GENERATIONS, POPULATION, REPEATS, SWARM_SIZE
 
 
 @app.command(
@@ -40,7 +40,7 @@ def evolve(
     genome) to RESULTS/adhoc/evolve/<controller>-<arena>-s<seed>/generations.parquet;
     resumes from its checkpoint if interrupted.
     """
-    from hebbx.api import evolve as evolve_run
+    from hebbx.faces.api import evolve as evolve_run
 
     checks.seed(seed)
     checks.swarm_size(swarm_size)
@@ -147,7 +147,7 @@ def bench(
 ) -> None:
     """Measure simulator speed: robot-steps/s for the evolution batch (90 worlds x 20 robots,
     Hebbian, noise and faults on), one world of 20, 100 and 1000 robots, and one generation."""
-    from hebbx.bench import run_bench
+    from hebbx.faces.bench import run_bench
 
     figures = run_bench(
         steps=steps, threads=threads, echo=typer.echo, generation=generation, phases=phases

@@ -12,11 +12,11 @@ from typing import Annotated
 
 import typer
 
-from hebbx.budget import SWARM_SIZE
 from hebbx.cli import checks
 from hebbx.cli.app import app
 from hebbx.cli.options import ProfileOpt as SpecProfileOpt
 from hebbx.cli.options import load_specs_or_fail
+from hebbx.core.budget import SWARM_SIZE
 
 figures_app = typer.Typer(help="Draw the paper's figures (PNG and PDF).", no_args_is_help=True)
 app.add_typer(figures_app, name="figures")
@@ -127,8 +127,8 @@ def trajectories(
 
     Start: green triangles; end: yellow stars. The dynamic arena is split at the switch
     (blue crosses) into a panel per light map."""
+    from hebbx.core.methods import method_label
     from hebbx.figures import Trajectory, plot_trajectories
-    from hebbx.methods import method_label
     from hebbx.tasks.swarm import record_trial
 
     arenas = arena or ["circular"]
@@ -230,7 +230,7 @@ def curves(
     import pyarrow.parquet as pq
 
     from hebbx.figures import plot_learning_curves
-    from hebbx.genomes import CONFIG_KEY
+    from hebbx.pipeline.genomes import CONFIG_KEY
 
     parts, counts = [], {}
     for run in runs:
@@ -280,8 +280,8 @@ def replay(
     out: Annotated[Path, typer.Option(help="GIF file to write.")] = Path("trial.gif"),
 ) -> None:
     """An animated GIF of one trial: robots with heading ticks over the light map."""
+    from hebbx.core.methods import method_label
     from hebbx.figures import animate_trial
-    from hebbx.methods import method_label
     from hebbx.tasks.swarm import record_trial
 
     checks.seed(seed)

@@ -39,7 +39,7 @@ AllJobsOpt = Annotated[
 
 
 def load_specs_or_fail(paths: Sequence[Path], profile: str, follow: bool = False) -> list:
-    from hebbx.experiments import load_specs
+    from hebbx.pipeline.experiments import load_specs
     from hebbx.spec import SpecError
 
     try:

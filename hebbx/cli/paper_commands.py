@@ -33,7 +33,7 @@ def paper(
     checks.seconds(trial_s, "--trial-s")
     checks.out_dir(out)
     checks.stored_profile(results, profile)  # else only figures of nothing get drawn
-    from hebbx.atomic import staged_dir
+    from hebbx.core.atomic import staged_dir
     from hebbx.figures.paper import paper_figures
     from hebbx.store import Store
 
@@ -75,7 +75,13 @@ def report(
 ) -> None:
     """The paper's swarm tables beside hebbx's numbers from the store, and whether each of
     the paper's claims of significance reproduces, for the README."""
-    from hebbx.report import PAPER_CLAIMS, PAPER_VALUES, paper_vs_hebbx, parse_column, update_readme
+    from hebbx.analysis.report import (
+        PAPER_CLAIMS,
+        PAPER_VALUES,
+        paper_vs_hebbx,
+        parse_column,
+        update_readme,
+    )
 
     try:
         columns = [parse_column(p) for p in (profile or ([] if column else ["paper"]))]
@@ -135,8 +141,8 @@ def study(
     """The reproduction study per arm: F(20), F(100), F(100)/F(20) and blind - sighted at 100
     robots, each run's best controller as the unit, tested against the reference arm."""
     checks.stored_profile(results, profile)
+    from hebbx.analysis.study import summary_markdown
     from hebbx.store import Store
-    from hebbx.study import summary_markdown
 
     if by is not None and not by.startswith("world."):
         checks.fail(f"--by: {by!r}: must name a world field, like world.quantise")
@@ -148,7 +154,7 @@ def study(
         only.setdefault(axis, []).append(label)
     if by is not None and only:
         checks.fail("--by and --where: give one (--by groups every stored trial)")
-    from hebbx.study import by_factor_markdown
+    from hebbx.analysis.study import by_factor_markdown
 
     try:
         typer.echo(

@@ -58,7 +58,7 @@ def plan(
     experiment's jobs stored so far (any profile)."""
     from rich.table import Table
 
-    from hebbx.experiments import plan_status
+    from hebbx.pipeline.experiments import plan_status
     from hebbx.runner import cores
     from hebbx.spec import SpecError
     from hebbx.store import Store
@@ -231,8 +231,8 @@ def run(
     A rerun skips stored jobs and retries failed and missing ones; an interrupted job
     resumes from its checkpoint. Jobs that fail are recorded with their traceback (see
     `hebbx ls EXPERIMENT --errors`) and make the exit code 1."""
-    from hebbx.experiments import run_specs
-    from hebbx.progress import make_progress
+    from hebbx.pipeline.experiments import run_specs
+    from hebbx.pipeline.progress import make_progress
     from hebbx.runner import (
         DASK_MISSING,
         PoolUnavailable,

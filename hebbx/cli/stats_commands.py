@@ -16,7 +16,7 @@ from hebbx.cli.options import ProfileOpt, ResultsOpt, SkipDamagedOpt, print_stor
 
 
 def _analyses(targets: Sequence[str], profile: str, store, only: str | None = None):
-    from hebbx.experiment_tables import UnknownExperiment, analyses_of
+    from hebbx.analysis.experiment_tables import UnknownExperiment, analyses_of
     from hebbx.spec import SpecError
 
     try:
@@ -52,7 +52,7 @@ def stats(
     family the spec declares, the best in bold with its significance marker. A damaged
     stored file refuses the tables (exit code 1, the repair named), unless --skip-damaged."""
 
-    from hebbx.experiment_tables import AnalysisError, table_of
+    from hebbx.analysis.experiment_tables import AnalysisError, table_of
     from hebbx.store import Store
 
     checks.results_dir(results)
@@ -119,7 +119,12 @@ def tables(
     --skip-unstored one whose experiment has nothing stored yet does not fail the command.
     A damaged stored file refuses every table before any file is written or removed (exit
     code 1, the repair named), unless --skip-damaged."""
-    from hebbx.experiment_tables import AnalysisError, NothingStored, remove_stale, table_of
+    from hebbx.analysis.experiment_tables import (
+        AnalysisError,
+        NothingStored,
+        remove_stale,
+        table_of,
+    )
     from hebbx.store import Store
 
     checks.results_dir(results)

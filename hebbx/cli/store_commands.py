@@ -210,7 +210,7 @@ def compact(
 
 
 def _slim(store, exp: str, prof: str) -> None:
-    from hebbx.slim import slim_genomes
+    from hebbx.pipeline.slim import slim_genomes
 
     try:
         slimmed = slim_genomes(store, exp, prof)
@@ -280,7 +280,7 @@ def export(
 
     List columns (genomes) become JSON text in CSV. A damaged stored file stops the export
     before any file is written (exit code 1, the repair named), unless --skip-damaged."""
-    from hebbx.atomic import staged_dir
+    from hebbx.core.atomic import staged_dir
     from hebbx.store import Store
     from hebbx.store.damage import left_out_note
 

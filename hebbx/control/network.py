@@ -13,10 +13,10 @@ import math
 
 import numpy as np
 
-from hebbx._fastmath import fast_tanh
-from hebbx._jit import jit
-from hebbx._simd import LANES, vadd, vload, vmul, vsplat, vstore
 from hebbx.control.activations import SIGMOID, SIGMOID_SIGNED, SOFTPLUS, TANH
+from hebbx.core._fastmath import fast_tanh
+from hebbx.core._jit import jit
+from hebbx.core._simd import LANES, vadd, vload, vmul, vsplat, vstore
 
 
 @jit(inline="always")
@@ -52,7 +52,7 @@ def forward_range(x, w, rules, sizes, acts, plastic, mu, act, acc, out, lo, hi):
     (each member's numbers are computed alike in any range), so disjoint ranges may run in
     parallel.
 
-    Members go in blocks of LANES (hebbx._simd), the last few one at a time; both compute
+    Members go in blocks of LANES (hebbx.core._simd), the last few one at a time; both compute
     every member's sums in the same order with the same operations, so the blocks change no
     bit of the result."""
     n_layers = sizes.size - 1

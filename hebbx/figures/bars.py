@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.patches import Patch
 
+from hebbx.core.methods import method_label
 from hebbx.figures.common import (
     DEFAULT_OUT,
     column,
@@ -20,7 +21,6 @@ from hebbx.figures.common import (
     save,
     unique_in_order,
 )
-from hebbx.methods import method_label
 
 
 def group_values(

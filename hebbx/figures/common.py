@@ -1,5 +1,5 @@
 """Shared figure plumbing: Agg-only figures (no pyplot state), saving, method colours
-(from the table of methods, hebbx/methods.py)."""
+(from the table of methods, hebbx/core/methods.py)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from hebbx.methods import BY_KEY, FALLBACK_COLOURS, MARL_BASELINE_COLOUR, method_key
+from hebbx.core.methods import BY_KEY, FALLBACK_COLOURS, MARL_BASELINE_COLOUR, method_key
 
 DEFAULT_OUT = Path("results/figures")
 FORMATS = ("png", "pdf")

@@ -18,6 +18,7 @@ from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 from scipy import stats
 
+from hebbx.core.methods import method_label
 from hebbx.figures.common import (
     DEFAULT_OUT,
     column,
@@ -26,7 +27,6 @@ from hebbx.figures.common import (
     save,
     unique_in_order,
 )
-from hebbx.methods import method_label
 
 
 @dataclass(frozen=True)

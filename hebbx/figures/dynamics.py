@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.gridspec import GridSpec
 
-from hebbx import analysis
+from hebbx.analysis import weights as analysis
 from hebbx.figures.common import DEFAULT_OUT, new_figure, save
 
 STATIC_COLOUR, DYNAMIC_COLOUR, SWITCH_COLOUR = "black", "#d62728", "#ffb000"

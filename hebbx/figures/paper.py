@@ -16,12 +16,12 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from hebbx.budget import SWARM_SIZE
+from hebbx.core.budget import SWARM_SIZE
+from hebbx.core.methods import BY_KEY, SWARM_ORDER, method_label
 from hebbx.figures.arena import Trajectory, plot_light_maps, plot_trajectories
 from hebbx.figures.bars import plot_reality_gap
 from hebbx.figures.curves import plot_architecture_grid, plot_learning_curves, plot_marl_curves
 from hebbx.figures.dynamics import plot_weight_dynamics, trial_from_records
-from hebbx.methods import BY_KEY, SWARM_ORDER, method_label
 
 TRAJECTORY_ARENAS = ("circular", "linear", "bimodal", "rosenbrock", "dynamic")
 _ARCH = re.compile(r"^d(\d+)w(\d+)$")
@@ -29,7 +29,7 @@ _ARCH = re.compile(r"^d(\d+)w(\d+)$")
 
 def best_controller(store, profile: str, label: str):
     """(Controller, genome) of a method's stored best, or None if not evolved yet."""
-    from hebbx.genomes import stored_genome
+    from hebbx.pipeline.genomes import stored_genome
     from hebbx.tasks.swarm import controller_from
 
     try:
@@ -44,8 +44,8 @@ def best_controller(store, profile: str, label: str):
 def _derived_switch(store, profile: str, label: str) -> dict:
     """The pair's switch probabilities from its stored ratio table; the paper's table when
     that experiment has not been run."""
-    from hebbx import switching
     from hebbx.control.registry import Controller
+    from hebbx.core import switching
 
     try:
         probs, green, _ = switching.from_store(

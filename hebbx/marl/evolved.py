@@ -34,8 +34,8 @@ import numpy as np
 
 from hebbx.control.network import batch_forward_update
 from hebbx.control.registry import Controller, make_controller
+from hebbx.core.seeding import child
 from hebbx.marl.envs import EnvSpec, draw_reset_seed, env_spec, make_env, run_episode
-from hebbx.seeding import child
 
 EVOLVED_KINDS = ("hebbian", "baseline")
 DEFAULT_HIDDEN = (16,)  # paper: the Hebbian/Baseline nets are obs -> 16 -> act

@@ -15,7 +15,7 @@ controllers) of the noise-free actors over ``eval_episodes`` episodes. The evalu
 drawn once per run and reused at every evaluation, so the curve compares policies on the same
 episodes. Evaluation runs on its own env instance and consumes no training randomness.
 
-Randomness: from the caller's SeedSequence (children by ``hebbx.seeding.child``), child 0
+Randomness: from the caller's SeedSequence (children by ``hebbx.core.seeding.child``), child 0
 seeds the network initialisation (a forked torch RNG; the global torch RNG is never touched
 and training draws nothing from torch), child 1 a numpy Generator for reset seeds,
 exploration noise, batch sampling and MATD3's target smoothing, child 2 the evaluation seeds.
@@ -43,7 +43,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from hebbx.atomic import atomic_write
+from hebbx.core.atomic import atomic_write
+from hebbx.core.seeding import child
 from hebbx.marl.common import ActionNoise, MARLConfig, ReplayBuffer
 from hebbx.marl.envs import (
     action_dict,
@@ -56,7 +57,6 @@ from hebbx.marl.envs import (
 )
 from hebbx.marl.maddpg import MADDPG
 from hebbx.marl.matd3 import MATD3
-from hebbx.seeding import child
 
 CHECKPOINT_FORMAT = 1
 RECORD_COLUMNS = (

@@ -15,7 +15,7 @@ from typing import Any
 
 import pyarrow as pa
 
-from hebbx.progress import ProgressSink
+from hebbx.pipeline.progress import ProgressSink
 from hebbx.runner.backends import open_pool
 from hebbx.runner.errors import StoreUnwritable
 from hebbx.runner.loop import RunLoop
@@ -189,7 +189,7 @@ class _Run(RunLoop):
 
     def _chosen(self) -> list[int]:
         """Indices of the plan's jobs this run may run: all, or those with the labels of
-        RunOptions.only (checked against the axes by hebbx.experiments.check_only)."""
+        RunOptions.only (checked against the axes by hebbx.pipeline.experiments.check_only)."""
         n = len(self.plan.ids)
         if not self.options.only:
             return list(range(n))

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 
-from hebbx._jit import jit
+from hebbx.core._jit import jit
 from hebbx.sim.neighbours import build_grid
 
 # A robot may move SLACK min_d from where the grid saw it before the grid is rebuilt; cells of

@@ -26,9 +26,9 @@ import math
 import numpy as np
 from numba import prange
 
-from hebbx._fastmath import fast_sincos
-from hebbx._jit import jit
 from hebbx.control.network import forward_range
+from hebbx.core._fastmath import fast_sincos
+from hebbx.core._jit import jit
 from hebbx.sim.collide import collide_grid, collide_pairs
 from hebbx.sim.maps import CIRCULAR, light_at
 from hebbx.sim.neighbours import SENSE_REACH, build_grid, nearest_grid, nearest_pairs

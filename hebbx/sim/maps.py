@@ -37,7 +37,7 @@ import math
 
 import numpy as np
 
-from hebbx._jit import jit
+from hebbx.core._jit import jit
 from hebbx.sim.raster import lookup
 
 CIRCULAR, LINEAR, BIMODAL, ROSENBROCK, BIMODAL_GAUSS, ROSENBROCK_LOG, RASTER = range(7)

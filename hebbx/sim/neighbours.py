@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from hebbx._fastmath import bits_as_float, fast_sincos, float_bits
-from hebbx._jit import jit
-from hebbx._simd import (
+from hebbx.core._fastmath import bits_as_float, fast_sincos, float_bits
+from hebbx.core._jit import jit
+from hebbx.core._simd import (
     LANES,
     mand,
     mnot,
@@ -219,7 +219,7 @@ def _block_store(robots, block, best_d2, best_j):
 def nearest_pairs(lo, hi, n, px, py, ids, cos_h, sin_h, range2, best_d2, best_j, key, quad):
     """Robots lo..hi against all n (px, py: coordinates, ids: 0..n-1).
 
-    Four robots at a time (hebbx._simd) walk the candidates j in index order and keep, per
+    Four robots at a time (hebbx.core._simd) walk the candidates j in index order and keep, per
     quadrant, the nearest so far, replaced only by a strictly nearer one: the scalar walk's
     answer (ties to the smallest j), with each d2 and bearing computed by _scan's operations.
     A block keeps its 8 running minima in registers, where one robot at a time paid a loop
@@ -330,7 +330,7 @@ def nearest_grid(
     """The robots at places lo..hi of the cell order (ids[lo:hi]) against the robots of the
     cells within SENSE_REACH of their own (cells of side >= range / SENSE_REACH).
 
-    Four consecutive robots of one cell share a window and go as a block (hebbx._simd);
+    Four consecutive robots of one cell share a window and go as a block (hebbx.core._simd);
     candidates come in cell order, so a block takes ties by index explicitly. The others go
     one at a time. The answer is the exact (d2, j) minimum either way, so it does not depend
     on which robots form blocks. Headings' sin and cos are computed here (fast_sincos, as

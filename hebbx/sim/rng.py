@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numba import uint64
 
-from hebbx._jit import jit
+from hebbx.core._jit import jit
 
 STATE_WORDS = 4
 _U53 = 1.0 / 9007199254740992.0  # 2**-53

@@ -15,7 +15,7 @@ import numba
 import numpy as np
 
 from hebbx.control.registry import Controller
-from hebbx.seeding import child, children
+from hebbx.core.seeding import child, children
 from hebbx.sim import kernel as K
 from hebbx.sim.config import WorldConfig
 from hebbx.sim.maps import MAP_CODES, OFFMAP_CODES

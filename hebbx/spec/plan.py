@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hebbx import switching
+from hebbx.core import switching
 from hebbx.spec.errors import Problem
 from hebbx.spec.expansion import Expanded, expand, merge, origin_of
 from hebbx.spec.identity import JobIds
@@ -164,7 +164,7 @@ def _resolve_switch_table(
     config: dict, profile: str, store: Store | None, schema: ConfigSchema
 ) -> tuple[dict, dict | None]:
     """A controller's `switch_probs = "from:EXP"` -> the probabilities and green set derived
-    from that ratio experiment's stored trials (hebbx.switching)."""
+    from that ratio experiment's stored trials (hebbx.core.switching)."""
     ctrl = config.get("controller")
     if not (isinstance(ctrl, dict) and isinstance(ctrl.get("switch_probs"), str)):
         return config, None

@@ -16,7 +16,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from hebbx.atomic import atomic_file
+from hebbx.core.atomic import atomic_file
 from hebbx.store.files import READ_BATCH
 from hebbx.store.layout import LOOSE, METADATA, StoreError, part_name
 from hebbx.store.rows import id_order, job_runs

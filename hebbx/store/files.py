@@ -13,7 +13,7 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from hebbx.atomic import atomic_write
+from hebbx.core.atomic import atomic_write
 from hebbx.store.layout import part_number
 
 READ_BATCH = 1000  # files per dataset scan

@@ -15,7 +15,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-from hebbx.atomic import current_umask
+from hebbx.core.atomic import current_umask
 
 
 @dataclass(eq=False)

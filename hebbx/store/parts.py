@@ -1,6 +1,6 @@
 """Compaction and slimming: the stored jobs' per-job files moved into parts
 (``metadata/part-N.parquet`` commits ``<table>/part-N.parquet``), a crashed compaction's
-leftovers tidied, and a part's genomes kept only in each job's best row (hebbx/slim.py)."""
+leftovers tidied, and a part's genomes kept only in each job's best row (hebbx/pipeline/slim.py)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from hebbx.atomic import atomic_file, fsync_dir
+from hebbx.core.atomic import atomic_file, fsync_dir
 from hebbx.store.files import READ_BATCH, write_json_atomic, write_parquet_atomic
 from hebbx.store.layout import (
     COMPACTION_LOCK,
@@ -94,10 +94,10 @@ class Compaction:
         self, experiment: str, profile: str, table: str, fitness: str, genome: str
     ) -> list[str] | None:
         """Keep ``genome`` only in each job's best row (first of its highest ``fitness``) in
-        every compacted part of ``table`` (hebbx/slim.py); per-job files are left as they
+        every compacted part of ``table`` (hebbx/pipeline/slim.py); per-job files are left as they
         are, so compact first. Returns the parts rewritten; None when another process is
         compacting this store."""
-        from hebbx.slim import slim_part
+        from hebbx.pipeline.slim import slim_part
 
         base = self.exp_dir(experiment, profile)
         if not (base / table).is_dir():

@@ -8,8 +8,8 @@ import numpy as np
 import pyarrow as pa
 from pydantic import Field, ValidationError
 
-from hebbx.budget import GENERATIONS, POPULATION, REPEATS, SWARM_SIZE
-from hebbx.seeding import child
+from hebbx.core.budget import GENERATIONS, POPULATION, REPEATS, SWARM_SIZE
+from hebbx.core.seeding import child
 from hebbx.spec.errors import from_pydantic
 from hebbx.spec.models import Strict
 from hebbx.spec.schemas import nested
@@ -24,7 +24,7 @@ from hebbx.tasks.swarm_config import (
 )
 
 if TYPE_CHECKING:
-    from hebbx.cmaes import CMAConfig
+    from hebbx.core.cmaes import CMAConfig
 
 GENERATION_SCHEMA = pa.schema(
     [
@@ -77,9 +77,9 @@ SCHEMA = ConfigSchema(
 
 
 def cma_config(config: dict) -> CMAConfig:
-    # hebbx.cmaes imports cma, which imports scipy.stats and matplotlib (1.4 s): only a
+    # hebbx.core.cmaes imports cma, which imports scipy.stats and matplotlib (1.4 s): only a
     # running job needs it, not `hebbx plan` checking the spec
-    from hebbx.cmaes import CMAConfig
+    from hebbx.core.cmaes import CMAConfig
 
     return CMAConfig(
         population=int(config.get("population", POPULATION)),
@@ -98,7 +98,7 @@ def evolve_task(
     swarm_size = int(config.get("swarm_size", SWARM_SIZE))
     repeats = int(config.get("repeats", REPEATS))
     cma_cfg = cma_config(config)
-    from hebbx.cmaes import run_cmaes
+    from hebbx.core.cmaes import run_cmaes
 
     # A reservoir's fixed weights are drawn once per run (from the run's seed) and stored in
     # every genome; CMA-ES sees only the evolved positions.

@@ -68,9 +68,9 @@ import numpy as np
 import pyarrow as pa
 from pydantic import TypeAdapter
 
-from hebbx.atomic import atomic_write_text
-from hebbx.budget import POPULATION
-from hebbx.seeding import child
+from hebbx.core.atomic import atomic_write_text
+from hebbx.core.budget import POPULATION
+from hebbx.core.seeding import child
 from hebbx.spec.errors import Problem, format_key
 from hebbx.spec.schemas import nested, plain, validated
 from hebbx.tasks import ConfigSchema, JobContext, register
@@ -80,7 +80,7 @@ EVOLVED = ("hebbian", "baseline")
 RL = ("maddpg", "matd3")
 METHODS = EVOLVED + RL
 if TYPE_CHECKING:
-    from hebbx.cmaes import Generation
+    from hebbx.core.cmaes import Generation
 
 EVAL_SEED_KEY = 3  # run_cmaes uses children 0, 1 and 2 of the job seed
 EVALS_FILE = "evals.json"
@@ -378,7 +378,7 @@ def _run_evolved(cfg: dict, seed: np.random.SeedSequence, ctx: JobContext):
     controller = controller_for(method, spec, tuple(ev["hidden"]), **options)
     budget, per_gen_min = cfg["budget_steps"], ev["population"] * ev["episodes"]
     # imported here: cma imports scipy.stats and matplotlib, which planning never needs
-    from hebbx.cmaes import CMAConfig, run_cmaes
+    from hebbx.core.cmaes import CMAConfig, run_cmaes
 
     cma = CMAConfig(
         population=ev["population"],

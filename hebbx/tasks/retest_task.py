@@ -9,7 +9,7 @@ import numpy as np
 import pyarrow as pa
 from pydantic import Field, ValidationError
 
-from hebbx.budget import REPETITIONS, SWARM_SIZE
+from hebbx.core.budget import REPETITIONS, SWARM_SIZE
 from hebbx.spec.errors import Problem, from_pydantic
 from hebbx.spec.models import Strict
 from hebbx.spec.schemas import nested

@@ -8,9 +8,9 @@ from typing import Any
 
 import numpy as np
 
-from hebbx.budget import REPEATS, SWARM_SIZE
 from hebbx.control.registry import Controller, make_controller
-from hebbx.seeding import as_seed_sequence, children
+from hebbx.core.budget import REPEATS, SWARM_SIZE
+from hebbx.core.seeding import as_seed_sequence, children
 from hebbx.sim.config import WorldConfig, preset
 
 

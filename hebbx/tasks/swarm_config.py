@@ -18,9 +18,9 @@ from typing import Any
 from pydantic import TypeAdapter, with_config
 from typing_extensions import TypedDict
 
-from hebbx import switching
 from hebbx.control import KINDS, make_controller
 from hebbx.control.registry import Controller
+from hebbx.core import switching
 from hebbx.sim import ARENAS, WorldConfig, raster
 from hebbx.sim.config import ARENA_PRESETS, START_PRESETS, WORLD_PRESETS
 from hebbx.spec.errors import Problem, field_problem, short

@@ -4,8 +4,8 @@ import math
 
 import numpy as np
 
-from hebbx._fastmath import exact_pow2, fast_sincos, fast_tanh
-from hebbx._jit import jit
+from hebbx.core._fastmath import exact_pow2, fast_sincos, fast_tanh
+from hebbx.core._jit import jit
 
 
 @jit()

@@ -14,6 +14,7 @@ import pytest
 
 pytest.importorskip("pettingzoo")
 
+from hebbx.core.seeding import child  # noqa: E402
 from hebbx.marl.envs import env_spec, make_env, run_episode  # noqa: E402
 from hebbx.marl.evolved import (  # noqa: E402
     EvolvedPolicy,
@@ -22,7 +23,6 @@ from hebbx.marl.evolved import (  # noqa: E402
     episode_start,
     play_episode,
 )
-from hebbx.seeding import child  # noqa: E402
 
 MU = 0.1
 

@@ -1,4 +1,4 @@
-"""The 4-robot blocks (hebbx._simd) give each robot the bits of the one-robot path: the
+"""The 4-robot blocks (hebbx.core._simd) give each robot the bits of the one-robot path: the
 network and the all-pairs neighbour search, over ranges whose blocks end early."""
 
 import math

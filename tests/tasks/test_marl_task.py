@@ -10,9 +10,9 @@ import pytest
 pytest.importorskip("pettingzoo")
 pytest.importorskip("torch")
 
+from hebbx.core.seeding import child  # noqa: E402
 from hebbx.marl.envs import env_spec, make_env  # noqa: E402
 from hebbx.marl.evolved import controller_for, play_episode  # noqa: E402
-from hebbx.seeding import child  # noqa: E402
 from hebbx.tasks import JobContext  # noqa: E402
 from hebbx.tasks.marl_task import marl_task, validate_config  # noqa: E402
 

@@ -1,0 +1,301 @@
+"""The README's "paper vs hebbx" section, generated from a result store - never typed by hand.
+
+`paper_vs_hebbx(store, profiles, values_file, claims_file)` renders, for every table of the
+paper listed in hebbx/paper_values.toml, each method x condition cell as "paper | hebbx" for
+each profile (mean +- std of the cell of the experiment's [[analysis]] of the same name, so
+its `where` applies: sighted only in Scalability), then the paper's claims of significance
+(hebbx/paper_claims.toml, hebbx.analysis.claims) with whether each reproduces, and where, when and
+under which world preset each profile's numbers were made. `update_readme` replaces the text
+between the markers below.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import socket
+import tomllib
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+
+from hebbx.analysis.claims import (
+    PAPER_CLAIMS,
+    check_claims,
+    claims_markdown,
+    effects_markdown,
+    load_claims,
+)
+from hebbx.analysis.experiment_tables import AnalysisError, analysis_cells
+from hebbx.analysis.tables import markdown_table, md_escape
+from hebbx.core.atomic import atomic_write_text
+from hebbx.core.methods import method_label
+from hebbx.stats import describe
+
+PAPER_VALUES = Path(__file__).resolve().parent.parent / "paper_values.toml"
+START = "<!-- paper-vs-hebbx:start -->"
+END = "<!-- paper-vs-hebbx:end -->"
+
+
+@dataclass(frozen=True)
+class Column:
+    """One column of the report: a stored profile, where some of the paper's tables may be
+    read from another experiment's [[analysis]] (one condition of a sensitivity experiment,
+    e.g. Scalability under another start rule): (experiment, source experiment, analysis)."""
+
+    profile: str
+    substitutes: tuple[tuple[str, str, str], ...] = ()
+
+    @property
+    def label(self) -> str:
+        if not self.substitutes:
+            return self.profile
+        return f"{self.profile}, " + ", ".join(f"{src}/{name}" for _, src, name in self.substitutes)
+
+    def source(self, experiment: str) -> tuple[str, str]:
+        """The (experiment, analysis name) this column reads the paper's table `experiment`
+        from."""
+        for table, src, name in self.substitutes:
+            if table == experiment:
+                return src, name
+        return experiment, experiment
+
+
+def parse_column(text: str) -> Column:
+    """'PROFILE' or 'PROFILE:EXPERIMENT=SOURCE/ANALYSIS[,EXPERIMENT=SOURCE/ANALYSIS...]'."""
+    profile, _, rest = text.partition(":")
+    if not profile:
+        raise ValueError(f"--column {text!r}: no profile before ':'")
+    substitutes = []
+    for part in filter(None, rest.split(",")):
+        table, eq, source = part.partition("=")
+        src, slash, name = source.partition("/")
+        if not (eq and slash and table and src and name):
+            raise ValueError(
+                f"--column {text!r}: {part!r} is not EXPERIMENT=SOURCE_EXPERIMENT/ANALYSIS"
+            )
+        substitutes.append((table, src, name))
+    return Column(profile, tuple(substitutes))
+
+
+def _cells(store, experiment: str, profile: str, name: str | None = None) -> dict:
+    """{condition: {method: values}} of the experiment's [[analysis]] named `name` (default:
+    named like the experiment)."""
+    name = experiment if name is None else name
+    manifest = store.read_plan(experiment, profile)
+    for analysis in (manifest or {}).get("analysis", []):
+        if analysis.get("name") == name:
+            try:
+                grouped, _notes = analysis_cells(store, manifest, analysis)
+            except AnalysisError:
+                return {}
+            return grouped or {}
+    return {}
+
+
+def _made(records) -> tuple[set, list, set]:
+    """Hosts, start dates and short commits of ok metadata records."""
+    hosts, dates, commits = set(), [], set()
+    for rec in records:
+        if rec.get("status") != "ok":
+            continue
+        hosts.add(rec.get("worker_host") or rec.get("host") or "?")
+        if rec.get("start") is not None:
+            dates.append(str(rec["start"])[:10])
+        if rec.get("git_commit"):
+            commits.add(str(rec["git_commit"])[:7])
+    return hosts, dates, commits
+
+
+def _referenced(store, records) -> list[dict]:
+    """The metadata records of the stored jobs that these records' references resolved to
+    (the evolutions whose controllers a retest deployed)."""
+    wanted: dict[tuple[str, str], set[str]] = {}
+    for rec in records:
+        for source in json.loads(rec.get("sources") or "{}").values():
+            if isinstance(source, dict) and source.get("job_id") and source.get("experiment"):
+                key = (source["experiment"], source.get("profile") or "default")
+                wanted.setdefault(key, set()).add(source["job_id"])
+    out = []
+    for (experiment, profile), ids in sorted(wanted.items()):
+        try:
+            rows = store.metadata(experiment, profile).to_pylist()
+        except (OSError, ValueError):
+            continue
+        out += [r for r in rows if r["job_id"] in ids]
+    return out
+
+
+def _provenance(store, experiments: Sequence[str], profile: str, label: str | None = None) -> str:
+    """Hosts, dates, commits and world presets of the profile's stored jobs, and the commits
+    and dates of the evolutions their controllers came from."""
+    records, presets = [], set()
+    for experiment in experiments:
+        manifest = store.read_plan(experiment, profile) or {"jobs": []}
+        configs = {j["id"]: j.get("config") or {} for j in manifest["jobs"]}
+        for rec in store.metadata(experiment, profile).to_pylist():
+            if rec.get("status") != "ok":
+                continue
+            records.append(rec)
+            world = configs.get(rec["job_id"], {}).get("world") or {}
+            if isinstance(world, str):
+                world = json.loads(world)
+            presets.add(world.get("preset", "paper-text"))
+    hosts, dates, commits = _made(records)
+    when = f"{min(dates)} to {max(dates)}" if dates else "no stored jobs"
+    text = (
+        f"`{label or profile}`: world preset {', '.join(sorted(presets)) or '-'}; made on "
+        f"{', '.join(sorted(hosts)) or '-'} ({when}), hebbx commit(s) "
+        f"{', '.join(sorted(commits)) or '-'}"
+    )
+    sources = _referenced(store, records)
+    if sources:
+        s_hosts, s_dates, s_commits = _made(sources)
+        s_when = f"{min(s_dates)} to {max(s_dates)}" if s_dates else "dates not stored"
+        plural = "s" if len(sources) != 1 else ""
+        text += (
+            f"; its controllers come from {len(sources)} evolution{plural} made on "
+            f"{', '.join(sorted(s_hosts)) or '-'} ({s_when}), hebbx commit(s) "
+            f"{', '.join(sorted(s_commits)) or '-'}"
+        )
+    return text + "."
+
+
+def _paper_cells(table: dict) -> dict[str, list[tuple[float, float]]]:
+    """The paper's (mean, std) per method and condition, in hebbx's units: divided by the
+    table's `divide_by` of the condition (the paper's MARL sums over agents -> per agent)."""
+    divide = table.get("divide_by", {})
+    return {
+        method: [
+            (mean / divide.get(cond, 1), std / divide.get(cond, 1))
+            for cond, (mean, std) in zip(table["conditions"], cells, strict=True)
+        ]
+        for method, cells in table["values"].items()
+    }
+
+
+def _formats(table: dict) -> tuple[str, str]:
+    decimals = table.get("decimals")
+    return (".2f", ".3f") if decimals is None else (f".{decimals}f", f".{decimals}f")
+
+
+def _rms_error_rows(table: dict, ours: dict[str, dict], labels: list[str]) -> list[list[str]]:
+    """Per method and over every cell: the root mean square of hebbx's cell mean less the
+    paper's, over the cells stored in each column (their count in brackets)."""
+    rows = []
+    every: dict[str, list[float]] = {label: [] for label in labels}
+    for method, cells in _paper_cells(table).items():
+        row = [md_escape(method_label(method))]
+        for label in labels:
+            errors = []
+            for cond, (mean, _std) in zip(table["conditions"], cells, strict=True):
+                values = ours[label].get(cond, {}).get(method)
+                if values is not None and len(values):
+                    errors.append(describe(values).mean - mean)
+            every[label] += errors
+            row.append(_rms(errors))
+        rows.append(row)
+    rows.append(["all cells", *(_rms(every[label]) for label in labels)])
+    return rows
+
+
+def _rms(errors: list[float]) -> str:
+    if not errors:
+        return "not run"
+    return f"{math.sqrt(math.fsum(e * e for e in errors) / len(errors)):.3f} ({len(errors)})"
+
+
+def paper_vs_hebbx(
+    store,
+    profiles: str | Column | Sequence[str | Column],
+    values_file: Path = PAPER_VALUES,
+    claims_file: Path | None = PAPER_CLAIMS,
+) -> str:
+    """The report for these columns (a profile name, or a Column reading some tables from a
+    sensitivity experiment), side by side."""
+    profiles = [profiles] if isinstance(profiles, str | Column) else list(profiles)
+    columns = [c if isinstance(c, Column) else Column(c) for c in profiles]
+    labels = [c.label for c in columns]
+    paper = tomllib.loads(Path(values_file).read_text())
+    shown = " | ".join(f"hebbx `{label}`" for label in labels)
+    lines: list[str] = []
+    for name, table in paper.items():
+        experiment = table["experiment"]
+        ours = {
+            c.label: _cells(store, c.source(experiment)[0], c.profile, c.source(experiment)[1])
+            for c in columns
+        }
+        title = table.get("title", name.capitalize())
+        lines.append(f"**{title}** (paper | {shown}; mean ± std, N per cell)")
+        lines.append("")
+        header = [md_escape(h) for h in ["method", *table["conditions"]]]
+        rows = []
+        mean_f, std_f = _formats(table)
+        for method, cells in _paper_cells(table).items():
+            row = [md_escape(method_label(method))]
+            for cond, (mean, std) in zip(table["conditions"], cells, strict=True):
+                parts = [f"{mean:{mean_f}} ± {std:{std_f}}"]
+                for label in labels:
+                    values = ours[label].get(cond, {}).get(method)
+                    if values is None or len(values) == 0:
+                        parts.append("not run")
+                    else:
+                        s = describe(values)
+                        parts.append(f"{s.mean:{mean_f}} ± {s.std:{std_f}} (N={s.n})")
+                row.append(" \\| ".join(parts))
+            rows.append(row)
+        lines += [*markdown_table(header, rows), ""]
+        if len(columns) > 1 or columns[0].substitutes:
+            lines.append(
+                f"{title}: error to the paper (root mean square of hebbx's cell "
+                "mean less the paper's, over the stored cells; their count in brackets)"
+            )
+            lines.append("")
+            error_header = ["method", *(f"`{label}`" for label in labels)]
+            lines += [*markdown_table(error_header, _rms_error_rows(table, ours, labels)), ""]
+    if claims_file is not None:
+        tests = load_claims(claims_file)
+        outcomes = {
+            c.label: check_claims(store, c.profile, tests, source=c.source) for c in columns
+        }
+        lines.append(
+            "**The paper's claims of significance** (one-sided Student t-tests on the cells "
+            "above, as the paper's df show; a - b with its 95% CI)"
+        )
+        lines.append("")
+        lines += [*claims_markdown(outcomes), ""]
+        effects = effects_markdown(outcomes)
+        if effects:
+            lines.append(
+                "**The paper's claims with the run as the unit** (one value per run: its final "
+                "performance; one-sided tests, Hedges' g of a - b)"
+            )
+            lines.append("")
+            lines += [*effects, ""]
+    lines.append("hebbx numbers:")
+    lines.append("")
+    for c in columns:
+        experiments = list(dict.fromkeys(c.source(t["experiment"])[0] for t in paper.values()))
+        lines.append(f"- {_provenance(store, experiments, c.profile, c.label)}")
+    lines.append("")
+    command = " ".join(
+        f"--column {c.profile}:" + ",".join(f"{t}={src}/{n}" for t, src, n in c.substitutes)
+        if c.substitutes
+        else f"--profile {c.profile}"
+        for c in columns
+    )
+    lines.append(
+        f"Generated {datetime.now(UTC):%Y-%m-%d} on {socket.gethostname()} by "
+        f"`hebbx report {command}`."
+    )
+    return "\n".join(lines)
+
+
+def update_readme(readme: Path, text: str) -> None:
+    body = readme.read_text()
+    if START not in body or END not in body:
+        raise ValueError(f"{readme}: markers {START} ... {END} not found")
+    head, rest = body.split(START, 1)
+    _, tail = rest.split(END, 1)
+    atomic_write_text(readme, f"{head}{START}\n{text}\n{END}{tail}")
