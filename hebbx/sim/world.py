@@ -129,8 +129,7 @@ def spawn_side(cfg: WorldConfig, n_robots: int) -> float:
             cfg.spawn_box,
             rejection_side(n_robots, cfg.spawn_min_separation, cfg.spawn_rejection_chance),
         )
-    if cfg.spawn_growth == 0.0:  # hebbx's start: the one box for every size, as stored
-        return cfg.spawn_box
+    # growth 0 gives exactly spawn_box (x ** 0.0 == 1.0): hebbx's start, as stored
     return cfg.spawn_box * (n_robots / cfg.spawn_growth_from) ** cfg.spawn_growth
 
 
