@@ -2,7 +2,9 @@
 ``python -m hebbx.marl.bench --env multiwalker --steps 3000 --rounds 3``.
 
 Rounds alternate the bare env (uniform random actions through the same stacking and action
-glue as training) and MADDPG or MATD3 training (exploration, buffer, an update every
+glue as training), as hebbx steps it and as PettingZoo's ``parallel_env`` steps it (the two
+differ only where ``hebbx.marl.direct`` drives multiwalker past the wrappers), and MADDPG or
+MATD3 training (exploration, buffer, an update every
 ``learn_step``; evaluation excluded), so the machine's noise falls on both alike; each keeps
 its best round. Printed: steps/s of both by wall time and by this process's CPU time (on a
 shared machine loaded past its cores the CPU-time figures hold better), the cost ratio
@@ -22,7 +24,7 @@ import numpy as np
 import torch
 
 from hebbx.marl.common import MARLConfig
-from hebbx.marl.envs import env_spec, make_env, run_episode
+from hebbx.marl.envs import env_spec, make_env, make_pettingzoo_env, run_episode
 from hebbx.marl.train import make_learner, train
 
 
@@ -32,8 +34,8 @@ def _timed(fn) -> tuple[float, float]:
     return time.perf_counter() - wall, time.process_time() - cpu
 
 
-def env_steps(name: str, steps: int, seed: int = 0) -> None:
-    env = make_env(name)
+def env_steps(name: str, steps: int, seed: int = 0, make=make_env) -> None:
+    env = make(name)
     spec = env_spec(env)
     rng = np.random.default_rng(seed)
     done, episode = 0, 0
@@ -133,7 +135,7 @@ def main() -> None:
     cfg = MARLConfig(algorithm=args.algorithm)
     if args.learn_step is not None:
         cfg = MARLConfig(**{**cfg.to_dict(), "learn_step": args.learn_step})
-    env_wall = env_cpu = train_wall = train_cpu = float("inf")
+    env_wall = env_cpu = train_wall = train_cpu = pz_wall = pz_cpu = float("inf")
     updates: list[int] = []
 
     def train_round() -> None:
@@ -142,6 +144,8 @@ def main() -> None:
     for _ in range(args.rounds):
         wall, cpu = _timed(lambda: env_steps(args.env, args.steps))
         env_wall, env_cpu = min(env_wall, wall), min(env_cpu, cpu)
+        wall, cpu = _timed(lambda: env_steps(args.env, args.steps, make=make_pettingzoo_env))
+        pz_wall, pz_cpu = min(pz_wall, wall), min(pz_cpu, cpu)
         wall, cpu = _timed(train_round)
         train_wall, train_cpu = min(train_wall, wall), min(train_cpu, cpu)
     report = {
@@ -160,6 +164,9 @@ def main() -> None:
         "env_only_steps_per_cpu_s": round(args.steps / env_cpu, 1),
         "train_steps_per_cpu_s": round(args.steps / train_cpu, 1),
         "cost_ratio_cpu": round(train_cpu / env_cpu, 3),
+        "pettingzoo_env_steps_per_cpu_s": round(args.steps / pz_cpu, 1),
+        "env_speedup_over_pettingzoo_cpu": round(pz_cpu / env_cpu, 3),
+        "cost_ratio_vs_pettingzoo_env_cpu": round(train_cpu / pz_cpu, 3),
         "update_ms": round(1e3 * update_cost(args.env, cfg, args.device), 3),
         **acting_cost(args.env, cfg),
     }

@@ -1,6 +1,8 @@
 """PettingZoo adapters: the two SISL benchmarks of the paper, seeding, and one episode metric.
 
-Environments (PettingZoo 1.25.0, ``parallel_env``, default settings, no rendering):
+Environments (PettingZoo 1.25.0, ``parallel_env``, default settings, no rendering; multiwalker
+is stepped by ``hebbx.marl.direct``, which returns ``parallel_env``'s results without its
+wrappers):
 
 - ``"multiwalker"``: ``pettingzoo.sisl.multiwalker_v9``, 3 walkers, obs 31, action 4 in [-1, 1],
   500 steps. A falling walker ends the episode for all (``terminate_on_fall=True``); note that
@@ -42,6 +44,8 @@ from typing import Any
 
 import numpy as np
 
+from hebbx.marl import direct
+
 PolicyFn = Callable[[np.ndarray], np.ndarray]
 """Maps stacked observations ``(n_agents, obs_dim)`` to actions ``(n_agents, act_dim)``.
 
@@ -75,7 +79,17 @@ def env_kwargs(name: str, **overrides: Any) -> dict[str, Any]:
 
 
 def make_env(name: str, **overrides: Any) -> Any:
-    """A PettingZoo ``ParallelEnv`` for ``name`` ("multiwalker" or "waterworld")."""
+    """A ``ParallelEnv`` for ``name`` ("multiwalker" or "waterworld"): PettingZoo's, or where
+    it gives the same results step for step, ``hebbx.marl.direct``'s cheaper driver of the same
+    environment."""
+    kwargs = env_kwargs(name, **overrides)
+    if direct.supports(name, kwargs):
+        return direct.DirectMultiwalker(**kwargs)
+    return make_pettingzoo_env(name, **overrides)
+
+
+def make_pettingzoo_env(name: str, **overrides: Any) -> Any:
+    """PettingZoo's own ``parallel_env`` for ``name``, wrappers and all."""
     entry = _entry(name)
     module = importlib.import_module(entry.module)
     return module.parallel_env(**env_kwargs(name, **overrides))

@@ -1,0 +1,124 @@
+"""hebbx.marl.direct against PettingZoo's own parallel_env, step by step and job by job."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pettingzoo")
+
+from hebbx.marl import direct  # noqa: E402
+from hebbx.marl.envs import make_env, make_pettingzoo_env  # noqa: E402
+
+
+def same_value(a, b) -> bool:
+    """Equal in value, type and (for arrays) dtype; -0.0 and 0.0 count as different."""
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return (
+            type(a) is type(b)
+            and a.dtype == b.dtype
+            and a.shape == b.shape
+            and a.tobytes() == b.tobytes()
+        )
+    if isinstance(a, dict):
+        return type(b) is dict and a.keys() == b.keys() and all(same_value(a[k], b[k]) for k in a)
+    return type(a) is type(b) and (a == b) and np.signbit(a) == np.signbit(b)
+
+
+def same_or_both_nan(a, b) -> bool:
+    return a == b or (isinstance(a, float) and isinstance(b, float) and a != a and b != b)
+
+
+def step_both(reference, candidate, rng, episodes, action):
+    """Drive both envs with the same actions; every returned value must agree."""
+    for _ in range(episodes):
+        seed = int(rng.integers(1 << 30))
+        want, got = reference.reset(seed=seed), candidate.reset(seed=seed)
+        assert same_value(want[0], got[0]) and want[1] == got[1]
+        steps = 0
+        while reference.agents:
+            assert list(candidate.agents) == list(reference.agents)
+            actions = {a: action(rng) for a in reference.agents}
+            want = reference.step({a: np.array(v) for a, v in actions.items()})
+            got = candidate.step({a: np.array(v) for a, v in actions.items()})
+            for w, g in zip(want, got, strict=True):
+                assert same_value(dict(w), dict(g)), (steps, w, g)
+            steps += 1
+        assert candidate.agents == []
+    return steps
+
+
+@pytest.mark.parametrize(
+    "action",
+    [
+        lambda rng: rng.uniform(-1, 1, 4).astype(np.float32),  # what hebbx sends
+        lambda rng: rng.uniform(-1.5, 1.5, 4),  # float64, partly out of bounds: clipped
+        lambda rng: np.zeros(4, np.float32),  # the walkers collapse
+    ],
+    ids=["float32", "float64-out-of-bounds", "zeros"],
+)
+def test_steps_like_parallel_env(action):
+    rng = np.random.default_rng(11)
+    step_both(make_pettingzoo_env("multiwalker"), make_env("multiwalker"), rng, 4, action)
+
+
+def test_the_step_limit_is_a_termination_as_in_parallel_env():
+    """Small torques keep the walkers up past a 40-step limit; both end the episode there."""
+    rng = np.random.default_rng(3)
+    ref = make_pettingzoo_env("multiwalker", max_cycles=40)
+    cand = make_env("multiwalker", max_cycles=40)
+    last = step_both(ref, cand, rng, 3, lambda r: r.uniform(-0.05, 0.05, 4).astype(np.float32))
+    assert last == 40
+
+
+def test_stands_in_only_where_it_is_exact():
+    assert isinstance(make_env("multiwalker"), direct.DirectMultiwalker)
+    assert not isinstance(
+        make_env("multiwalker", terminate_on_fall=False), direct.DirectMultiwalker
+    )
+    assert not isinstance(make_env("waterworld"), direct.DirectMultiwalker)
+    with pytest.raises(ValueError, match="cannot stand in"):
+        direct.DirectMultiwalker(terminate_on_fall=False)
+    env = make_env("multiwalker")
+    with pytest.raises(RuntimeError, match="reset first"):
+        env.step({})
+
+
+@pytest.mark.parametrize("method", ["maddpg", "hebbian"])
+def test_a_marl_job_is_the_same_with_either_env(tmp_path, monkeypatch, method):
+    """The ci profile's multiwalker job, once through each env: the same tables bit for bit."""
+    pytest.importorskip("torch")
+    from hebbx.runner import RunOptions, run_plan
+    from hebbx.spec import build_plan, load_spec
+    from hebbx.store import Store
+
+    plan = build_plan(
+        load_spec(Path(__file__).resolve().parents[2] / "experiments/marl.toml"), "ci"
+    )
+    picked = tuple(
+        j
+        for j in plan.jobs
+        if j.labels["env"] == "multiwalker"
+        and j.labels["method"] == method
+        and j.labels["run"] == "0"
+    )
+    assert len(picked) == 1
+    tables = []
+    for use_direct in (True, False):
+        if not use_direct:
+            monkeypatch.setattr(direct, "supports", lambda name, kwargs: False)
+        store = Store(tmp_path / f"direct-{use_direct}")
+        summary = run_plan(dataclasses.replace(plan, jobs=picked), store, RunOptions(workers=0))
+        assert summary.completed == 1 and summary.ok
+        tables.append({t: store.read_table("marl", "ci", t) for t in ("curve", "final")})
+    for name, table in tables[0].items():
+        other = tables[1][name]
+        assert table.num_rows > 0
+        assert table.column_names == other.column_names
+        for column in table.column_names:
+            if column != "wall_s":  # the only column that may differ: seconds taken
+                want, got = table.column(column).to_pylist(), other.column(column).to_pylist()
+                assert all(same_or_both_nan(w, g) for w, g in zip(want, got, strict=True)), column
