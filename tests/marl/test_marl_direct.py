@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 
 pytest.importorskip("pettingzoo")
+# loaded at collection, so that conftest puts torch on one thread for every test here
+torch = pytest.importorskip("torch")
 
 from hebbx.marl import direct  # noqa: E402
 from hebbx.marl.envs import make_env, make_pettingzoo_env  # noqa: E402
@@ -87,10 +89,28 @@ def test_stands_in_only_where_it_is_exact():
         env.step({})
 
 
-@pytest.mark.parametrize("method", ["maddpg", "hebbian"])
-def test_a_marl_job_is_the_same_with_either_env(tmp_path, monkeypatch, method):
-    """The ci profile's multiwalker job, once through each env: the same tables bit for bit."""
-    pytest.importorskip("torch")
+def test_training_is_the_same_with_either_env(monkeypatch):
+    """MADDPG on multiwalker (tiny networks, many updates), once through each env."""
+    from hebbx.marl.common import MARLConfig
+    from hebbx.marl.train import train
+
+    cfg = MARLConfig(
+        algorithm="maddpg", actor_hidden=(8,), critic_hidden=(8,), batch_size=8, learn_step=4
+    )
+    runs = []
+    for use_direct in (True, False):
+        if not use_direct:
+            monkeypatch.setattr(direct, "supports", lambda name, kwargs: False)
+        runs.append(train("multiwalker", cfg, np.random.SeedSequence(4), 300, 100, 2))
+    assert runs[0]["n_updates"][-1] > 50
+    for column in runs[0]:
+        if column != "wall_time":
+            assert np.array_equal(runs[0][column], runs[1][column], equal_nan=True), column
+
+
+def test_an_evolved_job_is_the_same_with_either_env(tmp_path, monkeypatch):
+    """The ci profile's multiwalker Hebbian job, once through each env: the same tables."""
+    method = "hebbian"
     from hebbx.runner import RunOptions, run_plan
     from hebbx.spec import build_plan, load_spec
     from hebbx.store import Store
