@@ -6,7 +6,8 @@
    methods (``stack_obs`` + ``action_dict``). The controller's overhead is its time as a
    fraction of the env step (target: < 10%). Resets are excluded from all three.
 2. CMA-ES evaluation throughput: env steps/s of ``PopulationEvaluator.fitness`` (population
-   30) with 1 and 2 worker processes.
+   30) with 1 and 2 worker processes; on multiwalker also in this process through hebbx's env
+   and through PettingZoo's ``parallel_env``, alternated in rounds (``hebbx.marl.direct``).
 3. MADDPG / MATD3 training steps/s on one core (torch with 1 thread; paper-sized networks,
    AgileRL tutorial hyper-parameters), evaluation excluded, and the time of one update.
 """
@@ -91,6 +92,38 @@ def evaluator_rate(name: str, workers: int, max_steps: int) -> dict:
     }
 
 
+def evaluator_env_comparison(rounds: int = 3) -> dict:
+    """Steps per CPU second of one population's evaluation, in this process, through hebbx's
+    multiwalker env and through PettingZoo's own, alternated; the best round of each."""
+    import hebbx.marl.direct as direct
+
+    supports = direct.supports
+    best = {"hebbx_env": float("inf"), "pettingzoo_env": float("inf")}
+    spent = 0
+    for _ in range(rounds):
+        for label in best:
+            direct.supports = supports if label == "hebbx_env" else (lambda name, kw: False)
+            try:
+                probe = make_env("multiwalker")
+                controller = controller_for("hebbian", env_spec(probe))
+                probe.close()
+                genomes = np.random.default_rng(1).uniform(-1, 1, (30, controller.genome_size))
+                with PopulationEvaluator("multiwalker", controller, 1, None) as evaluator:
+                    cpu = time.process_time()
+                    _, spent = evaluator.fitness(genomes, np.random.SeedSequence(1))
+                    best[label] = min(best[label], time.process_time() - cpu)
+            finally:
+                direct.supports = supports
+    return {
+        "env": "multiwalker",
+        "eval_workers": 1,
+        "population": 30,
+        "steps": spent,
+        **{f"{label}_steps_per_cpu_s": round(spent / t, 1) for label, t in best.items()},
+        "speedup_cpu": round(best["pettingzoo_env"] / best["hebbx_env"], 3),
+    }
+
+
 def training_rate(name: str, algorithm: str, steps: int) -> dict:
     cfg = MARLConfig(algorithm=algorithm, learning_delay=500 if algorithm == "maddpg" else 0)
     t0 = time.perf_counter()
@@ -116,6 +149,7 @@ def main() -> None:
     for name in ("multiwalker", "waterworld"):
         for kind in ("hebbian", "baseline"):
             print(json.dumps(controller_overhead(name, kind, int(3000 * scale))), flush=True)
+    print(json.dumps(evaluator_env_comparison(1 if args.quick else 3)), flush=True)
     for name, cap in (("multiwalker", None), ("waterworld", 100)):
         for workers in (1, 2):
             print(json.dumps(evaluator_rate(name, workers, cap)), flush=True)
