@@ -81,7 +81,10 @@ def test_per_run_ratio_and_blind_gain_follow_the_definition(tmp_path: Path):
     ratios = {a: [got[a][r]["ratio"] for r in "012"] for a in got}
     p = sps.ttest_ind(ratios["code"], ratios["text"], equal_var=False).pvalue
     code_row = next(line for line in text.splitlines() if line.startswith("| code |"))
-    assert f"{p:.3g}" in code_row.split("|")[8]
+    assert f"{p:.3g}" in code_row.split("|")[9]
+    large = {a: [got[a][r]["F100"] for r in "012"] for a in got}
+    p_large = sps.ttest_ind(large["code"], large["text"], equal_var=False).pvalue
+    assert code_row.split("|")[8].strip() == f"{p_large:.3g}"
 
     # neighbour-users (blind - sighted < 0 at 100) per arm, and Fisher's test against text
     users = {a: sum(got[a][r]["blind_gain"] < 0 for r in "012") for a in got}
@@ -90,7 +93,7 @@ def test_per_run_ratio_and_blind_gain_follow_the_definition(tmp_path: Path):
         [[users["code"], 3 - users["code"]], [users["text"], 3 - users["text"]]]
     )
     cells = [c.strip() for c in code_row.split("|")]
-    assert cells[11] == f"{users['code']} of 3" and cells[12] == f"{fisher.pvalue:.3g}"
+    assert cells[12] == f"{users['code']} of 3" and cells[13] == f"{fisher.pvalue:.3g}"
     # users against ignorers over all six runs, Welch on each run's ratio
     every = [got[a][r] for a in got for r in "012"]
     u = [v["ratio"] for v in every if v["blind_gain"] < 0]

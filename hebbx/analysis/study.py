@@ -107,7 +107,8 @@ def summary_markdown(
     where: dict[str, Sequence[str]] | None = None,
 ) -> str:
     """A Markdown table: per arm n runs, F(20), F(100), F(100)/F(20) and blind - sighted at
-    100 (mean ± sd over runs), each run's ratio, and Welch p against the reference arm.
+    100 (mean ± sd over runs), each run's ratio, and Welch p of F(100), the ratio and the
+    blind gain against the reference arm.
     ``arms``: only these (and the users-against-ignorers table over their runs only);
     ``where``: only these labels of the other axes (per_run_values)."""
     runs = per_run_values(store, experiment, profile, axes=axes, where=where)
@@ -125,6 +126,7 @@ def summary_markdown(
         "F(100)/F(20)",
         "per run",
         "blind - sighted (100)",
+        "p F(100) vs ref (Welch)",
         "p ratio vs ref (Welch)",
         "p blind gain vs ref (Welch)",
         "Hedges' g ratio [95% CI]",
@@ -134,22 +136,23 @@ def summary_markdown(
     rows = []
     for arm, by_run in runs.items():
         vals = {k: [r[k] for r in by_run.values()] for k in ("F20", "F100", "ratio", "blind_gain")}
-        p_ratio = p_gain = g_text = "-"
+        p_large = p_ratio = p_gain = g_text = "-"
+        tested = ("F100", "ratio", "blind_gain")
         ref_vals = (
-            {k: _finite([r[k] for r in ref.values()]) for k in ("ratio", "blind_gain")}
-            if ref is not None
-            else {}
+            {k: _finite([r[k] for r in ref.values()]) for k in tested} if ref is not None else {}
         )
-        mine = {k: _finite(vals[k]) for k in ("ratio", "blind_gain")}
+        mine = {k: _finite(vals[k]) for k in tested}
         # runs whose retests are not all stored yet are left out of the tests
         if (
             ref is not None
             and arm != reference
             and min(map(len, (*mine.values(), *ref_vals.values()))) >= 2
         ):
+            large = compare(mine["F100"], ref_vals["F100"])
             ratio = compare(mine["ratio"], ref_vals["ratio"])
             gain = compare(mine["blind_gain"], ref_vals["blind_gain"])
-            p_ratio, p_gain = f"{ratio.welch.pvalue:.3g}", f"{gain.welch.pvalue:.3g}"
+            p_large, p_ratio = f"{large.welch.pvalue:.3g}", f"{ratio.welch.pvalue:.3g}"
+            p_gain = f"{gain.welch.pvalue:.3g}"
             g_text = (
                 f"{ratio.hedges_g:.2f} [{ratio.g_ci_low:.2f}, {ratio.g_ci_high:.2f}]"
                 if math.isfinite(ratio.hedges_g)
@@ -171,6 +174,7 @@ def summary_markdown(
                 _fmt(vals["ratio"]),
                 each,
                 _fmt(vals["blind_gain"]),
+                p_large,
                 p_ratio,
                 p_gain,
                 g_text,
