@@ -8,6 +8,8 @@ the conditions pooled). `check_claims` tests each on the cells of the stored exp
 - "direction only": the claimed sign, p > alpha;
 - "reversed": the opposite sign ("reversed, significant" when the opposite one-sided test
   has p <= alpha);
+- "too few to test": every cell is stored but a side has fewer than 2 values (a run-level
+  claim while its runs are still being made), so no t-test exists; a - b is shown;
 - "not run": a cell the claim needs is not stored.
 """
 
@@ -164,6 +166,10 @@ class _Cells:
         return (np.concatenate(parts) if parts else np.empty(0)), missing
 
 
+TOO_FEW = "too few to test"
+UNTESTED = ("not run", TOO_FEW)
+
+
 def check_claims(store, profile: str, tests: list[Test], source=None) -> list[Outcome]:
     """Each test on the profile's stored cells; `source(experiment)` may name another
     (experiment, analysis) to read an experiment's cells from (report.Column)."""
@@ -174,6 +180,10 @@ def check_claims(store, profile: str, tests: list[Test], source=None) -> list[Ou
         b, missing_b = cells.sample(test.b)
         if missing_a or missing_b:
             out.append(Outcome(test, "not run", missing=tuple(missing_a + missing_b)))
+            continue
+        if min(len(a), len(b)) < 2:
+            diff = float(np.mean(a) - np.mean(b))
+            out.append(Outcome(test, TOO_FEW, len(a), len(b), diff))
             continue
         c = compare(a, b, alternative="greater")
         t = c.student if test.test == "student" else c.welch
@@ -212,6 +222,8 @@ def effects_markdown(outcomes_by_profile: dict[str, list[Outcome]]) -> list[str]
                 continue
             if o.verdict == "not run":
                 cells = ["-", "-", "-", "-", "-"]
+            elif o.verdict == TOO_FEW:
+                cells = [f"{o.n_a} / {o.n_b}", f"{o.diff:+.2f}", "-", "-", "-"]
             else:
                 low, high = o.g_ci
                 cells = [
@@ -253,6 +265,8 @@ def _p(p: float) -> str:
 def _cell(o: Outcome) -> str:
     if o.verdict == "not run":
         return "not run"
+    if o.verdict == TOO_FEW:
+        return f"{o.diff:+.3f}, n = {o.n_a} / {o.n_b}"
     low, high = o.ci
     return f"{o.diff:+.3f} [{low:+.3f}, {high:+.3f}], p = {_p(o.pvalue)}"
 
@@ -277,7 +291,7 @@ def claims_markdown(outcomes_by_profile: dict[str, list[Outcome]]) -> list[str]:
         counts: dict[str, int] = {}
         for o in outcomes:
             counts[o.verdict] = counts.get(o.verdict, 0) + 1
-        ran = len(outcomes) - counts.get("not run", 0)
+        ran = len(outcomes) - sum(counts.get(v, 0) for v in UNTESTED)
         tally = ", ".join(f"{v} {n}" for v, n in counts.items())
         lines.append("")
         lines.append(f"`{p}`: {ran} of {len(outcomes)} tests could run; {tally}.")

@@ -242,7 +242,8 @@ def paper_vs_hebbx(
                         parts.append("not run")
                     else:
                         s = describe(values)
-                        parts.append(f"{s.mean:{mean_f}} ± {s.std:{std_f}} (N={s.n})")
+                        spread = f" ± {s.std:{std_f}}" if s.n > 1 else ""  # no sd of one
+                        parts.append(f"{s.mean:{mean_f}}{spread} (N={s.n})")
                 row.append(" \\| ".join(parts))
             rows.append(row)
         lines += [*markdown_table(header, rows), ""]

@@ -29,11 +29,32 @@ def _final(results: Path, method: str) -> np.ndarray:
 def test_marl_claims_with_the_run_as_the_unit_agree_with_scipy(tmp_path):
     results = tmp_path / "results"
     runner = CliRunner()
-    res = runner.invoke(
-        app,
-        ["run", str(SPEC), "--profile", "ci", "--results", str(results), "-j", "0"]
-        + ["--where", "env=multiwalker"],
+    run = ["run", str(SPEC), "--profile", "ci", "--results", str(results), "-j", "0"]
+    # first one run per method: each claim has its cells but no t-test (n = 1 a side)
+    res = runner.invoke(app, [*run, "--where", "env=multiwalker", "--where", "run=0"])
+    assert res.exit_code == 0, res.output
+    res = runner.invoke(app, ["report", "--profile", "ci", "--results", str(results)])
+    assert res.exit_code == 0, res.output
+    one = {m: _final(results, m) for m in ("hebbian", "maddpg")}
+    assert all(len(v) == 1 for v in one.values())
+    row = next(
+        line
+        for line in res.output.splitlines()
+        if line.startswith("| MARL multiwalker\\_v9: Hebbian outperforms MADDPG ")
+        and "`ci`" in line
     )
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[3:] == [
+        "1 / 1",
+        f"{one['hebbian'][0] - one['maddpg'][0]:+.2f}",
+        "-",
+        "-",
+        "-",
+        "too few to test",
+    ]
+    assert "± nan" not in res.output and f"{one['hebbian'][0]:.1f} (N=1)" in res.output
+
+    res = runner.invoke(app, [*run, "--where", "env=multiwalker"])
     assert res.exit_code == 0, res.output
     res = runner.invoke(app, ["report", "--profile", "ci", "--results", str(results)])
     assert res.exit_code == 0, res.output
