@@ -537,40 +537,37 @@ def to_latex(result: TableResult, fmt: TableFormat | None = None) -> str:
 # ----------------------------------------------------------------------------- files
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    # Readers never see a half-written table.
-    atomic_write_text(path, text)
-
-
 def write_tables(
     result: TableResult, out_dir: str | os.PathLike[str], stem: str, fmt: TableFormat | None = None
 ) -> tuple[Path, Path]:
     """Write ``<stem>.md`` and ``<stem>.tex`` into out_dir (created), each atomically."""
-    _check_stem(stem)
-    directory = Path(out_dir)
-    directory.mkdir(parents=True, exist_ok=True)
-    md, tex = directory / f"{stem}.md", directory / f"{stem}.tex"
-    _write_atomic(md, to_markdown(result, fmt))
-    _write_atomic(tex, to_latex(result, fmt))
-    return md, tex
-
-
-def _check_stem(stem: str) -> None:
-    if not stem or os.sep in stem or (os.altsep and os.altsep in stem):
-        raise ValueError(f"stem must be a plain file name, got '{stem}'")
+    return _write_pair(out_dir, stem, to_markdown(result, fmt), to_latex(result, fmt))
 
 
 def write_details(
     result: TableResult, out_dir: str | os.PathLike[str], stem: str, fmt: TableFormat | None = None
 ) -> tuple[Path, Path]:
     """Write ``<stem>.details.md`` and ``<stem>.details.tex`` (cells and every test)."""
+    md, tex = to_markdown_details(result, fmt), to_latex_details(result, fmt)
+    return _write_pair(out_dir, f"{stem}.details", md, tex)
+
+
+def _write_pair(
+    out_dir: str | os.PathLike[str], stem: str, markdown: str, latex: str
+) -> tuple[Path, Path]:
+    # each file atomically: readers never see a half-written table
     _check_stem(stem)
     directory = Path(out_dir)
     directory.mkdir(parents=True, exist_ok=True)
-    md, tex = directory / f"{stem}.details.md", directory / f"{stem}.details.tex"
-    _write_atomic(md, to_markdown_details(result, fmt))
-    _write_atomic(tex, to_latex_details(result, fmt))
+    md, tex = directory / f"{stem}.md", directory / f"{stem}.tex"
+    atomic_write_text(md, markdown)
+    atomic_write_text(tex, latex)
     return md, tex
+
+
+def _check_stem(stem: str) -> None:
+    if not stem or os.sep in stem or (os.altsep and os.altsep in stem):
+        raise ValueError(f"stem must be a plain file name, got '{stem}'")
 
 
 def remove_tables(out_dir: str | os.PathLike[str], stem: str) -> list[Path]:
