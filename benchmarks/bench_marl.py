@@ -97,17 +97,20 @@ def evaluator_env_comparison(rounds: int = 3) -> dict:
     multiwalker env and through PettingZoo's own, alternated; the best round of each."""
     import hebbx.marl.direct as direct
 
+    probe = make_env("multiwalker")
+    controller = controller_for("hebbian", env_spec(probe))
+    probe.close()
+    genomes = np.random.default_rng(1).uniform(-1, 1, (30, controller.genome_size))
+    with PopulationEvaluator("multiwalker", controller, 1, None) as evaluator:
+        evaluator.fitness(genomes[:1], np.random.SeedSequence(0))  # untimed: first-call costs
     supports = direct.supports
     best = {"hebbx_env": float("inf"), "pettingzoo_env": float("inf")}
     spent = 0
     for _ in range(rounds):
         for label in best:
+            # PopulationEvaluator builds its env by name: switch what make_env may return
             direct.supports = supports if label == "hebbx_env" else (lambda name, kw: False)
             try:
-                probe = make_env("multiwalker")
-                controller = controller_for("hebbian", env_spec(probe))
-                probe.close()
-                genomes = np.random.default_rng(1).uniform(-1, 1, (30, controller.genome_size))
                 with PopulationEvaluator("multiwalker", controller, 1, None) as evaluator:
                     cpu = time.process_time()
                     _, spent = evaluator.fitness(genomes, np.random.SeedSequence(1))
