@@ -3,6 +3,8 @@
     .venv/bin/python benchmarks/verify_store.py results/published reproduction_confirm_retest paper
     .venv/bin/python benchmarks/verify_store.py results/published scalability paper-code \
         --sample 4 --kind retest      (or --job ID, repeatable, for chosen jobs)
+    .venv/bin/python benchmarks/verify_store.py results/published marl paper \
+        --job 7fdf0e143b4b4b840367 --steps 100000    (a MARL job's first 100k steps)
 
 Each job runs in this process through the runner's `execute_job`, from what its metadata
 row stored (kind, config with the references resolved, seed entropy and spawn key, sources:
@@ -10,6 +12,12 @@ where a raster world's file was) and with a fresh checkpoint folder, and each of
 is compared with the stored one column by column; wall times (`*_s`) are skipped. A job
 whose git_commit computed the simulator differently (docs: "Speed") may differ for that
 reason; the commit is printed with every row.
+
+``--steps N`` re-runs only the first N timesteps of MARL jobs (a multiwalker run at the
+paper's budget takes hours) and compares what the two runs share: the curve rows up to
+``eval_at`` N and every generation the shorter run made. The budget decides only where a run
+stops (CMA-ES: its last generation; MADDPG/MATD3: the last timestep), so these rows are the
+same computation in both; the ``final`` table is not compared.
 
 Why: results are only as good as the code that made them. numba once served a kernel from
 its cache after a callee in another file had changed (hebbx/_jit.py), so a run could use
@@ -67,6 +75,26 @@ def _differs(stored: pa.Table, fresh: pa.Table) -> list[str]:
     return out
 
 
+def _shared_rows(table: str, stored: pa.Table, fresh: pa.Table) -> pa.Table:
+    """The stored rows a run truncated to ``fresh``'s budget also made, in stored order."""
+    key = {"curve": "eval_at", "generations": "generation"}[table]
+    made = set(fresh.column(key).to_pylist())
+    keep = [v in made for v in stored.column(key).to_pylist()]
+    return stored.filter(pa.array(keep))
+
+
+def _truncated(config: dict, steps: int, job: str) -> dict:
+    budget = config.get("budget_steps")
+    if budget is None or "method" not in config:
+        raise SystemExit(f"{job}: --steps applies to MARL jobs only")
+    if not 0 < steps < budget:
+        raise SystemExit(f"{job}: --steps must lie in 1..{budget - 1}, got {steps}")
+    every = config["eval_every_steps"]
+    if steps % every:
+        raise SystemExit(f"{job}: --steps must be a multiple of eval_every_steps = {every}")
+    return {**config, "budget_steps": steps}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("results")
@@ -77,6 +105,9 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0, help="which jobs the sample draws")
     ap.add_argument(
         "--job", action="append", default=[], help="this job id (repeatable) instead of a sample"
+    )
+    ap.add_argument(
+        "--steps", type=int, help="MARL jobs: re-run only this many timesteps (see above)"
     )
     args = ap.parse_args()
 
@@ -100,12 +131,15 @@ def main() -> int:
     bad = 0
     for row in picked:
         job = row["job_id"]
+        config = json.loads(row["config"])
+        if args.steps is not None:
+            config = _truncated(config, args.steps, job)
         with tempfile.TemporaryDirectory() as checkpoints:
             outcome = execute_job(
                 JobPayload(
                     job,
                     row["kind"],
-                    json.loads(row["config"]),
+                    config,
                     int(row["seed_entropy"]),
                     tuple(json.loads(str(row["spawn_key"]))),
                     checkpoints,
@@ -118,10 +152,14 @@ def main() -> int:
         if outcome.status != "ok":
             problems.append("failed: " + (outcome.error or "no traceback").strip().splitlines()[-1])
         for table, got in outcome.tables.items():
+            if args.steps is not None and table == "final":
+                continue
             stored = store.read_table(args.experiment, args.profile, table, job_ids=[job])
             if stored is None:
                 problems.append(f"{table}: not stored")
                 continue
+            if args.steps is not None:
+                stored = _shared_rows(table, stored, got)
             problems += [f"{table}.{c}" for c in _differs(stored, got)]
         bad += bool(problems)
         verdict = "identical" if not problems else "DIFFERS: " + ", ".join(problems)

@@ -76,6 +76,50 @@ def test_the_step_limit_is_a_termination_as_in_parallel_env():
     assert last == 40
 
 
+def test_follows_the_pinned_pettingzoo_and_no_other(monkeypatch):
+    import tomllib
+
+    import pettingzoo
+
+    pyproject = tomllib.loads((Path(__file__).resolve().parents[2] / "pyproject.toml").read_text())
+    pins = [d for d in pyproject["project"]["optional-dependencies"]["marl"] if "pettingzoo" in d]
+    assert pins == [f"pettingzoo=={direct.PETTINGZOO_VERSION}"]
+    assert direct.supports("multiwalker", {})
+    monkeypatch.setattr(pettingzoo, "__version__", "1.26.0")
+    assert not direct.supports("multiwalker", {})
+    assert not isinstance(make_env("multiwalker"), direct.DirectMultiwalker)
+
+
+def test_a_dropped_package_ends_the_episode_as_in_parallel_env():
+    """Walkers that stay up but drop the package: the contact listener's other ending.
+
+    Each episode's walkers push with their own constant bias plus noise; in a few of these
+    episodes the package touches the ground while no hull has (PettingZoo's own state says
+    which), the case random actions never reach."""
+    reference, candidate = make_pettingzoo_env("multiwalker"), make_env("multiwalker")
+    raw = reference.unwrapped.env
+    dropped = 0
+    for seed in range(60):
+        rng = np.random.default_rng(seed)
+        bias, amplitude = rng.uniform(-1, 1, (3, 4)), rng.uniform(0, 1)
+        want, got = reference.reset(seed=seed), candidate.reset(seed=seed)
+        assert same_value(want[0], got[0])
+        while reference.agents:
+            actions = {
+                a: np.clip(bias[i] + amplitude * rng.uniform(-1, 1, 4), -1, 1).astype(np.float32)
+                for i, a in enumerate(reference.agents)
+            }
+            want = reference.step({a: v.copy() for a, v in actions.items()})
+            got = candidate.step({a: v.copy() for a, v in actions.items()})
+            for w, g in zip(want, got, strict=True):
+                assert same_value(dict(w), dict(g)), (seed, w, g)
+        assert candidate.agents == []
+        dropped += bool(raw.game_over and not raw.fallen_walkers.any())
+        if dropped == 2:
+            break
+    assert dropped == 2
+
+
 def test_stands_in_only_where_it_is_exact():
     assert isinstance(make_env("multiwalker"), direct.DirectMultiwalker)
     assert not isinstance(
