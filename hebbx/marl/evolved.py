@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from hebbx.control.network import batch_forward_update
+from hebbx.control.network import TANH, forward_update, scratch
 from hebbx.control.registry import Controller, make_controller
 from hebbx.core.seeding import child
 from hebbx.marl.envs import EnvSpec, draw_reset_seed, env_spec, make_env, run_episode
@@ -70,15 +70,26 @@ class EvolvedPolicy:
         self.sizes = np.asarray(controller.sizes, dtype=np.int64)
         self.weights = np.zeros((controller.n_weights, n_agents))
         self.rules = np.zeros(0)
+        # batch_forward_update's arguments and buffers, made once: the kernel writes every
+        # buffer entry before it reads it, so reusing them changes no result
+        self._acts = np.full(self.sizes.size - 1, TANH, dtype=np.int64)
+        self._act, self._acc = scratch(self.sizes, n_agents)
+        self._out = np.empty((int(self.sizes[-1]), n_agents))
+        self._plastic, self._mu = bool(controller.plastic), float(controller.mu)
 
     def reset(self, rng: np.random.Generator) -> None:
         weights, rules, _, _ = self.controller.init_robots(self.genome, self.n_agents, rng)
         self.weights = np.ascontiguousarray(weights.T)
-        self.rules = np.ascontiguousarray(rules)
+        self.rules = np.ascontiguousarray(rules, dtype=np.float64)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        c = self.controller
-        return batch_forward_update(obs, self.weights, self.rules, self.sizes, c.plastic, c.mu)
+        """``batch_forward_update(obs, weights, rules, ...)``, without its per-call setup."""
+        xt = np.ascontiguousarray(np.asarray(obs, dtype=np.float64).T)
+        forward_update(
+            xt, self.weights, self.rules, self.sizes, self._acts, self._plastic, self._mu,
+            self._act, self._acc, self._out,
+        )  # fmt: skip
+        return self._out.T.copy()
 
 
 def episode_start(seed: np.random.SeedSequence) -> tuple[int, np.random.Generator]:

@@ -242,3 +242,26 @@ def test_rejects_what_it_cannot_run(envs):
         EvolvedPolicy(controller_for("baseline", spec), np.zeros(3), 3)
     with pytest.raises(ValueError, match="eval_workers"):
         PopulationEvaluator("multiwalker", controller_for("baseline", spec), workers=0)
+
+
+@pytest.mark.parametrize("kind", ["hebbian", "baseline"])
+def test_policy_steps_as_batch_forward_update_bit_for_bit(envs, kind):
+    """EvolvedPolicy calls the kernel with buffers made once; the swarm's wrapper, which
+    makes them on every call, must give the same actions and weights, every step."""
+    from hebbx.control.network import batch_forward_update
+
+    spec = env_spec(envs["multiwalker"])
+    controller = controller_for(kind, spec)
+    genome = np.random.default_rng(5).uniform(-0.5, 0.5, controller.genome_size)
+    policy = EvolvedPolicy(controller, genome, spec.n_agents)
+    policy.reset(np.random.default_rng(6))
+    weights, initial = policy.weights.copy(), policy.weights.copy()
+    inputs = np.random.default_rng(7).normal(0.0, 2.0, (60, spec.n_agents, spec.obs_dim))
+    for obs in inputs.astype(np.float32):
+        want = batch_forward_update(
+            obs, weights, policy.rules, controller.sizes, controller.plastic, controller.mu
+        )
+        got = policy(obs)
+        assert got.tobytes() == want.tobytes()
+        assert policy.weights.tobytes() == weights.tobytes()
+    assert np.array_equal(initial, policy.weights) == (kind == "baseline")  # plastic: moved
