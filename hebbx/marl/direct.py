@@ -30,14 +30,19 @@ def supports(name: str, kwargs: Mapping[str, Any]) -> bool:
     """Whether ``DirectMultiwalker(**kwargs)`` gives ``parallel_env(**kwargs)``'s results:
     multiwalker, a fall ending the episode, no rendering, and the PettingZoo whose code
     ``hebbx.marl.multiwalker_step`` follows (another version gets its own env)."""
-    import pettingzoo
-
     return (
         name == "multiwalker"
-        and pettingzoo.__version__ == PETTINGZOO_VERSION
+        and pinned_pettingzoo()
         and kwargs.get("terminate_on_fall", True) is True
         and kwargs.get("render_mode") is None
     )
+
+
+def pinned_pettingzoo() -> bool:
+    """Whether the installed PettingZoo is the one hebbx's env code follows."""
+    import pettingzoo
+
+    return pettingzoo.__version__ == PETTINGZOO_VERSION
 
 
 class DirectMultiwalker:

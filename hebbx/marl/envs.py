@@ -81,11 +81,17 @@ def env_kwargs(name: str, **overrides: Any) -> dict[str, Any]:
 def make_env(name: str, **overrides: Any) -> Any:
     """A ``ParallelEnv`` for ``name`` ("multiwalker" or "waterworld"): PettingZoo's, or where
     it gives the same results step for step, ``hebbx.marl.direct``'s cheaper driver of the same
-    environment."""
+    environment; waterworld's observations computed by ``hebbx.marl.waterworld_obs`` (the
+    same numbers). Both only under the pinned PettingZoo, whose code they follow."""
     kwargs = env_kwargs(name, **overrides)
     if direct.supports(name, kwargs):
         return direct.DirectMultiwalker(**kwargs)
-    return make_pettingzoo_env(name, **overrides)
+    env = make_pettingzoo_env(name, **overrides)
+    if name == "waterworld" and direct.pinned_pettingzoo():
+        from hebbx.marl import waterworld_obs
+
+        waterworld_obs.install(env.unwrapped.env)
+    return env
 
 
 def make_pettingzoo_env(name: str, **overrides: Any) -> Any:
