@@ -724,6 +724,26 @@ def test_run_where_runs_only_the_chosen_labels_and_keeps_the_whole_plan(tmp_path
     assert res.exit_code == 0 and len(Store(results).metadata("fakeexp", "default")) == 9
 
 
+def test_plan_where_counts_the_chosen_jobs_and_writes_nothing(tmp_path):
+    spec = fake_spec(tmp_path, tags=("a", "b", "c"), runs=2)
+    results = tmp_path / "results"
+    runner = CliRunner()
+    ran = runner.invoke(
+        app, ["run", str(spec), "--results", str(results), "-j", "0", "--where", "tag=a"]
+    )
+    assert ran.exit_code == 0, ran.output
+    before = sorted(p.name for p in results.rglob("*"))
+    res = runner.invoke(
+        app, ["plan", str(spec), "--results", str(results), "--where", "tag=a,b", "--all"]
+    )
+    assert res.exit_code == 0, res.output
+    assert "4 jobs (--where) of 6: 2 stored, 2 pending" in res.output
+    rows = [ln for ln in res.output.splitlines() if ln.startswith("│ ")]
+    tags = [ln.split("│")[3].strip() for ln in rows]
+    assert sorted(tags) == ["a", "a", "b", "b"]  # the table lists the chosen jobs alone
+    assert sorted(p.name for p in results.rglob("*")) == before
+
+
 @pytest.mark.parametrize(
     ("where", "message"),
     [

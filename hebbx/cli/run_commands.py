@@ -50,6 +50,21 @@ def plan(
         int | None, typer.Option(help="Workers assumed for the time estimate (default: cores).")
     ] = None,
     all_jobs: AllJobsOpt = False,
+    where: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="Only the jobs with these labels, AXIS=LABEL[,LABEL...], as `hebbx run "
+            "--where` runs them; repeat for several axes."
+        ),
+    ] = None,
+    follow: Annotated[
+        bool,
+        typer.Option(
+            "--follow/--no-follow",
+            help="Also show the specs that the given ones reference (found beside them), "
+            "as `hebbx run` runs them first.",
+        ),
+    ] = True,
 ) -> None:
     """Show the jobs of each spec, which are stored already, and what the rest will cost.
 
@@ -65,12 +80,13 @@ def plan(
 
     if workers is not None and workers < 1:
         checks.fail(f"--workers: must be at least 1, not {workers}")
+    only = _where_labels(where)
     checks.results_dir(results)
     store = Store(results)
     console = options.console()
-    for spec in load_specs_or_fail(specs, profile, follow=True):
+    for spec in load_specs_or_fail(specs, profile, follow=follow):
         try:
-            status = plan_status(spec, profile, store)
+            status = plan_status(spec, profile, store, only)
         except SpecError as exc:
             checks.fail(str(exc))
         the_plan = status.plan
@@ -86,13 +102,14 @@ def plan(
                 f"{js.cost:.3g}",
             )
         console.print(table)
-        if len(the_plan.jobs) > len(table.rows):
-            console.print(f"... {len(the_plan.jobs) - len(table.rows)} more jobs (--all)")
+        if len(status.jobs) > len(table.rows):
+            console.print(f"... {len(status.jobs) - len(table.rows)} more jobs (--all)")
         for message in status.waiting:
             console.print(f"waiting: {message}")
         summary = ", ".join(f"{n} {k}" for k, n in status.counts.items() if n)
+        chosen = f" (--where) of {len(the_plan.jobs)}" if only else ""
         line = (
-            f"{len(the_plan.jobs)} jobs: {summary}; to run: {status.pending_cost:.3g} "
+            f"{len(status.jobs)} jobs{chosen}: {summary}; to run: {status.pending_cost:.3g} "
             f"{the_plan.cost_unit}"
         )
         estimate = status.estimate(workers or cores())
@@ -257,12 +274,7 @@ def run(
             f"--stale-lock-s: must be at least 3 s (locks are touched every second), "
             f"not {stale_lock_s}"
         )
-    only = []
-    for item in where or []:
-        axis, eq, labels = item.partition("=")
-        if not (eq and axis and labels):
-            checks.fail(f"--where: {item!r}: must be AXIS=LABEL[,LABEL...], like env=multiwalker")
-        only.append((axis, tuple(label.strip() for label in labels.split(","))))
+    only = _where_labels(where)
     checks.results_dir(results)
     loaded = load_specs_or_fail(specs, profile, follow=follow)
     options = RunOptions(
@@ -305,6 +317,17 @@ def run(
         raise typer.Exit(130)
     if any(not s.ok for s in summaries) or len(summaries) < len(loaded):
         raise typer.Exit(1)
+
+
+def _where_labels(where: list[str] | None) -> tuple[tuple[str, tuple[str, ...]], ...]:
+    """``--where AXIS=LABEL[,LABEL...]`` options as ``RunOptions.only``."""
+    only = []
+    for item in where or []:
+        axis, eq, labels = item.partition("=")
+        if not (eq and axis and labels):
+            checks.fail(f"--where: {item!r}: must be AXIS=LABEL[,LABEL...], like env=multiwalker")
+        only.append((axis, tuple(label.strip() for label in labels.split(","))))
+    return tuple(only)
 
 
 def _report(summaries: list) -> None:

@@ -162,16 +162,23 @@ class PlanStatus:
         return self.seconds_per_cost * self.pending_cost / 3600.0
 
 
-def plan_status(spec: Spec, profile: str, store: Store) -> PlanStatus:
-    """The plan of ``spec`` (unresolved references left waiting) against ``store``."""
+def plan_status(
+    spec: Spec, profile: str, store: Store, only: Sequence[tuple[str, Sequence[str]]] = ()
+) -> PlanStatus:
+    """The plan of ``spec`` (unresolved references left waiting) against ``store``; with
+    ``only`` (``--where``), the jobs with those labels alone (SpecError for unknown ones)."""
     the_plan = build_plan(spec, profile, store, strict=False)
+    check_only(the_plan, only)
+    chosen = the_plan.chosen(only)
     # A status, not a result: a damaged job shows as one to run (`hebbx run` reruns it).
     records = store.records(spec.name, profile, ["status"], skip_damaged=True)
     done = store.completed(spec.name, profile, columns=(), skip_damaged=True)
     jobs, waiting = [], {}
     done, records = set(done), set(records)
     statuses = []
-    for i, job_id in enumerate(the_plan.ids):
+    ids = the_plan.ids
+    for i in chosen:
+        job_id = ids[i]
         if not job_id:
             statuses.append("waiting")
             waiting.setdefault(the_plan.jobs[i].sources["unresolved"])
@@ -181,7 +188,11 @@ def plan_status(spec: Spec, profile: str, store: Store) -> PlanStatus:
             statuses.append("failed")
         else:
             statuses.append("pending")
-    jobs = JobStatuses(the_plan.jobs, statuses, the_plan.costs())
+    costs = the_plan.costs()
+    if only:
+        jobs = JobStatuses([the_plan.jobs[i] for i in chosen], statuses, [costs[i] for i in chosen])
+    else:
+        jobs = JobStatuses(the_plan.jobs, statuses, costs)
     rate, rate_from = seconds_per_cost(store, spec.name), "stored jobs"
     if rate is None:  # a new experiment: its kind's jobs in the others tell the cost of a unit
         rate = seconds_per_cost(store, None, kind=spec.kind)

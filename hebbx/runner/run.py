@@ -190,16 +190,7 @@ class _Run(RunLoop):
     def _chosen(self) -> list[int]:
         """Indices of the plan's jobs this run may run: all, or those with the labels of
         RunOptions.only (checked against the axes by hebbx.pipeline.experiments.check_only)."""
-        n = len(self.plan.ids)
-        if not self.options.only:
-            return list(range(n))
-        names = [a.name for a in self.plan.axes]
-        allowed = []
-        for name, labels in self.options.only:
-            k = names.index(name)
-            allowed.append((k, {self.plan.axes[k].labels.index(label) for label in labels}))
-        jobs = self.plan.jobs
-        return [i for i in range(n) if all(jobs[i].position[k] in ok for k, ok in allowed)]
+        return self.plan.chosen(self.options.only)
 
     def _writing(self, write: Callable[[], object], where: Path) -> None:
         try:

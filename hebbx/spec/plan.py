@@ -121,6 +121,24 @@ class Plan:
         jobs = tuple(j for j in self.jobs if j.id)
         return dataclasses.replace(self, jobs=jobs), len(self.jobs) - len(jobs)
 
+    def chosen(self, only: Sequence[tuple[str, Sequence[str]]]) -> list[int]:
+        """Indices of the jobs whose label on each named axis is one of the given ones
+        (``RunOptions.only``, ``--where``); every index when ``only`` is empty. The names
+        must be axes and labels of this plan (``hebbx.pipeline.experiments.check_only``)."""
+        if not only:
+            return list(range(len(self.jobs)))
+        names = [a.name for a in self.axes]
+        allowed = []
+        for name, labels in only:
+            k = names.index(name)
+            allowed.append((k, {self.axes[k].labels.index(label) for label in labels}))
+        return [
+            i
+            for i, position in enumerate(self.jobs.positions() if isinstance(self.jobs, Jobs)
+                                         else (j.position for j in self.jobs))
+            if all(position[k] in ok for k, ok in allowed)
+        ]  # fmt: skip
+
     def cost(self, job: Job) -> float:
         fn = schema_for(job.kind).cost
         return fn(job.config) if fn is not None else 1.0

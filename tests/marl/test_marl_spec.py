@@ -84,3 +84,25 @@ def test_plan_prints_the_paper_budget_in_core_hours_at_the_benchmarked_rates(tmp
     assert res.exit_code == 0, res.output
     hours = sum(30 * 5_400_000 * s for s in STEP_SECONDS.values()) / 3600
     assert f"{hours:.3g} core-hours" in " ".join(res.output.split())
+
+
+def test_plan_where_prices_only_the_chosen_jobs(tmp_path):
+    """`hebbx plan --where` counts and prices what `hebbx run --where` would run: here the
+    first two runs of each of the 4 methods on multiwalker, at the benchmarked seconds per step."""
+    from typer.testing import CliRunner
+
+    from hebbx.cli import app
+    from hebbx.tasks.marl_task import STEP_SECONDS
+
+    args = ["plan", str(SPEC), "--profile", "paper", "--results", str(tmp_path)]
+    res = CliRunner().invoke(
+        app, [*args, "--where", "env=multiwalker", "--where", "run=0,1"], env={"COLUMNS": "200"}
+    )
+    assert res.exit_code == 0, res.output
+    text = " ".join(res.output.split())
+    assert "8 jobs (--where) of 240: 8 pending" in text
+    multiwalker = [s for (env, _), s in STEP_SECONDS.items() if env == "multiwalker"]
+    hours = sum(2 * 5_400_000 * s for s in multiwalker) / 3600
+    assert f"{hours:.3g} core-hours" in text
+    bad = CliRunner().invoke(app, [*args, "--where", "env=mars"])
+    assert bad.exit_code == 2 and "env: no label 'mars'" in bad.output
