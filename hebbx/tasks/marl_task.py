@@ -280,18 +280,20 @@ def _marl_config(method: str, table: dict):
     return MARLConfig(algorithm=method, **kw)
 
 
-# Seconds per env step on one core by env and method: `python -m hebbx.marl.bench` (MADDPG /
-# MATD3 training, updates included) and benchmarks/bench_marl.py (the evolved methods: env
-# step + controller + glue), on the 2-core AMD EPYC (AVX2) VM, 2026-12-18, torch 1 thread.
+# CPU seconds per env step of one process by env and method: `python -m hebbx.marl.bench`
+# (MADDPG / MATD3 training, updates included) and benchmarks/bench_marl.py (the evolved
+# methods: one CMA-ES population, env + controller + glue), on the 2-core AMD EPYC (AVX2) VM,
+# 2026-12-18, torch 1 thread, with hebbx's multiwalker driver and waterworld observations.
+# `hebbx plan` scales them by the wall time of stored jobs where there are any.
 STEP_SECONDS = {
-    ("multiwalker", "hebbian"): 1.06e-3,
-    ("multiwalker", "baseline"): 1.06e-3,
-    ("multiwalker", "maddpg"): 1.36e-3,
-    ("multiwalker", "matd3"): 1.25e-3,
-    ("waterworld", "hebbian"): 4.8e-3,
-    ("waterworld", "baseline"): 4.8e-3,
-    ("waterworld", "maddpg"): 6.6e-3,
-    ("waterworld", "matd3"): 7.1e-3,
+    ("multiwalker", "hebbian"): 0.55e-3,
+    ("multiwalker", "baseline"): 0.55e-3,
+    ("multiwalker", "maddpg"): 0.96e-3,
+    ("multiwalker", "matd3"): 1.01e-3,
+    ("waterworld", "hebbian"): 1.16e-3,
+    ("waterworld", "baseline"): 1.16e-3,
+    ("waterworld", "maddpg"): 1.96e-3,
+    ("waterworld", "matd3"): 2.12e-3,
 }
 
 
