@@ -127,39 +127,48 @@ def _referenced(store, records) -> list[dict]:
     return out
 
 
+def _made_text(records, undated: str = "no stored jobs") -> str:
+    hosts, dates, commits = _made(records)
+    when = f"{min(dates)} to {max(dates)}" if dates else undated
+    return (
+        f"made on {', '.join(sorted(hosts)) or '-'} ({when}), hebbx commit(s) "
+        f"{', '.join(sorted(commits)) or '-'}"
+    )
+
+
 def _provenance(store, experiments: Sequence[str], profile: str, label: str | None = None) -> str:
     """Hosts, dates, commits and world presets of the profile's stored jobs, and the commits
-    and dates of the evolutions their controllers came from."""
-    records, presets = [], set()
+    and dates of the evolutions their controllers came from. MARL jobs have no swarm world:
+    they get their own clause, so that the presets and dates are the swarm's."""
+    records, marl, presets = [], {}, set()
     for experiment in experiments:
         manifest = store.read_plan(experiment, profile) or {"jobs": []}
         configs = {j["id"]: j.get("config") or {} for j in manifest["jobs"]}
         for rec in store.metadata(experiment, profile).to_pylist():
             if rec.get("status") != "ok":
                 continue
+            if manifest.get("kind") == "marl":
+                marl.setdefault(experiment, []).append(rec)
+                continue
             records.append(rec)
             world = configs.get(rec["job_id"], {}).get("world") or {}
             if isinstance(world, str):
                 world = json.loads(world)
             presets.add(world.get("preset", "paper-text"))
-    hosts, dates, commits = _made(records)
-    when = f"{min(dates)} to {max(dates)}" if dates else "no stored jobs"
-    text = (
-        f"`{label or profile}`: world preset {', '.join(sorted(presets)) or '-'}; made on "
-        f"{', '.join(sorted(hosts)) or '-'} ({when}), hebbx commit(s) "
-        f"{', '.join(sorted(commits)) or '-'}"
-    )
-    sources = _referenced(store, records)
-    if sources:
-        s_hosts, s_dates, s_commits = _made(sources)
-        s_when = f"{min(s_dates)} to {max(s_dates)}" if s_dates else "dates not stored"
-        plural = "s" if len(sources) != 1 else ""
-        text += (
-            f"; its controllers come from {len(sources)} evolution{plural} made on "
-            f"{', '.join(sorted(s_hosts)) or '-'} ({s_when}), hebbx commit(s) "
-            f"{', '.join(sorted(s_commits)) or '-'}"
-        )
-    return text + "."
+    clauses = []
+    if records or not marl:
+        clause = f"world preset {', '.join(sorted(presets)) or '-'}; {_made_text(records)}"
+        sources = _referenced(store, records)
+        if sources:
+            plural = "s" if len(sources) != 1 else ""
+            clause += (
+                f"; its controllers come from {len(sources)} evolution{plural} "
+                f"{_made_text(sources, 'dates not stored')}"
+            )
+        clauses.append(clause)
+    for experiment, recs in marl.items():
+        clauses.append(f"{experiment} ({len(recs)} runs) {_made_text(recs)}")
+    return f"`{label or profile}`: " + "; ".join(clauses) + "."
 
 
 def _paper_cells(table: dict) -> dict[str, list[tuple[float, float]]]:

@@ -78,3 +78,14 @@ def test_marl_claims_with_the_run_as_the_unit_agree_with_scipy(tmp_path):
             assert shown == (f"{p:.1e}" if p < 0.001 else f"{p:.3f}")
     waterworld = [line for line in lines if "waterworld\\_v4: Hebbian" in line and "`ci`" in line]
     assert waterworld and all(line.rstrip().endswith("not run |") for line in waterworld)
+    # provenance: MARL runs have no swarm world, so no world preset; hosts, dates, commits
+    # are those of the stored runs' metadata
+    made = [r for r in Store(results).metadata("marl", "ci").to_pylist() if r["status"] == "ok"]
+    hosts = ", ".join(sorted({r["worker_host"] or r["host"] for r in made}))
+    days = sorted(str(r["start"])[:10] for r in made)
+    commits = ", ".join(sorted({str(r["git_commit"])[:7] for r in made if r["git_commit"]}))
+    line = next(x for x in lines if x.startswith("- `ci`:"))
+    assert line == (
+        f"- `ci`: marl ({len(made)} runs) made on {hosts} ({days[0]} to {days[-1]}), "
+        f"hebbx commit(s) {commits or '-'}."
+    )
