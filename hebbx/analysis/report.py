@@ -144,12 +144,12 @@ def _provenance(store, experiments: Sequence[str], profile: str, label: str | No
     for experiment in experiments:
         manifest = store.read_plan(experiment, profile) or {"jobs": []}
         configs = {j["id"]: j.get("config") or {} for j in manifest["jobs"]}
-        for rec in store.metadata(experiment, profile).to_pylist():
-            if rec.get("status") != "ok":
-                continue
-            if manifest.get("kind") == "marl":
-                marl.setdefault(experiment, []).append(rec)
-                continue
+        ok = [r for r in store.metadata(experiment, profile).to_pylist() if r.get("status") == "ok"]
+        if manifest.get("kind") == "marl":
+            if ok:
+                marl[experiment] = ok
+            continue
+        for rec in ok:
             records.append(rec)
             world = configs.get(rec["job_id"], {}).get("world") or {}
             if isinstance(world, str):
