@@ -23,19 +23,28 @@ Why: results are only as good as the code that made them. numba once served a ke
 its cache after a callee in another file had changed (hebbx/_jit.py), so a run could use
 older code than its git_commit says. This re-runs a sample with the current code and a
 fresh compile.
+
+Each job runs in a child process started with the variables that give it the CPU kernels it
+was made on (hebbx.core.kernels): those its metadata's ``kernels`` column records, or, for a
+job stored before that record, each of LEGACY in turn until one reproduces it. A CPU that
+cannot provide them (AVX-512 kernels on an AVX2 machine) is said so, and not counted as a
+match.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import random
+import subprocess
 import sys
 import tempfile
 
 import numpy as np
 import pyarrow as pa
 
+from hebbx.core import kernels
 from hebbx.runner import JobPayload, execute_job
 from hebbx.store import Store
 
@@ -95,6 +104,143 @@ def _truncated(config: dict, steps: int, job: str) -> dict:
     return {**config, "budget_steps": steps}
 
 
+# Where a job's metadata has no `kernels` record (jobs stored before 2026-12-24), the CPU
+# kernels it ran on are not known; these are the ones hebbx's machines gave, tried in order.
+# Each is (name, what it is, its variables, the CPU level it needs).
+LEGACY = (
+    (
+        "avx2",
+        "an AVX2 machine's own kernels (OpenBLAS Haswell, numpy up to X86_V3, torch AVX2)",
+        {
+            "OPENBLAS_CORETYPE": "Haswell",
+            "NPY_DISABLE_CPU_FEATURES": kernels.NUMPY_AVX512,
+            "ATEN_CPU_CAPABILITY": "avx2",
+            "MKL_ENABLE_INSTRUCTIONS": "AVX2",
+        },
+        "AVX2",
+    ),
+    ("avx512", "an AVX-512 machine's own kernels (OpenBLAS SkylakeX, numpy X86_V4)", {}, "AVX-512"),
+    (
+        "avx512-haswell",
+        "an AVX-512 machine with OPENBLAS_CORETYPE=Haswell (numpy X86_V4)",
+        {"OPENBLAS_CORETYPE": "Haswell"},
+        "AVX-512",
+    ),
+)
+CANNOT = 3  # a child's exit code: this CPU cannot provide the kernels it was asked for
+
+
+def _child_env(under: dict[str, str | None]) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k not in kernels.KERNEL_VARS}
+    env.pop("MKL_ENABLE_INSTRUCTIONS", None)
+    env.update({k: v for k, v in under.items() if v is not None})
+    env[kernels.MODE_VAR] = kernels.NATIVE  # the variables above decide, not the pin
+    return env
+
+
+def _cannot(row: dict, under: str) -> str | None:
+    """Why this process does not run the kernels ``under`` asks for, else None."""
+    now = kernels.record()
+    if under == "recorded":
+        changed = kernels.same_kernels(json.loads(row["kernels"]), now)
+        return "; ".join(changed) or None
+    need = next(level for name, _, _, level in LEGACY if name == under)
+    if now["cpu"] == "other":
+        return f"needs {need}, and this CPU has no AVX2"
+    if need == "AVX-512" and now["cpu"] != "AVX-512":
+        return "needs AVX-512, and this CPU has AVX2 only"
+    numpy_wide = now["numpy"] == "X86_V4" or "512" in str(now["numpy"])
+    if need == "AVX-512" and not numpy_wide:
+        return f"needs numpy's AVX-512 loops; it dispatches to {now['numpy']}"
+    return None
+
+
+def _verify_here(args: argparse.Namespace, store: Store, row: dict) -> int:
+    """Re-run one job in this process (a child started with its kernels' variables)."""
+    cannot = _cannot(row, args.under)
+    if cannot:
+        print(f"cannot: {cannot}", flush=True)
+        return CANNOT
+    job = row["job_id"]
+    config = json.loads(row["config"])
+    if args.steps is not None:
+        config = _truncated(config, args.steps, job)
+    with tempfile.TemporaryDirectory() as checkpoints:
+        outcome = execute_job(
+            JobPayload(
+                job,
+                row["kind"],
+                config,
+                int(row["seed_entropy"]),
+                tuple(json.loads(str(row["spawn_key"]))),
+                checkpoints,
+                (),
+                0,
+                sources=json.loads(row.get("sources") or "{}"),  # a raster world's file
+            )
+        )
+    problems = []
+    if outcome.status != "ok":
+        problems.append("failed: " + (outcome.error or "no traceback").strip().splitlines()[-1])
+    for table, got in outcome.tables.items():
+        if args.steps is not None and table == "final":
+            continue
+        stored = store.read_table(args.experiment, args.profile, table, job_ids=[job])
+        if stored is None:
+            problems.append(f"{table}: not stored")
+            continue
+        if args.steps is not None:
+            stored = _shared_rows(table, stored, got)
+        problems += [f"{table}.{c}" for c in _differs(stored, got)]
+    verdict = "identical" if not problems else "DIFFERS: " + ", ".join(problems)
+    print(f"took {outcome.end - outcome.start:.0f} s", flush=True)
+    print(verdict, flush=True)
+    return 1 if problems else 0
+
+
+def _in_child(args: argparse.Namespace, job: str, under: str, env: dict) -> tuple[int, str, str]:
+    """(exit code, its verdict line, how long the job took: "12 s" or "")"""
+    cmd = [sys.executable, __file__, args.results, args.experiment, args.profile]
+    cmd += ["--job", job, "--under", under]
+    if args.steps is not None:
+        cmd += ["--steps", str(args.steps)]
+    done = subprocess.run(cmd, env=_child_env(env), capture_output=True, text=True)
+    lines = [ln for ln in done.stdout.strip().splitlines() if ln.strip()]
+    said = lines[-1] if lines else (done.stderr.strip().splitlines() or ["no output"])[-1]
+    took = next((ln[len("took ") :] for ln in lines if ln.startswith("took ")), "")
+    return done.returncode, said, took
+
+
+def _verify(args: argparse.Namespace, row: dict) -> bool:
+    """Re-run one job under its recorded kernels, or (no record) under each candidate of
+    LEGACY until one reproduces it; prints one line. True: identical."""
+    job, commit = row["job_id"], str(row.get("git_commit") or "?")[:9]
+    head = f"{job} {row['point']} (commit {commit})"
+    if row.get("kernels"):
+        made = json.loads(row["kernels"])
+        code, said, took = _in_child(args, job, "recorded", kernels.env_for(made))
+        where = f"its recorded kernels ({made.get('mode')}, made on {made.get('cpu')})"
+        if code == CANNOT:
+            print(f"{head}: not re-run: this CPU cannot provide {where}: {said[8:]}", flush=True)
+        else:
+            print(f"{head} {took}, under {where}: {said}", flush=True)
+        return code == 0
+    tried, skipped = [], []
+    for name, about, env, _ in LEGACY:
+        code, said, took = _in_child(args, job, name, env)
+        if code == 0:
+            print(f"{head} {took}, under {name} ({about}; none recorded): {said}", flush=True)
+            return True
+        (skipped if code == CANNOT else tried).append(f"{name}: {said}")
+    verdict = "DIFFERS under every candidate this CPU provides" if tried else "not re-run"
+    print(f"{head}: {verdict} (no kernels recorded)", flush=True)
+    for line in tried:
+        print(f"    {line}", flush=True)
+    for line in skipped:
+        print(f"    not tried, {line.replace('cannot: ', 'this CPU cannot: ')}", flush=True)
+    return False
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("results")
@@ -109,6 +255,7 @@ def main() -> int:
     ap.add_argument(
         "--steps", type=int, help="MARL jobs: re-run only this many timesteps (see above)"
     )
+    ap.add_argument("--under", help=argparse.SUPPRESS)  # a child: re-run here, under these
     args = ap.parse_args()
 
     store = Store(args.results)
@@ -128,46 +275,14 @@ def main() -> int:
         picked = [by_id[j] for j in args.job]
     else:
         picked = random.Random(args.seed).sample(rows, min(args.sample, len(rows)))
-    bad = 0
-    for row in picked:
-        job = row["job_id"]
-        config = json.loads(row["config"])
-        if args.steps is not None:
-            config = _truncated(config, args.steps, job)
-        with tempfile.TemporaryDirectory() as checkpoints:
-            outcome = execute_job(
-                JobPayload(
-                    job,
-                    row["kind"],
-                    config,
-                    int(row["seed_entropy"]),
-                    tuple(json.loads(str(row["spawn_key"]))),
-                    checkpoints,
-                    (),
-                    0,
-                    sources=json.loads(row.get("sources") or "{}"),  # a raster world's file
-                )
-            )
-        problems = []
-        if outcome.status != "ok":
-            problems.append("failed: " + (outcome.error or "no traceback").strip().splitlines()[-1])
-        for table, got in outcome.tables.items():
-            if args.steps is not None and table == "final":
-                continue
-            stored = store.read_table(args.experiment, args.profile, table, job_ids=[job])
-            if stored is None:
-                problems.append(f"{table}: not stored")
-                continue
-            if args.steps is not None:
-                stored = _shared_rows(table, stored, got)
-            problems += [f"{table}.{c}" for c in _differs(stored, got)]
-        bad += bool(problems)
-        verdict = "identical" if not problems else "DIFFERS: " + ", ".join(problems)
-        commit = str(row.get("git_commit") or "?")[:9]
-        took = outcome.end - outcome.start
-        print(f"{job} {row['point']} (commit {commit}, {took:.0f} s): {verdict}", flush=True)
-    print(f"{len(picked) - bad} of {len(picked)} identical")
-    return 1 if bad else 0
+    if args.steps is not None:
+        for row in picked:
+            _truncated(json.loads(row["config"]), args.steps, row["job_id"])
+    if args.under:
+        return _verify_here(args, store, picked[0])
+    good = sum(_verify(args, row) for row in picked)
+    print(f"{good} of {len(picked)} identical")
+    return 0 if good == len(picked) else 1
 
 
 if __name__ == "__main__":

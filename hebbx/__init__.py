@@ -9,6 +9,11 @@ The CMA-ES module is hebbx.core.cmaes (it was hebbx.evolve before that name beca
 
 __version__ = "0.1.0"
 
+# Before anything loads numpy, torch or numba: their CPU kernels pinned (hebbx.core.kernels).
+from hebbx.core import kernels as _kernels  # noqa: E402
+
+_kernels.apply()
+
 __all__ = ["SpecError", "Store", "analyse", "best", "evolve", "plan", "preset", "retest", "run"]
 
 _HOME = {

@@ -1,3 +1,7 @@
+# hebbx first: it pins numpy's, OpenBLAS's, torch's and numba's CPU kernels before they load
+# (hebbx.core.kernels), as in every hebbx process; inline jobs refuse to run off the pin.
+import hebbx  # noqa: F401, I001
+
 import os
 import shutil
 import subprocess

@@ -1,4 +1,5 @@
-"""Core commands: evolve a controller, retest a genome, benchmark the simulator."""
+"""Core commands: evolve a controller, retest a genome, benchmark the simulator, show the
+CPU kernels jobs run on."""
 
 from __future__ import annotations
 
@@ -154,3 +155,36 @@ def bench(
     )
     if json_out is not None:
         json_out.write_text(json.dumps(figures, indent=2))
+
+
+@app.command(epilog="Example: hebbx kernels --env   (the lines to start a dask worker with)")
+def kernels(
+    env: Annotated[
+        bool, typer.Option("--env", help="Print only the pin's variables, as export lines.")
+    ] = False,
+) -> None:
+    """The CPU kernels this machine's jobs run on (what each job's metadata records as
+    `kernels`): the pin (HEBBX_KERNELS, default x86-64-v3) and what OpenBLAS, numpy, torch
+    and numba load under it (docs/store.md, "Across CPUs")."""
+    from hebbx.core import kernels as pin
+
+    if env:
+        for var, value in pin.PIN_ENV.items():
+            typer.echo(f"export {var}={json.dumps(value)}")
+        return
+    import numba  # noqa: F401  (loaded, so that their kernels are reported)
+    import numpy  # noqa: F401
+    import torch  # noqa: F401
+
+    made = pin.record()
+    problem = pin.pin_problem()
+    typer.echo(f"mode      {made['mode']}  (CPU: {made['cpu']})")
+    for lib in made["blas"]:
+        typer.echo(f"blas      {lib['library']} {lib['version']} {lib['coretype']} ({lib['file']})")
+    typer.echo(f"numpy     up to {made['numpy']}")
+    typer.echo(f"torch     {made['torch']}")
+    typer.echo(f"numba     {made['numba']}")
+    for var, value in made["env"].items():
+        typer.echo(f"env       {var}={value}")
+    if problem:
+        checks.fail(problem, 1)

@@ -234,6 +234,15 @@ def run(
             "`hebbx compact`).",
         ),
     ] = 1000,
+    allow_dirty: Annotated[
+        bool,
+        typer.Option(
+            "--allow-dirty",
+            help="Let jobs made from uncommitted changes to hebbx/ into a published store "
+            "(one with a PUBLISHED file, like results/published); each job's metadata "
+            "records it (allow_dirty).",
+        ),
+    ] = False,
     where: Annotated[
         list[str] | None,
         typer.Option(
@@ -253,6 +262,7 @@ def run(
     from hebbx.runner import (
         DASK_MISSING,
         PoolUnavailable,
+        PublishRefused,
         RunOptions,
         StoreUnwritable,
         dask_installed,
@@ -289,6 +299,7 @@ def run(
         verify=verify,
         compact_every=compact_every,
         only=tuple(only),
+        allow_dirty=allow_dirty,
     )
     summaries: list = []
     try:
@@ -306,9 +317,9 @@ def run(
     except KeyboardInterrupt:  # between jobs (while planning): nothing is half-done
         _report(summaries)
         checks.fail("interrupted; rerun to resume", 130)
-    except (SpecError, StoreUnwritable, PoolUnavailable) as exc:
+    except (SpecError, StoreUnwritable, PoolUnavailable, PublishRefused) as exc:
         _report(summaries)
-        checks.fail(str(exc), 2 if isinstance(exc, SpecError) else 1)
+        checks.fail(str(exc), 2 if isinstance(exc, (SpecError, PublishRefused)) else 1)
     except DamagedData:  # a reference read from a damaged store: its lines, exit code 1
         _report(summaries)
         raise

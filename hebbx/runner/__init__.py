@@ -41,7 +41,13 @@ so.
 from hebbx.runner.backends import open_pool
 from hebbx.runner.blame import MAX_LOSSES, describe_exit
 from hebbx.runner.dask_backend import DASK_MISSING, DaskChannel, DaskPool, dask_installed
-from hebbx.runner.errors import JobTimedOut, PoolUnavailable, StoreUnwritable, TaskUnavailable
+from hebbx.runner.errors import (
+    JobTimedOut,
+    PoolUnavailable,
+    PublishRefused,
+    StoreUnwritable,
+    TaskUnavailable,
+)
 from hebbx.runner.inline import InlineExecutor, InlinePool
 from hebbx.runner.locks import HEARTBEAT_S
 from hebbx.runner.loop import MAX_RESTARTS
@@ -88,6 +94,7 @@ __all__ = [
     "ProcessPool",
     "RunOptions",
     "RunSummary",
+    "PublishRefused",
     "StoreUnwritable",
     "TaskUnavailable",
     "_init_worker",

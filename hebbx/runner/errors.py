@@ -21,6 +21,12 @@ class StoreUnwritable(RuntimeError):
     __module__ = "hebbx.runner"
 
 
+class PublishRefused(RuntimeError):
+    """A run would add jobs made from uncommitted code to a published store."""
+
+    __module__ = "hebbx.runner"
+
+
 class JobTimedOut(BaseException):
     """Raised inside an inline job (``--workers 0``) when its timeout passes. A
     BaseException, so that a task's own ``except Exception`` does not swallow it."""

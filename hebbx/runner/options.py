@@ -26,6 +26,9 @@ class RunOptions:
     # Run only the jobs with these labels: ((axis, (label, ...)), ...); every job of the plan
     # is still planned (plan.json, tables' partial notes), the others just wait.
     only: tuple[tuple[str, tuple[str, ...]], ...] = ()
+    # Let a run add jobs to a published store (Store.published) from a tree whose hebbx/
+    # differs from its commit; each such job's metadata says so (allow_dirty).
+    allow_dirty: bool = False
 
 
 @dataclass

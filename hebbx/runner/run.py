@@ -17,7 +17,7 @@ import pyarrow as pa
 
 from hebbx.pipeline.progress import ProgressSink
 from hebbx.runner.backends import open_pool
-from hebbx.runner.errors import StoreUnwritable
+from hebbx.runner.errors import PublishRefused, StoreUnwritable
 from hebbx.runner.loop import RunLoop
 from hebbx.runner.options import RunOptions, RunSummary
 from hebbx.runner.pool import Pool, cores
@@ -61,6 +61,8 @@ class _Run(RunLoop):
         self.base = provenance()
         self.base["backend"] = options.backend if options.workers != 0 else "inline"
         self.attempts: dict[str, int] = {}
+        dirty = str(self.base.get("git_commit") or "").endswith("+dirty")
+        self.dirty_allowed = bool(dirty and options.allow_dirty and store.published)
         self.since_compact = 0  # jobs stored since the last compaction
 
     def meta(self, job: Job, outcome: JobOutcome) -> dict[str, Any]:
@@ -87,6 +89,8 @@ class _Run(RunLoop):
             end=_stamp(outcome.end),
             wall_s=outcome.end - outcome.start,
             error=outcome.error,
+            kernels=outcome.kernels,
+            allow_dirty=self.dirty_allowed,
         )
 
     def payload(self, job: Job, pool: Pool) -> JobPayload:
@@ -157,6 +161,7 @@ class _Run(RunLoop):
                 self.progress.note(f"warning: {problem}")
             self.progress.end()
             return self.summary
+        self._refuse_dirty_publish(len(pending))
         opts = self.options
         workers = cores() if opts.workers is None else opts.workers
         pool = open_pool(
@@ -186,6 +191,16 @@ class _Run(RunLoop):
             self.progress.end()
             return self.summary
         return self._loop(pool, todo)
+
+    def _refuse_dirty_publish(self, pending: int) -> None:
+        commit = str(self.base.get("git_commit") or "")
+        if self.store.published and commit.endswith("+dirty") and not self.options.allow_dirty:
+            raise PublishRefused(
+                f"{self.store.root}: a published store; {pending} job(s) of "
+                f"{self.exp}[{self.profile}] would be made from uncommitted changes to hebbx/ "
+                f"(commit {commit}): commit them first, or pass --allow-dirty (recorded in "
+                "each job's metadata)"
+            )
 
     def _chosen(self) -> list[int]:
         """Indices of the plan's jobs this run may run: all, or those with the labels of

@@ -6,6 +6,7 @@ pickled by reference, so they stay importable as hebbx.runner.<name> too."""
 from __future__ import annotations
 
 import copy
+import json
 import os
 import signal
 import socket
@@ -21,6 +22,8 @@ from typing import Any, Literal
 import numpy as np
 import pyarrow as pa
 
+from hebbx.core import kernels
+from hebbx.core.atomic import atomic_write_text
 from hebbx.runner.errors import TaskUnavailable
 from hebbx.spec import import_plugins
 
@@ -64,6 +67,7 @@ class JobOutcome:
     end: float
     host: str
     pid: int
+    kernels: str | None = None  # JSON: the CPU kernels it ran on (hebbx.core.kernels)
 
 
 _worker_queue: Any = None  # set once per worker process by _init_worker
@@ -143,6 +147,38 @@ def _check_tables(result: Any) -> dict[str, pa.Table]:
     return result
 
 
+class KernelMismatch(RuntimeError):
+    """The job cannot run on this process's CPU kernels (hebbx.core.kernels)."""
+
+
+KERNELS_FILE = "kernels.json"  # in a job's checkpoint folder: what its checkpoints ran on
+
+
+def _check_kernels(checkpoints: Path) -> None:
+    """Refuse a process off the pin, and a resume on other kernels than the checkpoint's
+    (its numbers would change from the resumed generation on); record them for a new job."""
+    problem = kernels.pin_problem()
+    if problem:
+        raise KernelMismatch(problem)
+    path = checkpoints / KERNELS_FILE
+    now = kernels.record()
+    if path.is_file():
+        made = json.loads(path.read_text())
+        changed = kernels.same_kernels(made, now)
+        if changed:
+            wanted = " ".join(
+                f"{var}={value!r}" if value is not None else f"-u {var}"
+                for var, value in kernels.env_for(made).items()
+            )
+            raise KernelMismatch(
+                f"its checkpoint was made on other CPU kernels ({'; '.join(changed)}): resume "
+                f"it where those hold, in a process started with: env {wanted}; or remove "
+                f"{checkpoints} to start the job over"
+            )
+    else:
+        atomic_write_text(path, json.dumps(now, sort_keys=True))
+
+
 def execute_job(payload: JobPayload) -> JobOutcome:
     """Run one job in whatever process the executor chose. Never raises for task errors."""
     from hebbx.tasks import JobContext
@@ -158,6 +194,7 @@ def execute_job(payload: JobPayload) -> JobOutcome:
         task = resolve_task(payload.kind)
         checkpoints = Path(payload.checkpoint_dir)
         checkpoints.mkdir(parents=True, exist_ok=True)
+        _check_kernels(checkpoints)
         ctx = JobContext(
             checkpoint_dir=checkpoints,
             report=lambda data: _send(
@@ -170,8 +207,10 @@ def execute_job(payload: JobPayload) -> JobOutcome:
         )
         seed = np.random.SeedSequence(payload.entropy, spawn_key=payload.spawn_key)
         tables = _check_tables(task(copy.deepcopy(payload.config), seed, ctx))
-        return JobOutcome(job, "ok", tables, None, start, time.time(), host, pid)
+        ran_on = kernels.record_json()  # after the task: the libraries it loaded included
+        return JobOutcome(job, "ok", tables, None, start, time.time(), host, pid, ran_on)
     except Exception:
-        return JobOutcome(job, "failed", {}, traceback.format_exc(), start, time.time(), host, pid)
+        error = traceback.format_exc()
+        return JobOutcome(job, "failed", {}, error, start, time.time(), host, pid)
     finally:
         restore_blas()

@@ -18,6 +18,9 @@ METADATA = "metadata"
 RESERVED_DIRS = frozenset({METADATA, "checkpoints", "locks", "corrupt"})
 # Top-level names under results/ that are not experiments.
 RESERVED_EXPERIMENTS = frozenset({"tables", "exports", "adhoc"})  # adhoc: `hebbx evolve`
+# A store with this file at its root is published (results/published): the runner adds no
+# job made from uncommitted code to it unless asked to (RunOptions.allow_dirty).
+PUBLISHED_FILE = "PUBLISHED"
 PLAN_FILE = "plan.json"
 PLAN_DIGEST_FILE = "plan-digest.json"  # sha256 of plan.json's manifest, for plan_unchanged
 INDEX_FILE = "metadata-index.parquet"  # a cache of the per-job metadata rows, beside metadata/
@@ -76,6 +79,10 @@ METADATA_SCHEMA = pa.schema(
         ("end", pa.timestamp("us", tz="UTC")),
         ("wall_s", pa.float64()),
         ("error", pa.string()),  # traceback of a failed job
+        # JSON: the CPU kernels the job ran on (hebbx.core.kernels.record); null before them
+        ("kernels", pa.string()),
+        # true: stored in a published store from uncommitted code, by request (--allow-dirty)
+        ("allow_dirty", pa.bool_()),
     ]
 )
 
@@ -107,6 +114,11 @@ def _check_name(name: str, what: str) -> str:
 
 class StorePaths:
     """Store mixin: where an experiment's files are, and which layout they follow."""
+
+    @property
+    def published(self) -> bool:
+        """A published store (its root holds PUBLISHED_FILE)."""
+        return (self.root / PUBLISHED_FILE).is_file()
 
     def exp_dir(self, experiment: str, profile: str) -> Path:
         return self.root / _check_name(experiment, "experiment") / _check_name(profile, "profile")
