@@ -141,6 +141,8 @@ def _child_env(under: dict[str, str | None]) -> dict[str, str]:
 def _cannot(row: dict, under: str) -> str | None:
     """Why this process does not run the kernels ``under`` asks for, else None."""
     now = kernels.record()
+    if under == "forced":  # --env: other kernels on purpose
+        return None
     if under == "recorded":
         changed = kernels.same_kernels(json.loads(row["kernels"]), now)
         return "; ".join(changed) or None
@@ -175,7 +177,7 @@ def _verify_here(args: argparse.Namespace, store: Store, row: dict) -> int:
                 tuple(json.loads(str(row["spawn_key"]))),
                 checkpoints,
                 (),
-                0,
+                args.threads,
                 sources=json.loads(row.get("sources") or "{}"),  # a raster world's file
             )
         )
@@ -204,6 +206,7 @@ def _in_child(args: argparse.Namespace, job: str, under: str, env: dict) -> tupl
     cmd += ["--job", job, "--under", under]
     if args.steps is not None:
         cmd += ["--steps", str(args.steps)]
+    cmd += ["--threads", str(args.threads)]
     done = subprocess.run(cmd, env=_child_env(env), capture_output=True, text=True)
     lines = [ln for ln in done.stdout.strip().splitlines() if ln.strip()]
     said = lines[-1] if lines else (done.stderr.strip().splitlines() or ["no output"])[-1]
@@ -216,6 +219,13 @@ def _verify(args: argparse.Namespace, row: dict) -> bool:
     LEGACY until one reproduces it; prints one line. True: identical."""
     job, commit = row["job_id"], str(row.get("git_commit") or "?")[:9]
     head = f"{job} {row['point']} (commit {commit})"
+    if args.env:  # its kernels (or an AVX2 machine's) with these variables changed
+        base = kernels.env_for(json.loads(row["kernels"])) if row.get("kernels") else LEGACY[0][2]
+        forced = dict(arg.split("=", 1) for arg in args.env)
+        code, said, took = _in_child(args, job, "forced", {**base, **forced})
+        base_name = "its recorded kernels" if row.get("kernels") else "avx2"
+        print(f"{head} {took}, under {base_name} with {' '.join(args.env)}: {said}", flush=True)
+        return code == 0
     if row.get("kernels"):
         made = json.loads(row["kernels"])
         code, said, took = _in_child(args, job, "recorded", kernels.env_for(made))
@@ -254,6 +264,17 @@ def main() -> int:
     )
     ap.add_argument(
         "--steps", type=int, help="MARL jobs: re-run only this many timesteps (see above)"
+    )
+    ap.add_argument(
+        "--env",
+        action="append",
+        default=[],
+        metavar="VAR=VALUE",
+        help="re-run under the job's kernels with this variable changed (repeatable): how "
+        "much a library's kernels move the numbers",
+    )
+    ap.add_argument(
+        "--threads", type=int, default=0, help="numba threads in the job (default: leave)"
     )
     ap.add_argument("--under", help=argparse.SUPPRESS)  # a child: re-run here, under these
     args = ap.parse_args()

@@ -1,0 +1,97 @@
+"""What controllers that do not work score in each candidate waterworld setting, beside the
+paper's four numbers (issue 32, item 1):
+
+    .venv/bin/python benchmarks/waterworld_settings.py [--episodes 10] [--draws 30]
+
+For each candidate setting (the ``ww-setting-*`` profiles of experiments/marl.toml, whose
+short training runs go through `hebbx run`): a policy that does nothing (zero
+thrust), uniform random actions in the action space, and random static networks of the
+Baseline's shape (242-16-2 tanh, bias-free, genome U[-1, 1]: one draw per episode), each
+played through hebbx's own episode loop (``run_episode``: the per-agent mean of summed
+rewards, the metric every MARL table uses) on fixed seeds. Prints one Markdown table, per
+agent and summed over the 5 agents (the paper's numbers are sums), with each level's mean,
+standard deviation and 95% interval of the mean (Student t).
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from hebbx.marl.envs import env_spec, make_env, run_episode
+from hebbx.marl.evolved import controller_for, play_episode
+
+SPEC = Path(__file__).resolve().parents[1] / "experiments" / "marl.toml"
+PREFIX = "ww-setting-"
+
+# The paper's waterworld finals (sums over agents, mean and STD over 30 runs).
+PAPER = {"Hebbian": (-0.96, 10.2), "MADDPG": (-24.0, 5.62), "MATD3": (-21.6, 6.57)}
+PAPER["Baseline"] = (-124.8, 32.6)
+
+
+def settings() -> dict[str, dict]:
+    """Each candidate's env_overrides, from the spec's ww-setting-* profiles."""
+    profiles = tomllib.loads(SPEC.read_text())["profiles"]
+    return {
+        name[len(PREFIX) :]: table.get("env_overrides", {})
+        for name, table in profiles.items()
+        if name.startswith(PREFIX)
+    }
+
+
+def levels(overrides: dict, episodes: int, draws: int, seed: int) -> dict[str, np.ndarray]:
+    env = make_env("waterworld", **overrides)
+    spec = env_spec(env)
+    root = np.random.SeedSequence(seed)
+    seeds = [int(s.generate_state(1)[0] % (2**31 - 1)) for s in root.spawn(episodes)]
+    out: dict[str, list[float]] = {"nothing": [], "random actions": [], "random static": []}
+    shape = (spec.n_agents, spec.act_dim)
+    zeros = np.zeros(shape)
+    for s in seeds:
+        out["nothing"].append(run_episode(env, lambda o: zeros, s)[0])
+        draws = np.random.default_rng(s)
+        out["random actions"].append(
+            run_episode(env, lambda o, g=draws: g.uniform(spec.act_low, spec.act_high, shape), s)[0]
+        )
+    baseline = controller_for("baseline", spec)
+    for draw in np.random.SeedSequence(seed + 1).spawn(draws):
+        genome = np.random.default_rng(draw).uniform(-1, 1, baseline.genome_size)
+        out["random static"].append(play_episode(env, baseline, genome, draw)[0])
+    env.close()
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+def _cell(values: np.ndarray, scale: float) -> str:
+    v = values * scale
+    half = stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / np.sqrt(len(v))
+    return f"{v.mean():+.1f} ± {v.std(ddof=1):.1f} [{v.mean() - half:+.1f}, {v.mean() + half:+.1f}]"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--episodes", type=int, default=10, help="episodes per fixed policy")
+    ap.add_argument("--draws", type=int, default=30, help="random static networks")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    print(f"{platform.processor() or platform.machine()}; {args.episodes} episodes, ", end="")
+    print(f"{args.draws} random networks; mean ± SD [95% CI of the mean]\n")
+    print("| setting | level | per agent | sum over 5 agents |")
+    print("|---|---|---|---|")
+    for name, overrides in settings().items():
+        start = time.perf_counter()
+        found = levels(overrides, args.episodes, args.draws, args.seed)
+        for level, values in found.items():
+            print(f"| {name} | {level} | {_cell(values, 1)} | {_cell(values, 5)} |", flush=True)
+        print(f"<!-- {name}: {time.perf_counter() - start:.0f} s -->", flush=True)
+    for method, (mean, sd) in PAPER.items():
+        print(f"| paper | {method} | {mean / 5:+.2f} ± {sd / 5:.2f} | {mean:+.2f} ± {sd:.2f} |")
+
+
+if __name__ == "__main__":
+    main()
