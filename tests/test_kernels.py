@@ -1,6 +1,6 @@
 """The CPU kernel pin (hebbx.core.kernels): a hebbx process runs OpenBLAS's Haswell kernels,
-numpy's loops up to X86_V3, torch's AVX2 kernels and numba code for haswell whatever its
-environment asked for; every job records what it ran on; a process off the pin, or a resume
+numpy's loops up to X86_V3 and torch's AVX2 kernels whatever its environment asked for, and
+leaves numba's target alone; every job records what it ran on; a process off the pin, or a resume
 on other kernels than the checkpoint's, refuses; a published store takes no job made from
 uncommitted code unless asked."""
 
@@ -76,7 +76,7 @@ def test_a_hebbx_process_runs_the_pinned_kernels_whatever_its_environment_asks()
         "v3": True,
         "v4": False,
         "torch": "AVX2",
-        "numba": "haswell",
+        "numba": "generic",  # recorded, not pinned: its numbers do not depend on it
     }
 
 

@@ -1,17 +1,21 @@
 """Which CPU kernels a job's arithmetic runs on, pinned so that a job gives the same numbers
 on any x86-64 machine with AVX2 (Intel or AMD, AVX2 or AVX-512), and recorded in every job.
 
-Four libraries pick their kernels from the CPU when they load, and their choices change the
+Three libraries pick their kernels from the CPU when they load, and their choices change the
 last bits of a result (measured; docs/store.md, "Across CPUs"):
 - OpenBLAS (numpy's and scipy's; pycma's eigendecompositions): SkylakeX kernels on AVX-512
   parts, Haswell ones on AVX2 parts;
 - numpy's own loops, dispatched up to X86_V4 (AVX-512) where the CPU has it;
 - torch (MADDPG / MATD3): ATen's vectorised loops by CPU capability, MKL's GEMM by CPU
-  vendor and level (MKL on an AMD part differs from MKL_CBWR=AVX2 on the same part);
-- numba (the simulator): LLVM code generated for the host CPU.
+  vendor and level (MKL on an AMD part differs from MKL_CBWR=AVX2 on the same part).
+numba (the simulator) compiles for the host CPU, and its numbers do not depend on which, as
+long as the CPU has FMA (every AVX2 part does): hebbx's kernels are written so that LLVM
+fuses the same products on every such target (hebbx.core._simd). Compiled for haswell
+instead, large worlds ran 7-13% slower on an AMD EPYC (AVX2), for the same numbers; so numba
+is recorded, not pinned (its variables are kept in the record when set).
 
-The pin (``HEBBX_KERNELS`` unset or "x86-64-v3") sets each library's own variable to what
-every AVX2 CPU has, before the library loads: ``apply()`` runs when ``hebbx`` is first
+The pin (``HEBBX_KERNELS`` unset or "x86-64-v3") sets each pinned library's own variable to
+what every AVX2 CPU has, before the library loads: ``apply()`` runs when ``hebbx`` is first
 imported, and spawned workers inherit the variables. A process that loaded numpy before
 hebbx cannot be pinned any more; ``pin_problem()`` says so, and a job refuses to run there.
 ``HEBBX_KERNELS=native`` leaves every library to the CPU (faster on AVX-512; the record says
@@ -45,11 +49,9 @@ PIN_ENV = {
     "ATEN_CPU_CAPABILITY": "avx2",
     "MKL_CBWR": "AVX2",
     "ONEDNN_MAX_CPU_ISA": "AVX2",
-    "NUMBA_CPU_NAME": "haswell",
-    "NUMBA_CPU_FEATURES": "",  # the named CPU's own features
 }
-# The variables a record's environment can set to re-create it (verify_store.py).
-KERNEL_VARS = tuple(PIN_ENV)
+# The variables a record keeps, and re-creates it with (verify_store.py).
+KERNEL_VARS = (*PIN_ENV, "NUMBA_CPU_NAME", "NUMBA_CPU_FEATURES")
 _PIN_FLAGS = ("avx", "avx2", "fma", "f16c", "bmi1", "bmi2", "movbe")
 _AVX512_FLAGS = ("avx512f", "avx512cd", "avx512bw", "avx512dq", "avx512vl")
 
@@ -176,9 +178,6 @@ def pin_problem() -> str | None:
     torch = _torch_level()
     if torch is not None and torch not in ("AVX2", "DEFAULT"):
         wrong.append(f"torch runs its {torch} kernels")
-    numba_target = _numba_target()
-    if numba_target is not None and numba_target != PIN_ENV["NUMBA_CPU_NAME"]:
-        wrong.append(f"numba compiles for {numba_target}")
     if not wrong:
         return None
     return (
@@ -191,8 +190,9 @@ def pin_problem() -> str | None:
 
 def same_kernels(made: dict[str, Any], now: dict[str, Any]) -> list[str]:
     """How ``now`` differs from ``made`` in what decides a job's numbers (empty: the same):
-    the kernel variables, the CPU level where the CPU chose them (native), and each library's
-    kernels where both sides had loaded it."""
+    the kernel variables, the CPU level where the CPU chose them (native), and each pinned
+    library's kernels where both sides had loaded it (numba's host target is not compared:
+    see the module's docstring)."""
     out = []
     made_env, now_env = made.get("env") or {}, now.get("env") or {}
     for var in KERNEL_VARS:
@@ -204,7 +204,7 @@ def same_kernels(made: dict[str, Any], now: dict[str, Any]) -> list[str]:
     now_blas = {b["coretype"] for b in now.get("blas") or [] if b.get("coretype")}
     if made_blas and now_blas and made_blas != now_blas:
         out.append(f"OpenBLAS {'/'.join(sorted(made_blas))} -> {'/'.join(sorted(now_blas))}")
-    for key in ("numpy", "torch", "numba"):
+    for key in ("numpy", "torch"):
         a, b = made.get(key), now.get(key)
         if a is not None and b is not None and a != b:
             out.append(f"{key} {a} -> {b}")
