@@ -106,3 +106,28 @@ def test_plan_where_prices_only_the_chosen_jobs(tmp_path):
     assert f"{hours:.3g} core-hours" in text
     bad = CliRunner().invoke(app, [*args, "--where", "env=mars"])
     assert bad.exit_code == 2 and "env: no label 'mars'" in bad.output
+
+
+def test_one_envs_options_change_only_that_envs_job_ids(tmp_path):
+    text = SPEC.read_text()
+    marker = "[settings]\n"
+    assert marker in text
+    with_options = text.replace(
+        marker, marker + "env_options = {waterworld = {n_coop = 2, evader_speed = 0.01}}\n", 1
+    )
+    changed = tmp_path / "marl.toml"
+    changed.write_text(with_options)
+    before = build_plan(load_spec(SPEC), "paper")
+    after = build_plan(load_spec(changed), "paper")
+    old = {tuple(sorted(j.labels.items())): j for j in before.jobs}
+    new = {tuple(sorted(j.labels.items())): j for j in after.jobs}
+    assert old.keys() == new.keys()
+    for point, job in old.items():
+        env = dict(point)["env"]
+        if env == "multiwalker":
+            assert new[point].id == job.id and new[point].config == job.config
+        else:
+            assert new[point].id != job.id
+            assert new[point].config["env_overrides"] == {"n_coop": 2, "evader_speed": 0.01}
+            assert "env_options" not in new[point].config
+    assert {dict(p)["env"] for p in old} == {"multiwalker", "waterworld"}
