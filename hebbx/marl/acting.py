@@ -15,13 +15,10 @@ acting through torch, and MARLConfig's job identity says which (``hebbx.marl.con
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 import torch
-from torch import nn
 
-_SUPPORTED = (nn.Linear, nn.LayerNorm, nn.ReLU, nn.Tanh, nn.Identity)
+from hebbx.marl.stacked import StackedNetworks
 
 
 def _relu(x: np.ndarray) -> None:
@@ -33,50 +30,29 @@ def _tanh(x: np.ndarray) -> None:
 
 
 class StackedActors:
-    """``(n_agents, obs_dim) float32 -> (n_agents, act_dim) float32``, agent i through actor i.
+    """``(n_agents, obs_dim) float32 -> (n_agents, act_dim) float32``, agent i through actor i,
+    from the actors' stacked parameters (``hebbx.marl.stacked.StackedNetworks``, which accepts
+    only the layers computed here: Linear, LayerNorm, ReLU, Tanh)."""
 
-    Supports the layers hebbx's actors are made of (Linear, LayerNorm, ReLU, Tanh, Identity);
-    any other module raises ValueError at construction, so a new layer type cannot be
-    silently skipped."""
-
-    def __init__(self, actors: Sequence[nn.Module]) -> None:
+    def __init__(self, actors: StackedNetworks) -> None:
         self._steps: list[tuple[str, tuple[np.ndarray, ...]]] = []
         self.refresh(actors)
 
-    @staticmethod
-    def _layers(actor: nn.Module) -> list[nn.Module]:
-        layers = [m for m in actor.modules() if not list(m.children())]
-        for m in layers:
-            if not isinstance(m, _SUPPORTED):
-                raise ValueError(f"StackedActors: no numpy form for layer {type(m).__name__}")
-        return layers
-
     @torch.no_grad()
-    def refresh(self, actors: Sequence[nn.Module]) -> None:
+    def refresh(self, actors: StackedNetworks) -> None:
         """Copy the actors' current parameters (call after every update of the actors)."""
-        per_agent = [self._layers(a) for a in actors]
-        kinds = [[type(m) for m in layers] for layers in per_agent]
-        if any(k != kinds[0] for k in kinds):
-            raise ValueError("StackedActors: the agents' actors differ in their layers")
         steps = []
-        for position, first in enumerate(per_agent[0]):
-            same = [layers[position] for layers in per_agent]
-            if isinstance(first, nn.Linear):
-                weight = np.stack([m.weight.detach().cpu().numpy().T for m in same])
-                bias = np.stack([_bias(m, m.out_features) for m in same])[:, None, :]
-                steps.append(("linear", (np.ascontiguousarray(weight), bias)))
-            elif isinstance(first, nn.LayerNorm):
-                if len(first.normalized_shape) != 1:
-                    raise ValueError("StackedActors: LayerNorm over more than the last axis")
-                n = first.normalized_shape[0]
-                gamma = np.stack([_affine(m.weight, n, 1.0) for m in same])[:, None, :]
-                beta = np.stack([_affine(m.bias, n, 0.0) for m in same])[:, None, :]
-                eps = np.float32(first.eps)
-                steps.append(("layernorm", (gamma, beta, np.array(eps, np.float32))))
-            elif isinstance(first, nn.ReLU):
-                steps.append(("relu", ()))
-            elif isinstance(first, nn.Tanh):
-                steps.append(("tanh", ()))
+        for kind, params, eps in actors.layers():
+            arrays = [p.cpu().numpy() for p in params]  # copied below: no alias of the live tensors
+            if kind in ("linear", "output"):
+                weight, bias = arrays
+                weight = np.array(weight.transpose(0, 2, 1), np.float32, order="C")
+                steps.append(("linear", (weight, np.array(bias[:, None, :], np.float32))))
+            elif kind == "layer_norm":
+                affine = tuple(np.array(a[:, None, :], np.float32) for a in arrays) or (1.0, 0.0)
+                steps.append(("layernorm", (*affine, np.array(eps, np.float32))))
+            else:
+                steps.append((kind, ()))
         self._steps = steps
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
@@ -97,15 +73,3 @@ class StackedActors:
                 var = (centred * centred).mean(axis=-1, keepdims=True)
                 x = centred / np.sqrt(var + eps) * gamma + beta
         return x[:, 0, :]
-
-
-def _bias(linear: nn.Linear, n: int) -> np.ndarray:
-    if linear.bias is None:
-        return np.zeros(n, np.float32)
-    return linear.bias.detach().cpu().numpy().astype(np.float32, copy=True)
-
-
-def _affine(param: torch.Tensor | None, n: int, default: float) -> np.ndarray:
-    if param is None:  # elementwise_affine = False
-        return np.full(n, default, np.float32)
-    return param.detach().cpu().numpy().astype(np.float32, copy=True)

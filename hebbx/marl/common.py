@@ -19,7 +19,6 @@ from typing import Any
 
 import numpy as np
 import torch
-from torch import nn
 
 from hebbx.marl.config import Algorithm, MARLConfig, NoiseKind
 
@@ -41,10 +40,10 @@ def critic_input(obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
 
 
 @torch.no_grad()
-def soft_update(net: nn.Module, target: nn.Module, tau: float) -> None:
-    """Polyak averaging: theta' <- tau * theta + (1 - tau) * theta'. One multi-tensor call per
-    operation instead of two per parameter: the same elementwise arithmetic, bit for bit."""
-    params, targets = list(net.parameters()), list(target.parameters())
+def soft_update(params: list[torch.Tensor], targets: list[torch.Tensor], tau: float) -> None:
+    """Polyak averaging of each target tensor in place: theta' <- tau * theta + (1 - tau) *
+    theta'. One multi-tensor call per operation instead of two per tensor: the same
+    elementwise arithmetic, bit for bit."""
     if len(params) != len(targets):
         raise ValueError("soft_update: the networks differ in their parameters")
     torch._foreach_mul_(targets, 1.0 - tau)

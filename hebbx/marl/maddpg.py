@@ -13,21 +13,28 @@ and then, for every agent, the Polyak update theta' <- tau theta + (1 - tau) the
 targets. ``d_i`` is the environment's termination flag (AgileRL stores terminations, not
 truncations, as ``done``). Actions live in [-1, 1] (tanh actors), as in both SISL benchmarks.
 
+All agents are computed together: their actors, critics and targets are stacked networks
+(``hebbx.marl.stacked``; MATD3's twin critics stacked twin-major: member k * n_agents + i is
+agent i's k-th critic) and each of the two steps is one batched pass and one Adam step for all
+agents, with the per-agent arithmetic bit for bit. No agent's step reads another's update (the
+critic steps use the stored actions, each actor step its own updated critic), so the per-agent
+order of AgileRL is the same computation.
+
 ``MATD3`` (``matd3.py``) overrides the target actions, the critic target and the actor schedule.
 """
 
 from __future__ import annotations
 
-import copy
 from typing import Any
 
 import numpy as np
 import torch
-from torch import nn
 
 from hebbx.marl.acting import StackedActors
-from hebbx.marl.common import MARLConfig, critic_input, init_seed, soft_update
+from hebbx.marl.common import MARLConfig, init_seed, soft_update
 from hebbx.marl.networks import make_actor, make_critic
+from hebbx.marl.optim import StackedAdam
+from hebbx.marl.stacked import StackedNetworks
 
 
 class MADDPG:
@@ -48,31 +55,28 @@ class MADDPG:
         self.cfg = cfg
         self.device = torch.device(device)
         # Initial weights from the job's seed only: a private torch RNG stream, built on the
-        # CPU so that every device starts from the same numbers.
+        # CPU so that every device starts from the same numbers (drawn agent by agent, actors
+        # first, then each agent's critics, as ever).
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(init_seed(seed_sequence))
-            self.actors = [make_actor(obs_dim, act_dim, cfg) for _ in range(n_agents)]
-            self.critics = [
+            actors = [make_actor(obs_dim, act_dim, cfg) for _ in range(n_agents)]
+            critics = [
                 [make_critic(n_agents, obs_dim, act_dim, cfg) for _ in range(self.n_critics)]
                 for _ in range(n_agents)
             ]
-        for net in self._all_nets(self.actors, self.critics):
-            net.to(self.device)
-        self.actor_targets = [copy.deepcopy(a) for a in self.actors]
-        self.critic_targets = [[copy.deepcopy(q) for q in qs] for qs in self.critics]
-        for net in self._all_nets(self.actor_targets, self.critic_targets):
-            net.requires_grad_(False)
-        # fused: Adam's update in one vectorised pass per step instead of eight elementwise
-        # torch calls per parameter (a third of the time; equal to float32 rounding)
-        self.actor_optimizers = [
-            torch.optim.Adam(a.parameters(), lr=cfg.lr_actor, fused=True) for a in self.actors
-        ]
-        self.critic_optimizers = [
-            torch.optim.Adam([p for q in qs for p in q.parameters()], lr=cfg.lr_critic, fused=True)
-            for qs in self.critics
-        ]
+        self.actors = StackedNetworks(actors).to(self.device).requires_grad_(True)
+        self.critics = StackedNetworks([qs[k] for k in range(self.n_critics) for qs in critics])
+        self.critics.to(self.device).requires_grad_(True)
+        self.actor_targets, self.critic_targets = self.actors.clone(), self.critics.clone()
+        # fused: Adam's update in one vectorised pass per step (hebbx.marl.optim)
+        self.actor_optimizer = StackedAdam(self.actors.parameters(), cfg.lr_actor)
+        self.critic_optimizer = StackedAdam(self.critics.parameters(), cfg.lr_critic)
         self.n_updates = 0
         self._acting = StackedActors(self.actors)
+
+    def critic_member(self, agent: int, twin: int = 0) -> int:
+        """Which member of the stacked critics is agent ``agent``'s critic ``twin``."""
+        return twin * self.n_agents + agent
 
     # ----- acting -------------------------------------------------------------------------
     def act(self, obs: np.ndarray, noise: np.ndarray | None = None) -> np.ndarray:
@@ -94,97 +98,112 @@ class MADDPG:
         with torch.no_grad():
             next_actions = self.target_actions(t["next_obs"], rng)
         update_actor = self.actor_due()
-        losses: dict[str, float] = {}
-        for i in range(self.n_agents):
-            losses[f"critic_{i}"] = self._critic_step(i, t, next_actions)
-            if update_actor:
-                losses[f"actor_{i}"] = self._actor_step(i, t)
+        critic_losses = self._critic_step(t, next_actions)
+        actor_losses = self._actor_step(t) if update_actor else None
         if update_actor:
             self._soft_update_targets()
             self._acting.refresh(self.actors)
+        losses: dict[str, float] = {}
+        for i, value in enumerate(critic_losses):  # by agent, as AgileRL steps them
+            losses[f"critic_{i}"] = value
+            if actor_losses is not None:
+                losses[f"actor_{i}"] = actor_losses[i]
         return losses
 
     def target_actions(self, next_obs: torch.Tensor, rng: np.random.Generator) -> torch.Tensor:
         """mu'_j(o'_j) for every agent j: ``(B, n_agents, act_dim)``."""
         del rng  # MADDPG's targets are deterministic
-        return torch.stack([mu(next_obs[:, j]) for j, mu in enumerate(self.actor_targets)], 1)
+        return self.actor_targets(next_obs.transpose(0, 1)).transpose(0, 1)
 
-    def target_q(self, i: int, next_input: torch.Tensor) -> torch.Tensor:
-        """Q'_i(S', A') ``(B,)``."""
-        return self.critic_targets[i][0](next_input).squeeze(-1)
+    def target_q(self, next_obs: torch.Tensor, next_actions: torch.Tensor) -> torch.Tensor:
+        """Q'_i(S', A') for every agent i: ``(n_agents, B)``, from the flat joint observation
+        ``(B, n_agents * obs_dim)`` and action ``(B, n_agents * act_dim)``."""
+        return self._by_twin(self.critic_targets(next_obs, next_actions))[0]
 
     def actor_due(self) -> bool:
         """Whether this update (``self.n_updates``, counted from 1) also trains the actors."""
         return True
 
-    def _critic_step(self, i: int, t: dict[str, torch.Tensor], next_actions: torch.Tensor) -> float:
-        with torch.no_grad():
-            q_next = self.target_q(i, critic_input(t["next_obs"], next_actions))
-            y = t["rewards"][:, i] + self.cfg.gamma * (1.0 - t["dones"][:, i]) * q_next
-        x = critic_input(t["obs"], t["actions"])
-        loss = sum(torch.mean((q(x).squeeze(-1) - y) ** 2) for q in self.critics[i])
-        opt = self.critic_optimizers[i]
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        return float(loss.item())
+    def _by_twin(self, q: torch.Tensor) -> torch.Tensor:
+        """Stacked critic outputs ``(n_critics * n_agents, B, 1)`` as ``(n_critics, n, B)``."""
+        return q.squeeze(-1).view(self.n_critics, self.n_agents, -1)
 
-    def _actor_step(self, i: int, t: dict[str, torch.Tensor]) -> float:
-        a_i = self.actors[i](t["obs"][:, i])
-        actions = torch.cat(
-            [t["actions"][:, :i], a_i.unsqueeze(1), t["actions"][:, i + 1 :]], dim=1
-        )
-        critic = self.critics[i][0]
+    def _critic_step(self, t: dict[str, torch.Tensor], next_actions: torch.Tensor) -> list[float]:
+        with torch.no_grad():
+            q_next = self.target_q(t["next_obs"].flatten(1), next_actions.flatten(1))
+            y = t["rewards"].T + self.cfg.gamma * (1.0 - t["dones"].T) * q_next
+        q = self._by_twin(self.critics(t["obs"].flatten(1), t["actions"].flatten(1)))
+        per_critic = torch.mean((q - y) ** 2, dim=-1)  # (n_critics, n_agents)
+        loss = per_critic[0]
+        for twin in per_critic[1:]:  # an agent's loss: its critics' losses summed in order
+            loss = loss + twin
+        self.critic_optimizer.zero_grad()
+        loss.sum().backward()  # each agent's loss reaches its own critics only
+        self.critic_optimizer.step()
+        return loss.tolist()
+
+    def _actor_step(self, t: dict[str, torch.Tensor]) -> list[float]:
+        n, b = self.n_agents, t["obs"].shape[0]
+        own = self.actors(t["obs"].transpose(0, 1))  # (n, B, act_dim): mu_i(o_i)
+        # agent i's critic sees the stored joint action with a_i replaced by mu_i(o_i)
+        joint = t["actions"].expand(n, *t["actions"].shape).clone()
+        agents = torch.arange(n, device=self.device)
+        joint[agents, :, agents] = own
         # The actor's gradient flows through the critic's inputs only: the critic's weight
-        # gradients would be computed and then dropped (its next step zeroes them), so they
-        # are not computed. The actor's gradient is the same, op for op.
-        critic.requires_grad_(False)
-        try:
-            loss = -critic(critic_input(t["obs"], actions)).mean()
-            opt = self.actor_optimizers[i]
-            opt.zero_grad()
-            loss.backward()
-        finally:
-            critic.requires_grad_(True)
-        opt.step()
-        return float(loss.item())
+        # gradients would be computed and then dropped, so they are not computed (frozen).
+        q = self.critics(t["obs"].flatten(1), joint.view(n, b, -1), count=n, frozen=True)
+        loss = -q.squeeze(-1).mean(dim=-1)  # agent i's loss on its first critic
+        self.actor_optimizer.zero_grad()
+        loss.sum().backward()
+        self.actor_optimizer.step()
+        return loss.tolist()
 
     def _soft_update_targets(self) -> None:
-        tau = self.cfg.tau
-        for i in range(self.n_agents):
-            soft_update(self.actors[i], self.actor_targets[i], tau)
-            for q, qt in zip(self.critics[i], self.critic_targets[i], strict=True):
-                soft_update(q, qt, tau)
+        # whole stacks: the elementwise arithmetic of each member's own tensors (measured)
+        for net, target in ((self.actors, self.actor_targets), (self.critics, self.critic_targets)):
+            soft_update(net.parameters(), target.parameters(), self.cfg.tau)
 
     # ----- persistence --------------------------------------------------------------------
+    # The per-agent layout of the modules and optimisers hebbx had before its networks were
+    # stacked (checkpoints of runs in flight name it): per agent a module state dict, twin
+    # critics in a list per agent, one torch.optim.Adam state dict per agent's actor and
+    # critics (the twins' parameters in order).
+    def _agent_critics(self, state_dicts: list) -> list[list]:
+        return [
+            [state_dicts[self.critic_member(i, k)] for k in range(self.n_critics)]
+            for i in range(self.n_agents)
+        ]
+
+    def _critic_groups(self) -> list[list[int]]:
+        return [
+            [self.critic_member(i, k) for k in range(self.n_critics)] for i in range(self.n_agents)
+        ]
+
     def state_dict(self) -> dict[str, Any]:
+        actor_groups = [[i] for i in range(self.n_agents)]
         return {
-            "actors": [a.state_dict() for a in self.actors],
-            "actor_targets": [a.state_dict() for a in self.actor_targets],
-            "critics": [[q.state_dict() for q in qs] for qs in self.critics],
-            "critic_targets": [[q.state_dict() for q in qs] for qs in self.critic_targets],
-            "actor_optimizers": [o.state_dict() for o in self.actor_optimizers],
-            "critic_optimizers": [o.state_dict() for o in self.critic_optimizers],
+            "actors": self.actors.state_dicts(),
+            "actor_targets": self.actor_targets.state_dicts(),
+            "critics": self._agent_critics(self.critics.state_dicts()),
+            "critic_targets": self._agent_critics(self.critic_targets.state_dicts()),
+            "actor_optimizers": self.actor_optimizer.state_dicts(actor_groups),
+            "critic_optimizers": self.critic_optimizer.state_dicts(self._critic_groups()),
             "n_updates": self.n_updates,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        for nets, key in ((self.actors, "actors"), (self.actor_targets, "actor_targets")):
-            for net, sd in zip(nets, state[key], strict=True):
-                net.load_state_dict(sd)
-        for groups, key in ((self.critics, "critics"), (self.critic_targets, "critic_targets")):
-            for qs, sds in zip(groups, state[key], strict=True):
-                for q, sd in zip(qs, sds, strict=True):
-                    q.load_state_dict(sd)
-        for opts, key in (
-            (self.actor_optimizers, "actor_optimizers"),
-            (self.critic_optimizers, "critic_optimizers"),
-        ):
-            for opt, sd in zip(opts, state[key], strict=True):
-                opt.load_state_dict(sd)
+        self.actors.load_state_dicts(state["actors"])
+        self.actor_targets.load_state_dicts(state["actor_targets"])
+        for nets, key in ((self.critics, "critics"), (self.critic_targets, "critic_targets")):
+            per_agent = state[key]
+            if len(per_agent) != self.n_agents:
+                raise ValueError(f"{key}: {len(per_agent)} agents, expected {self.n_agents}")
+            nets.load_state_dicts(
+                [per_agent[i][k] for k in range(self.n_critics) for i in range(self.n_agents)]
+            )
+        self.actor_optimizer.load_state_dicts(
+            state["actor_optimizers"], [[i] for i in range(self.n_agents)]
+        )
+        self.critic_optimizer.load_state_dicts(state["critic_optimizers"], self._critic_groups())
         self.n_updates = int(state["n_updates"])
         self._acting.refresh(self.actors)
-
-    @staticmethod
-    def _all_nets(actors: list[nn.Module], critics: list[list[nn.Module]]) -> list[nn.Module]:
-        return [*actors, *(q for qs in critics for q in qs)]

@@ -32,8 +32,8 @@ class MATD3(MADDPG):
         noise = torch.as_tensor(eps, dtype=actions.dtype, device=actions.device)
         return torch.clamp(actions + noise, -1.0, 1.0)
 
-    def target_q(self, i: int, next_input: torch.Tensor) -> torch.Tensor:
-        q1, q2 = (qt(next_input).squeeze(-1) for qt in self.critic_targets[i])
+    def target_q(self, next_obs: torch.Tensor, next_actions: torch.Tensor) -> torch.Tensor:
+        q1, q2 = self._by_twin(self.critic_targets(next_obs, next_actions))
         return torch.minimum(q1, q2)
 
     def actor_due(self) -> bool:

@@ -20,8 +20,15 @@ N, OBS, ACT, B = 2, 3, 2, 5
 LR_A, LR_C, GAMMA, TAU, EPS = 0.01, 0.02, 0.9, 0.1, 1e-8
 
 
-def params_of(net) -> dict[str, torch.Tensor]:
-    return {k: v.detach().clone() for k, v in net.state_dict().items()}
+def actor_params(learner, i: int, target: bool = False) -> dict[str, torch.Tensor]:
+    """Agent i's actor (or target actor) as its module's state dict."""
+    return (learner.actor_targets if target else learner.actors).state_dicts()[i]
+
+
+def critic_params(learner, i: int, twin: int = 0, target: bool = False):
+    """Agent i's critic ``twin`` (or its target) as its module's state dict."""
+    nets = learner.critic_targets if target else learner.critics
+    return nets.state_dicts()[learner.critic_member(i, twin)]
 
 
 def forward(p: dict[str, torch.Tensor], x: torch.Tensor, tanh: bool) -> torch.Tensor:
@@ -80,13 +87,9 @@ def perturb_targets(learner, seed: int = 1, actor_scale: float = 0.3) -> None:
     """Make targets differ from the online nets, so that a mix-up would show."""
     g = torch.Generator().manual_seed(seed)
     with torch.no_grad():
-        for scale, nets in (
-            (actor_scale, learner.actor_targets),
-            (0.3, [q for qs in learner.critic_targets for q in qs]),
-        ):
-            for net in nets:
-                for p in net.parameters():
-                    p.add_(scale * torch.randn(p.shape, generator=g))
+        for scale, nets in ((actor_scale, learner.actor_targets), (0.3, learner.critic_targets)):
+            for p in nets.parameters():
+                p.add_(scale * torch.randn(p.shape, generator=g))
 
 
 def flat(obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
@@ -98,10 +101,10 @@ def test_maddpg_update_matches_hand_computation():
     perturb_targets(learner)
     batch = make_batch()
     t = {k: torch.tensor(v) for k, v in batch.items()}
-    actor = [params_of(a) for a in learner.actors]
-    actor_t = [params_of(a) for a in learner.actor_targets]
-    critic = [params_of(qs[0]) for qs in learner.critics]
-    critic_t = [params_of(qs[0]) for qs in learner.critic_targets]
+    actor = [actor_params(learner, i) for i in range(N)]
+    actor_t = [actor_params(learner, i, target=True) for i in range(N)]
+    critic = [critic_params(learner, i) for i in range(N)]
+    critic_t = [critic_params(learner, i, target=True) for i in range(N)]
 
     losses = learner.update(batch, np.random.default_rng(0))
 
@@ -125,19 +128,17 @@ def test_maddpg_update_matches_hand_computation():
         assert losses[f"actor_{i}"] == pytest.approx(float(actor_loss(actor[i])), rel=1e-5)
         new_actor = adam_first_step(actor[i], grads_of(actor_loss, actor[i]), LR_A)
 
-        got_critic, got_actor = params_of(learner.critics[i][0]), params_of(learner.actors[i])
+        got_critic, got_actor = critic_params(learner, i), actor_params(learner, i)
+        got_critic_t = critic_params(learner, i, target=True)
+        got_actor_t = actor_params(learner, i, target=True)
         for k in critic[i]:
             torch.testing.assert_close(got_critic[k], new_critic[k], atol=1e-6, rtol=1e-5)
             expected_t = TAU * new_critic[k] + (1 - TAU) * critic_t[i][k]
-            torch.testing.assert_close(
-                params_of(learner.critic_targets[i][0])[k], expected_t, atol=1e-6, rtol=1e-5
-            )
+            torch.testing.assert_close(got_critic_t[k], expected_t, atol=1e-6, rtol=1e-5)
         for k in actor[i]:
             torch.testing.assert_close(got_actor[k], new_actor[k], atol=1e-6, rtol=1e-5)
             expected_t = TAU * new_actor[k] + (1 - TAU) * actor_t[i][k]
-            torch.testing.assert_close(
-                params_of(learner.actor_targets[i])[k], expected_t, atol=1e-6, rtol=1e-5
-            )
+            torch.testing.assert_close(got_actor_t[k], expected_t, atol=1e-6, rtol=1e-5)
 
 
 def test_matd3_twin_min_smoothing_and_clipping():
@@ -147,7 +148,7 @@ def test_matd3_twin_min_smoothing_and_clipping():
     perturb_targets(learner, seed=2, actor_scale=2.0)  # saturated tanh: the [-1, 1] clamp acts
     batch = make_batch(1)
     t = {k: torch.tensor(v) for k, v in batch.items()}
-    actor_t = [params_of(a) for a in learner.actor_targets]
+    actor_t = [actor_params(learner, i, target=True) for i in range(N)]
     eps = np.random.default_rng(11).standard_normal((B, N, ACT)) * sigma
     assert np.abs(eps).max() > clip  # the clip is exercised
     eps = torch.tensor(np.minimum(np.maximum(eps, -clip), clip), dtype=torch.float32)
@@ -156,12 +157,12 @@ def test_matd3_twin_min_smoothing_and_clipping():
     next_a = torch.minimum(torch.maximum(raw + eps, torch.tensor(-1.0)), torch.tensor(1.0))
     for i in range(N):  # shift Q'_i2 so that each twin is the smaller one on some samples
         x_next = flat(t["next_obs"], next_a)
-        p1, p2 = (params_of(q) for q in learner.critic_targets[i])
+        p1, p2 = (critic_params(learner, i, twin, target=True) for twin in (0, 1))
         gap = forward(p1, x_next, tanh=False) - forward(p2, x_next, tanh=False)
-        with torch.no_grad():
-            learner.critic_targets[i][1][2].bias.add_(gap.median())
-    critics = [[params_of(q) for q in qs] for qs in learner.critics]
-    critic_t = [[params_of(q) for q in qs] for qs in learner.critic_targets]
+        with torch.no_grad():  # the output bias of agent i's second target critic
+            learner.critic_targets.params["2.bias"][learner.critic_member(i, 1)].add_(gap.median())
+    critics = [[critic_params(learner, i, twin) for twin in (0, 1)] for i in range(N)]
+    critic_t = [[critic_params(learner, i, twin, target=True) for twin in (0, 1)] for i in range(N)]
 
     losses = learner.update(batch, np.random.default_rng(11))
 
@@ -187,24 +188,22 @@ def test_matd3_actor_and_targets_only_every_policy_freq():
     for call in range(1, 5):
         batch = make_batch(call)
         t = {k: torch.tensor(v) for k, v in batch.items()}
-        before_actor = [params_of(a) for a in learner.actors]
-        before_critic = [params_of(qs[0]) for qs in learner.critics]
-        before_targets = [params_of(a) for a in learner.actor_targets] + [
-            params_of(q) for qs in learner.critic_targets for q in qs
-        ]
+        before_actor = [actor_params(learner, i) for i in range(N)]
+        before_critic = [critic_params(learner, i) for i in range(N)]
+
+        def targets():
+            return learner.actor_targets.state_dicts() + learner.critic_targets.state_dicts()
+
+        before_targets = targets()
         losses = learner.update(batch, rng)
-        after_targets = [params_of(a) for a in learner.actor_targets] + [
-            params_of(q) for qs in learner.critic_targets for q in qs
-        ]
+        after_targets = targets()
         actor_changed = any(
-            not torch.equal(before_actor[i][k], params_of(learner.actors[i])[k])
+            not torch.equal(before_actor[i][k], actor_params(learner, i)[k])
             for i in range(N)
             for k in before_actor[i]
         )
         critic_changed = all(
-            not torch.equal(
-                before_critic[i]["0.weight"], params_of(learner.critics[i][0])["0.weight"]
-            )
+            not torch.equal(before_critic[i]["0.weight"], critic_params(learner, i)["0.weight"])
             for i in range(N)
         )
         targets_changed = any(
@@ -218,7 +217,7 @@ def test_matd3_actor_and_targets_only_every_policy_freq():
         if call % 2 == 0:
             # actor loss on the first twin critic, as updated in this call
             for i in range(N):
-                q1 = params_of(learner.critics[i][0])
+                q1 = critic_params(learner, i)
                 a_i = forward(before_actor[i], t["obs"][:, i], tanh=True)
                 acts = [t["actions"][:, j] if j != i else a_i for j in range(N)]
                 expected = -forward(q1, flat(t["obs"], torch.stack(acts, 1)), tanh=False).mean()
@@ -227,14 +226,11 @@ def test_matd3_actor_and_targets_only_every_policy_freq():
 
 def test_soft_update_formula():
     g = torch.Generator().manual_seed(0)
-    net, target = torch.nn.Linear(3, 2), torch.nn.Linear(3, 2)
-    with torch.no_grad():
-        for p in [*net.parameters(), *target.parameters()]:
-            p.copy_(torch.randn(p.shape, generator=g))
-    w, wt = net.weight.detach().clone(), target.weight.detach().clone()
+    net, target = [torch.randn(3, 2, generator=g)], [torch.randn(3, 2, generator=g)]
+    w, wt = net[0].clone(), target[0].clone()
     soft_update(net, target, 0.25)
-    torch.testing.assert_close(target.weight.detach(), 0.25 * w + 0.75 * wt)
-    torch.testing.assert_close(net.weight.detach(), w)  # the online net is untouched
+    torch.testing.assert_close(target[0], 0.25 * w + 0.75 * wt)
+    torch.testing.assert_close(net[0], w)  # the online net is untouched
 
 
 def test_replay_buffer_ring_and_roundtrip():
@@ -282,7 +278,7 @@ def test_act_adds_noise_and_clips():
     learner = MADDPG(N, OBS, ACT, cfg("maddpg"), np.random.SeedSequence(3))
     obs = np.random.default_rng(0).normal(size=(N, OBS)).astype(np.float32)
     clean = learner.act(obs)
-    p = params_of(learner.actors[1])
+    p = actor_params(learner, 1)
     manual = forward(p, torch.tensor(obs[1]), tanh=True).numpy()
     np.testing.assert_allclose(clean[1], manual, rtol=1e-6)
     noisy = learner.act(obs, noise=np.full((N, ACT), 5.0))
@@ -305,7 +301,7 @@ def test_same_seed_same_initial_weights_and_global_rng_untouched():
     torch.testing.assert_close(before, after)  # the global torch stream was not consumed
     b = MADDPG(N, OBS, ACT, cfg("maddpg"), np.random.SeedSequence(8))
     c = MADDPG(N, OBS, ACT, cfg("maddpg"), np.random.SeedSequence(9))
-    wa, wb, wc = (params_of(x.actors[0])["0.weight"] for x in (a, b, c))
+    wa, wb, wc = (actor_params(x, 0)["0.weight"] for x in (a, b, c))
     assert torch.equal(wa, wb) and not torch.equal(wa, wc)
 
 
@@ -320,13 +316,12 @@ class _NoActing:
         pass
 
 
-@pytest.mark.filterwarnings("ignore:for .*copying from a non-meta parameter:UserWarning")
 @pytest.mark.parametrize("device", ["meta", torch.device("meta")], ids=["str", "torch.device"])
 def test_device_argument_puts_every_tensor_on_that_device(monkeypatch, device):
     """Runs in every torch build: on the meta device (shapes without data), not the CPU
-    default, are every parameter and buffer of the actors, critics and their targets, the
-    parameters the optimizers step (the networks' own), and the optimizers' state once a
-    checkpoint written on the CPU is loaded."""
+    default, are every parameter of the actors, critics and their targets, the parameters
+    the optimizers step (the networks' own), and the optimizers' state once a checkpoint
+    written on the CPU is loaded."""
     import hebbx.marl.maddpg as maddpg
 
     monkeypatch.setattr(maddpg, "StackedActors", _NoActing)
@@ -337,26 +332,24 @@ def test_device_argument_puts_every_tensor_on_that_device(monkeypatch, device):
     learner.load_state_dict(cpu.state_dict())
     meta = torch.device("meta")
     assert learner.device == meta
-    critics = [q for qs in learner.critics for q in qs]
-    targets = [*learner.actor_targets, *(q for qs in learner.critic_targets for q in qs)]
-    assert len(learner.actors) == N and len(critics) == len(targets) - N == 2 * N
-    nets = (*learner.actors, *critics, *targets)
-    tensors = [t for net in nets for t in net.state_dict().values()]  # parameters and buffers
+    assert learner.actors.n == N and learner.critics.n == learner.critic_targets.n == 2 * N
+    nets = (learner.actors, learner.critics, learner.actor_targets, learner.critic_targets)
+    tensors = [t for net in nets for t in net.parameters()]
     assert tensors and {t.device for t in tensors} == {meta}
-    online = {id(p) for net in (*learner.actors, *critics) for p in net.parameters()}
-    for opt in (*learner.actor_optimizers, *learner.critic_optimizers):
-        params = [p for group in opt.param_groups for p in group["params"]]
-        assert params and all(id(p) in online for p in params)
-        assert len(opt.state) == len(params)
-        state = [v for s in opt.state.values() for v in s.values() if torch.is_tensor(v)]
-        assert state and {v.device for v in state} == {meta}
+    for opt, net in (
+        (learner.actor_optimizer, learner.actors),
+        (learner.critic_optimizer, learner.critics),
+    ):
+        assert [id(p) for p in opt.params] == [id(p) for p in net.parameters()]
+        state = [*opt.exp_avg, *opt.exp_avg_sq, opt.step_count]
+        assert {v.device for v in state} == {meta}
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
 def test_device_argument_is_respected():
     cpu = MATD3(N, OBS, ACT, cfg("matd3"), np.random.SeedSequence(3))
     gpu = MATD3(N, OBS, ACT, cfg("matd3"), np.random.SeedSequence(3), device="cuda")
-    assert all(p.is_cuda for p in gpu.actors[0].parameters())
+    assert all(p.is_cuda for p in gpu.actors.parameters())
     obs = np.random.default_rng(0).normal(size=(N, OBS)).astype(np.float32)
     np.testing.assert_allclose(gpu.act(obs), cpu.act(obs), rtol=1e-5, atol=1e-6)
     losses = gpu.update(make_batch(), np.random.default_rng(0))
