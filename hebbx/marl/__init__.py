@@ -8,5 +8,7 @@ Modules (import them directly; this package imports nothing heavy on its own):
 - ``config``: ``MARLConfig`` (AgileRL tutorial hyper-parameters; no torch needed).
 - ``common``: networks, replay buffer, exploration noise (re-exports ``MARLConfig``).
 - ``maddpg`` / ``matd3``: the two learners (Lowe et al. 2017; Ackermann et al. 2019).
+- ``networks``: their actor and critic modules; ``stacked``: all agents' networks as one
+  (a leading agent axis); ``optim``: Adam over those; ``acting``: the actors in numpy.
 - ``train``: ``train(...)``, evaluation on the same metric as ``run_episode``, checkpoints.
 """
