@@ -3,8 +3,8 @@ paper's four numbers (issue 32, item 1):
 
     .venv/bin/python benchmarks/waterworld_settings.py [--episodes 10] [--draws 30]
 
-For each candidate setting (the ``ww-setting-*`` profiles of experiments/marl.toml, whose
-short training runs go through `hebbx run`): a policy that does nothing (zero
+For each candidate setting (hebbx.marl.envs.WATERWORLD_SETTINGS; the ``ww-setting-*``
+profiles of experiments/marl.toml train the four methods in each): a policy that does nothing (zero
 thrust), uniform random actions in the action space, and random static networks of the
 Baseline's shape (242-16-2 tanh, bias-free, genome U[-1, 1]: one draw per episode), each
 played through hebbx's own episode loop (``run_episode``: the per-agent mean of summed
@@ -24,25 +24,17 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from hebbx.marl.envs import env_spec, make_env, run_episode
+from hebbx.marl.envs import WATERWORLD_SETTINGS, env_spec, make_env, run_episode
 from hebbx.marl.evolved import controller_for, play_episode
 
-SPEC = Path(__file__).resolve().parents[1] / "experiments" / "marl.toml"
-PREFIX = "ww-setting-"
-
-# The paper's waterworld finals (sums over agents, mean and STD over 30 runs).
-PAPER = {"Hebbian": (-0.96, 10.2), "MADDPG": (-24.0, 5.62), "MATD3": (-21.6, 6.57)}
-PAPER["Baseline"] = (-124.8, 32.6)
+PAPER_VALUES = Path(__file__).resolve().parents[1] / "hebbx" / "paper_values.toml"
 
 
-def settings() -> dict[str, dict]:
-    """Each candidate's env_overrides, from the spec's ww-setting-* profiles."""
-    profiles = tomllib.loads(SPEC.read_text())["profiles"]
-    return {
-        name[len(PREFIX) :]: table.get("env_overrides", {})
-        for name, table in profiles.items()
-        if name.startswith(PREFIX)
-    }
+def paper_waterworld() -> dict[str, tuple[float, float]]:
+    """The paper's waterworld finals (sums over agents; mean, STD over 30 runs)."""
+    marl = tomllib.loads(PAPER_VALUES.read_text())["marl"]
+    column = marl["conditions"].index("waterworld")
+    return {method: tuple(cells[column]) for method, cells in marl["values"].items()}
 
 
 def levels(overrides: dict, episodes: int, draws: int, seed: int) -> dict[str, np.ndarray]:
@@ -55,9 +47,11 @@ def levels(overrides: dict, episodes: int, draws: int, seed: int) -> dict[str, n
     zeros = np.zeros(shape)
     for s in seeds:
         out["nothing"].append(run_episode(env, lambda o: zeros, s)[0])
-        draws = np.random.default_rng(s)
+        action_rng = np.random.default_rng(s)
         out["random actions"].append(
-            run_episode(env, lambda o, g=draws: g.uniform(spec.act_low, spec.act_high, shape), s)[0]
+            run_episode(
+                env, lambda o, g=action_rng: g.uniform(spec.act_low, spec.act_high, shape), s
+            )[0]
         )
     baseline = controller_for("baseline", spec)
     for draw in np.random.SeedSequence(seed + 1).spawn(draws):
@@ -83,13 +77,13 @@ def main() -> None:
     print(f"{args.draws} random networks; mean ± SD [95% CI of the mean]\n")
     print("| setting | level | per agent | sum over 5 agents |")
     print("|---|---|---|---|")
-    for name, overrides in settings().items():
+    for name, overrides in WATERWORLD_SETTINGS.items():
         start = time.perf_counter()
         found = levels(overrides, args.episodes, args.draws, args.seed)
         for level, values in found.items():
             print(f"| {name} | {level} | {_cell(values, 1)} | {_cell(values, 5)} |", flush=True)
         print(f"<!-- {name}: {time.perf_counter() - start:.0f} s -->", flush=True)
-    for method, (mean, sd) in PAPER.items():
+    for method, (mean, sd) in paper_waterworld().items():
         print(f"| paper | {method} | {mean / 5:+.2f} ± {sd / 5:.2f} | {mean:+.2f} ± {sd:.2f} |")
 
 

@@ -66,6 +66,23 @@ ENVS: dict[str, EnvEntry] = {
     "waterworld": EnvEntry("pettingzoo.sisl.waterworld_v4", "waterworld_v4", {"n_pursuers": 5}),
 }
 
+# waterworld's candidate settings (issue 32; docs/marl.md, "The waterworld setting"): PettingZoo
+# 1.25's waterworld docstring documents other defaults than its code has. Each is a set of
+# PettingZoo kwargs on top of ENVS["waterworld"].defaults (5 pursuers), named by a marl job's
+# `waterworld_setting`. "documented" keeps the code's 30 sensors: the paper's table gives 242
+# inputs (8 x 30 + 2), where the docstring's 20 would give 162.
+WATERWORLD_SETTINGS: dict[str, dict[str, Any]] = {
+    "code": {},  # PettingZoo's code defaults: n_coop 1, max accel 0.5, speeds 0.1
+    "coop2": {"n_coop": 2},  # food needs two pursuers (the paper: "aggregation of two agents")
+    "documented": {
+        "n_coop": 2,
+        "obstacle_radius": 0.2,
+        "pursuer_max_accel": 0.01,  # the paper's action space [-0.01, 0.01]
+        "evader_speed": 0.01,
+        "poison_speed": 0.01,
+    },
+}
+
 # Reset seeds are drawn in [0, 2**31 - 1): valid for every seeding API on the way down.
 _SEED_HIGH = 2**31 - 1
 

@@ -5,8 +5,8 @@ of the job's method kept, so a MADDPG setting never changes a Hebbian job's id):
 
     env = "multiwalker" | "waterworld"
     env_overrides = {}            # PettingZoo kwargs beyond hebbx's (waterworld n_pursuers=5)
-    env_options = {}              # the same per env, {waterworld = {n_coop = 2}}: folded into
-                                  # env_overrides of that env's jobs only (not kept itself)
+    waterworld_setting = "code"   # hebbx.marl.envs.WATERWORLD_SETTINGS: folded into waterworld
+                                  # jobs' env_overrides (not kept itself)
     method = "hebbian" | "baseline" | "maddpg" | "matd3"
     budget_steps = 5_400_000      # env steps (one parallel_env step = one timestep)
     eval_every_steps = 100_000
@@ -245,32 +245,30 @@ def _pick(table: dict, names: tuple[str, ...]) -> dict:
     return {k: v for k, v in table.items() if k in names}
 
 
-def _env_options(config: dict) -> dict:
-    """``config`` with ``env_options`` (PettingZoo kwargs per env: ``{waterworld = {...}}``)
-    folded into ``env_overrides`` for the job's own env and dropped, so that one env's
-    setting never changes another env's job ids (``env_overrides`` wins where both set a
-    key)."""
-    if "env_options" not in config:
+def _waterworld_setting(config: dict) -> dict:
+    """``config`` with ``waterworld_setting`` (a name of hebbx.marl.envs.WATERWORLD_SETTINGS)
+    folded into a waterworld job's ``env_overrides`` and dropped: the canonical config holds
+    the kwargs themselves, so "code" (no kwargs, the default) keeps the ids of jobs made
+    before the key, and a multiwalker job's id never depends on it (``env_overrides`` wins
+    where both set a kwarg)."""
+    if "waterworld_setting" not in config:
         return config
-    per_env = config["env_options"]
-    if not isinstance(per_env, dict):
-        raise Problem(("env_options",), "must be a table of env name -> PettingZoo kwargs")
-    for name, table in per_env.items():
-        if name not in ENVS:
-            raise Problem(("env_options", name), f"unknown env (known: {', '.join(ENVS)})")
-        if not isinstance(table, dict):
-            raise Problem(("env_options", name), "must be a table of PettingZoo kwargs")
-    own = per_env.get(config.get("env"), {})
-    rest = {k: v for k, v in config.items() if k != "env_options"}
+    from hebbx.marl.envs import WATERWORLD_SETTINGS
+
+    name = config["waterworld_setting"]
+    if name not in WATERWORLD_SETTINGS:
+        known = ", ".join(WATERWORLD_SETTINGS)
+        raise Problem(("waterworld_setting",), f"unknown setting {name!r} (known: {known})")
+    rest = {k: v for k, v in config.items() if k != "waterworld_setting"}
     overrides = rest.get("env_overrides", {})
-    if own and isinstance(overrides, dict):
-        rest["env_overrides"] = {**own, **overrides}
+    if rest.get("env") == "waterworld" and isinstance(overrides, dict):
+        rest["env_overrides"] = {**WATERWORLD_SETTINGS[name], **overrides}
     return rest
 
 
 def _canonical(config: dict) -> dict:
     method_tables = ("evolved", *RL)
-    config = _env_options(config)
+    config = _waterworld_setting(config)
     top = _settings(MarlJob, {k: v for k, v in config.items() if k not in method_tables})
     if "render_mode" in top["env_overrides"]:
         raise Problem(("env_overrides", "render_mode"), "rendering is not supported")

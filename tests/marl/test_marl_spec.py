@@ -108,26 +108,33 @@ def test_plan_where_prices_only_the_chosen_jobs(tmp_path):
     assert bad.exit_code == 2 and "env: no label 'mars'" in bad.output
 
 
-def test_one_envs_options_change_only_that_envs_job_ids(tmp_path):
+def test_a_waterworld_setting_changes_only_waterworld_job_ids(tmp_path):
+    from hebbx.marl.envs import WATERWORLD_SETTINGS
+
     text = SPEC.read_text()
     marker = "[settings]\n"
     assert marker in text
-    with_options = text.replace(
-        marker, marker + "env_options = {waterworld = {n_coop = 2, evader_speed = 0.01}}\n", 1
-    )
     changed = tmp_path / "marl.toml"
-    changed.write_text(with_options)
+    changed.write_text(text.replace(marker, marker + 'waterworld_setting = "documented"\n', 1))
     before = build_plan(load_spec(SPEC), "paper")
     after = build_plan(load_spec(changed), "paper")
     old = {tuple(sorted(j.labels.items())): j for j in before.jobs}
     new = {tuple(sorted(j.labels.items())): j for j in after.jobs}
     assert old.keys() == new.keys()
+    assert {dict(p)["env"] for p in old} == {"multiwalker", "waterworld"}
     for point, job in old.items():
-        env = dict(point)["env"]
-        if env == "multiwalker":
+        if dict(point)["env"] == "multiwalker":
             assert new[point].id == job.id and new[point].config == job.config
         else:
             assert new[point].id != job.id
-            assert new[point].config["env_overrides"] == {"n_coop": 2, "evader_speed": 0.01}
-            assert "env_options" not in new[point].config
-    assert {dict(p)["env"] for p in old} == {"multiwalker", "waterworld"}
+            assert new[point].config["env_overrides"] == WATERWORLD_SETTINGS["documented"]
+            assert "waterworld_setting" not in new[point].config
+
+
+def test_the_published_marl_jobs_keep_their_ids():
+    published = Store(SPEC.parents[1] / "results" / "published")
+    spec = load_spec(SPEC)
+    for profile in ("paper", "ww-setting-coop2"):
+        stored = set(published.metadata("marl", profile).column("job_id").to_pylist())
+        planned = {j.id for j in build_plan(spec, profile).jobs}
+        assert stored and stored <= planned, profile
