@@ -11,6 +11,10 @@ played through hebbx's own episode loop (``run_episode``: the per-agent mean of 
 rewards, the metric every MARL table uses) on fixed seeds. Prints one Markdown table, per
 agent and summed over the 5 agents (the paper's numbers are sums), with each level's mean,
 standard deviation and 95% interval of the mean (Student t).
+
+``--trained RESULTS`` prints instead the short trainings stored in RESULTS (the ``ww-setting-*``
+profiles of experiments/marl.toml: each method's final evaluation return per run), in the
+same units.
 """
 
 from __future__ import annotations
@@ -67,12 +71,40 @@ def _cell(values: np.ndarray, scale: float) -> str:
     return f"{v.mean():+.1f} ± {v.std(ddof=1):.1f} [{v.mean() - half:+.1f}, {v.mean() + half:+.1f}]"
 
 
+def trained(results: str) -> None:
+    """The stored ww-setting-* runs' finals: per setting and method, per agent and summed."""
+    from hebbx.store import Store
+
+    store = Store(results)
+    print("| setting | method | runs | per agent, each run | mean per agent | mean sum |")
+    print("|---|---|---|---|---|---|")
+    for name in WATERWORLD_SETTINGS:
+        profile = f"ww-setting-{name}"
+        if (store.exp_dir("marl", profile) / "plan.json").is_file():
+            final = store.read_table("marl", profile, "final")
+        else:
+            final = None
+        if final is None:
+            print(f"| {name} | (not run) | 0 | | | |")
+            continue
+        rows = final.to_pylist()
+        for method in ("hebbian", "baseline", "maddpg", "matd3"):
+            values = np.array([r["episode_return"] for r in rows if r["method"] == method])
+            each = ", ".join(f"{v:+.1f}" for v in values)
+            mean = values.mean() if len(values) else float("nan")
+            print(f"| {name} | {method} | {len(values)} | {each} | {mean:+.1f} | {5 * mean:+.1f} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--episodes", type=int, default=10, help="episodes per fixed policy")
     ap.add_argument("--draws", type=int, default=30, help="random static networks")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--trained", metavar="RESULTS", help="print the stored short trainings")
     args = ap.parse_args()
+    if args.trained:
+        trained(args.trained)
+        return
     print(f"{platform.processor() or platform.machine()}; {args.episodes} episodes, ", end="")
     print(f"{args.draws} random networks; mean ± SD [95% CI of the mean]\n")
     print("| setting | level | per agent | sum over 5 agents |")

@@ -112,23 +112,24 @@ def test_a_waterworld_setting_changes_only_waterworld_job_ids(tmp_path):
     from hebbx.marl.envs import WATERWORLD_SETTINGS
 
     text = SPEC.read_text()
-    marker = "[settings]\n"
-    assert marker in text
-    changed = tmp_path / "marl.toml"
-    changed.write_text(text.replace(marker, marker + 'waterworld_setting = "documented"\n', 1))
-    before = build_plan(load_spec(SPEC), "paper")
-    after = build_plan(load_spec(changed), "paper")
+    chosen = 'waterworld_setting = "documented"\n'
+    assert text.index(chosen) < text.index("[profiles.")  # the settings' own, first
+    code = tmp_path / "marl.toml"
+    code.write_text(text.replace(chosen, 'waterworld_setting = "code"\n', 1))
+    documented = build_plan(load_spec(SPEC), "paper")
+    before = build_plan(load_spec(code), "paper")
     old = {tuple(sorted(j.labels.items())): j for j in before.jobs}
-    new = {tuple(sorted(j.labels.items())): j for j in after.jobs}
+    new = {tuple(sorted(j.labels.items())): j for j in documented.jobs}
     assert old.keys() == new.keys()
     assert {dict(p)["env"] for p in old} == {"multiwalker", "waterworld"}
     for point, job in old.items():
+        assert "waterworld_setting" not in new[point].config
         if dict(point)["env"] == "multiwalker":
             assert new[point].id == job.id and new[point].config == job.config
         else:
+            assert job.config["env_overrides"] == {}  # "code": the setting before the key
             assert new[point].id != job.id
             assert new[point].config["env_overrides"] == WATERWORLD_SETTINGS["documented"]
-            assert "waterworld_setting" not in new[point].config
 
 
 def test_the_published_marl_jobs_keep_their_ids():
