@@ -45,7 +45,7 @@ print(json.dumps({
 # Variables asking for other kernels than the pin's, each valid on any AVX2 CPU.
 OTHER_KERNELS = {
     "OPENBLAS_CORETYPE": "Sandybridge",
-    "NPY_DISABLE_CPU_FEATURES": "X86_V3",
+    "NPY_DISABLE_CPU_FEATURES": "X86_V3 " + kernels.NUMPY_AVX512,  # up to X86_V2 only
     "ATEN_CPU_CAPABILITY": "default",
     "NUMBA_CPU_NAME": "generic",
 }
