@@ -1,6 +1,8 @@
 """The Typer application the command modules register on (apart from hebbx.cli, so that
 they import it without importing the package that imports them)."""
 
+from typing import Annotated
+
 import typer
 from typer.core import TyperGroup
 
@@ -30,3 +32,27 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        import hebbx
+        from hebbx.runner.versions import git_commit
+
+        typer.echo(f"hebbx {hebbx.__version__} (commit {git_commit() or 'unknown'})")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version",
+            is_eager=True,
+            callback=_print_version,
+            help="Print hebbx's version and the commit of its code, and exit.",
+        ),
+    ] = False,
+) -> None:
+    """hebbx: evolve Hebbian swarm controllers, run the paper's experiments, get its tables."""

@@ -1,6 +1,7 @@
 """`hebbx evolve`, `hebbx simulate` and `hebbx bench` through the CLI."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -105,3 +106,30 @@ def test_bench_prints_its_figures(tmp_path):
         assert figures[label]["robot_steps_per_s"] > 0
         assert label in res.output
     assert "threads" in res.output and "M robot-steps/s" in res.output
+
+
+def test_version_prints_the_package_version_and_its_commit():
+    import subprocess
+
+    import hebbx
+
+    res = CliRunner().invoke(app, ["--version"])
+    assert res.exit_code == 0, res.output
+    head = subprocess.run(
+        ["git", "rev-parse", "HEAD"],
+        capture_output=True,
+        text=True,
+        cwd=Path(hebbx.__file__).parent,
+    ).stdout.strip()
+    assert res.output.startswith(f"hebbx {hebbx.__version__} (commit ")
+    assert head and head in res.output
+
+
+def test_kernels_prints_what_this_machine_runs_and_the_pins_variables():
+    from hebbx.core import kernels as pin
+
+    res = CliRunner().invoke(app, ["kernels"])
+    assert res.exit_code == 0, res.output
+    assert f"mode      {pin.record()['mode']}" in res.output
+    exports = CliRunner().invoke(app, ["kernels", "--env"]).output.splitlines()
+    assert exports == [f'export {k}="{v}"' for k, v in pin.PIN_ENV.items()]
