@@ -143,3 +143,18 @@ def test_a_new_experiment_is_estimated_from_its_kinds_jobs_in_other_experiments(
     assert status.rate_from == "stored normal jobs of other experiments"
     own = plan_status(load_spec(first), "default", Store(store.root))
     assert own.rate_from == "stored jobs"
+
+
+def test_plan_profiles_lists_every_profile_of_every_spec_with_its_job_count(tmp_path):
+    res = CliRunner().invoke(
+        app, ["plan", str(EXPERIMENTS), "--profiles", "--results", str(tmp_path)]
+    )
+    assert res.exit_code == 0, res.output
+    lines = {ln.split(" ", 1)[0]: ln for ln in res.output.splitlines()}
+    for path in SPECS:
+        spec = load_spec(path)
+        line = lines[spec.name]
+        for profile in spec.profile_names:
+            jobs = len(build_plan(spec, profile, strict=False).jobs)
+            assert f"{profile} ({jobs} jobs)" in line, (spec.name, profile)
+    assert not any(tmp_path.iterdir())  # nothing written

@@ -65,6 +65,10 @@ def plan(
             "as `hebbx run` runs them first.",
         ),
     ] = True,
+    profiles: Annotated[
+        bool,
+        typer.Option("--profiles", help="List each spec's profiles with their job counts, only."),
+    ] = False,
 ) -> None:
     """Show the jobs of each spec, which are stored already, and what the rest will cost.
 
@@ -80,6 +84,10 @@ def plan(
 
     if workers is not None and workers < 1:
         checks.fail(f"--workers: must be at least 1, not {workers}")
+    if profiles:
+        checks.results_dir(results)
+        _list_profiles(specs, Store(results))
+        return
     only = _where_labels(where)
     checks.results_dir(results)
     store = Store(results)
@@ -122,6 +130,20 @@ def plan(
             line += " (no stored jobs yet to estimate time from)"
         console.print(line)
     print_store_warnings(store)  # damaged jobs show as to run: say which files, and why
+
+
+def _list_profiles(paths: list[Path], store) -> None:
+    from hebbx.spec import SpecError, build_plan
+
+    for spec in load_specs_or_fail(paths, "default"):
+        counts = []
+        for name in spec.profile_names:
+            try:  # references need not resolve: only the jobs are counted
+                jobs = build_plan(spec, name, store, strict=False).jobs
+                counts.append(f"{name} ({len(jobs)} jobs)")
+            except SpecError as exc:
+                checks.fail(str(exc))
+        typer.echo(f"{spec.name} ({spec.path}): {', '.join(counts)}")
 
 
 _STATUS_TEXT = {
