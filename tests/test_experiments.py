@@ -158,3 +158,18 @@ def test_plan_profiles_lists_every_profile_of_every_spec_with_its_job_count(tmp_
             jobs = len(build_plan(spec, profile, strict=False).jobs)
             assert f"{profile} ({jobs} jobs)" in line, (spec.name, profile)
     assert not any(tmp_path.iterdir())  # nothing written
+
+
+def test_plan_over_several_specs_prints_their_total(tmp_path):
+    from hebbx.pipeline.experiments import load_specs, plan_status
+    from hebbx.store import Store
+
+    paths = [EXPERIMENTS / "marl.toml", EXPERIMENTS / "evolution.toml"]
+    res = CliRunner().invoke(
+        app, ["plan", *map(str, paths), "--profile", "ci", "--results", str(tmp_path)]
+    )
+    assert res.exit_code == 0, res.output
+    statuses = [plan_status(s, "ci", Store(tmp_path)) for s in load_specs(paths, "ci", False)]
+    jobs = sum(len(s.jobs) for s in statuses)
+    last = res.output.strip().splitlines()[-1]
+    assert last.startswith(f"all {len(statuses)} specs [ci]: {jobs} jobs, {jobs} not stored")

@@ -92,11 +92,20 @@ def plan(
     checks.results_dir(results)
     store = Store(results)
     console = options.console()
-    for spec in load_specs_or_fail(specs, profile, follow=follow):
+    loaded = load_specs_or_fail(specs, profile, follow=follow)
+    totals = {"jobs": 0, "pending": 0, "core_hours": 0.0, "unpriced": 0}
+    for spec in loaded:
         try:
             status = plan_status(spec, profile, store, only)
         except SpecError as exc:
             checks.fail(str(exc))
+        pending = len(status.jobs) - status.counts["stored"]
+        totals["jobs"] += len(status.jobs)
+        totals["pending"] += pending
+        if status.core_hours is not None:
+            totals["core_hours"] += status.core_hours
+        elif status.pending_cost:
+            totals["unpriced"] += 1
         the_plan = status.plan
         table = Table(title=f"{spec.name} [{profile}] ({spec.path})")
         for col in ("#", "job id", *[a.name for a in the_plan.axes], "status", "cost"):
@@ -129,6 +138,16 @@ def plan(
         elif status.pending_cost:
             line += " (no stored jobs yet to estimate time from)"
         console.print(line)
+    if len(loaded) > 1:
+        n = workers or cores()
+        line = (
+            f"all {len(loaded)} specs [{profile}]: {totals['jobs']} jobs, {totals['pending']} "
+            f"not stored: {totals['core_hours']:.3g} core-hours, about "
+            f"{_human(totals['core_hours'] * 3600 / n)} on {n} workers"
+        )
+        if totals["unpriced"]:
+            line += f" (and {totals['unpriced']} specs with no stored jobs to price them from)"
+        console.print(line, markup=False)
     print_store_warnings(store)  # damaged jobs show as to run: say which files, and why
 
 
