@@ -81,10 +81,7 @@ def from_store(store, experiment: str, profile: str, thresholds: tuple[float, ..
     where = f"switch table 'from:{experiment}' (profile {profile!r}, store {store.root})"
     manifest = store.read_plan(experiment, profile)
     if manifest is None:
-        raise SwitchTableError(
-            f"{where}: experiment {experiment!r} has no results; run its "
-            "spec first with the same profile"
-        )
+        raise SwitchTableError(f"{where}: {store.no_results(experiment, profile)}")
     jobs = {j["id"]: j for j in manifest["jobs"]}
     done = store.completed(experiment, profile, columns=())
     if not jobs or any(j not in done for j in jobs):

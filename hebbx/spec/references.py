@@ -63,11 +63,7 @@ def resolve_reference(ref: Reference, profile: str, store: Store) -> tuple[dict,
     where = f"reference {ref.text!r} (profile {profile!r}, store {store.root})"
     manifest = store.read_plan(ref.experiment, profile)
     if manifest is None:
-        raise Problem(
-            (),
-            f"{where}: experiment {ref.experiment!r} has no results; run its "
-            "spec first with the same profile",
-        )
+        raise Problem((), f"{where}: {store.no_results(ref.experiment, profile)}")
     source = REFERENCE_SOURCES.get(manifest["kind"])
     if source is None:
         raise Problem((), f"{where}: kind {manifest['kind']!r} stores no genomes")

@@ -139,6 +139,17 @@ class StorePaths:
             if p.is_dir() and p.name not in RESERVED_DIRS and not p.name.startswith(".")
         )
 
+    def no_results(self, experiment: str, profile: str) -> str:
+        """Why ``experiment`` has nothing under ``profile``, naming the profiles it has."""
+        have = [p for e, p in self.experiments() if e == experiment]
+        if not have:
+            return f"experiment {experiment!r} has no results in {self.root}"
+        return (
+            f"experiment {experiment!r} has no results in profile {profile!r}; it has "
+            f"results in profile{'s' if len(have) > 1 else ''} {', '.join(have)} "
+            "(--profile), or run its spec with this profile first"
+        )
+
     def experiments(self) -> list[tuple[str, str]]:
         """(experiment, profile) pairs that have a plan, sorted."""
         if not self.root.is_dir():

@@ -500,3 +500,15 @@ def test_jobs_made_on_demand_are_the_matrix_in_order(tmp_path):
     # replicates share their point's config; other points do not
     assert jobs[0].config is jobs[2].config and jobs[0].config is not jobs[3].config
     assert [j.config["condition"] for j in jobs[:6]] == ["c1"] * 3 + ["c2"] * 3
+
+
+def test_a_reference_to_a_profile_without_results_names_the_profiles_that_have_them(tmp_path):
+    path = write(tmp_path, RETEST)
+    store, _, _ = fake_evolution(tmp_path)
+    stored = store.exp_dir("evolution", "default")
+    stored.rename(stored.parent / "paper")  # its results now under "paper" only
+    with pytest.raises(SpecError) as info:
+        build_plan(load_spec(path), store=store)
+    message = str(info.value)
+    assert "experiment 'evolution' has no results in profile 'default'" in message
+    assert "it has results in profile paper (--profile)" in message
