@@ -29,6 +29,14 @@ def _tanh(x: np.ndarray) -> None:
     np.tanh(x, out=x)
 
 
+def _mean_last(x: np.ndarray) -> np.ndarray:
+    """``x.mean(axis=-1, keepdims=True)`` without its Python layers, to the bit: the same
+    float32 sum, divided by the count in float32 where ``mean`` divides in float64 and rounds
+    to float32 (both the correctly rounded quotient: float64 carries more than twice float32's
+    precision)."""
+    return np.add.reduce(x, axis=-1, keepdims=True) / x.shape[-1]
+
+
 class StackedActors:
     """``(n_agents, obs_dim) float32 -> (n_agents, act_dim) float32``, agent i through actor i,
     from the actors' stacked parameters (``hebbx.marl.stacked.StackedNetworks``, which accepts
@@ -68,8 +76,8 @@ class StackedActors:
                 _tanh(x)
             else:  # layernorm: biased variance over the last axis, as torch computes it
                 gamma, beta, eps = params
-                mean = x.mean(axis=-1, keepdims=True)
+                mean = _mean_last(x)
                 centred = x - mean
-                var = (centred * centred).mean(axis=-1, keepdims=True)
+                var = _mean_last(centred * centred)
                 x = centred / np.sqrt(var + eps) * gamma + beta
         return x[:, 0, :]

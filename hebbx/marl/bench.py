@@ -3,7 +3,7 @@
 
 Rounds alternate the bare env (uniform random actions through the same stacking and action
 glue as training), as hebbx steps it and as PettingZoo's ``parallel_env`` steps it (the two
-differ only where ``hebbx.marl.direct`` drives multiwalker past the wrappers), and MADDPG or
+differ only where ``hebbx.marl.direct`` drives an env past the wrappers), and MADDPG or
 MATD3 training (exploration, buffer, an update every
 ``learn_step``; evaluation excluded), so the machine's noise falls on both alike; each keeps
 its best round. Printed: steps/s of both by wall time and by this process's CPU time (on a

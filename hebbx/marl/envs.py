@@ -1,7 +1,7 @@
 """PettingZoo adapters: the two SISL benchmarks of the paper, seeding, and one episode metric.
 
-Environments (PettingZoo 1.25.0, ``parallel_env``, default settings, no rendering; multiwalker
-is stepped by ``hebbx.marl.direct``, which returns ``parallel_env``'s results without its
+Environments (PettingZoo 1.25.0, ``parallel_env``, default settings, no rendering; both are
+stepped by ``hebbx.marl.direct``, which returns ``parallel_env``'s results without its
 wrappers):
 
 - ``"multiwalker"``: ``pettingzoo.sisl.multiwalker_v9``, 3 walkers, obs 31, action 4 in [-1, 1],
@@ -98,17 +98,12 @@ def env_kwargs(name: str, **overrides: Any) -> dict[str, Any]:
 def make_env(name: str, **overrides: Any) -> Any:
     """A ``ParallelEnv`` for ``name`` ("multiwalker" or "waterworld"): PettingZoo's, or where
     it gives the same results step for step, ``hebbx.marl.direct``'s cheaper driver of the same
-    environment; waterworld's observations computed by ``hebbx.marl.waterworld_obs`` (the
-    same numbers). Both only under the pinned PettingZoo, whose code they follow."""
+    environment (waterworld's observations computed by ``hebbx.marl.waterworld_obs``, the
+    same numbers); the drivers only under the pinned PettingZoo, whose code they follow."""
     kwargs = env_kwargs(name, **overrides)
     if direct.supports(name, kwargs):
-        return direct.DirectMultiwalker(**kwargs)
-    env = make_pettingzoo_env(name, **overrides)
-    if name == "waterworld" and direct.pinned_pettingzoo():
-        from hebbx.marl import waterworld_obs
-
-        waterworld_obs.install(env.unwrapped.env)
-    return env
+        return direct.driver(name)(**kwargs)
+    return make_pettingzoo_env(name, **overrides)
 
 
 def make_pettingzoo_env(name: str, **overrides: Any) -> Any:

@@ -186,3 +186,144 @@ def test_an_evolved_job_is_the_same_with_either_env(tmp_path, monkeypatch):
             if column != "wall_s":  # the only column that may differ: seconds taken
                 want, got = table.column(column).to_pylist(), other.column(column).to_pylist()
                 assert all(same_or_both_nan(w, g) for w, g in zip(want, got, strict=True)), column
+
+
+# --- waterworld -------------------------------------------------------------------------
+# waterworld's stepping is not always repeatable across env instances (pymunk's contact order,
+# hebbx.marl.envs), so the driver is checked in two parts that are: push against PettingZoo's
+# step on the same states, and the driver's bookkeeping against parallel_env's with the
+# environment's answers recorded from PettingZoo's run and replayed to the driver.
+
+WATERWORLD_SETTINGS = [
+    {},
+    {"n_coop": 2, "pursuer_max_accel": 0.01, "evader_speed": 0.01, "poison_speed": 0.01},
+    {"local_ratio": 0.3, "thrust_penalty": -2.5, "n_pursuers": 3},
+]
+
+
+def waterworld_actions(rng, kind):
+    if kind == "float32":  # what hebbx sends
+        return rng.uniform(-1, 1, 2).astype(np.float32)
+    if kind == "float64-out-of-bounds":  # clipped by the wrapper, stays float64
+        return rng.uniform(-1.5, 1.5, 2)
+    if kind == "corners":  # the thrust cap: |a| = sqrt(2) before scaling
+        return rng.choice(np.array([-1.0, 1.0], np.float32), 2)
+    return np.zeros(2, np.float32)
+
+
+ACTION_KINDS = ["float32", "float64-out-of-bounds", "corners", "zeros"]
+
+
+@pytest.mark.parametrize("overrides", WATERWORLD_SETTINGS, ids=["code", "documented", "other"])
+def test_push_is_pettingzoos_step_of_a_pursuer_before_the_last(overrides):
+    from pettingzoo.sisl.waterworld.waterworld_base import WaterworldBase
+
+    from hebbx.marl import waterworld_step
+
+    reference, candidate = WaterworldBase(**overrides), WaterworldBase(**overrides)
+    for env in (reference, candidate):
+        env._seed(5)
+        env.reset()
+    rng = np.random.default_rng(8)
+    n, speed = reference.n_pursuers, reference.pursuer_speed
+    capped = 0
+    for trial in range(400):
+        i = trial % n
+        velocity = tuple(float(v) for v in rng.uniform(-1.5 * speed, 1.5 * speed, 2))
+        for env in (reference, candidate):
+            env.pursuers[i].body.velocity = velocity
+        action = waterworld_actions(rng, ACTION_KINDS[trial % 4])
+        scaled = np.asarray(action, np.float64) * reference.pursuer_max_accel
+        capped += bool(np.hypot(*scaled) > reference.pursuer_max_accel * (1 + 1e-6))
+        reference.step(action.copy(), i, False)
+        others, own = waterworld_step.push(candidate, i, action.copy())
+        want_v, got_v = reference.pursuers[i].body.velocity, candidate.pursuers[i].body.velocity
+        assert np.array(want_v).tobytes() == np.array(got_v).tobytes(), (trial, want_v, got_v)
+        expected = np.full(n, others)
+        expected[i] = own
+        assert reference.control_rewards.tobytes() == expected.tobytes(), trial
+    assert capped > 50
+
+
+class Replay:
+    """WaterworldBase's answers to a driver, as PettingZoo's own run recorded them."""
+
+    def __init__(self, raw):
+        self.calls: list[dict] = []
+        step = raw.step
+
+        def recording(action, agent_id, is_last):
+            sent = np.array(action, copy=True)
+            out = step(action, agent_id, is_last)
+            self.calls.append(
+                {
+                    "action": sent,
+                    "agent_id": agent_id,
+                    "is_last": is_last,
+                    "control_rewards": raw.control_rewards.copy(),
+                    "last_rewards": np.array(raw.last_rewards, copy=True),
+                    "frames": raw.frames,
+                    "last_obs": [o.copy() for o in raw.last_obs],
+                }
+            )
+            return out
+
+        raw.step = recording
+
+    def next_call(self, action, agent_id, is_last):
+        call = self.calls.pop(0)
+        assert type(action) is np.ndarray and action.dtype == call["action"].dtype
+        assert action.tobytes() == call["action"].tobytes()
+        assert (agent_id, is_last) == (call["agent_id"], call["is_last"])
+        return call
+
+    def install(self, driver):
+        env = driver.env
+
+        def push(env_, agent_id, action):
+            assert env_ is env
+            control = self.next_call(action, agent_id, False)["control_rewards"]
+            others = [c for j, c in enumerate(control) if j != agent_id]
+            assert len(set(others)) <= 1  # one share for every other agent
+            return (others[0] if others else None), control[agent_id]
+
+        def step(action, agent_id, is_last):
+            call = self.next_call(action, agent_id, is_last)
+            env.control_rewards, env.last_rewards = call["control_rewards"], call["last_rewards"]
+            env.frames, env.last_obs = call["frames"], call["last_obs"]
+            return env.observe(agent_id)
+
+        env.step = step
+        driver._internals = type("Replayed", (), {"push": staticmethod(push)})
+
+
+@pytest.mark.parametrize("kind", ACTION_KINDS)
+@pytest.mark.parametrize("overrides", WATERWORLD_SETTINGS, ids=["code", "documented", "other"])
+def test_waterworld_driver_returns_what_parallel_env_returns(overrides, kind):
+    overrides = {**overrides, "max_cycles": 25}  # episodes end by truncation within the test
+    reference, candidate = (
+        make_pettingzoo_env("waterworld", **overrides),
+        make_env("waterworld", **overrides),
+    )
+    assert isinstance(candidate, direct.DirectWaterworld)
+    replay = Replay(reference.unwrapped.env)
+    rng = np.random.default_rng(21)
+    for _ in range(3):
+        seed = int(rng.integers(1 << 30))
+        want, got = reference.reset(seed=seed), candidate.reset(seed=seed)
+        assert same_value(want[0], got[0]) and want[1] == got[1]
+        replay.install(candidate)
+        steps = 0
+        while reference.agents:
+            assert list(candidate.agents) == list(reference.agents)
+            actions = {a: waterworld_actions(rng, kind) for a in reference.agents}
+            want = reference.step({a: v.copy() for a, v in actions.items()})
+            got = candidate.step({a: v.copy() for a, v in actions.items()})
+            for w, g in zip(want, got, strict=True):
+                assert same_value(dict(w), dict(g)), (steps, w, g)
+            assert replay.calls == []
+            steps += 1
+        assert steps == 25 and candidate.agents == []
+        del candidate.env.step  # the real step again for the next reset's episode
+        with pytest.raises(RuntimeError, match="reset first"):
+            candidate.step({})

@@ -11,7 +11,7 @@ import pytest
 
 pytest.importorskip("pettingzoo")
 
-from hebbx.marl import waterworld_obs  # noqa: E402
+from hebbx.marl import direct, waterworld_obs  # noqa: E402
 from hebbx.marl.envs import make_env, make_pettingzoo_env  # noqa: E402
 
 
@@ -50,11 +50,16 @@ def test_observations_are_pettingzoos_bit_for_bit(overrides):
     assert sensed > 1000  # objects and walls were seen, not only empty sensors
 
 
+def base_env(env):
+    """The WaterworldBase under hebbx's driver or PettingZoo's parallel_env."""
+    return env.env if isinstance(env, direct.DirectWaterworld) else env.unwrapped.env
+
+
 def test_make_env_uses_it_and_pettingzoos_env_does_not():
     ours, theirs = make_env("waterworld"), make_pettingzoo_env("waterworld")
     ours.reset(seed=3)
     theirs.reset(seed=3)
-    assert ours.unwrapped.env.observe_list.__module__ == waterworld_obs.__name__
+    assert base_env(ours).observe_list.__module__ == waterworld_obs.__name__
     assert theirs.unwrapped.env.observe_list.__func__.__module__.startswith("pettingzoo")
     # the first observations come from the same seeded reset: equal
     actions = {a: np.zeros(2, np.float32) for a in ours.agents}
@@ -69,4 +74,4 @@ def test_falls_back_to_pettingzoos_where_it_cannot_stand_in():
         env = make("waterworld", n_poisons=0)
         with pytest.raises(ValueError, match="need at least one array"):
             env.reset(seed=1)
-        assert not waterworld_obs.supports(env.unwrapped.env)
+        assert not waterworld_obs.supports(base_env(env))
