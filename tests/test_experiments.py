@@ -28,6 +28,8 @@ PAPER_JOBS = {
     "dynamics": 2,  # static, dynamic
     "reality_gap": 7,
     "marl": 2 * 4 * 30,  # 2 envs x 4 methods x 30 runs
+    # issue 32 (not the paper's): the Baseline's candidate failures, 9 variants x 3 runs
+    "baseline-variants": 9 * 3,
     # issue 10's study (not the paper's): 9 readings x 3 runs; each run's best retested at
     # 10 / 20 / 50 / 100 robots, sighted and blind
     "reproduction": 9 * 3,
@@ -71,7 +73,12 @@ BUDGET = {
 }
 
 
-@pytest.mark.parametrize("path", [p for p in SPECS if p.stem != "marl"], ids=lambda p: p.stem)
+MARL_SPECS = ("marl", "baseline-variants")
+
+
+@pytest.mark.parametrize(
+    "path", [p for p in SPECS if p.stem not in MARL_SPECS], ids=lambda p: p.stem
+)
 def test_quick_profile_keeps_the_paper_budget(path):
     """Swarm specs: quick = the paper's settings with fewer evolution runs. Every job is
     checked, with an id or not (a retest's jobs get theirs only against a store): its budget
@@ -93,7 +100,8 @@ PAPER_CODE_SPECS = [p for p in SPECS if "paper-code" in load_spec(p).profile_nam
 
 def test_every_paper_swarm_experiment_has_the_authors_reading():
     names = {load_spec(p).name for p in PAPER_CODE_SPECS}
-    assert names == {n for n in PAPER_JOBS if n != "marl" and not n.startswith("reproduction")}
+    swarm = {n for n in PAPER_JOBS if n not in MARL_SPECS and not n.startswith("reproduction")}
+    assert names == swarm
 
 
 @pytest.mark.parametrize("path", PAPER_CODE_SPECS, ids=lambda p: p.stem)

@@ -23,10 +23,12 @@ from hebbx.control.activations import ACTIVATIONS
 
 N_SENSORS = 9
 N_OUTPUTS = 2
-WEIGHT_INITS = ("uniform", "normal")
+# Initial Hebbian weights as the paper's text says (U[-1, 1], every robot its own), as the
+# authors' swarm code does (N(0, 0.1), one draw per genome shared by all robots and repeats),
+# or as the copy of their MARL code does (randn * 0.01, issue 32): name -> normal's std.
+NORMAL_WEIGHT_STD = {"normal": 0.1, "normal_0.01": 0.01}
+WEIGHT_INITS = ("uniform", *NORMAL_WEIGHT_STD)
 WEIGHT_SHARES = ("robot", "trial", "genome")
-# Initial Hebbian weights as the paper's text says (U[-1, 1], every robot its own) or as the
-# authors' code does (N(0, 0.1), one draw per genome shared by all robots and repeats).
 CONTROLLER_PRESETS: dict[str, dict] = {
     "paper-text": {},
     "authors-code": {"weight_init": "normal", "weight_share": "genome"},
@@ -43,7 +45,7 @@ class Controller:
     group_split: float = 0.5  # fraction of robots running weight set 0 (ratio retests)
     mu: float = 0.1  # Hebbian learning rate
     rule_bound: float = 5.0  # ABCD rules live in [-bound, bound]
-    weight_init: str = "uniform"  # plastic weights start U[-1, 1] (paper) or N(0, 0.1)
+    weight_init: str = "uniform"  # plastic weights start U[-1, 1] (paper), N(0, 0.1), N(0, 0.01)
     # Who shares one draw of initial weights: every robot its own (paper), all robots of a
     # trial, or all robots of every trial of one genome (authors' code).
     weight_share: str = "robot"
@@ -116,6 +118,12 @@ class Controller:
     def switching(self) -> bool:
         return self.switch_interval_s is not None
 
+    def draw_weights(self, rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+        """Random starting weights as ``weight_init`` says."""
+        if self.weight_init == "uniform":
+            return rng.uniform(-1.0, 1.0, size=shape)
+        return rng.normal(0.0, NORMAL_WEIGHT_STD[self.weight_init], size=shape)
+
     @property
     def activation_codes(self) -> tuple[int, ...]:
         names = self.activations or ("tanh",) * (len(self.sizes) - 1)
@@ -186,11 +194,7 @@ class Controller:
         if self.plastic:
             source = genome_rng if self.weight_share == "genome" and genome_rng else rng
             shape = (n_robots, p) if self.weight_share == "robot" else (p,)
-            if self.weight_init == "uniform":
-                draw = source.uniform(-1.0, 1.0, size=shape)
-            else:
-                draw = source.normal(0.0, 0.1, size=shape)
-            weights = np.broadcast_to(draw, (n_robots, p)).copy()
+            weights = np.broadcast_to(self.draw_weights(source, shape), (n_robots, p)).copy()
             return weights, genome.copy(), np.zeros((0, p)), group
         sets = genome.reshape(self.groups, p)
         if self.groups > 1:

@@ -12,6 +12,13 @@ first draws the env's reset seed and then the initial weights (``Controller.init
 Hebbian: every agent its own U[-1, 1] weights, redrawn every episode). An episode is thus a
 pure function of (genome, episode SeedSequence).
 
+How a genome acts (``Acting``, issue 32's test of why the paper's Baseline never learned): by
+default as the paper says; ``redraw_weights`` gives a Baseline's agents fresh random weights
+(the controller's ``weight_init``) at every episode, so that the genome never acts, and
+``action_map = "2a-1"`` sends the network's output ``a`` as ``2a - 1`` (then clipped to the
+action space, as every action is). The controller's own ``activations`` (a sigmoid output,
+say) hold as everywhere.
+
 Fitness = ``run_episode``'s return (per-agent summed rewards, mean over agents), averaged over
 ``episodes`` episodes per genome; the steps it reports are the env steps spent, which is what
 the MARL budget counts.
@@ -32,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from hebbx.control.network import TANH, forward_update, scratch
+from hebbx.control.network import forward_update, scratch
 from hebbx.control.registry import Controller, make_controller
 from hebbx.core.seeding import child
 from hebbx.marl.envs import EnvSpec, draw_reset_seed, env_spec, make_env, run_episode
@@ -50,6 +57,21 @@ def controller_for(
     return make_controller(kind, sizes=(spec.obs_dim, *hidden, spec.act_dim), **options)
 
 
+ACTION_MAPS = ("identity", "2a-1")
+
+
+@dataclass(frozen=True)
+class Acting:
+    """How a genome reaches the agents (defaults: as the paper says)."""
+
+    redraw_weights: bool = False  # static kinds: fresh random weights every episode instead
+    action_map: str = "identity"  # or "2a-1": output a sent as 2a - 1
+
+    def __post_init__(self) -> None:
+        if self.action_map not in ACTION_MAPS:
+            raise ValueError(f"action_map: unknown {self.action_map!r} (known {ACTION_MAPS})")
+
+
 class EvolvedPolicy:
     """A ``PolicyFn`` for ``run_episode``: one network per agent, one genome for all.
 
@@ -57,7 +79,9 @@ class EvolvedPolicy:
     ``weights`` is ``(P, n_agents)``, updated in place every step when the kind is plastic.
     """
 
-    def __init__(self, controller: Controller, genome: np.ndarray, n_agents: int) -> None:
+    def __init__(
+        self, controller: Controller, genome: np.ndarray, n_agents: int, acting: Acting = Acting()
+    ) -> None:
         if controller.recurrent or controller.groups != 1:
             raise ValueError(f"EvolvedPolicy: kind {controller.kind!r} is not supported")
         genome = np.asarray(genome, dtype=np.float64)
@@ -67,18 +91,21 @@ class EvolvedPolicy:
                 f"{controller.kind} needs ({controller.genome_size},)"
             )
         self.controller, self.genome, self.n_agents = controller, genome, n_agents
+        self.acting = acting
         self.sizes = np.asarray(controller.sizes, dtype=np.int64)
         self.weights = np.zeros((controller.n_weights, n_agents))
         self.rules = np.zeros(0)
         # batch_forward_update's arguments and buffers, made once: the kernel writes every
         # buffer entry before it reads it, so reusing them changes no result
-        self._acts = np.full(self.sizes.size - 1, TANH, dtype=np.int64)
+        self._acts = np.array(controller.activation_codes, dtype=np.int64)
         self._act, self._acc = scratch(self.sizes, n_agents)
         self._out = np.empty((int(self.sizes[-1]), n_agents))
         self._plastic, self._mu = bool(controller.plastic), float(controller.mu)
 
     def reset(self, rng: np.random.Generator) -> None:
         weights, rules, _, _ = self.controller.init_robots(self.genome, self.n_agents, rng)
+        if self.acting.redraw_weights and not self._plastic:
+            weights = self.controller.draw_weights(rng, weights.shape)
         self.weights = np.ascontiguousarray(weights.T)
         self.rules = np.ascontiguousarray(rules, dtype=np.float64)
 
@@ -89,6 +116,8 @@ class EvolvedPolicy:
             xt, self.weights, self.rules, self.sizes, self._acts, self._plastic, self._mu,
             self._act, self._acc, self._out,
         )  # fmt: skip
+        if self.acting.action_map == "2a-1":
+            return 2.0 * self._out.T - 1.0
         return self._out.T.copy()
 
 
@@ -104,9 +133,10 @@ def play_episode(
     genome: np.ndarray,
     seed: np.random.SeedSequence,
     max_steps: int | None = None,
+    acting: Acting = Acting(),
 ) -> tuple[float, int]:
     """One episode of ``genome`` on ``env``: (``run_episode`` return, env steps)."""
-    policy = EvolvedPolicy(controller, genome, env_spec(env).n_agents)
+    policy = EvolvedPolicy(controller, genome, env_spec(env).n_agents, acting)
     reset_seed, rng = episode_start(seed)
     policy.reset(rng)
     return run_episode(env, policy, reset_seed, max_steps)
@@ -120,6 +150,7 @@ class EpisodeJob:
     max_steps: int | None
     genomes: np.ndarray  # (n, G)
     seeds: tuple[np.random.SeedSequence, ...]  # one per genome row
+    acting: Acting = Acting()
 
 
 _worker_env: dict[str, Any] = {}  # the env instance of a worker process (set by _init_worker)
@@ -132,7 +163,7 @@ def _init_worker(env_name: str, overrides: dict[str, Any]) -> None:
 def _play(job: EpisodeJob, env: Any | None = None) -> tuple[np.ndarray, np.ndarray]:
     env = env if env is not None else _worker_env["env"]
     out = [
-        play_episode(env, job.controller, g, s, job.max_steps)
+        play_episode(env, job.controller, g, s, job.max_steps, job.acting)
         for g, s in zip(job.genomes, job.seeds, strict=True)
     ]
     returns = np.array([r for r, _ in out], dtype=np.float64)
@@ -152,6 +183,7 @@ class PopulationEvaluator:
     workers: int = 1
     max_steps: int | None = None
     env_overrides: dict[str, Any] = field(default_factory=dict)
+    acting: Acting = Acting()
     _env: Any = field(default=None, init=False, repr=False)
     _pool: ProcessPoolExecutor | None = field(default=None, init=False, repr=False)
 
@@ -170,21 +202,25 @@ class PopulationEvaluator:
             )
 
     def episodes(
-        self, genomes: np.ndarray, seeds: Sequence[np.random.SeedSequence]
+        self,
+        genomes: np.ndarray,
+        seeds: Sequence[np.random.SeedSequence],
+        acting: Acting | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Episode ``i`` plays ``genomes[i]`` from ``seeds[i]``: (returns, steps), each (n,)."""
+        """Episode ``i`` plays ``genomes[i]`` from ``seeds[i]``: (returns, steps), each (n,).
+        ``acting``: this call's (default: the evaluator's)."""
         genomes = np.atleast_2d(np.asarray(genomes, dtype=np.float64))
+        acting = self.acting if acting is None else acting
         if len(seeds) != len(genomes):
             raise ValueError(f"episodes: {len(genomes)} genomes but {len(seeds)} seeds")
         if self._pool is None:
-            return _play(
-                EpisodeJob(self.controller, self.max_steps, genomes, tuple(seeds)), self._env
-            )
+            job = EpisodeJob(self.controller, self.max_steps, genomes, tuple(seeds), acting)
+            return _play(job, self._env)
         # contiguous chunks, about two per worker; order of results = order of episodes
         n_chunks = min(len(genomes), 2 * self.workers)
         bounds = np.linspace(0, len(genomes), n_chunks + 1).astype(int)
         jobs = [
-            EpisodeJob(self.controller, self.max_steps, genomes[a:b], tuple(seeds[a:b]))
+            EpisodeJob(self.controller, self.max_steps, genomes[a:b], tuple(seeds[a:b]), acting)
             for a, b in zip(bounds[:-1], bounds[1:], strict=True)
             if b > a
         ]

@@ -13,7 +13,9 @@ of the job's method kept, so a MADDPG setting never changes a Hebbian job's id):
     eval_episodes = 10
     episode_steps = <int>         # optional cap on every episode (training and evaluation)
     [evolved]                     # hebbian, baseline: separable CMA-ES
-    population, sigma0, x0_low, x0_high, hidden, episodes, eval_workers, mu, rule_bound
+    population, sigma0, x0_low, x0_high, hidden, episodes, eval_workers, mu, rule_bound,
+    and the variants (kept only where not at their defaults): covariance, genome_bound,
+    weight_init, output_activation, action_map, acting_weights (EvolvedSettings)
     [maddpg] / [matd3]            # MARLConfig fields (not `algorithm`), and
     device, keep_buffer, checkpoint_every_steps
 
@@ -180,10 +182,38 @@ class EvolvedSettings:
     eval_workers: int = 1
     mu: float = 0.1  # hebbian only (HEBBIAN_ONLY)
     rule_bound: float = 5.0  # hebbian only
+    # Variants (issue 32: why the paper's Baseline never learned), kept out of the canonical
+    # config at their defaults (VARIANT_DEFAULTS), so the jobs made before them keep their ids.
+    covariance: str = "diagonal"  # "full": pycma's full covariance (the authors' copy)
+    genome_bound: float | None = None  # CMA-ES box [-b, b]; None: the controller's own
+    weight_init: str = "uniform"  # Hebbian's starting weights, a redrawing Baseline's
+    output_activation: str = "tanh"  # or "sigmoid": actions in (0, 1)
+    action_map: str = "identity"  # or "2a-1": the output a sent as 2a - 1
+    acting_weights: str = "genome"  # baseline: "redrawn" every episode, or only when evaluated
     __pydantic_config__ = _PYDANTIC
 
     def __post_init__(self) -> None:
         _at_least_one(self, ("episodes", "eval_workers"))
+        from hebbx.control.registry import WEIGHT_INITS
+        from hebbx.marl.evolved import ACTION_MAPS
+
+        choices = {
+            "covariance": COVARIANCES,
+            "weight_init": WEIGHT_INITS,
+            "output_activation": OUTPUT_ACTIVATIONS,
+            "action_map": ACTION_MAPS,
+            "acting_weights": ACTING_WEIGHTS,
+        }
+        for name, known in choices.items():
+            if getattr(self, name) not in known:
+                raise ValueError(f"{name}: unknown {getattr(self, name)!r} (known {known})")
+        if self.genome_bound is not None and not self.genome_bound > 0:
+            raise ValueError(f"genome_bound: must be > 0, got {self.genome_bound}")
+        if self.genome_bound is not None and max(-self.x0_low, self.x0_high) > self.genome_bound:
+            raise ValueError(
+                f"genome_bound: the start [x0_low, x0_high] = [{self.x0_low}, {self.x0_high}] "
+                f"must lie in the box [-{self.genome_bound}, {self.genome_bound}]"
+            )
         if self.population < 2:
             raise ValueError(f"population: must be >= 2, got {self.population}")
         if not self.sigma0 > 0:
@@ -195,6 +225,21 @@ class EvolvedSettings:
 
 
 HEBBIAN_ONLY = ("mu", "rule_bound")
+BASELINE_ONLY = ("acting_weights",)
+COVARIANCES = ("diagonal", "full")
+OUTPUT_ACTIVATIONS = ("tanh", "sigmoid")
+ACTING_WEIGHTS = ("genome", "redrawn", "redrawn_in_evaluation")
+VARIANT_DEFAULTS = {
+    name: getattr(EvolvedSettings, name)
+    for name in (
+        "covariance",
+        "genome_bound",
+        "weight_init",
+        "output_activation",
+        "action_map",
+        "acting_weights",
+    )
+}
 
 
 @dataclass(frozen=True)
@@ -277,9 +322,13 @@ def _canonical(config: dict) -> dict:
         evolved = nested(
             "evolved", lambda t: _settings(EvolvedSettings, t), config.get("evolved", {})
         )
-        if method != "hebbian":
-            for name in HEBBIAN_ONLY:
-                del evolved[name]
+        for name in HEBBIAN_ONLY if method != "hebbian" else BASELINE_ONLY:
+            if name in BASELINE_ONLY and evolved[name] != VARIANT_DEFAULTS[name]:
+                raise Problem(("evolved", name), "applies to the baseline only")
+            del evolved[name]
+        for name, default in VARIANT_DEFAULTS.items():
+            if evolved.get(name, default) == default:
+                evolved.pop(name, None)
         return {**top, "evolved": evolved}
     return {
         **top,
@@ -392,7 +441,7 @@ def _eval_grid(budget: int, every: int) -> list[int]:
 
 def _run_evolved(cfg: dict, seed: np.random.SeedSequence, ctx: JobContext):
     from hebbx.marl.envs import env_spec, make_env
-    from hebbx.marl.evolved import PopulationEvaluator, controller_for
+    from hebbx.marl.evolved import Acting, PopulationEvaluator, controller_for
 
     ev, method = cfg["evolved"], cfg["method"]
     probe = make_env(cfg["env"], **cfg["env_overrides"])
@@ -400,8 +449,19 @@ def _run_evolved(cfg: dict, seed: np.random.SeedSequence, ctx: JobContext):
         spec = env_spec(probe)
     finally:
         probe.close()
+    variant = {**VARIANT_DEFAULTS, **{k: ev[k] for k in VARIANT_DEFAULTS if k in ev}}
     options = {k: ev[k] for k in HEBBIAN_ONLY if k in ev}
+    options["weight_init"] = variant["weight_init"]
+    if variant["output_activation"] != "tanh":
+        options["activations"] = ("tanh",) * len(ev["hidden"]) + (variant["output_activation"],)
     controller = controller_for(method, spec, tuple(ev["hidden"]), **options)
+    redrawn = variant["acting_weights"]
+    acting = Acting(redraw_weights=redrawn == "redrawn", action_map=variant["action_map"])
+    # what the evaluation episodes play: a fresh network where the variant says so
+    eval_acting = dataclasses.replace(acting, redraw_weights=redrawn != "genome")
+    bound = variant["genome_bound"]
+    bounds = controller.bounds if bound is None else (-bound, bound)
+    separable = variant["covariance"] == "diagonal"
     budget, per_gen_min = cfg["budget_steps"], ev["population"] * ev["episodes"]
     # imported here: cma imports scipy.stats and matplotlib, which planning never needs
     from hebbx.core.cmaes import CMAConfig, run_cmaes
@@ -412,7 +472,7 @@ def _run_evolved(cfg: dict, seed: np.random.SeedSequence, ctx: JobContext):
         sigma0=ev["sigma0"],
         x0_low=ev["x0_low"],
         x0_high=ev["x0_high"],
-        separable=True,
+        separable=separable,
         max_evaluations=budget,
     )
     grid = _eval_grid(budget, cfg["eval_every_steps"])
@@ -424,12 +484,17 @@ def _run_evolved(cfg: dict, seed: np.random.SeedSequence, ctx: JobContext):
     evals, covered = _load_evals(ckpt_dir)
 
     with PopulationEvaluator(
-        cfg["env"], controller, ev["eval_workers"], cfg["episode_steps"], cfg["env_overrides"]
+        cfg["env"],
+        controller,
+        ev["eval_workers"],
+        cfg["episode_steps"],
+        cfg["env_overrides"],
+        acting,
     ) as evaluator:
 
         def evaluate_genome(genome: list[float]) -> float:
             rows = np.repeat(np.asarray(genome)[None, :], len(eval_seeds), axis=0)
-            returns, _ = evaluator.episodes(rows, eval_seeds)
+            returns, _ = evaluator.episodes(rows, eval_seeds, eval_acting)
             return float(returns.mean())
 
         def fitness(genomes: np.ndarray, gen_seed: np.random.SeedSequence):
@@ -456,7 +521,7 @@ def _run_evolved(cfg: dict, seed: np.random.SeedSequence, ctx: JobContext):
         records = run_cmaes(
             fitness,
             controller.genome_size,
-            controller.bounds,
+            bounds,
             cma,
             seed,
             ckpt_dir,
@@ -501,7 +566,7 @@ def _run_evolved(cfg: dict, seed: np.random.SeedSequence, ctx: JobContext):
     ]
     last = records[-1]
     extra = {
-        "optimizer": "sep-CMA-ES (pycma CMA_diagonal)",
+        "optimizer": "sep-CMA-ES (pycma CMA_diagonal)" if separable else "CMA-ES (pycma)",
         "best_fitness": last.best_so_far,
         "genome": list(last.best_genome),
         "n_params": controller.genome_size,
