@@ -383,6 +383,20 @@ def test_unit_run_tests_per_run_means_with_n_runs(tmp_path):
     assert "n (runs" in (out / "arms_by_run.details.md").read_text()
 
 
+def test_a_title_says_the_n_per_cell_that_is_stored(tmp_path):
+    """``{n}`` in a title is the stored samples per cell (a title written for 60 trials must
+    not claim them on a profile that has 3)."""
+    from hebbx.analysis.experiment_tables import run_analysis
+
+    store, _plan = _run_spec(tmp_path, RUNS_SPEC.format(extra=""), "arms")
+    manifest = store.read_plan("arms", "default")
+    analysis = {**manifest["analysis"][0], "title": "Arms (N = {n} per cell)"}
+    result, _, _ = run_analysis(store, manifest, analysis)
+    assert result.name == "Arms (N = 3 per cell)"
+    plain = {**analysis, "title": "Arms"}
+    assert run_analysis(store, manifest, plain)[0].name == "Arms"
+
+
 def test_unit_run_refuses_labels_without_a_run_suffix(tmp_path):
     from hebbx.analysis.experiment_tables import AnalysisError, run_analysis
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import re
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -477,6 +477,7 @@ def run_analysis(store, manifest: dict, analysis: dict):
         raise AnalysisError(
             f"{manifest['experiment']}[{manifest['profile']}] analysis {analysis['name']!r}: {exc}"
         ) from None
+    result = _counted_title(result)
     fmt = TableFormat(
         decimals=analysis["decimals"],
         method_labels=analysis["method_labels"],
@@ -486,6 +487,19 @@ def run_analysis(store, manifest: dict, analysis: dict):
         unit=_unit_word(analysis),
     )
     return result, fmt, notes + list(result.notes)
+
+
+def _counted_title(result):
+    """The result with ``{n}`` in its title replaced by the samples per cell as stored (one
+    number, or the smallest and largest), so that a title never claims another profile's N."""
+    if "{n}" not in result.name:
+        return result
+    summaries = result.summaries.values()
+    if result.summaries and isinstance(next(iter(summaries)), Mapping):
+        summaries = [s for inner in result.summaries.values() for s in inner.values()]
+    counts = sorted({s.n for s in summaries})
+    text = "?" if not counts else "-".join(str(n) for n in dict.fromkeys([counts[0], counts[-1]]))
+    return replace(result, name=result.name.replace("{n}", text))
 
 
 def _unit_word(analysis: dict) -> str:

@@ -220,9 +220,11 @@ def paper_vs_hebbx(
     profiles: str | Column | Sequence[str | Column],
     values_file: Path = PAPER_VALUES,
     claims_file: Path | None = PAPER_CLAIMS,
+    readme: Path | None = None,
 ) -> str:
     """The report for these columns (a profile name, or a Column reading some tables from a
-    sensitivity experiment), side by side."""
+    sensitivity experiment), side by side; ``readme``: the file it is for (its last line
+    names the command that writes it there)."""
     profiles = [profiles] if isinstance(profiles, str | Column) else list(profiles)
     columns = [c if isinstance(c, Column) else Column(c) for c in profiles]
     labels = [c.label for c in columns]
@@ -289,15 +291,20 @@ def paper_vs_hebbx(
         experiments = list(dict.fromkeys(c.source(t["experiment"])[0] for t in paper.values()))
         lines.append(f"- {_provenance(store, experiments, c.profile, c.label)}")
     lines.append("")
-    command = " ".join(
+    # the whole command, so that the section can be made again as written
+    words = [
         f"--column {c.profile}:" + ",".join(f"{t}={src}/{n}" for t, src, n in c.substitutes)
         if c.substitutes
         else f"--profile {c.profile}"
         for c in columns
-    )
+    ]
+    words.append(f"--results {store.root}")
+    words += [f"--values {values_file}"] if Path(values_file) != PAPER_VALUES else []
+    words += [f"--claims {claims_file}"] if claims_file not in (None, PAPER_CLAIMS) else []
+    words += [f"--readme {readme}"] if readme is not None else []
     lines.append(
         f"Generated {datetime.now(UTC):%Y-%m-%d} on {socket.gethostname()} by "
-        f"`hebbx report {command}`."
+        f"`hebbx report {' '.join(words)}`."
     )
     return "\n".join(lines)
 

@@ -44,7 +44,10 @@ def paper(
         typer.echo(f"wrote {out_dir / path.relative_to(stage)}")
 
 
-@app.command(epilog="Example: hebbx report --profile paper-code --profile paper --readme README.md")
+@app.command(
+    epilog="Example: hebbx report --profile paper-code --profile paper --results "
+    "results/published --readme docs/reproduction.md"
+)
 def report(
     profile: Annotated[
         list[str] | None,
@@ -94,7 +97,7 @@ def report(
 
     try:
         text = paper_vs_hebbx(
-            Store(results), columns, values or PAPER_VALUES, claims or PAPER_CLAIMS
+            Store(results), columns, values or PAPER_VALUES, claims or PAPER_CLAIMS, readme
         )
         if readme is None:
             typer.echo(text)

@@ -89,6 +89,12 @@ def test_report_sets_stored_numbers_beside_the_papers(tmp_path: Path, tiny_evolu
     assert res.exit_code == 0, res.output
     text = readme.read_text()
     assert text.startswith("intro\n") and text.endswith("rest\n") and "old" not in text
+    # the section states the command that made it, which makes it again as written
+    command = f"hebbx report --profile default --results {results} --readme {readme}"
+    assert f"by `{command}`.\n<!-- paper-vs-hebbx:end -->" in text
+    again = runner.invoke(app, command.split()[1:])
+    assert again.exit_code == 0, again.output
+    assert readme.read_text() == text
     fitness = Store(results).read_table("scalability", "default", "trials")
     fitness = fitness.column("fitness").to_numpy()
     ours = f"{fitness.mean():.2f} ± {np.std(fitness, ddof=1):.3f} (N=3)"
