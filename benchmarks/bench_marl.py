@@ -21,11 +21,11 @@ import time
 import numpy as np
 import torch
 
-from hebbx.marl.bench import update_cost
+from hebbx.marl.bench import update_costs
 from hebbx.marl.common import MARLConfig
 from hebbx.marl.envs import action_dict, draw_reset_seed, env_spec, make_env, stack_obs
 from hebbx.marl.evolved import EvolvedPolicy, PopulationEvaluator, controller_for
-from hebbx.marl.train import train
+from hebbx.marl.train import make_learner, train
 
 
 def controller_overhead(name: str, kind: str, steps: int) -> dict:
@@ -139,7 +139,7 @@ def training_rate(name: str, algorithm: str, steps: int) -> dict:
         "steps": steps,
         "updates": int(rec["n_updates"][-1]),
         "train_steps_per_s": round(steps / elapsed, 1),
-        "update_ms": round(1e3 * update_cost(name, cfg, "cpu", repeats=20), 2),
+        "update_ms": round(1e3 * update_costs(name, cfg, "cpu", {"": make_learner}, 20)[""][0], 2),
     }
 
 

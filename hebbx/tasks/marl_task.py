@@ -363,10 +363,12 @@ STEP_SECONDS = {
     ("multiwalker", "baseline"): 0.55e-3,
     ("multiwalker", "maddpg"): 0.96e-3,
     ("multiwalker", "matd3"): 1.01e-3,
-    ("waterworld", "hebbian"): 1.16e-3,
-    ("waterworld", "baseline"): 1.16e-3,
-    ("waterworld", "maddpg"): 1.96e-3,
-    ("waterworld", "matd3"): 2.12e-3,
+    # waterworld without PettingZoo's wrappers (hebbx.marl.direct), 2026-12-24, AVX2:
+    # benchmarks/bench_marl.py's population rate and hebbx.marl.bench's training rates
+    ("waterworld", "hebbian"): 0.61e-3,
+    ("waterworld", "baseline"): 0.61e-3,
+    ("waterworld", "maddpg"): 1.17e-3,
+    ("waterworld", "matd3"): 1.42e-3,
 }
 
 
