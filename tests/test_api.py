@@ -157,7 +157,12 @@ def _without_wall_time(path: Path):
 def test_evolve_stores_a_run_and_a_second_call_returns_the_stored_one(tmp_path):
     first = hebbx.evolve("hebbian", store=tmp_path, **EVOLVE_ARGS)
     assert (
-        first.path == tmp_path / "adhoc" / "evolve" / "hebbian-circular-s5" / "generations.parquet"
+        first.path
+        == tmp_path
+        / "adhoc"
+        / "evolve"
+        / "hebbian-circular-s5-g2-p4-n3-r1-t2"
+        / "generations.parquet"
     )
     assert not first.already and not first.interrupted
     table = pq.read_table(first.path)
@@ -183,7 +188,9 @@ def test_evolve_gives_the_numbers_of_the_cli_for_the_same_arguments(tmp_path):
     args = ["evolve", "--controller", "mlp", "--depth", "1", "--width", "3", *options]
     result = CliRunner().invoke(app, [*args, "--out", str(cli)])
     assert result.exit_code == 0, result.output
-    stored = cli / "adhoc" / "evolve" / "mlp-circular-s5" / "generations.parquet"
+    stored = (
+        cli / "adhoc" / "evolve" / "mlp-circular-s5-g2-p4-n3-r1-t2-d1-w3" / "generations.parquet"
+    )
     assert _without_wall_time(stored).equals(_without_wall_time(api.path))
 
 

@@ -48,7 +48,9 @@ def test_the_readme_example_runs_as_a_script_in_a_fresh_folder(tmp_path, example
     out = done.stdout.splitlines()
     assert out[0] == "tiny {'stored': 4, 'failed': 0, 'pending': 0, 'waiting': 0} 0"
     assert "| tiny\\_best | all |" in out and any(ln.startswith("| Hebbian |") for ln in out)
-    assert out[-1].endswith(" results/adhoc/evolve/hebbian-circular-s0/generations.parquet")
+    assert out[-1].endswith(
+        " results/adhoc/evolve/hebbian-circular-s0-g2-p4-n5-t10/generations.parquet"
+    )
     assert (tmp_path / out[-1].split()[-1]).is_file()
 
 

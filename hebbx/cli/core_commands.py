@@ -32,21 +32,26 @@ def evolve(
     depth: Annotated[int, typer.Option(help="mlp only: hidden layers.")] = 2,
     width: Annotated[int, typer.Option(help="mlp only: hidden width.")] = 9,
     seed: Annotated[int, typer.Option()] = 0,
-    out: Annotated[Path, typer.Option(help="Results root.")] = Path("results"),
+    results: Annotated[
+        Path,
+        typer.Option("--results", "--out", help="The results root (--out: its former name)."),
+    ] = Path("results"),
 ) -> None:
     """Evolve one controller with CMA-ES on the source-localisation task.
 
     Runs it as a one-job spec through the runner into the store RESULTS/adhoc (experiment
     evolve, the run's name as profile) and writes its per-generation records (with the best
-    genome) to RESULTS/adhoc/evolve/<controller>-<arena>-s<seed>/generations.parquet;
-    resumes from its checkpoint if interrupted.
+    genome) to RESULTS/adhoc/evolve/<name>/generations.parquet, where the name is
+    <controller>-<arena>-s<seed> followed by every setting not at its default (-g5-p6: 5
+    generations of 6), so that another budget is another run; resumes from its checkpoint
+    if interrupted. `hebbx ls --results RESULTS/adhoc` lists the runs.
     """
     from hebbx.faces.api import evolve as evolve_run
 
     checks.seed(seed)
     checks.swarm_size(swarm_size)
     checks.seconds(trial_s, "--trial-s")
-    checks.out_dir(out)
+    checks.out_dir(results)
     options = {"depth": depth, "width": width} if controller == "mlp" else {}
     try:
         # the old checks first: their messages are the CLI's (before any file)
@@ -64,7 +69,7 @@ def evolve(
             arena=arena,
             trial_s=trial_s,
             seed=seed,
-            store=out,
+            store=results,
             progress=True,
         )
     except ValueError as exc:

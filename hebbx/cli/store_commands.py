@@ -90,6 +90,13 @@ def ls(
             "unplanned: stored jobs of an earlier version of the spec, left out of "
             "stats and exports"
         )
+        adhoc = results / "adhoc"
+        runs = sorted(p.name for p in (adhoc / "evolve").glob("*") if p.is_dir())
+        if runs:  # `hebbx evolve` keeps its runs in a store of their own
+            console.print(
+                f"hebbx evolve runs ({len(runs)}) in {adhoc}: {', '.join(runs)} "
+                f"(hebbx ls --results {adhoc})"
+            )
     for exp, prof in pairs if experiment is not None else []:
         manifest = store.read_plan(exp, prof, configs=False) or {"jobs": [], "axes": []}
         records = store.records(exp, prof, ["status", "attempt", "wall_s", "error"])

@@ -3,7 +3,7 @@
 The job goes through the same path as `hebbx run` (checkpoints, provenance, progress, the
 store), into a store of its own under RESULTS/adhoc/ (a name the main store reserves):
 
-    RESULTS/adhoc/evolve/<controller>-<arena>-s<seed>/   the run's store folder (its
+    RESULTS/adhoc/evolve/<controller>-<arena>-s<seed>[-g..]/  the run's store folder (its
         metadata/, generations/, checkpoints/ ...), the run's name as the profile
         generations.parquet                              the stored generations with the run's
                                                          config in the schema metadata
@@ -19,6 +19,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from hebbx.core.budget import GENERATIONS, POPULATION, REPEATS, SWARM_SIZE
 from hebbx.pipeline.genomes import CONFIG_KEY
 from hebbx.store import Store, write_parquet_atomic
 
@@ -54,6 +55,46 @@ def evolve_config(
     }
 
 
+# what a run's name leaves out when it has its default (the paper's budget, 600 s trials, the
+# mlp's default shape): a run of the defaults keeps the name runs had before (kind-arena-sSEED)
+_NAME_DEFAULTS = {
+    "g": GENERATIONS,
+    "p": POPULATION,
+    "n": SWARM_SIZE,
+    "r": REPEATS,
+    "t": 600.0,
+    "d": 2,
+    "w": 9,
+}
+
+
+def run_name(
+    controller: dict,
+    generations: int,
+    population: int,
+    swarm_size: int,
+    repeats: int,
+    arena: str,
+    trial_s: float,
+    seed: int,
+) -> str:
+    """``<kind>-<arena>-s<seed>``, then every setting that is not its default (``-g5-p6``:
+    5 generations of 6), so that another budget is another run, never the same one's folder."""
+    values = {
+        "g": generations,
+        "p": population,
+        "n": swarm_size,
+        "r": repeats,
+        "t": trial_s,
+        "d": controller.get("depth", 2),
+        "w": controller.get("width", 9),
+    }
+    extra = "".join(
+        f"-{key}{value:g}" for key, value in values.items() if value != _NAME_DEFAULTS[key]
+    )
+    return f"{controller['kind']}-{arena}-s{seed}{extra}"
+
+
 def adhoc_spec(config: dict, seed: int, run: str):
     """The one-job evolve spec of a config, with the run's name as its (empty) profile."""
     from hebbx.spec.load import spec_from_table
@@ -86,7 +127,7 @@ def run_adhoc_evolve(
     from hebbx.spec.plan import build_plan
 
     config = evolve_config(controller, generations, population, swarm_size, repeats, arena, trial_s)
-    run = f"{controller['kind']}-{arena}-s{seed}"
+    run = run_name(controller, generations, population, swarm_size, repeats, arena, trial_s, seed)
     spec = adhoc_spec(config, seed, run)  # validates everything before any file
     store = Store(Path(out) / ADHOC)
     target = store.exp_dir(EXPERIMENT, run) / "generations.parquet"

@@ -34,7 +34,13 @@ def test_evolve_writes_generations_and_simulate_retests_them(tmp_path):
     ]
     res = runner.invoke(app, args)
     assert res.exit_code == 0, res.output
-    path = tmp_path / "adhoc" / "evolve" / "hebbian-circular-s3" / "generations.parquet"
+    path = (
+        tmp_path
+        / "adhoc"
+        / "evolve"
+        / "hebbian-circular-s3-g2-p4-n4-r1-t10"
+        / "generations.parquet"
+    )
     table = pq.read_table(path)
     assert table.column("generation").to_pylist() == [0, 1]
     assert {

@@ -241,7 +241,9 @@ def stored_runs(tmp_path_factory):
             ],
         )
         assert result.exit_code == 0, result.output
-        runs[(controller, seed)] = root / "adhoc" / "evolve" / f"{controller}-circular-s{seed}"
+        runs[(controller, seed)] = (
+            root / "adhoc" / "evolve" / f"{controller}-circular-s{seed}-g2-p4-n4-r1-t5"
+        )
     return runs
 
 
