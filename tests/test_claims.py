@@ -166,6 +166,8 @@ def test_claims_table_has_a_row_per_test_and_a_tally_per_profile(stored):
     assert len(rows) == 1 + len(tests)  # header + one per test
     tally = [line for line in lines if line.startswith("`default`:")]
     assert tally and "4 of 5 tests could run" in tally[0] and "not run 1" in tally[0]
+    # the swarm half counted apart (these claims are all the swarm's: no MARL part)
+    assert "(swarm: 4 of 5 tests could run" in tally[0] and "MARL" not in tally[0]
 
 
 def test_report_puts_profiles_side_by_side_with_the_claims(stored, tmp_path):

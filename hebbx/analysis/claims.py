@@ -288,11 +288,20 @@ def claims_markdown(outcomes_by_profile: dict[str, list[Outcome]]) -> list[str]:
         rows.append(row)
     lines = markdown_table([md_escape(h) if "`" not in h else h for h in header], rows)
     for p, outcomes in outcomes_by_profile.items():
-        counts: dict[str, int] = {}
+        halves = {"swarm": [], "MARL": []}  # the paper's two halves, counted apart too
         for o in outcomes:
-            counts[o.verdict] = counts.get(o.verdict, 0) + 1
-        ran = len(outcomes) - sum(counts.get(v, 0) for v in UNTESTED)
-        tally = ", ".join(f"{v} {n}" for v, n in counts.items())
+            halves["MARL" if all(c[0] == "marl" for c in o.test.a) else "swarm"].append(o)
+        parts = "; ".join(f"{half}: {_tally(part)}" for half, part in halves.items() if part)
         lines.append("")
-        lines.append(f"`{p}`: {ran} of {len(outcomes)} tests could run; {tally}.")
+        lines.append(f"`{p}`: {_tally(outcomes)} ({parts}).")
     return lines
+
+
+def _tally(outcomes: list[Outcome]) -> str:
+    """``ran of all tests could run; verdict count, ...``"""
+    counts: dict[str, int] = {}
+    for o in outcomes:
+        counts[o.verdict] = counts.get(o.verdict, 0) + 1
+    ran = len(outcomes) - sum(counts.get(v, 0) for v in UNTESTED)
+    tally = ", ".join(f"{v} {n}" for v, n in counts.items())
+    return f"{ran} of {len(outcomes)} tests could run, {tally}"
