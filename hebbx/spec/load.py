@@ -14,7 +14,14 @@ from pydantic import ValidationError
 from hebbx.spec.errors import SpecError, format_key, from_pydantic
 from hebbx.spec.expansion import expand
 from hebbx.spec.models import DEFAULT_PROFILE, NAME_PATTERN, Spec, SpecModel
-from hebbx.spec.schemas import PLUGINS_ENV, env_plugins, import_plugins, known_kinds, task_available
+from hebbx.spec.schemas import (
+    PLUGINS_ENV,
+    env_plugins,
+    import_plugins,
+    known_kinds,
+    plugin_beside,
+    task_available,
+)
 
 
 def load_spec(path: str | os.PathLike[str]) -> Spec:
@@ -42,7 +49,7 @@ def spec_from_table(raw: dict, path: Path, spec_hash: str) -> Spec:
         p = from_pydantic(exc)
         raise SpecError(path, format_key(p.key), p.message) from None
     exp = model.experiment
-    plugins = tuple(exp.plugins) + env_plugins()
+    plugins = tuple(plugin_beside(name, Path(path).parent) for name in exp.plugins) + env_plugins()
     for i, name in enumerate(plugins):
         try:
             import_plugins([name])

@@ -5,8 +5,10 @@ against a config type, its errors at the key they are about."""
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import json
 import os
+import sys
 from collections.abc import Callable, Collection, Sequence
 from contextvars import ContextVar
 from pathlib import Path
@@ -74,8 +76,23 @@ def env_plugins() -> tuple[str, ...]:
 
 
 def import_plugins(names: Sequence[str]) -> None:
+    """Import each plugin: a module name, or ``module@folder`` for a module file in that
+    folder (a plugin beside its spec, ``plugin_beside``), importable in every worker alike."""
     for name in names:
-        importlib.import_module(name)
+        module, _, folder = name.partition("@")
+        if folder and folder not in sys.path:
+            sys.path.append(folder)  # after the installed packages: they keep their names
+        importlib.import_module(module)
+
+
+def plugin_beside(name: str, spec_dir: Path) -> str:
+    """``name``, or ``name@<spec_dir>`` where the module is not importable as installed but
+    a file ``<name>.py`` lies beside the spec (so a plugin needs no PYTHONPATH)."""
+    if importlib.util.find_spec(name.split(".")[0]) is not None:
+        return name
+    if (spec_dir / f"{name}.py").is_file():
+        return f"{name}@{spec_dir.resolve()}"
+    return name
 
 
 def known_kinds() -> set[str]:
