@@ -171,7 +171,7 @@ def _provenance(store, experiments: Sequence[str], profile: str, label: str | No
     return f"`{label or profile}`: " + "; ".join(clauses) + "."
 
 
-def _paper_cells(table: dict) -> dict[str, list[tuple[float, float]]]:
+def paper_cells(table: dict) -> dict[str, list[tuple[float, float]]]:
     """The paper's (mean, std) per method and condition, in hebbx's units: divided by the
     table's `divide_by` of the condition (the paper's MARL sums over agents -> per agent)."""
     divide = table.get("divide_by", {})
@@ -194,7 +194,7 @@ def _rms_error_rows(table: dict, ours: dict[str, dict], labels: list[str]) -> li
     paper's, over the cells stored in each column (their count in brackets)."""
     rows = []
     every: dict[str, list[float]] = {label: [] for label in labels}
-    for method, cells in _paper_cells(table).items():
+    for method, cells in paper_cells(table).items():
         row = [md_escape(method_label(method))]
         for label in labels:
             errors = []
@@ -243,7 +243,7 @@ def paper_vs_hebbx(
         header = [md_escape(h) for h in ["method", *table["conditions"]]]
         rows = []
         mean_f, std_f = _formats(table)
-        for method, cells in _paper_cells(table).items():
+        for method, cells in paper_cells(table).items():
             row = [md_escape(method_label(method))]
             for cond, (mean, std) in zip(table["conditions"], cells, strict=True):
                 parts = [f"{mean:{mean_f}} ± {std:{std_f}}"]

@@ -22,6 +22,7 @@ from hebbx.figures.arena import Trajectory, plot_light_maps, plot_trajectories
 from hebbx.figures.bars import plot_reality_gap
 from hebbx.figures.curves import plot_architecture_grid, plot_learning_curves, plot_marl_curves
 from hebbx.figures.dynamics import plot_weight_dynamics, trial_from_records
+from hebbx.figures.scaling import plot_fitness_by_size
 
 TRAJECTORY_ARENAS = ("circular", "linear", "bimodal", "rosenbrock", "dynamic")
 _ARCH = re.compile(r"^d(\d+)w(\d+)$")
@@ -171,6 +172,62 @@ def _reality_gap(store, profile, out):
     )
 
 
+# the two readings of the method: each profile's figure also shows the other where stored
+_OTHER_READING = {"paper": "paper-code", "paper-code": "paper"}
+
+
+def scalability_cells(store, profile: str) -> dict[str, dict[str, tuple[np.ndarray, ...]]]:
+    """{reading: {method: (sizes, means, 95% CI lows, highs)}} of the stored Scalability
+    trials, sighted (the world labelled so, or the only one), of ``profile`` and the other
+    reading's profile where stored."""
+    from scipy import stats
+
+    readings = {}
+    for label in (profile, _OTHER_READING.get(profile)):
+        trials = _table(store, "scalability", label, "trials") if label else None
+        if trials is None:
+            continue
+        has_world = "world" in trials.column_names  # a world axis: its labels
+        worlds = set(trials.column("world").to_pylist()) if has_world else set()
+        if "sighted" in worlds:
+            trials = trials.filter(pc.equal(trials.column("world"), "sighted"))
+        elif len(worlds) > 1:
+            continue  # no world says which is the table's
+        controllers = np.array(trials.column("controller").to_pylist())
+        sizes = np.array([int(s) for s in trials.column("swarm_size").to_pylist()])
+        fitness = trials.column("fitness").to_numpy()
+        known = [m for m in SWARM_ORDER if m in set(controllers)]
+        cells = {}
+        for method in known + sorted(set(controllers) - set(known)):
+            points = []
+            for size in sorted(set(sizes[controllers == method])):
+                x = fitness[(controllers == method) & (sizes == size)]
+                half = stats.t.ppf(0.975, x.size - 1) * x.std(ddof=1) / np.sqrt(x.size)
+                points.append((size, x.mean(), x.mean() - half, x.mean() + half))
+            cells[method] = tuple(np.array(c, dtype=np.float64) for c in zip(*points, strict=True))
+        readings[label] = cells
+    return readings
+
+
+def _scalability(store, profile, out):
+    """Fitness against swarm size beside the paper's Scalability table."""
+    import tomllib
+
+    from hebbx.analysis.report import PAPER_VALUES, paper_cells
+
+    readings = scalability_cells(store, profile)
+    if not readings:
+        return None
+    table = tomllib.loads(PAPER_VALUES.read_text())["scalability"]
+    sizes = np.array([int(c) for c in table["conditions"]])
+    order = np.argsort(sizes)
+    paper = {}
+    for method, cells in paper_cells(table).items():
+        values = np.array(cells, dtype=np.float64)[order]
+        paper[method] = (sizes[order], values[:, 0], values[:, 1])
+    return plot_fitness_by_size(readings, paper, out, "scalability_by_size")
+
+
 def _marl(store, profile, out):
     curve = _table(store, "marl", profile, "curve")
     if curve is None:
@@ -200,6 +257,7 @@ def paper_figures(
         ("trajectories", "evolution", lambda: _trajectories(store, profile, out_dir, trial_s)),
         ("weight dynamics", "evolution", lambda: _dynamics(store, profile, out_dir, trial_s)),
         ("reality-gap bars", "reality_gap", lambda: _reality_gap(store, profile, out_dir)),
+        ("fitness by swarm size", "scalability", lambda: _scalability(store, profile, out_dir)),
         ("MARL curves", "marl", lambda: _marl(store, profile, out_dir)),
     ]
     for what, experiment, draw in steps:

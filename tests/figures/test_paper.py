@@ -3,6 +3,7 @@
 import json
 from pathlib import Path
 
+import pytest
 from typer.testing import CliRunner
 
 from hebbx.cli import app
@@ -108,3 +109,28 @@ def test_report_sets_stored_numbers_beside_the_papers(tmp_path: Path, tiny_evolu
     line = next(x for x in text.splitlines() if x.startswith("- `default`:"))
     assert "its controllers come from 1 evolution made on" in line
     assert line.rstrip(".").endswith(str(made["git_commit"])[:7])
+
+
+def test_fitness_by_swarm_size_is_the_stored_cells_mean_and_t_interval(
+    tmp_path: Path, tiny_evolution_spec
+):
+    import scipy.stats
+
+    from hebbx.figures.paper import paper_figures, scalability_cells
+    from hebbx.store import Store
+
+    results = _store(tmp_path, {"evolution": tiny_evolution_spec, "scalability": SCALABILITY})
+    store = Store(results)
+    cells = scalability_cells(store, "default")
+    fitness = store.read_table("scalability", "default", "trials").column("fitness").to_numpy()
+    ((method, (sizes, means, lows, highs)),) = cells["default"].items()
+    assert method == "hebbian" and sizes.tolist() == [10]
+    interval = scipy.stats.t.interval(
+        0.95, fitness.size - 1, loc=fitness.mean(), scale=scipy.stats.sem(fitness)
+    )
+    assert means[0] == pytest.approx(fitness.mean())
+    assert (lows[0], highs[0]) == pytest.approx(interval)
+    written = paper_figures(
+        store, "default", tmp_path / "figures", trial_s=2.0, echo=lambda _: None
+    )
+    assert tmp_path / "figures" / "scalability_by_size.png" in written
