@@ -254,3 +254,24 @@ def test_the_runner_compacts_as_it_goes_and_the_cli_reads_it(tmp_path):
     assert out.exit_code == 0 and "nothing to compact" in out.output
     out = runner.invoke(app, ["run", str(spec), "--results", str(store.root), "-q"])
     assert out.exit_code == 0
+
+
+def test_a_read_whose_files_keep_moving_fails_instead_of_returning_part(tmp_path, monkeypatch):
+    """Files that vanish on every attempt (a compaction that never lets go): the read raises
+    StoreBusy; it does not return the rows it happened to find."""
+    from hebbx.store import StoreBusy
+
+    _spec, _plan, store = stored(tmp_path)
+    assert store.read_table("normals", "default", "trials").num_rows > 0
+    # every per-job trials file "moved meanwhile": the reader looks again, each time
+    monkeypatch.setattr(Store, "_lost_files", lambda self, *args: False)
+    with pytest.raises(StoreBusy, match="normals/default/trials: its files moved"):
+        Store(store.root).read_table("normals", "default", "trials")
+    monkeypatch.undo()
+    # every per-job metadata file vanished while it was read
+    loose_rows = Store._loose_rows
+    monkeypatch.setattr(
+        Store, "_loose_rows", lambda self, *args: (loose_rows(self, *args)[0], True)
+    )
+    with pytest.raises(StoreBusy, match="normals/default/metadata: its files moved"):
+        Store(store.root).completed("normals", "default")

@@ -21,6 +21,8 @@ from hebbx.store.layout import (
     LOOSE,
     METADATA,
     METADATA_SCHEMA,
+    READ_ATTEMPTS,
+    StoreBusy,
     part_name,
     part_number,
 )
@@ -220,7 +222,7 @@ class MetadataIndex:
         self._check_layout(experiment, profile)
         if columns is not None:
             columns = ["job_id", *(c for c in METADATA_SCHEMA.names[1:] if c in columns)]
-        for _attempt in range(5):
+        for _attempt in range(READ_ATTEMPTS):
             loose, parts = self._scan_metadata(experiment, profile)
             pieces = []
             for n in sorted(parts):
@@ -232,6 +234,11 @@ class MetadataIndex:
             rows, vanished = self._loose_rows(experiment, profile, loose)
             if not vanished:
                 break  # else a compaction ran meanwhile: look again
+        else:
+            raise StoreBusy(
+                f"{experiment}/{profile}/metadata: its files moved under a concurrent "
+                f"compaction on each of {READ_ATTEMPTS} reads; read again once it has finished"
+            )
         if rows.num_rows:
             if columns is not None:
                 rows = rows.select(columns)

@@ -106,6 +106,16 @@ class StoreError(ValueError):
     __module__ = "hebbx.store"  # its name in tracebacks and failed jobs' errors, as before
 
 
+class StoreBusy(StoreError):
+    """A read that found its files moved by a concurrent compaction on every attempt: it
+    returns nothing rather than part of the rows."""
+
+    __module__ = "hebbx.store"
+
+
+READ_ATTEMPTS = 5  # reads of a table a compaction may move files under, before StoreBusy
+
+
 def _check_name(name: str, what: str) -> str:
     if not name or name.startswith(".") or "/" in name or "\\" in name:
         raise StoreError(f"{what}: {name!r} is not a plain directory name")

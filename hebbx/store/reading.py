@@ -12,7 +12,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from hebbx.store.files import _present
-from hebbx.store.layout import LOOSE, METADATA, part_name
+from hebbx.store.layout import LOOSE, METADATA, READ_ATTEMPTS, StoreBusy, part_name
 from hebbx.store.rows import _DICT_IDS, id_order
 
 
@@ -53,7 +53,7 @@ class TableReading:
                 meta = meta.filter(pc.is_in(meta["job_id"], pa.array(planned, pa.string())))
             return meta if meta.num_rows else None
         start = len(self.damaged)
-        for _attempt in range(5):
+        for _attempt in range(READ_ATTEMPTS):
             # read_table orders the rows itself (by part, then job id)
             view = self._completed_view(
                 experiment, profile, verify=False, ordered=False, columns=()
@@ -91,6 +91,11 @@ class TableReading:
                     pieces.append(read)
             if not gone:
                 break  # else a compaction moved files meanwhile: look again
+        else:
+            raise StoreBusy(
+                f"{experiment}/{profile}/{table}: its files moved under a concurrent "
+                f"compaction on each of {READ_ATTEMPTS} reads; read again once it has finished"
+            )
         self._refuse(start)
         pieces = [p for p in pieces if p.num_rows]
         if not pieces:
