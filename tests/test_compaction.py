@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -142,6 +143,41 @@ def test_a_layout_from_a_newer_hebbx_is_refused(tmp_path):
     (store.exp_dir("normals", "default") / LAYOUT_FILE).write_text('{"layout": 99}')
     with pytest.raises(StoreError, match="newer hebbx"):
         Store(store.root).completed("normals", "default")
+
+
+@pytest.mark.parametrize(
+    ("text", "problem"),
+    [
+        ('{"layout": 99}', "newer hebbx"),
+        ('{"layout": "2"}', "must be a whole number >= 1, not '2'"),
+        ('{"layout": [2]}', "must be a whole number >= 1, not [2]"),
+        ('{"layout": true}', "must be a whole number >= 1, not True"),
+        ('{"about": "no version"}', "must be a whole number >= 1, not None"),
+        ("[2]", "must be a whole number >= 1, not None"),
+        ("{not json", "unreadable"),
+    ],
+)
+def test_check_and_the_store_refuse_the_same_layout_files(tmp_path, text, problem):
+    from hebbx.store.check import check_store
+
+    _spec, _plan, store = stored(tmp_path)
+    path = store.exp_dir("normals", "default") / LAYOUT_FILE
+    path.write_text(text)
+    with pytest.raises(StoreError, match=re.escape(problem)):
+        Store(store.root).completed("normals", "default")
+    (checked,) = check_store(store.root).folders
+    assert [(d.path, problem in d.problem) for d in checked.damaged] == [(path, True)]
+
+
+def test_check_and_the_store_accept_the_layouts_this_hebbx_reads(tmp_path):
+    from hebbx.store.check import check_store
+
+    _spec, _plan, store = stored(tmp_path)
+    for text in ('{"layout": 1}', '{"layout": 2, "about": "parts"}'):
+        (store.exp_dir("normals", "default") / LAYOUT_FILE).write_text(text)
+        assert len(Store(store.root).completed("normals", "default")) == 12
+        (checked,) = check_store(store.root).folders
+        assert checked.damaged == []
 
 
 STEPS = ["batch", "tables", "committed", "metadata removed", "table removed"]

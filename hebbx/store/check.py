@@ -35,11 +35,12 @@ from hebbx.store.layout import (
     INDEX_FILE,
     INDEX_SEGMENTS,
     LAYOUT_FILE,
-    LAYOUT_VERSION,
     METADATA,
     PLAN_FILE,
     RESERVED_DIRS,
     RESERVED_EXPERIMENTS,
+    StoreError,
+    layout_version,
     part_name,
     part_number,
 )
@@ -133,10 +134,10 @@ def _check_folder(root: Path, experiment: str, profile: str) -> Checked:
     base = root / experiment / profile
     c = Checked(experiment, profile)
     _check_json(c, base / PLAN_FILE, required=True)
-    if (base / LAYOUT_FILE).exists():
-        layout = _check_json(c, base / LAYOUT_FILE, required=True)
-        if isinstance(layout, dict) and layout.get("layout", 0) > LAYOUT_VERSION:
-            c.notes.append(f"{base / LAYOUT_FILE}: layout {layout['layout']} is newer than hebbx")
+    try:  # read as the Store reads it: what it refuses is damage here
+        layout_version(base / LAYOUT_FILE)
+    except StoreError as exc:
+        c.damaged.append(Damage(base / LAYOUT_FILE, str(exc).split(": ", 1)[1]))
     rows = _metadata_rows(c, base)
     # the row that counts per job, as the readers take it: a per-job file over any part, a
     # later part over an earlier one

@@ -116,6 +116,33 @@ class StoreBusy(StoreError):
 READ_ATTEMPTS = 5  # reads of a table a compaction may move files under, before StoreBusy
 
 
+def layout_version(path: Path) -> int:
+    """The store layout a folder's ``layout.json`` declares (1 without one): the one rule the
+    Store and ``hebbx check`` read it by. StoreError for a file that is unreadable, not
+    ``{"layout": <int >= 1>, ...}``, or of a layout newer than this hebbx reads."""
+    try:
+        value = json.loads(path.read_text())
+    except FileNotFoundError:
+        return 1
+    except (OSError, ValueError) as exc:
+        raise StoreError(
+            f"{path}: unreadable ({exc}); it says how the store is laid out, so it must be "
+            "repaired by hand"
+        ) from None
+    version = value.get("layout") if isinstance(value, dict) else None
+    if type(version) is not int or version < 1:
+        raise StoreError(
+            f"{path}: 'layout' must be a whole number >= 1, not {version!r}; it says how the "
+            "store is laid out, so it must be repaired by hand"
+        )
+    if version > LAYOUT_VERSION:
+        raise StoreError(
+            f"{path}: store layout {version} was written by a newer hebbx "
+            f"(this one reads up to {LAYOUT_VERSION}); upgrade hebbx"
+        )
+    return version
+
+
 def _check_name(name: str, what: str) -> str:
     if not name or name.startswith(".") or "/" in name or "\\" in name:
         raise StoreError(f"{what}: {name!r} is not a plain directory name")
@@ -175,20 +202,5 @@ class StorePaths:
 
     def _check_layout(self, experiment: str, profile: str) -> None:
         path = self.exp_dir(experiment, profile) / LAYOUT_FILE
-        if path in self._layouts:
-            return
-        try:
-            version = int(json.loads(path.read_text())["layout"])
-        except FileNotFoundError:
-            version = 1
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise StoreError(
-                f"{path}: unreadable ({exc}); it says how the store is laid "
-                "out, so it must be repaired by hand"
-            ) from None
-        if version > LAYOUT_VERSION:
-            raise StoreError(
-                f"{path}: store layout {version} was written by a newer hebbx "
-                f"(this one reads up to {LAYOUT_VERSION}); upgrade hebbx"
-            )
-        self._layouts[path] = version
+        if path not in self._layouts:
+            self._layouts[path] = layout_version(path)
