@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import hashlib
 import io
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -38,14 +37,31 @@ class RasterError(ValueError):
 def read(path: str | Path) -> tuple[np.ndarray, str]:
     """(the checked array as C-contiguous float64, the SHA-256 of the file's bytes).
 
-    Read once per file version (path, size, modification time) in a process: an evolution
-    asks for it every generation."""
+    The bytes are read and hashed on every call (a light map is a few hundred kB), and the
+    array parsed from them once per content in a process: an evolution asks every
+    generation, and a file rewritten in place, whatever its size and time stamp, is seen."""
     path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in SUFFIXES:
+        raise RasterError(f"{path}: not a light map file (known: {', '.join(SUFFIXES)})")
     try:
-        stat = path.stat()
+        data = path.read_bytes()
     except OSError as exc:
         raise RasterError(f"{path}: {_why(exc)}") from None
-    return _read(str(path), stat.st_size, stat.st_mtime_ns)
+    digest = hashlib.sha256(data).hexdigest()
+    key = (suffix, digest)
+    if key not in _PARSED:
+        # parsed from the bytes that were hashed, so the hash is that of the array used
+        array = checked(_PARSERS[suffix](str(path), io.BytesIO(data)), str(path))
+        array.setflags(write=False)  # shared by every caller of the cache
+        if len(_PARSED) >= _PARSED_MAX:
+            _PARSED.pop(next(iter(_PARSED)))
+        _PARSED[key] = array
+    return _PARSED[key], digest
+
+
+_PARSED: dict[tuple[str, str], np.ndarray] = {}  # (suffix, SHA-256) -> array, oldest first
+_PARSED_MAX = 16
 
 
 def _short(exc: Exception) -> str:
@@ -57,22 +73,6 @@ def _why(exc: OSError) -> str:
     if isinstance(exc, FileNotFoundError):
         return "no such file"
     return (exc.strerror or str(exc)).lower()
-
-
-@lru_cache(maxsize=16)
-def _read(path: str, _size: int, _mtime_ns: int) -> tuple[np.ndarray, str]:
-    suffix = Path(path).suffix.lower()
-    if suffix not in SUFFIXES:
-        raise RasterError(f"{path}: not a light map file (known: {', '.join(SUFFIXES)})")
-    try:
-        data = Path(path).read_bytes()
-    except OSError as exc:
-        raise RasterError(f"{path}: {_why(exc)}") from None
-    # parsed from the bytes that were hashed, so the hash is that of the array used
-    array = _PARSERS[suffix](path, io.BytesIO(data))
-    array = checked(array, path)
-    array.setflags(write=False)  # shared by every caller of the cache
-    return array, hashlib.sha256(data).hexdigest()
 
 
 def _npy(path: str, stream: io.BytesIO) -> np.ndarray:

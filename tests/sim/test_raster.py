@@ -145,6 +145,25 @@ def test_a_file_changed_under_a_world_is_refused(tmp_path):
         light(named_only, 1.0, 1.0)
 
 
+def test_a_same_size_rewrite_with_the_same_time_stamp_is_seen(tmp_path):
+    """The pin must see any change of the bytes: a rewrite in place, of the same size, whose
+    modification time is set back to the old one (as within one time-stamp tick)."""
+    import hashlib
+    import os
+
+    cfg = _raster_world(tmp_path, np.full((4, 4), 100.0))
+    first, sha = raster.read(cfg.light_file)
+    stamp = os.stat(cfg.light_file)
+    np.save(cfg.light_file, np.full((4, 4), 101.0))
+    os.utime(cfg.light_file, ns=(stamp.st_atime_ns, stamp.st_mtime_ns))
+    assert os.stat(cfg.light_file).st_size == stamp.st_size
+    second, sha_again = raster.read(cfg.light_file)
+    assert second[0, 0] == 101.0 and first[0, 0] == 100.0
+    assert sha_again == hashlib.sha256(open(cfg.light_file, "rb").read()).hexdigest() != sha
+    with pytest.raises(raster.RasterError, match="the file changed"):
+        raster.lookup(cfg.replace(light_sha256=sha))
+
+
 @pytest.mark.parametrize(
     "fields, problem",
     [
