@@ -67,6 +67,30 @@ def test_steps_like_parallel_env(action):
     step_both(make_pettingzoo_env("multiwalker"), make_env("multiwalker"), rng, 4, action)
 
 
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        {"n_walkers": 2},
+        {"n_walkers": 5},
+        {"shared_reward": False},
+        {"position_noise": 3e-3, "angle_noise": 2e-2},  # distinct: swapping them shows
+        {"forward_reward": 2.0, "fall_reward": -3.0, "terminate_reward": -50.0},
+    ],
+    ids=["2-walkers", "5-walkers", "unshared", "distinct-noises", "other-rewards"],
+)
+def test_steps_like_parallel_env_under_other_settings(overrides):
+    """Every setting supports() accepts is stepped alike, not only the defaults."""
+    assert direct.supports("multiwalker", overrides)
+    rng = np.random.default_rng(12)
+    step_both(
+        make_pettingzoo_env("multiwalker", **overrides),
+        make_env("multiwalker", **overrides),
+        rng,
+        2,
+        lambda r: r.uniform(-1, 1, 4).astype(np.float32),
+    )
+
+
 def test_the_step_limit_is_a_termination_as_in_parallel_env():
     """Small torques keep the walkers up past a 40-step limit; both end the episode there."""
     rng = np.random.default_rng(3)
