@@ -184,7 +184,10 @@ def test_imports_flow_down_the_layers():
     for name, path in modules.items():
         if name == "hebbx" or name in {**SHIMS, **RE_EXPORTS}:
             continue
-        for dep in _top_level_imports(name, path, set(modules)):
+        # what importing it runs at once, and every import in its functions too (run later,
+        # but a dependency all the same)
+        later = {d for d in _all_imports(path) & set(modules) if d not in {**SHIMS, **RE_EXPORTS}}
+        for dep in _top_level_imports(name, path, set(modules)) | later:
             if dep != "hebbx" and _layer(dep) > _layer(name):
                 upward.append(
                     f"{name} ({names[_layer(name)]}) imports {dep} ({names[_layer(dep)]})"

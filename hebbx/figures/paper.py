@@ -46,13 +46,14 @@ def _derived_switch(store, profile: str, label: str) -> dict:
     """The pair's switch probabilities from its stored ratio table; the paper's table when
     that experiment has not been run."""
     from hebbx.control.registry import Controller
-    from hebbx.core import switching
+    from hebbx.core.switching import SwitchTableError
+    from hebbx.pipeline.switch_tables import from_store
 
     try:
-        probs, green, _ = switching.from_store(
+        probs, green, _ = from_store(
             store, BY_KEY[label].ratio_experiment, profile, Controller.switch_thresholds
         )
-    except switching.SwitchTableError:
+    except SwitchTableError:
         return {}
     return {"switch_probs": list(probs), "green_set": green}
 

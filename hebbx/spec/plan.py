@@ -182,7 +182,7 @@ def _resolve_switch_table(
     config: dict, profile: str, store: Store | None, schema: ConfigSchema
 ) -> tuple[dict, dict | None]:
     """A controller's `switch_probs = "from:EXP"` -> the probabilities and green set derived
-    from that ratio experiment's stored trials (hebbx.core.switching)."""
+    from that ratio experiment's stored trials (hebbx.pipeline.switch_tables)."""
     ctrl = config.get("controller")
     if not (isinstance(ctrl, dict) and isinstance(ctrl.get("switch_probs"), str)):
         return config, None
@@ -192,7 +192,9 @@ def _resolve_switch_table(
         raise Problem(("controller", "switch_probs"), "a switch table needs a store")
     thresholds = tuple(ctrl.get("switch_thresholds", Controller.switch_thresholds))
     try:
-        probs, green, record = switching.from_store(
+        from hebbx.pipeline.switch_tables import from_store  # reads the store: lazily
+
+        probs, green, record = from_store(
             store, switching.parse(ctrl["switch_probs"]), profile, thresholds
         )
     except switching.SwitchTableError as exc:
