@@ -3,7 +3,6 @@ Ctrl-C, progress, and the stats/tables commands on stored results."""
 
 from __future__ import annotations
 
-import importlib.util
 import io
 import json
 import os
@@ -398,10 +397,6 @@ run = 2
 """
 
 
-@pytest.mark.skipif(
-    importlib.util.find_spec("hebbx.tasks.evolve_task") is None,
-    reason="the evolve task (hebbx.tasks.evolve_task) has not landed yet",
-)
 def test_sigkill_of_a_real_evolution_resumes_to_the_uninterrupted_numbers(tmp_path):
     spec = tmp_path / "tiny.toml"
     spec.write_text(EVOLVE_SMALL)

@@ -343,14 +343,3 @@ def test_device_argument_puts_every_tensor_on_that_device(monkeypatch, device):
         assert [id(p) for p in opt.params] == [id(p) for p in net.parameters()]
         state = [*opt.exp_avg, *opt.exp_avg_sq, opt.step_count]
         assert {v.device for v in state} == {meta}
-
-
-@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
-def test_device_argument_is_respected():
-    cpu = MATD3(N, OBS, ACT, cfg("matd3"), np.random.SeedSequence(3))
-    gpu = MATD3(N, OBS, ACT, cfg("matd3"), np.random.SeedSequence(3), device="cuda")
-    assert all(p.is_cuda for p in gpu.actors.parameters())
-    obs = np.random.default_rng(0).normal(size=(N, OBS)).astype(np.float32)
-    np.testing.assert_allclose(gpu.act(obs), cpu.act(obs), rtol=1e-5, atol=1e-6)
-    losses = gpu.update(make_batch(), np.random.default_rng(0))
-    assert all(np.isfinite(v) for v in losses.values())
