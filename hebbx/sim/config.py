@@ -242,8 +242,3 @@ def preset(
 
 
 ARENAS = tuple(ARENA_PRESETS)
-
-
-def config_dict(cfg: WorldConfig) -> dict:
-    """Plain dict of every field, for records and job hashing."""
-    return {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)}

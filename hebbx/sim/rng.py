@@ -63,13 +63,6 @@ def store_state(s, st):
 
 
 @jit(inline="always")
-def next_u64(s):
-    result, st = next_u64_t(load_state(s))
-    store_state(s, st)
-    return result
-
-
-@jit(inline="always")
 def uniform_t(st):
     """U[0, 1) with 53 random bits; (draw, new state)."""
     bits, st = next_u64_t(st)

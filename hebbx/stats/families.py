@@ -132,13 +132,6 @@ class FamilyResult:
             for t in tests
         )
 
-    def family_sizes(self) -> dict[str, int]:
-        """family name -> m, for the footnote."""
-        sizes: dict[str, int] = {}
-        for t in (*self.best_tests, *self.reference_tests):
-            sizes.setdefault(t.family, t.m)
-        return sizes
-
 
 def _tied_best(
     candidates: Iterable[tuple[Key, Summary]], higher_is_better: bool
@@ -150,11 +143,6 @@ def _tied_best(
         return ()
     top = (max if higher_is_better else min)(m for _k, m in finite)
     return tuple(k for k, m in finite if m == top)
-
-
-def _pick_best(candidates: Iterable[tuple[Key, Summary]], higher_is_better: bool) -> Key | None:
-    tied = _tied_best(candidates, higher_is_better)
-    return tied[0] if tied else None
 
 
 def best_alternative(alternative: Alternative, higher_is_better: bool) -> Alternative:
