@@ -11,6 +11,12 @@ import numpy as np
 Correction = Literal["bonferroni", "holm"]
 
 
+def check_correction(correction: str) -> None:
+    """ValueError unless ``correction`` names one of the corrections here."""
+    if correction not in ("bonferroni", "holm"):
+        raise ValueError(f"unknown correction '{correction}' (use bonferroni or holm)")
+
+
 def _family_p(pvalues: Iterable[float] | np.ndarray, m: int | None) -> tuple[np.ndarray, int]:
     p = np.asarray(
         list(pvalues) if not isinstance(pvalues, np.ndarray) else pvalues, dtype=float

@@ -11,7 +11,7 @@ from typing import Any, Literal, TypeVar
 
 import numpy as np
 
-from hebbx.stats.corrections import Correction, bonferroni, holm
+from hebbx.stats.corrections import Correction, bonferroni, check_correction, holm
 from hebbx.stats.groups import _is_grouped, _ordered, group_values
 from hebbx.stats.samples import (
     Alternative,
@@ -51,9 +51,8 @@ class PairTest:
     def adjusted(self, correction: Correction = "bonferroni", welch: bool = False) -> float:
         if correction == "bonferroni":
             return self.p_welch_bonferroni if welch else self.p_bonferroni
-        if correction == "holm":
-            return self.p_welch_holm if welch else self.p_holm
-        raise ValueError(f"unknown correction '{correction}' (use bonferroni or holm)")
+        check_correction(correction)
+        return self.p_welch_holm if welch else self.p_holm
 
     def a_significantly_better(
         self,
@@ -143,6 +142,11 @@ def _tied_best(
         return ()
     top = (max if higher_is_better else min)(m for _k, m in finite)
     return tuple(k for k, m in finite if m == top)
+
+
+def _check_family_rule(family_rule: str) -> None:
+    if family_rule not in ("tests", "paper"):
+        raise ValueError(f"unknown family_rule '{family_rule}' (use tests or paper)")
 
 
 def best_alternative(alternative: Alternative, higher_is_better: bool) -> Alternative:
@@ -239,8 +243,7 @@ def analyse_grouped(
     grouped = group_values(grouped, group_col="", member_col="")
     if not 0.0 < alpha < 1.0:
         raise ValueError(f"alpha must be in (0, 1), got {alpha}")
-    if correction not in ("bonferroni", "holm"):
-        raise ValueError(f"unknown correction '{correction}' (use bonferroni or holm)")
+    check_correction(correction)
     _check_test(test)
     best_alt = best_alternative(alternative, higher_is_better)
     conds = _ordered(conditions, grouped.keys(), "conditions")
@@ -358,8 +361,7 @@ def aggregate(
     )
     conds = tuple(grouped) if conditions is None else tuple(str(c) for c in conditions)
     pooled = pool(grouped, conds, options.get("methods"))
-    if family_rule not in ("tests", "paper"):
-        raise ValueError(f"unknown family_rule '{family_rule}' (use tests or paper)")
+    _check_family_rule(family_rule)
     alone = family_rule == "paper"
     if alone:
         if family_size is not None or best_family_size is not None:
@@ -426,8 +428,7 @@ def analyse_family(
     grouped = group_values(
         data, group_col=condition_col, member_col=method_col, value_col=value_col
     )
-    if family_rule not in ("tests", "paper"):
-        raise ValueError(f"unknown family_rule '{family_rule}' (use tests or paper)")
+    _check_family_rule(family_rule)
     if family_rule == "paper" and aggregate_conditions is None:
         raise ValueError(
             "family_rule 'paper' sets the m of the aggregate tests: give aggregate_conditions"

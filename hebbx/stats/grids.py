@@ -7,7 +7,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from hebbx.stats.corrections import Correction
+from hebbx.stats.corrections import Correction, check_correction
 from hebbx.stats.families import (
     PairTest,
     _check_test,
@@ -82,8 +82,7 @@ def analyse_grid(
     number)."""
     if scope not in ("grid", "row", "column"):
         raise ValueError(f"unknown scope '{scope}' (use grid, row or column)")
-    if correction not in ("bonferroni", "holm"):
-        raise ValueError(f"unknown correction '{correction}' (use bonferroni or holm)")
+    check_correction(correction)
     _check_test(test)
     best_alt = best_alternative(alternative, higher_is_better)
     if isinstance(data, Mapping) and data and all(isinstance(k, tuple) for k in data):
