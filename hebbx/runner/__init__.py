@@ -48,8 +48,8 @@ from hebbx.runner.errors import (
     StoreUnwritable,
     TaskUnavailable,
 )
+from hebbx.runner.heartbeat import HEARTBEAT_S
 from hebbx.runner.inline import InlineExecutor, InlinePool
-from hebbx.runner.locks import HEARTBEAT_S
 from hebbx.runner.loop import MAX_RESTARTS
 from hebbx.runner.options import Backend, RunOptions, RunSummary
 from hebbx.runner.pool import Pool, cores

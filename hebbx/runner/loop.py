@@ -13,7 +13,7 @@ from concurrent.futures.process import BrokenProcessPool
 
 from hebbx.runner.blame import blame, describe_exit
 from hebbx.runner.errors import JobTimedOut, PoolUnavailable
-from hebbx.runner.locks import _Heartbeat, take_lock
+from hebbx.runner.heartbeat import Heartbeat, take_lock
 from hebbx.runner.options import RunSummary
 from hebbx.runner.pool import Pool
 from hebbx.runner.processes import MAIN_REIMPORT_HINT, MAIN_REIMPORTED
@@ -59,7 +59,7 @@ class RunLoop:
         self.job_worker: dict[str, str] = {}  # job id -> the dask worker running it
         self.restarts: list[float] = []  # when the process pool was last rebuilt
         self.names = _Names(self.plan)
-        self.heartbeat = _Heartbeat()
+        self.heartbeat = Heartbeat()
         self.stopping = self.submit_broken = False
         self.last_retry = 0.0
         opts = self.options

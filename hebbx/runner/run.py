@@ -32,7 +32,7 @@ WRITE_ERRNOS = frozenset(
 )
 
 
-def _stamp(t: float) -> datetime:
+def _utc(t: float) -> datetime:
     return datetime.fromtimestamp(t, tz=UTC)
 
 
@@ -85,8 +85,8 @@ class _Run(RunLoop):
             spec_hash=spec.spec_hash,
             worker_host=outcome.host,
             worker_pid=outcome.pid,
-            start=_stamp(outcome.start),
-            end=_stamp(outcome.end),
+            start=_utc(outcome.start),
+            end=_utc(outcome.end),
             wall_s=outcome.end - outcome.start,
             error=outcome.error,
             kernels=outcome.kernels,

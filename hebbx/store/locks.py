@@ -68,7 +68,7 @@ class JobLocks:
             if _names(fd, path):
                 break
             os.close(fd)  # taken over meanwhile: try the new file
-        _stamp(fd)
+        _write_holder(fd)
         return JobLock(path, fd)
 
     def _take_over(self, path: Path, stale_s: float) -> JobLock | None:
@@ -86,7 +86,7 @@ class JobLocks:
             fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # a new file: no one else has it
             os.fchmod(fd, 0o666 & ~current_umask())
-            _stamp(fd)
+            _write_holder(fd)
             os.replace(tmp, path)
             return JobLock(
                 path, fd, took_over=f"pid/host {holder} (no sign of life for {age:.0f} s)"
@@ -136,7 +136,7 @@ def _names(fd: int, path: Path) -> bool:
         return False
 
 
-def _stamp(fd: int) -> None:
+def _write_holder(fd: int) -> None:
     os.ftruncate(fd, 0)
     os.pwrite(fd, f"{os.getpid()} {socket.gethostname()}\n".encode(), 0)
 

@@ -1,7 +1,7 @@
-"""The job locks a runner holds: each taken without waiting (a job another runner holds
-waits), a stale one taken over, and all of them touched by a heartbeat while held (see
-Store.try_lock: a lock not touched for ``lock_stale_s`` may be taken over by another
-runner)."""
+"""The job locks a runner holds (the locks themselves: hebbx.store.locks): each taken without
+waiting (a job another runner holds waits), a stale one taken over, and all of them touched
+by a heartbeat while held (see Store.try_lock: a lock not touched for ``lock_stale_s`` may
+be taken over by another runner)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from hebbx.store import JobLock, Store
 HEARTBEAT_S = 1.0  # how often a runner touches the locks it holds (see Store.try_lock)
 
 
-class _Heartbeat:
+class Heartbeat:
     """Touches every held job lock each HEARTBEAT_S from a thread, so that a runner that is
     stopped (SIGSTOP, a frozen host) stops touching them and another may take them over."""
 
