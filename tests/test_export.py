@@ -159,7 +159,7 @@ def test_a_part_not_in_job_id_order_is_read_whole_to_the_same_rows(tmp_path):
     rows = pq.read_table(part)
     order = sorted(range(rows.num_rows), key=lambda i: rows["job_id"][i].as_py(), reverse=True)
     pq.write_table(rows.take(pa.array(order)), part)  # as a hand-made part might be
-    with pytest.raises(hebbx.store._Unsorted):
+    with pytest.raises(hebbx.store.UnsortedExport):
         store._table_stream("normals", "default", "trials", 2, ())
     path = tmp_path / "trials.parquet"
     assert store.export_table("normals", "default", "trials", path, batch_jobs=2)

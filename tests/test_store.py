@@ -380,7 +380,7 @@ def test_plan_unchanged_by_digest_and_by_content(tmp_path):
 
 
 def test_plan_digest_changes_with_anything_in_a_job(tmp_path):
-    from hebbx.store import _manifest_digest
+    from hebbx.store import manifest_digest
 
     axes = [{"name": "m", "labels": ["A", "B"], "replicate": False}]
     jobs = [
@@ -388,10 +388,10 @@ def test_plan_digest_changes_with_anything_in_a_job(tmp_path):
         {"id": "b", "index": 1, "position": [1], "point": {"m": "B"}, "config": {"x": 2}},
     ]
     manifest = {"experiment": "e", "axes": axes, "jobs": jobs}
-    base = _manifest_digest(manifest)
+    base = manifest_digest(manifest)
 
     def changed(i, **kw):
-        return _manifest_digest(
+        return manifest_digest(
             dict(manifest, jobs=[dict(j, **kw) if k == i else j for k, j in enumerate(jobs)])
         )
 
@@ -402,9 +402,9 @@ def test_plan_digest_changes_with_anything_in_a_job(tmp_path):
     assert changed(1, point={"m": "A"}) != base  # a point the axes do not give
     assert changed(1, config={"x": 3}) == base  # the id stands for the config
     assert changed(1, id="", config={"x": 3}) != changed(1, id="")  # without one it counts
-    assert _manifest_digest(dict(manifest, experiment="f")) != base
-    assert _manifest_digest(dict(manifest, jobs=jobs[::-1])) != base
-    assert _manifest_digest({"jobs": [dict(jobs[0], extra=1)]}) is None
+    assert manifest_digest(dict(manifest, experiment="f")) != base
+    assert manifest_digest(dict(manifest, jobs=jobs[::-1])) != base
+    assert manifest_digest({"jobs": [dict(jobs[0], extra=1)]}) is None
 
 
 def test_a_digest_from_an_older_hebbx_is_compared_in_full_once(tmp_path):

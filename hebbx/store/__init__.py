@@ -47,7 +47,7 @@ import pyarrow as pa
 
 from hebbx.store.commit import Commits
 from hebbx.store.damage import Damage, DamagedData
-from hebbx.store.export import EXPORT_JOBS, TableExport, _Unsorted
+from hebbx.store.export import EXPORT_JOBS, TableExport, UnsortedExport
 from hebbx.store.files import (
     READ_BATCH,
     FileReads,
@@ -88,7 +88,7 @@ from hebbx.store.plans import (
     PLAN_DIGEST_VERSION,
     PlanFiles,
     PlanJobs,
-    _manifest_digest,
+    manifest_digest,
     plan_digest,
 )
 from hebbx.store.quarantine import Quarantine
@@ -126,8 +126,8 @@ __all__ = [
     "Store",
     "StoreBusy",
     "StoreError",
-    "_Unsorted",
-    "_manifest_digest",
+    "UnsortedExport",
+    "manifest_digest",
     "id_order",
     "job_runs",
     "plan_digest",

@@ -58,7 +58,7 @@ class TableExport:
                     stream = self._metadata_stream(experiment, profile, batch_jobs)
                 else:
                     stream = self._table_stream(experiment, profile, table, batch_jobs, skip)
-            except _Unsorted:
+            except UnsortedExport:
                 data = self.read_table(experiment, profile, table)
                 stream = None if data is None else (data.schema, iter([data]))
             except _Retry:  # compacted while it was looked at
@@ -195,7 +195,7 @@ class _Retry(Exception):
         self.parts = dict(parts or {})
 
 
-class _Unsorted(Exception):
+class UnsortedExport(Exception):
     """export_table: a part does not hold its jobs in job id order."""
 
 
@@ -217,7 +217,7 @@ class _PartStream:
             starts, lengths, names = job_runs(ids)
             self.names = names.to_pylist()
             if any(a > b for a, b in itertools.pairwise(self.names)):
-                raise _Unsorted
+                raise UnsortedExport
             keep = pc.is_in(names, value_set=jobs).to_numpy(zero_copy_only=False)
             self.keep = np.repeat(keep, lengths)
             self.starts = starts

@@ -73,7 +73,7 @@ def write_json_atomic(path: Path, obj: Any) -> None:
     atomic_write(path, lambda fh: fh.write(data))
 
 
-def _check_parquet_ends(path: Path) -> None:
+def check_parquet_ends(path: Path) -> None:
     """A cheap test that catches truncated and foreign files: parquet starts and ends with
     b"PAR1". (Damage inside a file is found, and reported, when it is read.)"""
     with open(path, "rb") as fh:
@@ -87,7 +87,7 @@ def _check_parquet_ends(path: Path) -> None:
         raise pa.ArrowInvalid("not a complete parquet file (no PAR1 magic bytes)")
 
 
-def _present(columns: list[str] | None, schema: pa.Schema) -> list[str] | None:
+def present_columns(columns: list[str] | None, schema: pa.Schema) -> list[str] | None:
     return None if columns is None else [c for c in columns if c in schema.names]
 
 
@@ -125,14 +125,14 @@ class FileReads:
             batch = files[start : start + READ_BATCH]
             try:
                 dataset = _verified_dataset([str(f) for f in batch], schema)
-                parts.append(dataset.to_table(columns=_present(columns, dataset.schema)))
+                parts.append(dataset.to_table(columns=present_columns(columns, dataset.schema)))
                 continue
             except (OSError, pa.ArrowException):
                 pass
             for f in batch:
                 try:
                     table = read_parquet(f, schema=schema)
-                    cols = _present(columns, table.schema)
+                    cols = present_columns(columns, table.schema)
                     parts.append(table if cols is None else table.select(cols))
                 except FileNotFoundError:
                     if gone is None:

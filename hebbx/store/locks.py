@@ -142,7 +142,7 @@ def _write_holder(fd: int) -> None:
 
 
 @contextlib.contextmanager
-def _try_flock(path: Path) -> Iterator[bool]:
+def try_flock(path: Path) -> Iterator[bool]:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
     try:

@@ -26,7 +26,7 @@ from hebbx.store.layout import (
     part_name,
     part_number,
 )
-from hebbx.store.locks import _try_flock
+from hebbx.store.locks import try_flock
 
 PART_JOBS = 25_000  # jobs per compacted part at most
 
@@ -65,7 +65,7 @@ class Compaction:
         base = self.exp_dir(experiment, profile)
         if not base.is_dir():
             return CompactResult()
-        with _try_flock(base / "locks" / COMPACTION_LOCK) as held:
+        with try_flock(base / "locks" / COMPACTION_LOCK) as held:
             if not held:
                 return None
             result = CompactResult()
@@ -102,7 +102,7 @@ class Compaction:
         base = self.exp_dir(experiment, profile)
         if not (base / table).is_dir():
             return []
-        with _try_flock(base / "locks" / COMPACTION_LOCK) as held:
+        with try_flock(base / "locks" / COMPACTION_LOCK) as held:
             if not held:
                 return None
             done = []

@@ -75,7 +75,7 @@ def plan_digest(
     return h.hexdigest()
 
 
-def _manifest_digest(manifest: Mapping[str, Any]) -> str | None:
+def manifest_digest(manifest: Mapping[str, Any]) -> str | None:
     """plan_digest of a manifest (plan.json's content); None for one of another shape."""
     try:
         jobs = manifest["jobs"]
@@ -124,7 +124,7 @@ class PlanFiles:
     def _write_plan_digest(
         self, path: Path, manifest: Mapping[str, Any], digest: str | None = None
     ) -> None:
-        digest = digest or _manifest_digest(manifest)
+        digest = digest or manifest_digest(manifest)
         if digest is not None:
             st = path.stat()
             write_json_atomic(
@@ -184,7 +184,7 @@ class PlanFiles:
         saved = self._plan_digest(experiment, profile)
         if saved is not None and saved.get("sha256") is not None:
             if digest is None:
-                digest = _manifest_digest(manifest() if callable(manifest) else manifest)
+                digest = manifest_digest(manifest() if callable(manifest) else manifest)
             return digest is not None and saved["sha256"] == digest
         manifest = manifest() if callable(manifest) else manifest
         if self.read_plan(experiment, profile) != json.loads(json.dumps(manifest)):

@@ -22,7 +22,7 @@ from hebbx.store.damage import (
     row_count_errors,
     rows_said,
 )
-from hebbx.store.files import _check_parquet_ends
+from hebbx.store.files import check_parquet_ends
 from hebbx.store.layout import LOOSE, METADATA, part_name, part_number
 
 
@@ -76,7 +76,7 @@ class Quarantine:
                     if wrong:
                         self._damaged(path, f"row counts differ ({wrong})", [job])
                 else:
-                    _check_parquet_ends(path)
+                    check_parquet_ends(path)
                     wrong = None
             except FileNotFoundError:
                 self._missing(path, [job], f"job {job} will rerun")
@@ -134,7 +134,7 @@ class Quarantine:
                     if wrong:
                         self._damaged(path, f"row counts differ ({wrong})", jobs)
                 else:
-                    _check_parquet_ends(path)
+                    check_parquet_ends(path)
             except (OSError, pa.ArrowException) as exc:
                 if isinstance(exc, FileNotFoundError):
                     self._missing(path, jobs, f"its {len(jobs)} jobs will rerun")
@@ -166,7 +166,7 @@ class Quarantine:
             if path.name.startswith((".", "_")):
                 continue
             try:
-                _check_parquet_ends(path)
+                check_parquet_ends(path)
             except FileNotFoundError:
                 continue
             except (OSError, pa.ArrowException) as exc:

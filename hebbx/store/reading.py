@@ -11,9 +11,9 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from hebbx.store.files import _present
+from hebbx.store.files import present_columns
 from hebbx.store.layout import LOOSE, METADATA, READ_ATTEMPTS, StoreBusy, part_name
-from hebbx.store.rows import _DICT_IDS, id_order
+from hebbx.store.rows import DICT_IDS, id_order
 
 
 class TableReading:
@@ -76,7 +76,7 @@ class TableReading:
                     read = self._read_files(files, gone=gone, columns=columns)
                     if read is not None and dictionary_ids:
                         i = read.schema.get_field_index("job_id")
-                        ids_read = read.column(i).dictionary_encode().cast(_DICT_IDS)
+                        ids_read = read.column(i).dictionary_encode().cast(DICT_IDS)
                         read = read.set_column(i, "job_id", ids_read)
                 else:
                     meta = self._parts.get(directory.parent / METADATA / part_name(int(n)))
@@ -126,7 +126,9 @@ class TableReading:
                 pre_buffer=False,
                 page_checksum_verification=True,
             ) as part:
-                table = part.read(columns=_present(columns, part.schema_arrow), use_threads=False)
+                table = part.read(
+                    columns=present_columns(columns, part.schema_arrow), use_threads=False
+                )
             if total == len(jobs):  # every job of the part: no filter needed
                 return table
             return table.filter(pc.is_in(table.column("job_id"), value_set=jobs))

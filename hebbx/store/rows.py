@@ -44,7 +44,7 @@ class Rows(Mapping[str, dict[str, Any]]):
 
 # job_id read as a dictionary (read_table(dictionary_ids=True)): the files store it
 # dictionary-encoded, so 2.5 M rows of 100 000 jobs then need 100 000 strings, not 2.5 M
-_DICT_IDS = pa.dictionary(pa.int32(), pa.string())
+DICT_IDS = pa.dictionary(pa.int32(), pa.string())
 
 
 def job_runs(ids: pa.ChunkedArray | pa.Array) -> tuple[np.ndarray, np.ndarray, pa.Array]:

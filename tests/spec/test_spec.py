@@ -447,15 +447,15 @@ def test_job_ids_hash_any_seed_as_job_id_does():
 def test_plan_digest_is_the_digest_of_its_manifest(path):
     """A no-op run compares Plan.digest() (no manifest built) with the digest write_plan
     noted from the manifest: the two must agree, before and after a trip through JSON."""
-    from hebbx.store import _manifest_digest
+    from hebbx.store import manifest_digest
 
     spec = load_spec(path)
     for profile in spec.profile_names:
         plan = build_plan(spec, profile, None, strict=False)
         manifest = plan.manifest()
         assert plan.digest() is not None
-        assert plan.digest() == _manifest_digest(manifest)
-        assert plan.digest() == _manifest_digest(json.loads(json.dumps(manifest)))
+        assert plan.digest() == manifest_digest(manifest)
+        assert plan.digest() == manifest_digest(json.loads(json.dumps(manifest)))
 
 
 @pytest.mark.parametrize("path", sorted(EXPERIMENTS.glob("*.toml")), ids=lambda p: p.stem)
