@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from hebbx.marl.bench import update_costs
-from hebbx.marl.common import MARLConfig
+from hebbx.marl.config import MARLConfig
 from hebbx.marl.envs import action_dict, draw_reset_seed, env_spec, make_env, stack_obs
 from hebbx.marl.evolved import EvolvedPolicy, PopulationEvaluator, controller_for
 from hebbx.marl.train import make_learner, train

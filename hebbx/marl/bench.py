@@ -31,7 +31,7 @@ import numpy as np
 import torch
 
 from hebbx.marl import train as train_module
-from hebbx.marl.common import MARLConfig
+from hebbx.marl.config import MARLConfig
 from hebbx.marl.envs import env_spec, make_env, make_pettingzoo_env, run_episode
 from hebbx.marl.networks import make_actor
 from hebbx.marl.train import make_learner, train

@@ -2,7 +2,7 @@
 torch). Sources for every default (checked 2025-06-24, the paper's "default settings as of
 24-06-2025"; AgileRL commit 03307c7, ``tutorials/PettingZoo/agilerl_maddpg.py`` and
 ``agilerl_matd3.py``, whose ``INIT_HP`` blocks are identical except ``POLICY_FREQ``) are in
-the comments; network sizes come from the paper's parameter counts (see ``common``).
+the comments; network sizes come from the paper's parameter counts (see ``hebbx.marl.networks``).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ class MARLConfig:
     """Hyper-parameters of MADDPG / MATD3 training (defaults: AgileRL PettingZoo tutorials)."""
 
     algorithm: Algorithm = "maddpg"
-    # Paper Table (parameter counts), see hebbx.marl.common. AgileRL tutorials: [32] (MATD3) or a
+    # Paper Table (parameter counts), see hebbx.marl.networks. AgileRL tutorials: [32] (MATD3) or a
     # CNN (MADDPG on Atari); AgileRL class default: MLP encoder [16, 16] + head [64].
     actor_hidden: tuple[int, ...] = (400, 300)
     critic_hidden: tuple[int, ...] = (400, 300)

@@ -31,10 +31,15 @@ import numpy as np
 import torch
 
 from hebbx.marl.acting import StackedActors
-from hebbx.marl.common import MARLConfig, init_seed, soft_update
+from hebbx.marl.config import MARLConfig
 from hebbx.marl.networks import make_actor, make_critic
-from hebbx.marl.optim import StackedAdam
+from hebbx.marl.optim import StackedAdam, soft_update
 from hebbx.marl.stacked import StackedNetworks
+
+
+def init_seed(seed_sequence: np.random.SeedSequence) -> int:
+    """A torch seed derived from a SeedSequence (64 bits, non-negative)."""
+    return int(seed_sequence.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
 
 
 class MADDPG:

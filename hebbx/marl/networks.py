@@ -18,7 +18,7 @@ q_networks.py, base.py, agilerl/utils/evolvable_networks.py at 03307c7):
   (Q(s, c a + d) = Q(s, a) for c > 0): AgileRL dropped it in 2026 for unstable learning;
 - one actor and critic (two for MATD3) per agent, nothing shared.
 
-The sizes are the paper's (its parameter counts give obs -> 400 -> 300 -> out; hebbx.marl.common),
+The sizes are the paper's (its parameter counts give obs -> 400 -> 300 -> out; below),
 not AgileRL's defaults (encoder [16, 16] -> 32, head [64]): hebbx reads the first hidden layer
 as the encoder (latent 400) and the rest as the head. AgileRL always builds at least two
 layers in each part, so no layout of its builder gives the paper's counts exactly.
@@ -26,6 +26,14 @@ layers in each part, so no layout of its builder gives the paper's counts exactl
 ``MARLConfig`` selects the construction field by field; hebbx's earlier plain networks are
 ``layer_norm = false, init = "torch", output_scale = 1.0, critic_actions = "input"``
 (``critic_action_norm`` then has no effect).
+
+Network sizes come from the paper, not AgileRL: the paper's Table "Parameters of simulated
+environment" gives MADDPG 891,915 / 4,135,515 and MATD3 1,380,918 / 7,180,250 parameters
+(multiwalker / waterworld). Per agent, an actor obs->400->300->act and critic(s) (all obs +
+all actions)->400->300->1, with biases, give exactly 3 x (134,304 + 163,001) = 891,915 and
+3 x (134,304 + 2 x 163,001) = 1,380,918 for multiwalker, and 5 x (218,102 + 609,001) =
+4,135,515 for waterworld; the paper's 7,180,250 for MATD3 on waterworld is 7,180,520 with two
+digits swapped. Target networks are not counted.
 """
 
 from __future__ import annotations
@@ -38,6 +46,11 @@ from torch import nn
 from torch.nn import functional as F
 
 from hebbx.marl.config import MARLConfig
+
+
+def critic_input(obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+    """(B, n, obs_dim), (B, n, act_dim) -> (B, n*obs_dim + n*act_dim), agent-major."""
+    return torch.cat([obs.flatten(1), actions.flatten(1)], dim=1)
 
 
 def _hidden_block(n_in: int, n_out: int, layer_norm: bool) -> list[nn.Module]:
@@ -62,7 +75,7 @@ def mlp(sizes: Sequence[int], output_tanh: bool, layer_norm: bool = False) -> nn
 
 class LatentActionCritic(nn.Module):
     """Q(o_1..o_n, a_1..a_n) with the joint action joining after the encoder (AgileRL's
-    critic). Takes the flat input of ``common.critic_input`` (all obs, then all actions)."""
+    critic). Takes the flat input of ``critic_input`` (all obs, then all actions)."""
 
     def __init__(
         self,
@@ -112,7 +125,7 @@ def make_actor(obs_dim: int, act_dim: int, cfg: MARLConfig) -> nn.Sequential:
 
 
 def make_critic(n_agents: int, obs_dim: int, act_dim: int, cfg: MARLConfig) -> nn.Module:
-    """Centralised critic Q_i(o_1..o_n, a_1..a_n) on the flat input of common.critic_input."""
+    """Centralised critic Q_i(o_1..o_n, a_1..a_n) on the flat input of critic_input."""
     obs_in, act_in = n_agents * obs_dim, n_agents * act_dim
     if cfg.critic_actions == "latent":
         net = LatentActionCritic(

@@ -133,3 +133,14 @@ class StackedAdam:
 
 def _listed(value: Any) -> list:
     return list(value) if isinstance(value, list | tuple) else [value]
+
+
+@torch.no_grad()
+def soft_update(params: list[torch.Tensor], targets: list[torch.Tensor], tau: float) -> None:
+    """Polyak averaging of each target tensor in place: theta' <- tau * theta + (1 - tau) *
+    theta'. One multi-tensor call per operation instead of two per tensor: the same
+    elementwise arithmetic, bit for bit."""
+    if len(params) != len(targets):
+        raise ValueError("soft_update: the networks differ in their parameters")
+    torch._foreach_mul_(targets, 1.0 - tau)
+    torch._foreach_add_(targets, params, alpha=tau)

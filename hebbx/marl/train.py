@@ -45,7 +45,7 @@ import torch
 
 from hebbx.core.atomic import atomic_write
 from hebbx.core.seeding import child
-from hebbx.marl.common import ActionNoise, MARLConfig, ReplayBuffer
+from hebbx.marl.config import MARLConfig
 from hebbx.marl.envs import (
     action_dict,
     draw_reset_seed,
@@ -55,6 +55,7 @@ from hebbx.marl.envs import (
     stack_obs,
     stack_values,
 )
+from hebbx.marl.experience import ActionNoise, ReplayBuffer
 from hebbx.marl.maddpg import MADDPG
 from hebbx.marl.matd3 import MATD3
 

@@ -19,8 +19,9 @@ import torch
 from torch import nn
 
 from hebbx.marl.acting import StackedActors
-from hebbx.marl.common import MARLConfig, critic_input, init_seed
-from hebbx.marl.networks import make_actor, make_critic
+from hebbx.marl.config import MARLConfig
+from hebbx.marl.maddpg import init_seed
+from hebbx.marl.networks import critic_input, make_actor, make_critic
 from hebbx.marl.stacked import StackedNetworks
 
 

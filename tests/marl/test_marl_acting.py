@@ -6,7 +6,7 @@ import torch
 from torch import nn
 
 from hebbx.marl.acting import StackedActors
-from hebbx.marl.common import MARLConfig
+from hebbx.marl.config import MARLConfig
 from hebbx.marl.networks import make_actor
 from hebbx.marl.stacked import StackedNetworks
 from hebbx.marl.train import make_learner
@@ -93,7 +93,7 @@ def test_learner_acts_with_its_current_actors_after_updates_and_loads(algorithm)
 
 
 def test_soft_update_is_the_per_parameter_arithmetic_bit_for_bit():
-    from hebbx.marl.common import soft_update
+    from hebbx.marl.optim import soft_update
 
     torch.manual_seed(3)
     net, target = _actors(1, True, 3)[0], _actors(1, True, 4)[0]

@@ -159,7 +159,7 @@ def test_stands_in_only_where_it_is_exact():
 
 def test_training_is_the_same_with_either_env(monkeypatch):
     """MADDPG on multiwalker (tiny networks, many updates), once through each env."""
-    from hebbx.marl.common import MARLConfig
+    from hebbx.marl.config import MARLConfig
     from hebbx.marl.train import train
 
     cfg = MARLConfig(

@@ -8,7 +8,7 @@ import pytest
 import torch
 from torch import nn
 
-from hebbx.marl.common import MARLConfig
+from hebbx.marl.config import MARLConfig
 from hebbx.marl.networks import make_actor, make_critic, parameter_count
 
 PLAIN = dict(layer_norm=False, init="torch", output_scale=1.0, critic_actions="input")

@@ -16,7 +16,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from hebbx.marl.common import MARLConfig  # noqa: E402
+from hebbx.marl.config import MARLConfig  # noqa: E402
 from hebbx.marl.networks import make_actor, make_critic  # noqa: E402
 from hebbx.marl.stacked import StackedNetworks  # noqa: E402
 from hebbx.marl.train import make_learner  # noqa: E402

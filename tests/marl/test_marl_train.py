@@ -14,7 +14,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from hebbx.marl.common import MARLConfig  # noqa: E402
+from hebbx.marl.config import MARLConfig  # noqa: E402
 from hebbx.marl.envs import run_episode  # noqa: E402
 from hebbx.marl.train import RECORD_COLUMNS, make_learner, train  # noqa: E402
 from tests.marl.toy import CooperativeTarget  # noqa: E402
@@ -142,7 +142,7 @@ KILLED_RUN = textwrap.dedent(
     import os, signal, sys
     import numpy as np, torch
     torch.set_num_threads(1)
-    from hebbx.marl.common import MARLConfig
+    from hebbx.marl.config import MARLConfig
     from tests.marl.toy import CooperativeTarget
     from hebbx.marl.train import train
 

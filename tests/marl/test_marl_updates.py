@@ -12,9 +12,11 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from hebbx.marl.common import ActionNoise, MARLConfig, ReplayBuffer, soft_update  # noqa: E402
+from hebbx.marl.config import MARLConfig  # noqa: E402
+from hebbx.marl.experience import ActionNoise, ReplayBuffer  # noqa: E402
 from hebbx.marl.maddpg import MADDPG  # noqa: E402
 from hebbx.marl.matd3 import MATD3  # noqa: E402
+from hebbx.marl.optim import soft_update  # noqa: E402
 
 N, OBS, ACT, B = 2, 3, 2, 5
 LR_A, LR_C, GAMMA, TAU, EPS = 0.01, 0.02, 0.9, 0.1, 1e-8

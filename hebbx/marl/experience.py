@@ -1,16 +1,5 @@
-"""Shared parts of MADDPG and MATD3: replay buffer, exploration noise, target updates.
-
-``MARLConfig`` (the hyper-parameters, with their sources) lives in ``hebbx.marl.config`` and
-is re-exported here. Network sizes come from the paper, not AgileRL:
-the paper's Table "Parameters of simulated environment" gives MADDPG 891,915 / 4,135,515 and
-MATD3 1,380,918 / 7,180,250 parameters (multiwalker / waterworld). Per agent, an actor
-obs->400->300->act and critic(s) (all obs + all actions)->400->300->1, with biases, give
-exactly 3 x (134,304 + 163,001) = 891,915 and 3 x (134,304 + 2 x 163,001) = 1,380,918 for
-multiwalker, and 5 x (218,102 + 609,001) = 4,135,515 for waterworld; the paper's 7,180,250
-for MATD3 on waterworld is 7,180,520 with two digits swapped. Target networks are not counted.
-The networks themselves (AgileRL's construction at the paper's date, or plain) are built in
-``hebbx.marl.networks``.
-"""
+"""What MADDPG and MATD3 train from: the replay buffer of joint transitions and the
+exploration noise added to the actors' actions."""
 
 from __future__ import annotations
 
@@ -20,39 +9,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from hebbx.marl.config import Algorithm, MARLConfig, NoiseKind
-
-__all__ = [
-    "Algorithm",
-    "MARLConfig",
-    "NoiseKind",
-    "ReplayBuffer",
-    "ActionNoise",
-    "critic_input",
-    "soft_update",
-    "init_seed",
-]
-
-
-def critic_input(obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-    """(B, n, obs_dim), (B, n, act_dim) -> (B, n*obs_dim + n*act_dim), agent-major."""
-    return torch.cat([obs.flatten(1), actions.flatten(1)], dim=1)
-
-
-@torch.no_grad()
-def soft_update(params: list[torch.Tensor], targets: list[torch.Tensor], tau: float) -> None:
-    """Polyak averaging of each target tensor in place: theta' <- tau * theta + (1 - tau) *
-    theta'. One multi-tensor call per operation instead of two per tensor: the same
-    elementwise arithmetic, bit for bit."""
-    if len(params) != len(targets):
-        raise ValueError("soft_update: the networks differ in their parameters")
-    torch._foreach_mul_(targets, 1.0 - tau)
-    torch._foreach_add_(targets, params, alpha=tau)
-
-
-def init_seed(seed_sequence: np.random.SeedSequence) -> int:
-    """A torch seed derived from a SeedSequence (64 bits, non-negative)."""
-    return int(seed_sequence.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
+from hebbx.marl.config import MARLConfig
 
 
 @dataclass
