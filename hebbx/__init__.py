@@ -4,7 +4,7 @@ The public API (hebbx.faces.api; README "Python API"): Store, run, plan, best, r
 analyse, evolve, SpecError. They load on first use, so `import hebbx` (every worker process,
 `hebbx --help`) stays cheap.
 
-The CMA-ES module is hebbx.core.cmaes (it was hebbx.evolve before that name became the API's).
+The CMA-ES module is hebbx.core.cmaes (its checkpoints of older names load: OLD_PATHS).
 """
 
 __version__ = "0.1.0"

@@ -23,7 +23,7 @@ from hebbx.cli import app
 from hebbx.runner import RunOptions, run_plan
 from hebbx.spec import build_plan, load_spec
 from hebbx.store import LAYOUT_FILE, LAYOUT_VERSION, Store, StoreError, part_name
-from hebbx.store_damage import DamagedData
+from hebbx.store.damage import DamagedData
 
 NORMALS = """
 [experiment]

@@ -15,7 +15,7 @@ import pyarrow.parquet as pq
 import pytest
 
 import hebbx
-from hebbx.store_damage import DamagedData
+from hebbx.store.damage import DamagedData
 from tests.conftest import hebbx_cli
 
 REPAIR = "repair: hebbx run evolution.toml --profile default --verify"

@@ -2,6 +2,7 @@
 
 import numba
 import numpy as np
+import pytest
 
 from hebbx.control import make_controller
 from hebbx.core.cmaes import CMAConfig, run_cmaes
@@ -171,9 +172,11 @@ def test_reservoir_evolution_keeps_its_random_hidden_weights_and_stores_them(tmp
     )  # another run, another reservoir
 
 
-def test_a_checkpoint_written_when_the_module_was_hebbx_evolve_resumes(tmp_path, monkeypatch):
-    """Checkpoints from before the rename name their classes `hebbx.evolve.*` (the published
-    store's in-flight runs): they resume to the uninterrupted numbers."""
+@pytest.mark.parametrize("old_path", ["hebbx.evolve", "hebbx.cmaes"])
+def test_a_checkpoint_written_under_an_old_module_path_resumes(tmp_path, monkeypatch, old_path):
+    """Checkpoints from before the moves name their classes `hebbx.evolve.*` (before the name
+    became the API's) or `hebbx.cmaes.*` (before hebbx/core/): with no module at either path
+    now, they resume to the uninterrupted numbers."""
     import pickletools
     import sys
 
@@ -182,17 +185,17 @@ def test_a_checkpoint_written_when_the_module_was_hebbx_evolve_resumes(tmp_path,
     cfg = CMAConfig(population=8, generations=8)
     seed = np.random.SeedSequence(4)
     straight = run_cmaes(_toy, 10, (-5, 5), cfg, seed)
-    # write the checkpoint as the old module did: its classes live at hebbx.evolve
+    # write the checkpoint as the old module did: its classes live at the old path
     with monkeypatch.context() as old:
-        old.setitem(sys.modules, "hebbx.evolve", cmaes)
+        old.setitem(sys.modules, old_path, cmaes)
         for value in vars(cmaes).values():
-            if isinstance(value, type) and value.__module__ == "hebbx.cmaes":
-                old.setattr(value, "__module__", "hebbx.evolve")
+            if isinstance(value, type) and value.__module__ == cmaes.__name__:
+                old.setattr(value, "__module__", old_path)
         run_cmaes(_toy, 10, (-5, 5), cfg, seed, tmp_path, stop_after=3)
     blob = (tmp_path / cmaes.CHECKPOINT_NAME).read_bytes()[40:]
     names = {arg for _op, arg, _pos in pickletools.genops(blob) if isinstance(arg, str)}
-    assert "hebbx.evolve" in names and "hebbx.cmaes" not in names
-    assert "hebbx.evolve" not in sys.modules
+    assert old_path in names and cmaes.__name__ not in names
+    assert old_path not in sys.modules
     resumed = run_cmaes(_toy, 10, (-5, 5), cfg, seed, tmp_path)
     assert [(g.best, g.best_genome) for g in resumed] == [(g.best, g.best_genome) for g in straight]
 
@@ -260,10 +263,9 @@ def test_a_checkpoint_in_the_store_loads_in_a_fresh_interpreter_and_is_resumed(t
     assert not ckpt_dir.exists()  # committed: the checkpoint is gone
 
 
-def test_checkpoints_name_the_old_module_path_and_load_through_it(tmp_path):
-    """The module moved to hebbx/core/cmaes.py; its pickled classes keep the path hebbx.cmaes
-    (so a checkpoint written here loads in an older checkout, and one written there loads
-    here): a fresh interpreter that imports only the old path loads it and resumes."""
+def test_checkpoints_name_the_module_the_classes_live_in(tmp_path):
+    """A checkpoint names hebbx.core.cmaes, where its classes are; a fresh interpreter that
+    imports only that module loads it."""
     import pickletools
     import subprocess
     import sys
@@ -274,10 +276,10 @@ def test_checkpoints_name_the_old_module_path_and_load_through_it(tmp_path):
     run_cmaes(_toy, 10, (-5, 5), cfg, np.random.SeedSequence(4), tmp_path, stop_after=2)
     path = tmp_path / cmaes.CHECKPOINT_NAME
     names = {a for _op, a, _pos in pickletools.genops(path.read_bytes()[40:]) if isinstance(a, str)}
-    assert "hebbx.cmaes" in names and "hebbx.core.cmaes" not in names
+    assert "hebbx.core.cmaes" in names and not names & set(cmaes.OLD_PATHS)
     code = (
         "import sys\n"
-        "from hebbx.cmaes import load_checkpoint\n"
+        "from hebbx.core.cmaes import load_checkpoint\n"
         f"saved = load_checkpoint(__import__('pathlib').Path({str(path)!r}))\n"
         "record = saved['records'][0]\n"
         "assert type(record) is sys.modules['hebbx.core.cmaes'].Generation, type(record)\n"

@@ -17,7 +17,7 @@ from typer.testing import CliRunner
 import hebbx.store.export
 from hebbx.cli import app
 from hebbx.store import Store, part_name
-from hebbx.store_damage import DamagedData
+from hebbx.store.damage import DamagedData
 from tests.test_compaction import stored
 
 

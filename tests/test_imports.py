@@ -140,23 +140,6 @@ LAYERS = {
     "faces": ("hebbx.faces", "hebbx.cli", "hebbx.figures"),
 }
 
-# The old top-level modules, kept so old imports and pickles load: each makes its old name
-# the module at the new path (hebbx.analysis, the old weight-dynamics module, is now the
-# analysis package, which lends the names of hebbx.analysis.weights). They have no layer:
-# nothing inside hebbx imports them.
-SHIMS = {
-    **{f"hebbx.{m}": f"hebbx.core.{m}" for m in ("cmaes", "seeding", "budget", "methods")},
-    **{f"hebbx.{m}": f"hebbx.core.{m}" for m in ("atomic", "switching")},
-    **{f"hebbx.{m}": f"hebbx.core.{m}" for m in ("_jit", "_fastmath", "_simd")},
-    **{f"hebbx.{m}": f"hebbx.pipeline.{m}" for m in ("experiments", "progress", "slim")},
-    **{f"hebbx.{m}": f"hebbx.pipeline.{m}" for m in ("genomes", "adhoc")},
-    **{f"hebbx.{m}": f"hebbx.analysis.{m}" for m in ("tables", "experiment_tables", "claims")},
-    **{f"hebbx.{m}": f"hebbx.analysis.{m}" for m in ("report", "study")},
-    **{f"hebbx.{m}": f"hebbx.faces.{m}" for m in ("api", "bench", "bench_phases")},
-}
-# Older shims that re-export names rather than alias the module.
-RE_EXPORTS = {"hebbx.store_check": "hebbx.store.check", "hebbx.store_damage": "hebbx.store.damage"}
-
 
 def _layer(module: str) -> int | None:
     """The index of the module's layer (the longest matching prefix), None if unassigned."""
@@ -169,11 +152,7 @@ def _layer(module: str) -> int | None:
 
 
 def test_every_module_has_a_layer():
-    missing = [
-        m
-        for m in _modules()
-        if m != "hebbx" and m not in {**SHIMS, **RE_EXPORTS} and _layer(m) is None
-    ]
+    missing = [m for m in _modules() if m != "hebbx" and _layer(m) is None]
     assert not missing, f"give these modules a layer in LAYERS: {missing}"
 
 
@@ -182,11 +161,11 @@ def test_imports_flow_down_the_layers():
     names = list(LAYERS)
     upward = []
     for name, path in modules.items():
-        if name == "hebbx" or name in {**SHIMS, **RE_EXPORTS}:
+        if name == "hebbx":
             continue
         # what importing it runs at once, and every import in its functions too (run later,
         # but a dependency all the same)
-        later = {d for d in _all_imports(path) & set(modules) if d not in {**SHIMS, **RE_EXPORTS}}
+        later = _all_imports(path) & set(modules)
         for dep in _top_level_imports(name, path, set(modules)) | later:
             if dep != "hebbx" and _layer(dep) > _layer(name):
                 upward.append(
@@ -207,37 +186,29 @@ def _all_imports(path: Path) -> set[str]:
     return found
 
 
-def test_nothing_inside_hebbx_imports_an_old_path():
-    shims = {**SHIMS, **RE_EXPORTS}
-    used = []
-    for name, path in _modules().items():
-        if name not in shims:
-            used += [f"{name} imports {old}" for old in sorted(_all_imports(path) & set(shims))]
-    assert not used, "import from the new paths: " + "; ".join(used)
-
-
-def test_every_top_level_module_is_a_shim_or_the_root():
+def test_the_package_root_holds_no_module_but_itself():
+    """No alias modules beside the packages (an old checkpoint's class paths are mapped by
+    the checkpoint reader, hebbx.core.cmaes.OLD_PATHS)."""
     loose = sorted(n for n, p in _modules().items() if p.parent == ROOT and n != "hebbx")
-    assert loose == sorted({**SHIMS, **RE_EXPORTS}), loose
+    assert loose == [], loose
 
 
-def test_each_old_path_is_the_module_at_its_new_path():
-    """A fresh interpreter per shim: the old name is the new module itself (monkeypatches,
-    private names and pickles by module path all reach the real one), whichever comes first."""
-    for old, new in SHIMS.items():
-        path = ROOT.parent / (old.replace(".", "/") + ".py")
-        assert path.read_text().startswith(
-            '"""Kept so old imports and pickles load: see ' + new.replace(".", "/") + '.py"""'
-        ), old
-        for first, second in ((old, new), (new, old)):
-            code = (
-                "import importlib, sys\n"
-                f"a = importlib.import_module({first!r})\n"
-                f"b = importlib.import_module({second!r})\n"
-                f"assert a is b is sys.modules[{old!r}] is sys.modules[{new!r}]\n"
-                f"assert getattr(sys.modules['hebbx'], {old.split('.')[1]!r}) is a\n"
-            )
-            subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT.parent)
+def test_every_class_carries_its_own_module():
+    """Tracebacks and pickles name the file a class is defined in."""
+    wrong = []
+    for name, path in _modules().items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Assign) and any(
+                isinstance(t, ast.Name) and t.id == "__module__" for t in node.targets
+            ):
+                wrong.append(f"{name}:{node.lineno}")
+            if (
+                isinstance(node, ast.Attribute)
+                and node.attr == "__module__"
+                and isinstance(getattr(node, "ctx", None), ast.Store)
+            ):
+                wrong.append(f"{name}:{node.lineno}")
+    assert not wrong, f"classes named after another module: {wrong}"
 
 
 def test_the_old_weight_dynamics_module_names_still_load():

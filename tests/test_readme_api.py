@@ -58,7 +58,9 @@ def test_without_its_guard_the_example_stops_in_one_line_and_records_no_job(tmp_
     (tmp_path / "example.py").write_text(example.replace(GUARD, "main()\n"))
     done = python(tmp_path, "example.py")
     assert done.returncode == 1
-    assert done.stderr.splitlines()[-1] == f"hebbx.runner.PoolUnavailable: {MAIN_REIMPORT_HINT}"
+    assert (
+        done.stderr.splitlines()[-1] == f"hebbx.runner.errors.PoolUnavailable: {MAIN_REIMPORT_HINT}"
+    )
     assert done.stderr.count("Traceback") == 1  # the script's own, not one per worker
     assert "bootstrapping phase" not in done.stderr
     assert not list((tmp_path / "results").rglob("metadata/*.parquet"))  # no failed job
@@ -69,7 +71,7 @@ def test_fed_on_standard_input_it_stops_before_writing_anything(tmp_path, exampl
     assert done.returncode == 1
     last = done.stderr.splitlines()[-1]
     assert (
-        last.startswith("hebbx.runner.PoolUnavailable: worker processes: ")
+        last.startswith("hebbx.runner.errors.PoolUnavailable: worker processes: ")
         and ("<stdin> is not a file (a program read from standard input?): save it as a script")
         in last
     ), last

@@ -17,7 +17,7 @@ from typer.testing import CliRunner
 
 from hebbx.cli import app
 from hebbx.store import METADATA_SCHEMA, Store
-from hebbx.store_damage import DamagedData
+from hebbx.store.damage import DamagedData
 
 
 def _manifest(ids: list[str]) -> dict:

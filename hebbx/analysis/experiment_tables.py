@@ -41,19 +41,13 @@ from hebbx.store.damage import left_out_note
 class AnalysisError(ValueError):
     """A table that cannot be computed from what is stored (one line, naming the analysis)."""
 
-    __module__ = "hebbx.experiment_tables"  # its name in tracebacks and failed jobs' errors
-
 
 class NothingStored(AnalysisError):
     """An analysis whose table has no rows at this profile yet (its jobs have not run)."""
 
-    __module__ = "hebbx.experiment_tables"  # its name in tracebacks and failed jobs' errors
-
 
 class UnknownExperiment(LookupError):
     """A target that is neither a spec file nor an experiment stored in the profile."""
-
-    __module__ = "hebbx.experiment_tables"  # its name in tracebacks and failed jobs' errors
 
 
 def manifest_for(target: str | Path, profile: str, store: Store) -> dict:

@@ -3,6 +3,5 @@
 uses (_jit, _fastmath, _simd), seeds (seeding), the paper's budget (budget), the table of
 methods (methods), CMA-ES (cmaes), Baseline-A's switching rule (switching) and the one way
 to write a file (atomic). Nothing here knows of specs, jobs or stores; everything above
-builds on it. (Before this package these were top-level modules: their old names are
-import shims, hebbx/cmaes.py and the rest.)
+builds on it.
 """

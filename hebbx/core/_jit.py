@@ -28,7 +28,7 @@ from numba import njit
 
 PACKAGE = Path(__file__).resolve().parent.parent  # the hebbx package
 # Everything numba compiles, or whose module constants compiled code freezes (paths under
-# PACKAGE; the old top-level names are import shims, never compiled).
+# PACKAGE).
 COMPILED_SOURCES = (
     "core/_jit.py",
     "core/_fastmath.py",

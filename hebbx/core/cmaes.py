@@ -107,20 +107,16 @@ def _save(path: Path, payload: dict) -> None:
     atomic_write(path, lambda fh: fh.write(blob))
 
 
+# The module paths this module's classes had in older checkpoints: hebbx.evolve (before the
+# name became the public API's function), then hebbx.cmaes (before the move to hebbx.core).
+OLD_PATHS = ("hebbx.evolve", "hebbx.cmaes")
+
+
 class _Unpickler(pickle.Unpickler):
-    """Checkpoints written before this module was renamed from hebbx.evolve (the name is
-    now the public API's function) name their classes there."""
+    """Reads a checkpoint whose classes an older hebbx pickled under an old path."""
 
     def find_class(self, module: str, name: str):
-        return super().find_class("hebbx.cmaes" if module == "hebbx.evolve" else module, name)
-
-
-# Checkpoints pickle these classes by module path: they keep the path they had before this
-# module moved here (hebbx/cmaes.py is that module still), so a checkpoint written by this
-# checkout or an older one loads in either.
-for _cls in (CMAConfig, Generation, _GeneratorRandn):
-    _cls.__module__ = "hebbx.cmaes"
-del _cls
+        return super().find_class(__name__ if module in OLD_PATHS else module, name)
 
 
 def load_checkpoint(path: Path) -> dict:

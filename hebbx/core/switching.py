@@ -18,7 +18,7 @@ PREFIX = "from:"
 
 
 class SwitchTableError(ValueError):
-    __module__ = "hebbx.switching"  # its name in tracebacks and failed jobs' errors, as before
+    """A switch table that cannot be derived (a bad reference, a ratio experiment not run)."""
 
 
 def parse(text: str) -> str:

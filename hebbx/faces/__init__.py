@@ -1,7 +1,5 @@
 """The faces a user touches, besides the CLI (hebbx.cli) and the figures (hebbx.figures):
 the Python API that `import hebbx` exposes (api: Store, run, plan, best, retest, preset,
 analyse, evolve) and the speed benchmarks behind `hebbx bench` (bench, bench_phases). The
-top layer: it imports from every layer below and nothing imports it but the CLI. (Before
-this package these were top-level modules: their old names are import shims, hebbx/api.py
-and the rest.)
+top layer: it imports from every layer below and nothing imports it but the CLI.
 """

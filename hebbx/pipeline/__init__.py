@@ -3,7 +3,5 @@
 profiles and budgets (experiments), following a run's progress (progress), slimming stored
 genomes (slim), finding a genome wherever it is stored (genomes), Baseline-A's switch table
 from a stored ratio experiment (switch_tables), and `hebbx evolve`'s one-job spec built in
-memory (adhoc). It reads and writes results but computes no
-statistics. (Before this package these were top-level modules: their old names are import
-shims, hebbx/experiments.py and the rest.)
+memory (adhoc). It reads and writes results but computes no statistics.
 """

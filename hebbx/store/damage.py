@@ -40,8 +40,6 @@ class DamagedData(Exception):
     """Stored data that cannot be read: one line per damaged file, each naming the file,
     what is wrong and the command that repairs it (``lines``)."""
 
-    __module__ = "hebbx.store_damage"  # its name in tracebacks and failed jobs' errors, as before
-
     def __init__(self, damage: Sequence[Damage], root: Path) -> None:
         self.damage = tuple(dict.fromkeys(damage))  # a file met twice is one line
         self.lines = [describe(d, root) for d in self.damage]

@@ -103,14 +103,10 @@ def part_number(name: str) -> int | None:
 class StoreError(ValueError):
     """A store problem the user must fix (bad name, missing experiment)."""
 
-    __module__ = "hebbx.store"  # its name in tracebacks and failed jobs' errors, as before
-
 
 class StoreBusy(StoreError):
     """A read that found its files moved by a concurrent compaction on every attempt: it
     returns nothing rather than part of the rows."""
-
-    __module__ = "hebbx.store"
 
 
 READ_ATTEMPTS = 5  # reads of a table a compaction may move files under, before StoreBusy

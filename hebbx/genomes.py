@@ -1,7 +1,0 @@
-"""Kept so old imports and pickles load: see hebbx/pipeline/genomes.py"""
-
-import sys
-
-from hebbx.pipeline import genomes as _module
-
-sys.modules[__name__] = _module  # the same module object under its old name

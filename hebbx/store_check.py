@@ -1,9 +1,0 @@
-"""Kept for old imports: `hebbx check` lives in hebbx.store.check."""
-
-from hebbx.store.check import (  # noqa: F401
-    LISTED_JOBS,
-    Checked,
-    StoreCheck,
-    check_store,
-    folder_lines,
-)
