@@ -69,27 +69,35 @@ class Quarantine:
         job = record["job_id"]
         for table in record["tables"] or []:
             path = self.table_path(experiment, profile, table, job)
-            try:
-                if deep:
-                    said = {job: rows_said(record.get("rows"), table)}
-                    wrong = row_count_errors(job_row_counts(path), said)
-                    if wrong:
-                        self._damaged(path, f"row counts differ ({wrong})", [job])
-                else:
-                    check_parquet_ends(path)
-                    wrong = None
-            except FileNotFoundError:
-                self._missing(path, [job], f"job {job} will rerun")
+            said = {job: rows_said(record.get("rows"), table)} if deep else {}
+            state = self._file_state(path, [job], said, deep, f"job {job} will rerun")
+            if state != "ok":
                 ok = False
-                continue
-            except (OSError, pa.ArrowException) as exc:
-                self._report(path, exc, [job])
-                wrong = "unreadable"
-            if wrong:
-                ok = False
-                if quarantine:
+                if state == "damaged" and quarantine:
                     self.quarantine(experiment, profile, path)
         return ok
+
+    def _file_state(
+        self, path: Path, jobs: Sequence[str], said: dict, deep: bool, rerun: str
+    ) -> str:
+        """ "ok", or "missing" / "damaged" (reported, naming ``rerun``) for one stored table
+        file: whole (its last page), or with ``deep`` every page read and the rows that
+        ``said`` (job -> rows its metadata says) counted."""
+        try:
+            if deep:
+                wrong = row_count_errors(job_row_counts(path), said)
+                if wrong:
+                    self._damaged(path, f"row counts differ ({wrong})", list(jobs))
+                    return "damaged"
+            else:
+                check_parquet_ends(path)
+        except FileNotFoundError:
+            self._missing(path, list(jobs), rerun)
+            return "missing"
+        except (OSError, pa.ArrowException) as exc:
+            self._report(path, exc, list(jobs))
+            return "damaged"
+        return "ok"
 
     def _lost_files(
         self, experiment: str, profile: str, view: pa.Table, table: str, files: Sequence[Path]
@@ -126,22 +134,9 @@ class Quarantine:
         base = self.exp_dir(experiment, profile)
         for table in sorted(tables):
             path = base / table / part_name(n)
-            wrong = None
-            try:
-                if deep:
-                    said = {j: rows_said(r, table) for j, r in zip(jobs, rows or [], strict=False)}
-                    wrong = row_count_errors(job_row_counts(path), said)
-                    if wrong:
-                        self._damaged(path, f"row counts differ ({wrong})", jobs)
-                else:
-                    check_parquet_ends(path)
-            except (OSError, pa.ArrowException) as exc:
-                if isinstance(exc, FileNotFoundError):
-                    self._missing(path, jobs, f"its {len(jobs)} jobs will rerun")
-                else:
-                    self._report(path, exc, jobs)
-                wrong = "unreadable"
-            if wrong:
+            said = {j: rows_said(r, table) for j, r in zip(jobs, rows or [], strict=False)}
+            rerun = f"its {len(jobs)} jobs will rerun"
+            if self._file_state(path, jobs, said if deep else {}, deep, rerun) != "ok":
                 if quarantine:
                     self._quarantine_part(experiment, profile, n)
                 return False
