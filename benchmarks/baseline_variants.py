@@ -19,8 +19,8 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
 
+from hebbx.stats import describe
 from hebbx.store import Store
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -44,8 +44,8 @@ def _mean_sd(values: np.ndarray) -> str:
 def _rise(values: np.ndarray) -> str:
     if values.size < 2:
         return f"{values.mean():+.1f}" if values.size else "-"
-    half = stats.t.ppf(0.975, values.size - 1) * values.std(ddof=1) / np.sqrt(values.size)
-    return f"{values.mean():+.1f} [{values.mean() - half:+.1f}, {values.mean() + half:+.1f}]"
+    cell = describe(values)
+    return f"{cell.mean:+.1f} [{cell.ci_low:+.1f}, {cell.ci_high:+.1f}]"
 
 
 def main() -> None:

@@ -181,7 +181,7 @@ def scalability_cells(store, profile: str) -> dict[str, dict[str, tuple[np.ndarr
     """{reading: {method: (sizes, means, 95% CI lows, highs)}} of the stored Scalability
     trials, sighted (the world labelled so, or the only one), of ``profile`` and the other
     reading's profile where stored."""
-    from scipy import stats
+    from hebbx.stats import describe
 
     readings = {}
     for label in (profile, _OTHER_READING.get(profile)):
@@ -202,9 +202,8 @@ def scalability_cells(store, profile: str) -> dict[str, dict[str, tuple[np.ndarr
         for method in known + sorted(set(controllers) - set(known)):
             points = []
             for size in sorted(set(sizes[controllers == method])):
-                x = fitness[(controllers == method) & (sizes == size)]
-                half = stats.t.ppf(0.975, x.size - 1) * x.std(ddof=1) / np.sqrt(x.size)
-                points.append((size, x.mean(), x.mean() - half, x.mean() + half))
+                cell = describe(fitness[(controllers == method) & (sizes == size)])
+                points.append((size, cell.mean, cell.ci_low, cell.ci_high))
             cells[method] = tuple(np.array(c, dtype=np.float64) for c in zip(*points, strict=True))
         readings[label] = cells
     return readings

@@ -85,7 +85,7 @@ def observe_list(env: Any) -> list[np.ndarray]:
         | (projected - radii[seen][..., None] > reach)
         | (distance_squared[..., None] - projected**2 > squared_radii[seen][..., None])
     )
-    distance = _clip(projected / reach, 0, 1)
+    distance = CLIP(projected / reach, 0, 1)
     distance[not_sensed] = 1.0
     speeds[not_sensed] = 0.0
     barrier = _barrier_readings(env, sensors, reach, positions[own])
@@ -118,7 +118,7 @@ def observe_list(env: Any) -> list[np.ndarray]:
 
 # the ufunc np.clip ends in (numpy 2's _methods._clip): its Python layers cost more than
 # the clipping of these small arrays
-_clip = np._core.umath.clip
+CLIP = np._core.umath.clip
 
 
 @functools.cache
@@ -161,7 +161,7 @@ def _barrier_readings(
     """``Pursuers.get_sensor_barrier_readings`` of every pursuer: (P, n_sensors)."""
     vectors = sensors * reach
     centres = centres[:, None, :]
-    clipped = _clip(centres + vectors, 0.0, env.pixel_scale) - centres
+    clipped = CLIP(centres + vectors, 0.0, env.pixel_scale) - centres
     ratios = np.divide(
         clipped, vectors, out=np.ones_like(clipped), where=np.abs(vectors) > 1e-8
     )  # fmt: skip

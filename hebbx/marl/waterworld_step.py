@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-_clip = np._core.umath.clip  # what np.clip calls, without its Python layers
+from hebbx.marl.waterworld_obs import CLIP
 
 
 def push(env: Any, agent_id: int, action: Any) -> tuple[float, float]:
@@ -37,7 +37,7 @@ def push(env: Any, agent_id: int, action: Any) -> tuple[float, float]:
         action = action * (max_accel / thrust)
     body = env.pursuers[agent_id].body
     speed = env.pursuer_speed
-    vx, vy = _clip(np.asarray(body.velocity + action * env.pixel_scale), -speed, speed)
+    vx, vy = CLIP(np.asarray(body.velocity + action * env.pixel_scale), -speed, speed)
     body.velocity = vx, vy  # Pursuers.reset_velocity
     penalty = env.thrust_penalty * math.sqrt((action**2).sum())
     others = (penalty / env.n_pursuers) * (1 - env.local_ratio)

@@ -68,31 +68,24 @@ _NAME_DEFAULTS = {
 }
 
 
-def run_name(
-    controller: dict,
-    generations: int,
-    population: int,
-    swarm_size: int,
-    repeats: int,
-    arena: str,
-    trial_s: float,
-    seed: int,
-) -> str:
-    """``<kind>-<arena>-s<seed>``, then every setting that is not its default (``-g5-p6``:
-    5 generations of 6), so that another budget is another run, never the same one's folder."""
+def run_name(config: dict, seed: int) -> str:
+    """``<kind>-<arena>-s<seed>``, then every setting of ``config`` (``evolve_config``'s) that
+    is not its default (``-g5-p6``: 5 generations of 6), so that another budget is another
+    run, never the same one's folder."""
+    controller, world = config["controller"], config["world"]
     values = {
-        "g": generations,
-        "p": population,
-        "n": swarm_size,
-        "r": repeats,
-        "t": trial_s,
+        "g": config["generations"],
+        "p": config["population"],
+        "n": config["swarm_size"],
+        "r": config["repeats"],
+        "t": world["trial_s"],
         "d": controller.get("depth", 2),
         "w": controller.get("width", 9),
     }
     extra = "".join(
         f"-{key}{value:g}" for key, value in values.items() if value != _NAME_DEFAULTS[key]
     )
-    return f"{controller['kind']}-{arena}-s{seed}{extra}"
+    return f"{controller['kind']}-{world['arena']}-s{seed}{extra}"
 
 
 def adhoc_spec(config: dict, seed: int, run: str):
@@ -127,7 +120,7 @@ def run_adhoc_evolve(
     from hebbx.spec.plan import build_plan
 
     config = evolve_config(controller, generations, population, swarm_size, repeats, arena, trial_s)
-    run = run_name(controller, generations, population, swarm_size, repeats, arena, trial_s, seed)
+    run = run_name(config, seed)
     spec = adhoc_spec(config, seed, run)  # validates everything before any file
     store = Store(Path(out) / ADHOC)
     target = store.exp_dir(EXPERIMENT, run) / "generations.parquet"
