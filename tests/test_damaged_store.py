@@ -44,15 +44,17 @@ def table_file(place: Path, experiment: str, table: str, job: str) -> Path:
 
 
 def flip(path: Path) -> None:
-    """Flip bytes in the middle of the biggest column chunk's pages: the page headers, the
-    footer and the magic bytes stay intact, so only the page checksums can tell."""
+    """Flip the last bytes of the biggest column chunk, the body of its last page: the page
+    headers, the footer and the magic bytes stay intact, so only the page checksums can
+    tell. (The chunk's middle may be a page header where a chunk has several pages.)"""
     meta = pq.ParquetFile(path).metadata
     chunk = max(
         (meta.row_group(0).column(i) for i in range(meta.num_columns)),
         key=lambda c: c.total_compressed_size,
     )
+    assert chunk.total_compressed_size > 64  # a page body longer than the flip
     start = chunk.dictionary_page_offset if chunk.has_dictionary_page else chunk.data_page_offset
-    at = start + chunk.total_compressed_size // 2
+    at = start + chunk.total_compressed_size - 8
     data = bytearray(path.read_bytes())
     for i in range(at, at + 8):
         data[i] ^= 0x5A

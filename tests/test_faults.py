@@ -26,6 +26,7 @@ from hebbx.core.cmaes import CHECKPOINT_NAME, CMAConfig, run_cmaes
 from hebbx.runner import RunOptions, run_plan
 from hebbx.spec import build_plan, load_spec
 from hebbx.store import Store
+from tests.test_damaged_store import flip as flip_table
 from tests.test_runner import (
     HEBBX,
     assert_stored_exactly_once,
@@ -286,6 +287,15 @@ def flip(path: Path, start: int, n: int = 64) -> None:
     path.write_bytes(bytes(data))
 
 
+def pyarrow_reason(path: Path) -> str:
+    """What pyarrow itself says reading ``path`` with page checksums verified."""
+    try:
+        pq.read_table(path, page_checksum_verification=True)
+    except OSError as exc:
+        return str(exc)
+    raise AssertionError(f"{path} reads without error")
+
+
 def test_bit_flips_inside_a_table_file_are_reported_and_run_verify_reruns_the_job(tmp_path):
     spec = fake_spec(tmp_path, tags=["a", "b"], runs=None, rows=200)
     plan = build_plan(load_spec(spec))
@@ -294,7 +304,7 @@ def test_bit_flips_inside_a_table_file_are_reported_and_run_verify_reruns_the_jo
     job = plan.jobs[1]
     bad = store.table_path("fakeexp", "default", "samples", job.id)
     before = bad.stat().st_size
-    flip(bad, 200)  # inside the first data page; header, footer and magic bytes intact
+    flip_table(bad)  # inside a data page; header, footer and magic bytes intact
     assert bad.stat().st_size == before and bad.read_bytes()[-4:] == b"PAR1"
     fresh = Store(store.root, skip_damaged=True)
     table = fresh.read_table("fakeexp", "default", "samples")
@@ -321,9 +331,10 @@ def test_bit_flips_inside_a_table_file_are_reported_and_run_verify_reruns_the_jo
         )
 
     code, out, err = export()  # refused: one line naming the file and the repair
+    reason = pyarrow_reason(bad)
+    assert "CRC checksum verification failed" in reason, reason  # a page body, not a header
     assert code == 1 and err.splitlines() == [
-        f"{bad}: unreadable (could not verify page integrity, CRC checksum verification "
-        f"failed for page_ordinal 0); repair: hebbx run {spec} --profile default "
+        f"{bad}: unreadable ({reason}); repair: hebbx run {spec} --profile default "
         f"--results {store.root} --verify"
     ], err
     assert not (tmp_path / "x").exists()
