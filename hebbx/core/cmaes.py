@@ -75,8 +75,14 @@ class _GeneratorRandn:
         return self.rng.standard_normal(shape)
 
 
+def initial_mean(genome_size: int, cfg: CMAConfig, seed: np.random.SeedSequence) -> np.ndarray:
+    """Generation 0's mean of a run with this seed (its x0): what a null retest deploys as
+    the controller that evolution started from."""
+    return np.random.default_rng(child(seed, 2)).uniform(cfg.x0_low, cfg.x0_high, genome_size)
+
+
 def _new_strategy(genome_size: int, bounds, cfg: CMAConfig, seed: np.random.SeedSequence):
-    x0 = np.random.default_rng(child(seed, 2)).uniform(cfg.x0_low, cfg.x0_high, genome_size)
+    x0 = initial_mean(genome_size, cfg, seed)
     opts = {
         "popsize": cfg.population,
         "seed": math.nan,  # never reseed the global np.random

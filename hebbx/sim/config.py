@@ -70,6 +70,9 @@ class WorldConfig:
     # Authors' hardware model: each reading rounded to 8 bits of its range (distance over
     # sensor_range, heading over 2 pi, light over 255), after the noise.
     quantise: bool = False
+    # Light-blind (a null level): every robot's light sensor reads this constant (0..255)
+    # instead of the light, Baseline-A's switch included; fitness still counts the true light.
+    light_constant: float | None = None
 
     # --- spawn (METHOD 4) ---
     # Where the 3 x 3 m start box is centred (authors' `random_start`): circle: a uniform point
@@ -126,6 +129,8 @@ class WorldConfig:
         for name in ("arena_size", "dt", "trial_s", "robot_radius", "sensor_range", "track"):
             if not getattr(self, name) > 0:
                 problems.append(f"{name}: must be > 0, got {getattr(self, name)}")
+        if self.light_constant is not None and not 0.0 <= self.light_constant <= 255.0:
+            problems.append(f"light_constant: must be in [0, 255], got {self.light_constant}")
         if not 0.0 <= self.fault_prob <= 1.0:
             problems.append(f"fault_prob: must be in [0, 1], got {self.fault_prob}")
         if self.collision_iterations < 0:

@@ -58,8 +58,9 @@ from hebbx.sim.rng import load_state, normal_t, store_state, uniform_t
     F_MU,
     F_SW_RADIUS,
     F_CELLS_PER_M,
+    F_LIGHT_CONST,
     N_FP,
-) = range(23)
+) = range(24)
 # int parameters
 (
     I_MAP,
@@ -76,8 +77,9 @@ from hebbx.sim.rng import load_state, normal_t, store_state, uniform_t
     I_GREEN,
     I_OFFMAP,
     I_QUANTISE,
+    I_LIGHT_CONST,
     N_IP,
-) = range(15)
+) = range(16)
 
 N_SENSORS = 9
 _TWO_PI = 2.0 * math.pi
@@ -231,6 +233,7 @@ def _readings(
     noise_empty = ip[I_NOISE_EMPTY] != 0
     fault_p = fp[F_FAULT_P]
     quantise = ip[I_QUANTISE] != 0
+    light_blind = ip[I_LIGHT_CONST] != 0
     sensor_range = fp[F_RANGE]
     switch_interval = ip[I_SWITCH_INTERVAL]
     green = ip[I_GREEN]
@@ -245,6 +248,8 @@ def _readings(
             reading, st = _noisy(reading, fp[F_LIGHT_STD], st)
         if quantise:
             reading = _quantised(reading, 255.0)
+        if light_blind:  # after the noise draw, so every later draw stays where it was
+            reading = fp[F_LIGHT_CONST]
         for q in range(4):
             j = best_j[i, q]
             # a faulty reading is exactly 'empty' (authors: set after noise and rounding)

@@ -282,6 +282,8 @@ def _kernel_params(cfg: WorldConfig, controller: Controller, record_every: int):
     ip[K.I_GRID_THRESHOLD] = cfg.grid_threshold
     ip[K.I_PLASTIC], ip[K.I_RECURRENT] = int(controller.plastic), int(controller.recurrent)
     ip[K.I_OFFMAP], ip[K.I_QUANTISE] = OFFMAP_CODES[cfg.offmap], int(cfg.quantise)
+    ip[K.I_LIGHT_CONST] = int(cfg.light_constant is not None)
+    fp[K.F_LIGHT_CONST] = 0.0 if cfg.light_constant is None else cfg.light_constant
     switch_steps = 0  # off
     if controller.switching:  # re-draw every this many control steps, at least every step
         switch_steps = max(int(round(controller.switch_interval_s / cfg.dt)), 1)

@@ -15,7 +15,7 @@ from hebbx.spec.errors import Problem
 from hebbx.spec.expansion import Expanded, expand, merge, origin_of
 from hebbx.spec.identity import JobIds
 from hebbx.spec.models import DEFAULT_PROFILE, Axis, Spec
-from hebbx.spec.references import parse_reference, resolve_reference
+from hebbx.spec.references import parse_reference, resolve_initial, resolve_reference
 from hebbx.spec.schemas import schema_for
 from hebbx.store import SCHEMA_VERSION, PlanJobs, Store, plan_digest
 from hebbx.tasks import ConfigSchema
@@ -310,14 +310,19 @@ def _resolve(
             ref = parse_reference(ctrl["ref"])
             if store is None:
                 raise Problem(("controller",), f"reference {ref.text!r} needs a store")
-            if ref.text not in cache:
+            # genome_draw = "x0": the genomes the referenced runs started from, not their best
+            initial = config.get("genome_draw") == "x0"
+            resolve = resolve_initial if initial else resolve_reference
+            key = ("x0 " if initial else "") + ref.text
+            if key not in cache:
                 try:
-                    cache[ref.text] = resolve_reference(ref, profile, store)
+                    cache[key] = resolve(ref, profile, store)
                 except Problem as p:
                     raise Problem(("controller", *p.key), p.message) from None
-            controller, genome, record = cache[ref.text]
+            controller, genome, record = cache[key]
             overrides = {k: v for k, v in ctrl.items() if k != "ref"}
-            config = dict(config, controller=merge(controller, overrides), genome=genome)
+            config = dict(config, controller=merge(controller, overrides))
+            config["genome_pool" if initial else "genome"] = genome
             config = schema.validate(config)
         except Problem as p:
             return config, {}, p, None

@@ -7,8 +7,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Literal
 
+import numpy as np
+
 from hebbx.spec.errors import Problem
+from hebbx.spec.identity import canonical_json
 from hebbx.spec.models import REPLICATE_AXIS
+from hebbx.spec.schemas import schema_for
 from hebbx.store import Store
 
 
@@ -58,14 +62,14 @@ def parse_reference(text: str) -> Reference:
     return Reference(text, "run", parts[0], tuple(parts[1:-1]), int(parts[-1]))
 
 
-def resolve_reference(ref: Reference, profile: str, store: Store) -> tuple[dict, list, dict]:
-    """-> (controller config, genome, source record). Raises Problem if missing/unfinished."""
+def _matching_jobs(ref: Reference, profile: str, store: Store) -> tuple[str, dict, list[dict]]:
+    """-> (where, the referenced plan's manifest, its jobs that the reference names, in plan
+    order). Raises Problem if the plan is missing or names no such job."""
     where = f"reference {ref.text!r} (profile {profile!r}, store {store.root})"
     manifest = store.read_plan(ref.experiment, profile)
     if manifest is None:
         raise Problem((), f"{where}: {store.no_results(ref.experiment, profile)}")
-    source = REFERENCE_SOURCES.get(manifest["kind"])
-    if source is None:
+    if manifest["kind"] not in REFERENCE_SOURCES:
         raise Problem((), f"{where}: kind {manifest['kind']!r} stores no genomes")
     labelled = [a["name"] for a in manifest["axes"] if not a["replicate"]]
     if len(ref.labels) > len(labelled):
@@ -105,6 +109,13 @@ def resolve_reference(ref: Reference, profile: str, store: Store) -> tuple[dict,
     if not matching:
         known = sorted({"/".join(j["point"][a] for a in labelled) for j in manifest["jobs"]})
         raise Problem((), f"{where}: no job matches (known: {', '.join(known)})")
+    return where, manifest, matching
+
+
+def resolve_reference(ref: Reference, profile: str, store: Store) -> tuple[dict, list, dict]:
+    """-> (controller config, genome, source record). Raises Problem if missing/unfinished."""
+    where, manifest, matching = _matching_jobs(ref, profile, store)
+    source = REFERENCE_SOURCES[manifest["kind"]]
     done = store.completed(ref.experiment, profile, columns=())
     missing = [j for j in matching if j["id"] not in done]
     if missing:
@@ -143,6 +154,32 @@ def resolve_reference(ref: Reference, profile: str, store: Store) -> tuple[dict,
     if "generation" in best:
         record["generation"] = best["generation"]
     return dict(job["config"]["controller"]), [float(g) for g in best[source.genome]], record
+
+
+def resolve_initial(ref: Reference, profile: str, store: Store) -> tuple[dict, list, dict]:
+    """-> (controller config, [generation 0's mean genome of every run the reference names,
+    in plan order], source record): the controllers evolution started from. Computed from
+    each run's config and seed, so the runs need not have finished."""
+    where, manifest, matching = _matching_jobs(ref, profile, store)
+    initial = schema_for(manifest["kind"]).initial_genome
+    if initial is None:
+        raise Problem((), f"{where}: kind {manifest['kind']!r} has no starting genome")
+    entropy = manifest["seed"]
+    pool = [
+        initial(j["config"], np.random.SeedSequence(entropy, spawn_key=tuple(j["position"])))
+        for j in matching
+    ]
+    controllers = {canonical_json(j["config"]["controller"]) for j in matching}
+    if len(controllers) > 1:
+        raise Problem((), f"{where}: the runs it names differ in their controller; name one")
+    record = {
+        "ref": ref.text,
+        "genome_draw": "x0",
+        "experiment": ref.experiment,
+        "profile": profile,
+        "job_ids": [j["id"] for j in matching],
+    }
+    return dict(matching[0]["config"]["controller"]), pool, record
 
 
 def parse_ref_label(value: Any) -> str | None:

@@ -59,6 +59,10 @@ class ConfigSchema:
     # job of the kind is stored (stored jobs' wall time replaces it); and where it is from.
     rate: float | None = None
     rate_from: str = ""
+    # (canonical config, seed) -> the genome a job of the kind starts from (generation 0's
+    # mean of an evolution), for retests of that start (`genome_draw = "x0"`); None: the
+    # kind has no such start
+    initial_genome: Callable[[dict, np.random.SeedSequence], list[float]] | None = None
 
 
 # The registry: kind -> task function, and kind -> its config schema (kinds registered

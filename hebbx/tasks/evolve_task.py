@@ -65,6 +65,35 @@ def validate_evolve(config: dict) -> dict:
     return out
 
 
+def _full_genomes(controller, seed: np.random.SeedSequence):
+    """(evolved positions (n, E)) -> whole genomes (n, G). A reservoir's fixed weights are
+    drawn once per run (from the run's seed) and stored in every genome; CMA-ES sees only
+    the evolved positions."""
+    evolved = controller.evolved_index
+    base = None
+    if evolved.size < controller.genome_size:
+        base = controller.reservoir_genome(np.random.default_rng(child(seed, 3)))
+
+    def full(genomes):
+        if base is None:
+            return np.asarray(genomes)
+        out = np.tile(base, (len(genomes), 1))
+        out[:, evolved] = genomes
+        return out
+
+    return full
+
+
+def initial_genome(config: dict, seed: np.random.SeedSequence) -> list[float]:
+    """The whole genome of generation 0's mean (x0, and a reservoir's fixed weights) of the
+    run with this canonical config and seed: no need to run it."""
+    from hebbx.core.cmaes import initial_mean
+
+    controller = controller_from(config["controller"])
+    x0 = initial_mean(controller.evolved_index.size, cma_config(config), seed)
+    return _full_genomes(controller, seed)([x0])[0].tolist()
+
+
 SCHEMA = ConfigSchema(
     validate_evolve,
     SHORTHANDS,
@@ -73,6 +102,7 @@ SCHEMA = ConfigSchema(
     ),
     cost_unit="robot-steps",
     locate=locate_world_file,
+    initial_genome=initial_genome,
 )
 
 
@@ -100,19 +130,8 @@ def evolve_task(
     cma_cfg = cma_config(config)
     from hebbx.core.cmaes import run_cmaes
 
-    # A reservoir's fixed weights are drawn once per run (from the run's seed) and stored in
-    # every genome; CMA-ES sees only the evolved positions.
     evolved = controller.evolved_index
-    base = None
-    if evolved.size < controller.genome_size:
-        base = controller.reservoir_genome(np.random.default_rng(child(seed, 3)))
-
-    def full(genomes):
-        if base is None:
-            return np.asarray(genomes)
-        out = np.tile(base, (len(genomes), 1))
-        out[:, evolved] = genomes
-        return out
+    full = _full_genomes(controller, seed)
 
     def fitness(genomes, gen_seed):
         return (

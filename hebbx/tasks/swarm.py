@@ -57,12 +57,15 @@ def record_trial(
     swarm_size: int = SWARM_SIZE,
     every: int = 1,
     weights: bool = False,
+    inputs: bool = False,
 ):
-    """One trial with per-step records (positions, headings, light, optionally weights)."""
+    """One trial with per-step records (positions, headings, light, optionally weights and
+    the network inputs)."""
     from hebbx.sim.world import Recording, reset, rollout
 
     state = reset(cfg, controller, np.atleast_2d(genome), swarm_size, [as_seed_sequence(seed)])
-    return rollout(cfg, controller, state, record=Recording(every=every, weights=weights))
+    record = Recording(every=every, weights=weights, inputs=inputs)
+    return rollout(cfg, controller, state, record=record)
 
 
 def controller_from(spec: dict) -> Controller:

@@ -1,0 +1,201 @@
+"""Null controllers (issue 33): what a swarm scores standing still, light-blind, with a
+random genome, or with the genome its evolution started from, each checked against an
+explicit statement of what it must be."""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from typer.testing import CliRunner
+
+from hebbx.cli import app
+from hebbx.control.registry import make_controller
+from hebbx.core.seeding import child
+from hebbx.sim.config import preset
+from hebbx.spec import Problem, build_plan, load_spec
+from hebbx.store import Store
+from hebbx.tasks import JobContext
+from hebbx.tasks.retest_task import retest_task, validate_retest
+from hebbx.tasks.swarm import record_trial
+
+WORLD = {"arena": "circular", "trial_s": 3.0}
+
+
+def test_standing_still_scores_the_light_where_the_swarm_started():
+    cfg = preset("circular", v_gain=0.0, v_bias=0.0, omega_gain=0.0, trial_s=3.0)
+    ctrl = make_controller("hebbian")
+    genome = np.random.default_rng(0).uniform(-1, 1, ctrl.genome_size)
+    state, rec = record_trial(ctrl, genome, cfg, 5, swarm_size=8)
+    pos = rec["pos"][0]
+    assert np.array_equal(pos, np.broadcast_to(pos[0], pos.shape))  # nobody moved
+    cx, cy = cfg.centre
+    r = np.hypot(pos[0, :, 0] - cx, pos[0, :, 1] - cy)
+    light = 255.0 * np.maximum(0.0, 1.0 - r / cfg.light_radius)  # the circular map's formula
+    assert state.fitness()[0] == pytest.approx(light.mean() / 255.0, rel=1e-12)
+
+
+def test_a_light_blind_robot_reads_the_constant_and_the_rest_of_its_world_is_unchanged():
+    ctrl = make_controller("baseline")
+    genome = np.random.default_rng(1).uniform(-1, 1, ctrl.genome_size)
+    seen = preset("circular", trial_s=3.0)
+    blind = seen.replace(light_constant=51.0)
+    _, rec_seen = record_trial(ctrl, genome, seen, 9, swarm_size=6, inputs=True)
+    _, rec_blind = record_trial(ctrl, genome, blind, 9, swarm_size=6, inputs=True)
+    light_input = rec_blind["inputs"][0, :, :, 8]
+    assert np.all(light_input == 51.0 / 127.5 - 1.0)
+    assert not np.all(rec_seen["inputs"][0, :, :, 8] == light_input)
+    # the neighbour readings of step 0 come from the same start and the same random draws
+    assert np.array_equal(rec_seen["inputs"][0, 0, :, :8], rec_blind["inputs"][0, 0, :, :8])
+
+
+def test_light_constant_out_of_range_is_refused():
+    with pytest.raises(ValueError, match="light_constant"):
+        preset("circular", light_constant=300.0)
+
+
+def run_retest(config: dict, seed) -> np.ndarray:
+    config = validate_retest(config)
+    return retest_task(config, seed, JobContext())["trials"]["fitness"].to_numpy()
+
+
+def test_uniform_draws_one_random_genome_per_repetition():
+    seed = np.random.SeedSequence(7, spawn_key=(3,))
+    controller = {"kind": "hebbian"}
+    fit = run_retest(
+        {
+            "controller": controller,
+            "genome_draw": "uniform",
+            "world": WORLD,
+            "swarm_size": 4,
+            "repetitions": 5,
+        },
+        seed,
+    )
+    ctrl = make_controller("hebbian")
+    cfg = preset("circular", trial_s=3.0)
+    for k in range(5):  # repetition k: genome from seed (k, 1), trial from seed (k)
+        genome = np.random.default_rng(np.random.SeedSequence(7, spawn_key=(3, k, 1))).uniform(
+            -1.0, 1.0, ctrl.genome_size
+        )
+        state, _ = record_trial(ctrl, genome, cfg, child(seed, k), swarm_size=4)
+        assert fit[k] == state.fitness()[0]
+    assert len(set(fit.tolist())) == 5
+
+
+def test_the_default_draw_leaves_a_retest_s_canonical_config_as_it_was():
+    genome = [0.1] * make_controller("baseline").genome_size
+    plain = validate_retest({"controller": {"kind": "baseline"}, "genome": genome})
+    named = validate_retest(
+        {"controller": {"kind": "baseline"}, "genome": genome, "genome_draw": "stored"}
+    )
+    assert plain == named and "genome_draw" not in plain and "genome_pool" not in plain
+
+
+@pytest.mark.parametrize(
+    ("config", "key"),
+    [
+        ({"genome_draw": "best"}, "genome_draw"),
+        ({"genome_draw": "uniform", "genome_pool": [[0.0]]}, "genome_pool"),
+        ({"genome_draw": "x0"}, "genome_pool"),
+        ({"genome_draw": "x0", "genome_pool": [[0.0, 1.0]]}, "genome_pool"),
+    ],
+)
+def test_bad_draws_are_refused_naming_the_key(config, key):
+    with pytest.raises(Problem) as err:
+        validate_retest({"controller": {"kind": "baseline"}, **config})
+    assert err.value.key[0] == key
+
+
+EVOLUTION = """
+[experiment]
+name = "evolution"
+kind = "evolve"
+seed = 11
+[settings]
+population = 4
+generations = 2
+repeats = 1
+swarm_size = 4
+world = {arena = "circular", trial_s = 3.0}
+[matrix]
+controller = ["hebbian", "baseline_reservoir"]
+run = 3
+"""
+
+STARTS = """
+[experiment]
+name = "starts"
+kind = "retest"
+seed = 12
+[settings]
+repetitions = 7
+swarm_size = 4
+genome_draw = "x0"
+world = {arena = "circular", trial_s = 3.0}
+[matrix]
+controller = ["best:evolution/hebbian", "best:evolution/baseline_reservoir"]
+"""
+
+
+def x0_of(position: tuple[int, ...], size: int) -> np.ndarray:
+    """Generation 0's mean as METHOD says: U[-1, 1] from the run's seed child 2."""
+    seed = np.random.SeedSequence(11, spawn_key=(*position, 2))
+    return np.random.default_rng(seed).uniform(-1.0, 1.0, size)
+
+
+def test_x0_deploys_the_genome_each_run_started_from(tmp_path: Path):
+    for name, text in (("evolution", EVOLUTION), ("starts", STARTS)):
+        (tmp_path / f"{name}.toml").write_text(text)
+    results = tmp_path / "results"
+    runner = CliRunner()
+    for name in ("evolution", "starts"):
+        res = runner.invoke(
+            app, ["run", str(tmp_path / f"{name}.toml"), "--results", str(results), "-j", "0"]
+        )
+        assert res.exit_code == 0, res.output
+    plan = build_plan(load_spec(tmp_path / "starts.toml"), store=Store(results))
+    by_method = {j.labels["controller"]: j for j in plan.jobs}
+    heb = by_method["hebbian"].config["genome_pool"]
+    size = make_controller("hebbian").genome_size
+    assert [list(g) for g in heb] == [x0_of((0, r), size).tolist() for r in range(3)]
+
+    # a reservoir's start: its fixed weights as stored in the run's best genomes, x0 elsewhere
+    res_ctrl = make_controller("baseline_reservoir")
+    evolved = res_ctrl.evolved_index
+    pool = np.asarray(by_method["baseline_reservoir"].config["genome_pool"])
+    gens = pq.read_table(results / "evolution" / "default" / "generations").to_pylist()
+    evo = json.loads((results / "evolution" / "default" / "plan.json").read_text())
+    fixed = np.setdiff1d(np.arange(res_ctrl.genome_size), evolved)
+    for r in range(3):
+        job = next(
+            j
+            for j in evo["jobs"]
+            if j["point"] == {"controller": "baseline_reservoir", "run": str(r)}
+        )
+        best = np.asarray(next(g["best_genome"] for g in gens if g["job_id"] == job["id"]))
+        assert np.array_equal(pool[r][fixed], best[fixed])
+        assert np.array_equal(pool[r][evolved], x0_of((1, r), evolved.size))
+
+    # pycma's generation-0 mean is that genome
+    from hebbx.core.cmaes import CMAConfig, _new_strategy
+
+    es = _new_strategy(
+        size, (-5.0, 5.0), CMAConfig(population=4), np.random.SeedSequence(11, spawn_key=(0, 1))
+    )
+    assert np.array_equal(es.mean, x0_of((0, 1), size))
+
+    # repetition k ran run k mod 3's start
+    trials = pq.read_table(results / "starts" / "default" / "trials").to_pylist()
+    job = by_method["hebbian"]
+    fit = [t["fitness"] for t in sorted(trials, key=lambda t: t["rep"]) if t["job_id"] == job.id]
+    cfg = preset("circular", trial_s=3.0)
+    ctrl = make_controller("hebbian")
+    for k in range(7):
+        state, _ = record_trial(
+            ctrl, np.asarray(heb[k % 3]), cfg, child(job.seed_sequence(), k), swarm_size=4
+        )
+        assert fit[k] == state.fitness()[0]
+    assert not math.isnan(sum(fit))
