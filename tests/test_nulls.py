@@ -199,3 +199,83 @@ def test_x0_deploys_the_genome_each_run_started_from(tmp_path: Path):
         )
         assert fit[k] == state.fitness()[0]
     assert not math.isnan(sum(fit))
+
+
+NULLS = """
+[experiment]
+name = "tinynulls"
+kind = "retest"
+seed = 13
+[settings]
+repetitions = 9
+swarm_size = 4
+world = {arena = "circular", trial_s = 3.0}
+[matrix]
+controller = ["best:evolution/hebbian", "best:evolution/baseline_reservoir"]
+variant = [
+  {label = "still", "world.v_gain" = 0.0, "world.v_bias" = 0.0, "world.omega_gain" = 0.0},
+  {label = "random_genome", genome_draw = "uniform"},
+]
+[[analysis]]
+name = "tinynulls_still"
+where = {variant = ["still"]}
+table = "trials"
+value = "fitness"
+method = "controller"
+[[analysis]]
+name = "tinynulls_random_genome"
+where = {variant = ["random_genome"]}
+table = "trials"
+value = "fitness"
+method = "controller"
+"""
+
+
+def test_the_report_marks_a_paper_number_inside_a_null_s_range(tmp_path: Path):
+    from hebbx.analysis.report import paper_vs_hebbx
+
+    for name, text in (("evolution", EVOLUTION), ("tinynulls", NULLS)):
+        (tmp_path / f"{name}.toml").write_text(text)
+    results = tmp_path / "results"
+    for name in ("evolution", "tinynulls"):
+        res = CliRunner().invoke(
+            app, ["run", str(tmp_path / f"{name}.toml"), "--results", str(results), "-j", "0"]
+        )
+        assert res.exit_code == 0, res.output
+    plan = json.loads((results / "tinynulls" / "default" / "plan.json").read_text())
+    trials = pq.read_table(results / "tinynulls" / "default" / "trials").to_pylist()
+
+    def values(method: str, variant: str) -> np.ndarray:
+        ids = {
+            j["id"]
+            for j in plan["jobs"]
+            if j["point"] == {"controller": method, "variant": variant}
+        }
+        return np.array([t["fitness"] for t in trials if t["job_id"] in ids])
+
+    still = values("hebbian", "still")
+    assert len(still) == 9
+    inside = float(np.median(still))  # the paper's Hebbian number, inside its still range
+    (tmp_path / "values.toml").write_text(
+        f"""
+[tiny]
+experiment = "tinynulls"
+conditions = ["all"]
+decimals = 4
+[tiny.values]
+hebbian = [[{inside}, 0.01]]
+baseline_reservoir = [[5.0, 0.01]]
+[tiny.nulls]
+"standing still" = {{experiment = "tinynulls", analysis = "tinynulls_still"}}
+"random genome" = {{experiment = "tinynulls", analysis = "tinynulls_random_genome"}}
+"""
+    )
+    text = paper_vs_hebbx(Store(results), "default", tmp_path / "values.toml", None)
+    rows = [ln for ln in text.splitlines() if "null levels" not in ln]
+    row = [ln for ln in rows if ln.startswith("| Hebbian |")][-1]  # the null table's
+    lo, hi = np.percentile(still, [2.5, 97.5])
+    assert f"[{lo:.4f}, {hi:.4f}]" in row and "**at: standing still" in row, row
+    far = [ln for ln in rows if ln.startswith("| Baseline (reservoir) |")][-1]
+    levels = [values("baseline_reservoir", v).mean() for v in ("still", "random_genome")]
+    assert f"{max(levels):.4f}" in far and far.rstrip(" |").endswith("above"), far
+    assert "cells at a null level (`default`, 2 cells with null levels): Hebbian at all" in text

@@ -215,6 +215,94 @@ def _rms(errors: list[float]) -> str:
     return f"{math.sqrt(math.fsum(e * e for e in errors) / len(errors)):.3f} ({len(errors)})"
 
 
+# Which null level a paper cell sits at: inside the 95% range of the null's own trials
+# (2.5th to 97.5th percentile), which for a random genome is the spread of random
+# controllers, and for the others that of the starts and the noise.
+NULL_RANGE = (2.5, 97.5)
+
+
+@dataclass(frozen=True)
+class NullLevel:
+    name: str  # "standing still"
+    mean: float
+    low: float
+    high: float
+    n: int
+
+    def holds(self, value: float) -> bool:
+        return self.low <= value <= self.high
+
+
+def null_levels(store, table: dict, profile: str) -> dict[tuple[str, str], list[NullLevel]]:
+    """{(condition, method): the stored null levels of that cell}, from the table's
+    `nulls` (label -> {experiment, analysis}) in paper_values.toml."""
+    import numpy as np
+
+    out: dict[tuple[str, str], list[NullLevel]] = {}
+    for name, where in table.get("nulls", {}).items():
+        cells = _cells(store, where["experiment"], profile, where["analysis"])
+        for cond, methods in cells.items():
+            for method, values in methods.items():
+                if values is None or len(values) == 0:
+                    continue
+                low, high = np.percentile(np.asarray(values, dtype=float), NULL_RANGE)
+                level = NullLevel(name, describe(values).mean, float(low), float(high), len(values))
+                out.setdefault((cond, method), []).append(level)
+    return out
+
+
+def nearest_null(levels: list[NullLevel], value: float) -> NullLevel | None:
+    return min(levels, key=lambda lv: abs(lv.mean - value), default=None)
+
+
+def _null_section(table: dict, title: str, levels: dict, label: str) -> list[str]:
+    """The table of each paper cell's nearest null level in one column, and the list of the
+    cells at a null level."""
+    mean_f, _ = _formats(table)
+    header = [md_escape(h) for h in ["method", *table["conditions"]]]
+    rows, at = [], []
+    for method, cells in paper_cells(table).items():
+        row = [md_escape(method_label(method))]
+        for cond, (mean, _std) in zip(table["conditions"], cells, strict=True):
+            here = levels.get((cond, method), [])
+            near = nearest_null(here, mean)
+            if near is None:
+                row.append("not run")
+                continue
+            inside = [lv.name for lv in here if lv.holds(mean)]
+            mark = (
+                f"**at: {', '.join(inside)}**"
+                if inside
+                else "above"
+                if mean > near.high
+                else "below"
+            )
+            row.append(
+                f"{mean:{mean_f}}: {md_escape(near.name)} {near.mean:{mean_f}} "
+                f"[{near.low:{mean_f}}, {near.high:{mean_f}}] {mark}"
+            )
+            if inside:
+                at.append(
+                    f"{method_label(method)} at {cond} ({mean:{mean_f}}): {', '.join(inside)}"
+                )
+        rows.append(row)
+    lines = [
+        f"{title}: null levels (`{label}`): the paper's number, the nearest null level of the "
+        "same method and cell (mean [95% range of its trials]), and where the paper's number "
+        "lies: at a null level (inside its range), above or below every level",
+        "",
+        *markdown_table(header, rows),
+        "",
+    ]
+    stored = sum(bool(v) for v in levels.values())
+    lines.append(
+        f"{title} cells at a null level (`{label}`, {stored} cells with null levels): "
+        + ("; ".join(at) if at else "none")
+        + "."
+    )
+    return [*lines, ""]
+
+
 def paper_vs_hebbx(
     store,
     profiles: str | Column | Sequence[str | Column],
@@ -258,6 +346,10 @@ def paper_vs_hebbx(
                 row.append(" \\| ".join(parts))
             rows.append(row)
         lines += [*markdown_table(header, rows), ""]
+        for c in columns if table.get("nulls") else ():
+            levels = null_levels(store, table, c.profile)
+            if levels:
+                lines += _null_section(table, title, levels, c.label)
         if len(columns) > 1 or columns[0].substitutes:
             lines.append(
                 f"{title}: error to the paper (root mean square of hebbx's cell "
