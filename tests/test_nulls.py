@@ -268,10 +268,20 @@ baseline_reservoir = [[5.0, 0.01]]
 [tiny.nulls]
 "standing still" = {{experiment = "tinynulls", analysis = "tinynulls_still"}}
 "random genome" = {{experiment = "tinynulls", analysis = "tinynulls_random_genome"}}
+[shared]
+title = "Shared"
+experiment = "tinynulls"
+conditions = ["all"]
+decimals = 4
+[shared.values]
+baseline_reservoir = [[{inside}, 0.01]]
+[shared.nulls]
+"Hebbian still" = {{experiment = "tinynulls", analysis = "tinynulls_still", method = "hebbian"}}
 """
     )
     text = paper_vs_hebbx(Store(results), "default", tmp_path / "values.toml", None)
-    rows = [ln for ln in text.splitlines() if "null levels" not in ln]
+    first = text.split("**Shared**")[0]  # the first table's part
+    rows = [ln for ln in first.splitlines() if "null levels" not in ln]
     row = [ln for ln in rows if ln.startswith("| Hebbian |")][-1]  # the null table's
     lo, hi = np.percentile(still, [2.5, 97.5])
     assert f"[{lo:.4f}, {hi:.4f}]" in row and "**at: standing still" in row, row
@@ -279,3 +289,6 @@ baseline_reservoir = [[5.0, 0.01]]
     levels = [values("baseline_reservoir", v).mean() for v in ("still", "random_genome")]
     assert f"{max(levels):.4f}" in far and far.rstrip(" |").endswith("above"), far
     assert "cells at a null level (`default`, 2 cells with null levels): Hebbian at all" in text
+    # a null method's level set beside every method of a table (as MARL's doing nothing)
+    assert "Shared cells at a null level (`default`, 1 cells with null levels): " in text
+    assert "Baseline (reservoir) at all" in text.split("Shared cells at a null level")[1]

@@ -235,13 +235,17 @@ class NullLevel:
 
 def null_levels(store, table: dict, profile: str) -> dict[tuple[str, str], list[NullLevel]]:
     """{(condition, method): the stored null levels of that cell}, from the table's
-    `nulls` (label -> {experiment, analysis}) in paper_values.toml."""
+    `nulls` (label -> {experiment, analysis[, method]}) in paper_values.toml: each method's
+    own null, or with `method` that null method's level for every method of the table (a
+    MARL policy that does nothing is no method's own)."""
     import numpy as np
 
     out: dict[tuple[str, str], list[NullLevel]] = {}
     for name, where in table.get("nulls", {}).items():
         cells = _cells(store, where["experiment"], profile, where["analysis"])
         for cond, methods in cells.items():
+            if "method" in where:  # one null method for all the table's methods
+                methods = {m: methods.get(where["method"]) for m in table["values"]}
             for method, values in methods.items():
                 if values is None or len(values) == 0:
                     continue

@@ -78,11 +78,12 @@ from hebbx.core.seeding import child
 from hebbx.spec.errors import Problem, format_key
 from hebbx.spec.schemas import nested, plain, validated
 from hebbx.tasks import ConfigSchema, JobContext, register
+from hebbx.tasks.marl_null import NETWORK_OF, NULL_METHODS, canonical_null, cost_steps, run_null
 
 ENVS = ("multiwalker", "waterworld")
 EVOLVED = ("hebbian", "baseline")
 RL = ("maddpg", "matd3")
-METHODS = EVOLVED + RL
+METHODS = EVOLVED + RL + NULL_METHODS  # the nulls train nothing (hebbx.tasks.marl_null)
 if TYPE_CHECKING:
     from hebbx.core.cmaes import Generation
 
@@ -318,14 +319,12 @@ def _canonical(config: dict) -> dict:
     if "render_mode" in top["env_overrides"]:
         raise Problem(("env_overrides", "render_mode"), "rendering is not supported")
     method = top["method"]
+    if method in NULL_METHODS:
+        kind = NETWORK_OF.get(method)
+        evolved = None if kind is None else _evolved_table(config, kind)
+        return canonical_null(top, evolved)
     if method in EVOLVED:
-        evolved = nested(
-            "evolved", lambda t: _settings(EvolvedSettings, t), config.get("evolved", {})
-        )
-        for name in HEBBIAN_ONLY if method != "hebbian" else BASELINE_ONLY:
-            if name in BASELINE_ONLY and evolved[name] != VARIANT_DEFAULTS[name]:
-                raise Problem(("evolved", name), "applies to the baseline only")
-            del evolved[name]
+        evolved = _evolved_table(config, method)
         for name, default in VARIANT_DEFAULTS.items():
             if evolved.get(name, default) == default:
                 evolved.pop(name, None)
@@ -334,6 +333,17 @@ def _canonical(config: dict) -> dict:
         **top,
         method: nested(method, lambda t: _rl_settings(method, t), config.get(method, {})),
     }
+
+
+def _evolved_table(config: dict, kind: str) -> dict:
+    """The [evolved] table as an evolved method of ``kind`` reads it, every default
+    explicit, without the other kind's keys."""
+    evolved = nested("evolved", lambda t: _settings(EvolvedSettings, t), config.get("evolved", {}))
+    for name in HEBBIAN_ONLY if kind != "hebbian" else BASELINE_ONLY:
+        if name in BASELINE_ONLY and evolved[name] != VARIANT_DEFAULTS[name]:
+            raise Problem(("evolved", name), "applies to the baseline only")
+        del evolved[name]
+    return evolved
 
 
 def validate_config(config: dict) -> dict:
@@ -375,6 +385,8 @@ STEP_SECONDS = {
 def _cost(config: dict) -> float:
     """A job's env steps weighted by what a step of its env and method costs (STEP_SECONDS):
     core-seconds on the benchmark machine."""
+    if config["method"] in NULL_METHODS:  # episodes only, about as dear as the evolved's
+        return float(cost_steps(config)) * STEP_SECONDS[(config["env"], "baseline")]
     return float(config["budget_steps"]) * STEP_SECONDS[(config["env"], config["method"])]
 
 
@@ -397,7 +409,10 @@ def marl_task(config: dict, seed: np.random.SeedSequence, ctx: JobContext) -> di
 
     cfg = validate_config(config)
     meta = env_metadata(cfg["env"], **cfg["env_overrides"])
-    if cfg["method"] in EVOLVED:
+    if cfg["method"] in NULL_METHODS:
+        rows, extra = run_null(cfg, seed, EVAL_SEED_KEY)
+        tables = {}
+    elif cfg["method"] in EVOLVED:
         rows, extra, tables = _run_evolved(cfg, seed, ctx)
     else:
         rows, extra, tables = _run_rl(cfg, seed, ctx)
@@ -406,7 +421,7 @@ def marl_task(config: dict, seed: np.random.SeedSequence, ctx: JobContext) -> di
     last = rows[-1]
     final = {
         **last,
-        "budget_steps": cfg["budget_steps"],
+        "budget_steps": cfg.get("budget_steps", 0),  # a null trains nothing
         "best_fitness": extra["best_fitness"],
         "genome": extra["genome"],
         "optimizer": extra["optimizer"],
