@@ -29,6 +29,11 @@ N_OUTPUTS = 2
 NORMAL_WEIGHT_STD = {"normal": 0.1, "normal_0.01": 0.01}
 WEIGHT_INITS = ("uniform", *NORMAL_WEIGHT_STD)
 WEIGHT_SHARES = ("robot", "trial", "genome")
+# What a Recurrent robot reads as its previous outputs (the kernel's codes, in this order):
+# its own (the method), and deployment faults probed for the paper's Recurrent at 10 / 50 /
+# 100 robots (issue 33): none (zeros), "tiled" (robot i mod feedback_tile's: a state sized
+# for that many robots), "shared" (robot 0's), "swapped" (its own two, in reverse order).
+FEEDBACKS = ("own", "none", "tiled", "shared", "swapped")
 CONTROLLER_PRESETS: dict[str, dict] = {
     "paper-text": {},
     "authors-code": {"weight_init": "normal", "weight_share": "genome"},
@@ -63,6 +68,8 @@ class Controller:
     # Which weight set is "green" (used near the light): arbitrary per evolution run, so read
     # it off the ratio table (the set that wins at r_dist 0).
     green_set: int = 0
+    feedback: str = "own"  # FEEDBACKS; recurrent kinds only
+    feedback_tile: int = 20  # feedback = "tiled": the robots the state was sized for
 
     def __post_init__(self) -> None:
         if len(self.sizes) < 2 or min(self.sizes) < 1:
@@ -103,6 +110,12 @@ class Controller:
             raise ValueError("switch_probs: need one probability per light band")
         if self.green_set not in (0, 1):
             raise ValueError(f"green_set: must be 0 or 1, got {self.green_set}")
+        if self.feedback not in FEEDBACKS:
+            raise ValueError(f"feedback: unknown {self.feedback!r} (known {FEEDBACKS})")
+        if self.feedback != "own" and not self.recurrent:
+            raise ValueError("feedback: only recurrent controllers feed their outputs back")
+        if self.feedback_tile < 1:
+            raise ValueError(f"feedback_tile: must be >= 1, got {self.feedback_tile}")
         if not 0.0 <= self.group_split <= 1.0:
             raise ValueError(f"group_split: must be in [0, 1], got {self.group_split}")
 

@@ -78,8 +78,10 @@ from hebbx.sim.rng import load_state, normal_t, store_state, uniform_t
     I_OFFMAP,
     I_QUANTISE,
     I_LIGHT_CONST,
+    I_FEEDBACK,
+    I_FEEDBACK_TILE,
     N_IP,
-) = range(16)
+) = range(18)
 
 N_SENSORS = 9
 _TWO_PI = 2.0 * math.pi
@@ -206,6 +208,29 @@ def _geometry(
         f[2, i] = light_at(kind, p[i, 0], p[i, 1], arena, lcx, lcy, lradius, offmap, raster, scale)
 
 
+# How a Recurrent robot reads the previous outputs (hebbx.control.registry.FEEDBACKS): its
+# own; none (zeros); robot i mod tile's (a state sized for `tile` robots); robot 0's (one
+# state shared); its own two swapped. The last four are deployment faults to probe.
+FEEDBACK_OWN, FEEDBACK_NONE, FEEDBACK_TILED, FEEDBACK_SHARED, FEEDBACK_SWAPPED = range(5)
+
+
+@jit(inline="always")
+def _feedback(i, inputs, prev_out_w, mode, tile):
+    if mode == FEEDBACK_OWN:
+        inputs[9, i] = prev_out_w[0, i]
+        inputs[10, i] = prev_out_w[1, i]
+    elif mode == FEEDBACK_NONE:
+        inputs[9, i] = 0.0
+        inputs[10, i] = 0.0
+    elif mode == FEEDBACK_SWAPPED:
+        inputs[9, i] = prev_out_w[1, i]
+        inputs[10, i] = prev_out_w[0, i]
+    else:
+        j = i % tile if mode == FEEDBACK_TILED else 0
+        inputs[9, i] = prev_out_w[0, j]
+        inputs[10, i] = prev_out_w[1, j]
+
+
 @jit()
 def _readings(
     step,
@@ -281,8 +306,7 @@ def _readings(
             inputs[4 + q, i] = rel / math.pi
         inputs[8, i] = reading / 127.5 - 1.0
         if ip[I_RECURRENT] != 0:
-            inputs[9, i] = prev_out_w[0, i]
-            inputs[10, i] = prev_out_w[1, i]
+            _feedback(i, inputs, prev_out_w, ip[I_FEEDBACK], ip[I_FEEDBACK_TILE])
         # --- 2. Baseline-A: re-draw the network from the light reading ---
         if switch_interval > 0 and step % switch_interval == 0:
             band = 0

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from hebbx.control.registry import Controller
+from hebbx.control.registry import FEEDBACKS, Controller
 from hebbx.core.seeding import child, children
 from hebbx.sim import kernel as K
 from hebbx.sim.config import WorldConfig
@@ -283,6 +283,8 @@ def _kernel_params(cfg: WorldConfig, controller: Controller, record_every: int):
     ip[K.I_PLASTIC], ip[K.I_RECURRENT] = int(controller.plastic), int(controller.recurrent)
     ip[K.I_OFFMAP], ip[K.I_QUANTISE] = OFFMAP_CODES[cfg.offmap], int(cfg.quantise)
     ip[K.I_LIGHT_CONST] = int(cfg.light_constant is not None)
+    ip[K.I_FEEDBACK] = FEEDBACKS.index(controller.feedback)
+    ip[K.I_FEEDBACK_TILE] = controller.feedback_tile
     fp[K.F_LIGHT_CONST] = 0.0 if cfg.light_constant is None else cfg.light_constant
     switch_steps = 0  # off
     if controller.switching:  # re-draw every this many control steps, at least every step
