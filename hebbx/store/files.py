@@ -130,19 +130,15 @@ class FileReads:
             except (OSError, pa.ArrowException):
                 pass
             for f in batch:
-                try:
+                jobs = self._file_jobs(f)
+                with self._reading(f, jobs, "its job will rerun", gone is None) as read:
                     table = read_parquet(f, schema=schema)
                     cols = present_columns(columns, table.schema)
                     parts.append(table if cols is None else table.select(cols))
-                except FileNotFoundError:
-                    if gone is None:
-                        self._missing(f, self._file_jobs(f), "its job will rerun")
-                    else:
-                        gone.append(f)
-                except (OSError, pa.ArrowException) as exc:
-                    self._report(f, exc, self._file_jobs(f))
-                    if bad is not None:
-                        bad.append(f)
+                if read.state == "missing" and gone is not None:
+                    gone.append(f)
+                elif read.state == "damaged" and bad is not None:
+                    bad.append(f)
         parts = [p for p in parts if p.num_rows or len(parts) == 1]
         if not parts:
             return None

@@ -5,8 +5,9 @@ corrupt/ so that their jobs rerun."""
 
 from __future__ import annotations
 
+import contextlib
 import os
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -26,8 +27,38 @@ from hebbx.store.files import check_parquet_ends
 from hebbx.store.layout import LOOSE, METADATA, part_name, part_number
 
 
+class Outcome:
+    """What became of one read under ``Quarantine._reading``: "ok", "missing", "damaged"."""
+
+    state = "ok"
+
+
 class Quarantine:
     """Store mixin: damage recorded, refused, checked for and set aside."""
+
+    @contextlib.contextmanager
+    def _reading(
+        self,
+        path: Path,
+        jobs: Sequence[str] | Callable[[], Sequence[str]],
+        rerun: str,
+        report_missing: bool = True,
+    ) -> Iterator[Outcome]:
+        """The one rule for a stored file read in the with-block: vanished is "missing"
+        (reported, naming ``rerun``, unless ``report_missing`` is False: a caller that knows
+        why it can vanish), any other read error "damaged" (reported); either ends the
+        block, and the caller reads the outcome's ``state``. ``jobs``: whose data the file
+        holds (a callable: worked out only when something went wrong)."""
+        outcome = Outcome()
+        try:
+            yield outcome
+        except FileNotFoundError:
+            outcome.state = "missing"
+            if report_missing:
+                self._missing(path, list(jobs() if callable(jobs) else jobs), rerun)
+        except (OSError, pa.ArrowException) as exc:
+            outcome.state = "damaged"
+            self._report(path, exc, list(jobs() if callable(jobs) else jobs))
 
     def _report(self, path: Path, exc: BaseException, jobs: Iterable[str] = ()) -> None:
         """An unreadable file met while reading (``jobs``: whose data it holds)."""
@@ -83,21 +114,15 @@ class Quarantine:
         """ "ok", or "missing" / "damaged" (reported, naming ``rerun``) for one stored table
         file: whole (its last page), or with ``deep`` every page read and the rows that
         ``said`` (job -> rows its metadata says) counted."""
-        try:
+        with self._reading(path, jobs, rerun) as read:
             if deep:
                 wrong = row_count_errors(job_row_counts(path), said)
                 if wrong:
                     self._damaged(path, f"row counts differ ({wrong})", list(jobs))
-                    return "damaged"
+                    read.state = "damaged"
             else:
                 check_parquet_ends(path)
-        except FileNotFoundError:
-            self._missing(path, list(jobs), rerun)
-            return "missing"
-        except (OSError, pa.ArrowException) as exc:
-            self._report(path, exc, list(jobs))
-            return "damaged"
-        return "ok"
+        return read.state
 
     def _lost_files(
         self, experiment: str, profile: str, view: pa.Table, table: str, files: Sequence[Path]
@@ -160,12 +185,9 @@ class Quarantine:
         for path in sorted(directory.glob("*.parquet")):
             if path.name.startswith((".", "_")):
                 continue
-            try:
+            with self._reading(path, self._file_jobs(path), "", report_missing=False) as read:
                 check_parquet_ends(path)
-            except FileNotFoundError:
-                continue
-            except (OSError, pa.ArrowException) as exc:
-                self._report(path, exc, self._file_jobs(path))
+            if read.state == "damaged":
                 n = part_number(path.name)
                 if n is None:
                     self.quarantine(experiment, profile, path)

@@ -119,7 +119,7 @@ class TableReading:
         elsewhere since: those are not its rows any more). Read in this thread, without
         pre-buffering: a part is one sequential read, and the reader's buffers and
         threads cost more memory than they save time."""
-        try:
+        with self._reading(path, jobs.to_pylist, "its jobs will rerun"):
             with pq.ParquetFile(
                 path,
                 read_dictionary=["job_id"] if dictionary_ids else None,
@@ -132,8 +132,4 @@ class TableReading:
             if total == len(jobs):  # every job of the part: no filter needed
                 return table
             return table.filter(pc.is_in(table.column("job_id"), value_set=jobs))
-        except FileNotFoundError:
-            self._missing(path, jobs.to_pylist(), "its jobs will rerun")
-        except (OSError, pa.ArrowException) as exc:
-            self._report(path, exc, jobs.to_pylist())
         return None
