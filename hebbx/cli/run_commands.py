@@ -298,33 +298,9 @@ def run(
     A rerun skips stored jobs and retries failed and missing ones; an interrupted job
     resumes from its checkpoint. Jobs that fail are recorded with their traceback (see
     `hebbx ls EXPERIMENT --errors`) and make the exit code 1."""
-    from hebbx.pipeline.experiments import run_specs
-    from hebbx.pipeline.progress import make_progress
-    from hebbx.runner import (
-        DASK_MISSING,
-        PoolUnavailable,
-        PublishRefused,
-        RunOptions,
-        StoreUnwritable,
-        dask_installed,
-    )
-    from hebbx.spec import SpecError
-    from hebbx.store import Store
-    from hebbx.store.damage import DamagedData
+    from hebbx.runner import RunOptions
 
-    if backend not in ("process", "dask"):
-        checks.fail(f"--backend: unknown backend {backend!r} (use process or dask)")
-    if scheduler and backend != "dask":
-        checks.fail("--scheduler: needs --backend dask")
-    if backend == "dask" and not dask_installed():
-        checks.fail(DASK_MISSING)
-    if timeout is not None and not 0 < timeout < float("inf"):
-        checks.fail(f"--timeout: must be a positive number of seconds, not {timeout}")
-    if not 3 <= stale_lock_s < float("inf"):
-        checks.fail(
-            f"--stale-lock-s: must be at least 3 s (locks are touched every second), "
-            f"not {stale_lock_s}"
-        )
+    _check_run_options(backend, scheduler, timeout, stale_lock_s)
     only = _where_labels(where)
     checks.results_dir(results)
     loaded = load_specs_or_fail(specs, profile, follow=follow)
@@ -342,6 +318,38 @@ def run(
         only=tuple(only),
         allow_dirty=allow_dirty,
     )
+    _run_loaded(loaded, profile, results, options, quiet, ready)
+
+
+def _check_run_options(
+    backend: str, scheduler: str | None, timeout: float | None, stale_lock_s: float
+) -> None:
+    from hebbx.runner import DASK_MISSING, dask_installed
+
+    if backend not in ("process", "dask"):
+        checks.fail(f"--backend: unknown backend {backend!r} (use process or dask)")
+    if scheduler and backend != "dask":
+        checks.fail("--scheduler: needs --backend dask")
+    if backend == "dask" and not dask_installed():
+        checks.fail(DASK_MISSING)
+    if timeout is not None and not 0 < timeout < float("inf"):
+        checks.fail(f"--timeout: must be a positive number of seconds, not {timeout}")
+    if not 3 <= stale_lock_s < float("inf"):
+        checks.fail(
+            f"--stale-lock-s: must be at least 3 s (locks are touched every second), "
+            f"not {stale_lock_s}"
+        )
+
+
+def _run_loaded(loaded, profile: str, results: Path, options, quiet: bool, ready) -> None:
+    """Run the loaded specs, print each one's summary, and exit as the outcome says."""
+    from hebbx.pipeline.experiments import run_specs
+    from hebbx.pipeline.progress import make_progress
+    from hebbx.runner import PoolUnavailable, PublishRefused, StoreUnwritable
+    from hebbx.spec import SpecError
+    from hebbx.store import Store
+    from hebbx.store.damage import DamagedData
+
     summaries: list = []
     try:
         with _sigterm_as_interrupt():

@@ -458,7 +458,7 @@ def _eval_grid(budget: int, every: int) -> list[int]:
 
 def _run_evolved(cfg: dict, seed: np.random.SeedSequence, ctx: JobContext):
     from hebbx.marl.envs import env_spec, make_env
-    from hebbx.marl.evolved import Acting, PopulationEvaluator, controller_for
+    from hebbx.marl.evolved import PopulationEvaluator
 
     ev, method = cfg["evolved"], cfg["method"]
     probe = make_env(cfg["env"], **cfg["env_overrides"])
@@ -467,15 +467,7 @@ def _run_evolved(cfg: dict, seed: np.random.SeedSequence, ctx: JobContext):
     finally:
         probe.close()
     variant = {**VARIANT_DEFAULTS, **{k: ev[k] for k in VARIANT_DEFAULTS if k in ev}}
-    options = {k: ev[k] for k in HEBBIAN_ONLY if k in ev}
-    options["weight_init"] = variant["weight_init"]
-    if variant["output_activation"] != "tanh":
-        options["activations"] = ("tanh",) * len(ev["hidden"]) + (variant["output_activation"],)
-    controller = controller_for(method, spec, tuple(ev["hidden"]), **options)
-    redrawn = variant["acting_weights"]
-    acting = Acting(redraw_weights=redrawn == "redrawn", action_map=variant["action_map"])
-    # what the evaluation episodes play: a fresh network where the variant says so
-    eval_acting = dataclasses.replace(acting, redraw_weights=redrawn != "genome")
+    controller, acting, eval_acting = _evolved_controller(method, ev, variant, spec)
     bound = variant["genome_bound"]
     bounds = controller.bounds if bound is None else (-bound, bound)
     separable = variant["covariance"] == "diagonal"
@@ -567,20 +559,7 @@ def _run_evolved(cfg: dict, seed: np.random.SeedSequence, ctx: JobContext):
                     }
                 )
             previous = rec.evaluations
-    generations = [
-        {
-            "generation": r.generation,
-            "step": r.evaluations,
-            "best": r.best,
-            "median": r.median,
-            "mean": r.mean,
-            "std": r.std,
-            "sigma": r.sigma,
-            "best_so_far": r.best_so_far,
-            "wall_s": r.wall_s,
-        }
-        for r in records
-    ]
+    generations = [_generation_row(r) for r in records]
     last = records[-1]
     extra = {
         "optimizer": "sep-CMA-ES (pycma CMA_diagonal)" if separable else "CMA-ES (pycma)",
@@ -589,6 +568,36 @@ def _run_evolved(cfg: dict, seed: np.random.SeedSequence, ctx: JobContext):
         "n_params": controller.genome_size,
     }
     return rows, extra, {"generations": generations}
+
+
+def _evolved_controller(method: str, ev: dict, variant: dict, spec):
+    """(controller, how the genome acts in training, how it acts in evaluation) of an
+    evolved method's [evolved] table and its variants."""
+    from hebbx.marl.evolved import Acting, controller_for
+
+    options = {k: ev[k] for k in HEBBIAN_ONLY if k in ev}
+    options["weight_init"] = variant["weight_init"]
+    if variant["output_activation"] != "tanh":
+        options["activations"] = ("tanh",) * len(ev["hidden"]) + (variant["output_activation"],)
+    controller = controller_for(method, spec, tuple(ev["hidden"]), **options)
+    redrawn = variant["acting_weights"]
+    acting = Acting(redraw_weights=redrawn == "redrawn", action_map=variant["action_map"])
+    # what the evaluation episodes play: a fresh network where the variant says so
+    return controller, acting, dataclasses.replace(acting, redraw_weights=redrawn != "genome")
+
+
+def _generation_row(r: Generation) -> dict:
+    return {
+        "generation": r.generation,
+        "step": r.evaluations,
+        "best": r.best,
+        "median": r.median,
+        "mean": r.mean,
+        "std": r.std,
+        "sigma": r.sigma,
+        "best_so_far": r.best_so_far,
+        "wall_s": r.wall_s,
+    }
 
 
 def _load_evals(ckpt_dir: Path | None) -> tuple[dict[int, float], int]:
