@@ -52,101 +52,115 @@ def ls(
     all_jobs: AllJobsOpt = False,
 ) -> None:
     """List experiments (jobs stored, failed, running, pending) or one experiment's jobs."""
-    from rich.table import Table
-
-    from hebbx.store import PlanJobs, Store
+    from hebbx.store import Store
 
     checks.results_dir(results)
     store = Store(results, skip_damaged=True)  # a status: damaged jobs show, warned of
     console = options.console()
     pairs = _stored_pairs(store, results, experiment, profile)
     if experiment is None:
-        table = Table(title=f"experiments in {results}")
-        for col in (
-            "experiment",
-            "profile",
-            "kind",
-            "jobs",
-            "stored",
-            "failed",
-            "running",
-            "pending",
-            "unplanned",
-        ):
-            table.add_column(col)
-        for exp, prof in pairs:
-            counts = _counts(store, exp, prof)
-            table.add_row(
-                exp,
-                prof,
-                counts["kind"],
-                *(
-                    str(counts[k])
-                    for k in ("jobs", "stored", "failed", "running", "pending", "unplanned")
-                ),
-            )
-        console.print(table)
-        console.print(
-            "unplanned: stored jobs of an earlier version of the spec, left out of "
-            "stats and exports"
-        )
-        adhoc = results / "adhoc"
-        runs = sorted(p.name for p in (adhoc / "evolve").glob("*") if p.is_dir())
-        if runs:  # `hebbx evolve` keeps its runs in a store of their own
-            console.print(
-                f"hebbx evolve runs ({len(runs)}) in {adhoc}: {', '.join(runs)} "
-                f"(hebbx ls --results {adhoc})"
-            )
+        _print_experiments(console, store, results, pairs)
     for exp, prof in pairs if experiment is not None else []:
-        manifest = store.read_plan(exp, prof, configs=False) or {"jobs": [], "axes": []}
-        records = store.records(exp, prof, ["status", "attempt", "wall_s", "error"])
-        done = store.completed(exp, prof, columns=())
-        running = store.running(exp, prof)
-        status_of, attempt, wall = (records.column(c) for c in ("status", "attempt", "wall_s"))
-        table = Table(title=f"{exp} [{prof}]")
-        for col in (
-            "#",
-            "job id",
-            *[a["name"] for a in manifest["axes"]],
-            "status",
-            "attempt",
-            "wall s",
-        ):
-            table.add_column(col, no_wrap=col == "job id")
-
-        def status(job_id: str, running=running, done=done, status_of=status_of) -> str:
-            if job_id in running:
-                return "running"
-            if job_id in done:
-                return "stored"
-            return status_of.get(job_id, "pending")
-
-        jobs = manifest["jobs"]
-        for job in jobs if all_jobs else jobs[:LISTED_JOBS]:
-            known = job["id"] in records
-            table.add_row(
-                str(job["index"]),
-                job["id"],
-                *job["point"].values(),
-                status(job["id"]),
-                str(attempt[job["id"]]) if known else "",
-                f"{wall[job['id']]:.1f}" if known and wall[job["id"]] else "",
-            )
-        console.print(table)
-        if len(jobs) > len(table.rows):
-            ids = jobs.ids if isinstance(jobs, PlanJobs) else [j["id"] for j in jobs]
-            counts = Counter(status(i) for i in ids)
-            console.print(
-                f"... {len(jobs) - len(table.rows)} more jobs (--all); {len(jobs)} jobs: "
-                + ", ".join(f"{n} {s}" for s, n in sorted(counts.items()))
-            )
-        if errors:
-            for job in manifest["jobs"]:
-                if status_of.get(job["id"]) == "failed":
-                    rec = records[job["id"]]
-                    typer.echo(f"--- {exp}[{prof}] {job['id']} {job['point']}")
-                    typer.echo(rec["error"] or "")
+        _print_jobs(console, store, exp, prof, all_jobs, errors)
     print_store_warnings(store)
+
+
+def _print_experiments(console, store, results: Path, pairs) -> None:
+    """One row per stored experiment and profile: its job counts."""
+    from rich.table import Table
+
+    table = Table(title=f"experiments in {results}")
+    for col in (
+        "experiment",
+        "profile",
+        "kind",
+        "jobs",
+        "stored",
+        "failed",
+        "running",
+        "pending",
+        "unplanned",
+    ):
+        table.add_column(col)
+    for exp, prof in pairs:
+        counts = _counts(store, exp, prof)
+        table.add_row(
+            exp,
+            prof,
+            counts["kind"],
+            *(
+                str(counts[k])
+                for k in ("jobs", "stored", "failed", "running", "pending", "unplanned")
+            ),
+        )
+    console.print(table)
+    console.print(
+        "unplanned: stored jobs of an earlier version of the spec, left out of stats and exports"
+    )
+    adhoc = results / "adhoc"
+    runs = sorted(p.name for p in (adhoc / "evolve").glob("*") if p.is_dir())
+    if runs:  # `hebbx evolve` keeps its runs in a store of their own
+        console.print(
+            f"hebbx evolve runs ({len(runs)}) in {adhoc}: {', '.join(runs)} "
+            f"(hebbx ls --results {adhoc})"
+        )
+
+
+def _print_jobs(console, store, exp: str, prof: str, all_jobs: bool, errors: bool) -> None:
+    """One experiment's jobs with their status (the first LISTED_JOBS unless all_jobs),
+    and the tracebacks of the failed ones (errors)."""
+    from rich.table import Table
+
+    from hebbx.store import PlanJobs
+
+    manifest = store.read_plan(exp, prof, configs=False) or {"jobs": [], "axes": []}
+    records = store.records(exp, prof, ["status", "attempt", "wall_s", "error"])
+    done = store.completed(exp, prof, columns=())
+    running = store.running(exp, prof)
+    status_of, attempt, wall = (records.column(c) for c in ("status", "attempt", "wall_s"))
+    table = Table(title=f"{exp} [{prof}]")
+    for col in (
+        "#",
+        "job id",
+        *[a["name"] for a in manifest["axes"]],
+        "status",
+        "attempt",
+        "wall s",
+    ):
+        table.add_column(col, no_wrap=col == "job id")
+
+    def status(job_id: str) -> str:
+        if job_id in running:
+            return "running"
+        if job_id in done:
+            return "stored"
+        return status_of.get(job_id, "pending")
+
+    jobs = manifest["jobs"]
+    for job in jobs if all_jobs else jobs[:LISTED_JOBS]:
+        known = job["id"] in records
+        table.add_row(
+            str(job["index"]),
+            job["id"],
+            *job["point"].values(),
+            status(job["id"]),
+            str(attempt[job["id"]]) if known else "",
+            f"{wall[job['id']]:.1f}" if known and wall[job["id"]] else "",
+        )
+    console.print(table)
+    if len(jobs) > len(table.rows):
+        ids = jobs.ids if isinstance(jobs, PlanJobs) else [j["id"] for j in jobs]
+        counts = Counter(status(i) for i in ids)
+        console.print(
+            f"... {len(jobs) - len(table.rows)} more jobs (--all); {len(jobs)} jobs: "
+            + ", ".join(f"{n} {s}" for s, n in sorted(counts.items()))
+        )
+    if errors:
+        for job in manifest["jobs"]:
+            if status_of.get(job["id"]) == "failed":
+                rec = records[job["id"]]
+                typer.echo(f"--- {exp}[{prof}] {job['id']} {job['point']}")
+                typer.echo(rec["error"] or "")
 
 
 def _counts(store, exp: str, prof: str) -> dict[str, Any]:
