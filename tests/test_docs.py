@@ -157,3 +157,36 @@ def _quoted_paths() -> list[tuple[str, str]]:
 @pytest.mark.parametrize(("page", "path"), _quoted_paths(), ids=[p for _, p in _quoted_paths()])
 def test_every_quoted_repository_path_exists(page, path):
     assert (ROOT / path).exists(), f"{page}: `{path}` does not exist"
+
+
+# A number a page quotes from a command's output is marked beside it,
+#   <!-- prints: `hebbx COMMAND ...` => TEXT -->
+# and the command (read-only, on the published store) must print TEXT: change what it prints
+# and the page fails here until it follows.
+PRINTS = re.compile(r"<!-- prints: `(hebbx [^`]+)` => (.+?) -->")
+
+
+def _printed() -> list[tuple[str, str, str]]:
+    return sorted(
+        (page.name, command, text.strip())
+        for page in PAGES
+        for command, text in PRINTS.findall(page.read_text())
+    )
+
+
+def test_the_docs_check_numbers_they_quote():
+    assert len(_printed()) >= 5
+
+
+@pytest.mark.parametrize(
+    ("page", "command", "text"), _printed(), ids=[f"{p}: {t}" for p, _, t in _printed()]
+)
+def test_a_quoted_number_is_what_its_command_prints(page, command, text, monkeypatch):
+    words = _split(command)[1:]
+    assert words[0] in READ_ONLY and "results/published" in words, f"{page}: `{command}`"
+    monkeypatch.chdir(ROOT)
+    monkeypatch.setenv("COLUMNS", "400")  # one line per row: the text is not wrapped apart
+    result = CliRunner().invoke(app, words)
+    assert result.exit_code == 0, f"{page}: `{command}`:\n{result.output}"
+    printed = " ".join(result.output.split())
+    assert " ".join(text.split()) in printed, f"{page}: `{command}` no longer prints {text!r}"
