@@ -15,7 +15,7 @@ from hebbx.cli import app
 from hebbx.control.registry import make_controller
 from hebbx.core.seeding import child
 from hebbx.sim.config import preset
-from hebbx.spec import Problem, build_plan, load_spec
+from hebbx.spec import Problem, SpecError, build_plan, load_spec
 from hebbx.store import Store
 from hebbx.tasks import JobContext
 from hebbx.tasks.retest_task import retest_task, validate_retest
@@ -292,3 +292,25 @@ baseline_reservoir = [[{inside}, 0.01]]
     # a null method's level set beside every method of a table (as MARL's doing nothing)
     assert "Shared cells at a null level (`default`, 1 cells with null levels): " in text
     assert "Baseline (reservoir) at all" in text.split("Shared cells at a null level")[1]
+
+
+def test_starts_and_random_genomes_need_only_the_referenced_plan(tmp_path: Path):
+    """x0 and uniform read the evolution's plan, not its results: they plan (and run)
+    while its runs are unfinished, where a stored genome is refused."""
+    (tmp_path / "evolution.toml").write_text(EVOLUTION)
+    results = tmp_path / "results"
+    res = CliRunner().invoke(
+        app,
+        ["run", str(tmp_path / "evolution.toml"), "--results", str(results), "-j", "0"]
+        + ["--where", "run=0", "--where", "controller=hebbian"],
+    )
+    assert res.exit_code == 0, res.output
+    for draw in ("x0", "uniform"):
+        (tmp_path / "starts.toml").write_text(
+            STARTS.replace('genome_draw = "x0"', f'genome_draw = "{draw}"')
+        )
+        plan = build_plan(load_spec(tmp_path / "starts.toml"), store=Store(results))
+        assert all(j.sources["controller"]["genome_draw"] == draw for j in plan.jobs)
+    (tmp_path / "starts.toml").write_text(STARTS.replace('genome_draw = "x0"\n', ""))
+    with pytest.raises(SpecError, match="not finished"):
+        build_plan(load_spec(tmp_path / "starts.toml"), store=Store(results))

@@ -310,10 +310,11 @@ def _resolve(
             ref = parse_reference(ctrl["ref"])
             if store is None:
                 raise Problem(("controller",), f"reference {ref.text!r} needs a store")
-            # genome_draw = "x0": the genomes the referenced runs started from, not their best
-            initial = config.get("genome_draw") == "x0"
-            resolve = resolve_initial if initial else resolve_reference
-            key = ("x0 " if initial else "") + ref.text
+            # genome_draw "x0": the genomes the referenced runs started from, not their best;
+            # "uniform": only their controller (read from their plan: no run need be done)
+            draw = config.get("genome_draw", "stored")
+            resolve = resolve_reference if draw == "stored" else resolve_initial
+            key = ("" if draw == "stored" else "start ") + ref.text
             if key not in cache:
                 try:
                     cache[key] = resolve(ref, profile, store)
@@ -322,7 +323,12 @@ def _resolve(
             controller, genome, record = cache[key]
             overrides = {k: v for k, v in ctrl.items() if k != "ref"}
             config = dict(config, controller=merge(controller, overrides))
-            config["genome_pool" if initial else "genome"] = genome
+            if draw == "stored":
+                config["genome"] = genome
+            elif draw == "x0":
+                config["genome_pool"] = genome
+            if draw != "stored":
+                record = {**record, "genome_draw": draw}
             config = schema.validate(config)
         except Problem as p:
             return config, {}, p, None
