@@ -209,6 +209,38 @@ def _check_test(test: str) -> None:
         raise ValueError(f"unknown test '{test}' (use student or welch)")
 
 
+def _layout(grouped, reference, methods, conditions, others, families):
+    """The checked shape of an analysis: (values {condition: {method: array}}, conditions,
+    methods, reference, the methods tested against it, {condition: its family})."""
+    if not grouped:
+        raise ValueError("no data: nothing to analyse")
+    if not _is_grouped(grouped):
+        raise ValueError("analyse_grouped expects {condition: {method: values}}")
+    grouped = group_values(grouped, group_col="", member_col="")
+    conds = _ordered(conditions, grouped.keys(), "conditions")
+    seen_methods = (m for c in conds for m in grouped[c])
+    meths = _ordered(methods, seen_methods, "methods")
+    if not meths:
+        raise ValueError("no methods in the data")
+    missing = [f"{m}@{c}" for c in conds for m in meths if m not in grouped[c]]
+    if missing:
+        raise ValueError(f"no values for method@condition: {', '.join(missing)}")
+    ref = None if reference is None else str(reference)
+    if ref is not None and ref not in meths:
+        raise ValueError(f"reference method '{ref}' not among methods {meths}")
+    targets = tuple(m for m in meths if m != ref) if others is None else tuple(map(str, others))
+    bad = [o for o in targets if o not in meths or o == ref]
+    if bad:
+        raise ValueError(f"others must be methods other than the reference: {', '.join(bad)}")
+    family_of = {c: "table" for c in conds}
+    if families is not None:
+        unknown = [str(c) for c in families if str(c) not in family_of]
+        if unknown:
+            raise ValueError(f"families name unknown conditions: {', '.join(unknown)}")
+        family_of.update({str(c): str(f) for c, f in families.items()})
+    return grouped, conds, meths, ref, targets, family_of
+
+
 def analyse_grouped(
     grouped: Mapping[str, Mapping[str, np.ndarray]],
     *,
@@ -236,40 +268,16 @@ def analyse_grouped(
     one-sided towards better when it is not two-sided. ``test``: whose p decides the marker.
     ``alone``: each test is adjusted by itself with the declared m (the paper's rule).
     """
-    if not grouped:
-        raise ValueError("no data: nothing to analyse")
-    if not _is_grouped(grouped):
-        raise ValueError("analyse_grouped expects {condition: {method: values}}")
-    grouped = group_values(grouped, group_col="", member_col="")
     if not 0.0 < alpha < 1.0:
         raise ValueError(f"alpha must be in (0, 1), got {alpha}")
     check_correction(correction)
     _check_test(test)
-    best_alt = best_alternative(alternative, higher_is_better)
-    conds = _ordered(conditions, grouped.keys(), "conditions")
-    seen_methods = (m for c in conds for m in grouped[c])
-    meths = _ordered(methods, seen_methods, "methods")
-    if not meths:
-        raise ValueError("no methods in the data")
-    missing = [f"{m}@{c}" for c in conds for m in meths if m not in grouped[c]]
-    if missing:
-        raise ValueError(f"no values for method@condition: {', '.join(missing)}")
-    ref = None if reference is None else str(reference)
-    if ref is not None and ref not in meths:
-        raise ValueError(f"reference method '{ref}' not among methods {meths}")
-    targets = tuple(m for m in meths if m != ref) if others is None else tuple(map(str, others))
-    bad = [o for o in targets if o not in meths or o == ref]
-    if bad:
-        raise ValueError(f"others must be methods other than the reference: {', '.join(bad)}")
-    family_of = {c: "table" for c in conds}
-    if families is not None:
-        unknown = [str(c) for c in families if str(c) not in family_of]
-        if unknown:
-            raise ValueError(f"families name unknown conditions: {', '.join(unknown)}")
-        family_of.update({str(c): str(f) for c, f in families.items()})
     if alone and (family_size is None or best_family_size is None):
         raise ValueError("alone: declare family_size and best_family_size (the m of each test)")
-
+    grouped, conds, meths, ref, targets, family_of = _layout(
+        grouped, reference, methods, conditions, others, families
+    )
+    best_alt = best_alternative(alternative, higher_is_better)
     summaries = {c: {m: describe(grouped[c][m], confidence) for m in meths} for c in conds}
     tied = {c: _tied_best(summaries[c].items(), higher_is_better) for c in conds}
     best = {c: (t[0] if t else None) for c, t in tied.items()}
