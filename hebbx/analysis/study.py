@@ -133,55 +133,7 @@ def summary_markdown(
         "neighbour-users",
         "p users vs ref (Fisher)",
     ]
-    rows = []
-    for arm, by_run in runs.items():
-        vals = {k: [r[k] for r in by_run.values()] for k in ("F20", "F100", "ratio", "blind_gain")}
-        p_large = p_ratio = p_gain = g_text = "-"
-        tested = ("F100", "ratio", "blind_gain")
-        ref_vals = (
-            {k: _finite([r[k] for r in ref.values()]) for k in tested} if ref is not None else {}
-        )
-        mine = {k: _finite(vals[k]) for k in tested}
-        # runs whose retests are not all stored yet are left out of the tests
-        if (
-            ref is not None
-            and arm != reference
-            and min(map(len, (*mine.values(), *ref_vals.values()))) >= 2
-        ):
-            large = compare(mine["F100"], ref_vals["F100"])
-            ratio = compare(mine["ratio"], ref_vals["ratio"])
-            gain = compare(mine["blind_gain"], ref_vals["blind_gain"])
-            p_large, p_ratio = f"{large.welch.pvalue:.3g}", f"{ratio.welch.pvalue:.3g}"
-            p_gain = f"{gain.welch.pvalue:.3g}"
-            g_text = (
-                f"{ratio.hedges_g:.2f} [{ratio.g_ci_low:.2f}, {ratio.g_ci_high:.2f}]"
-                if math.isfinite(ratio.hedges_g)
-                else "-"
-            )
-        users, classed = _users(by_run)
-        p_users = "-"
-        if ref is not None and arm != reference and classed and _users(ref)[1]:
-            ref_users, ref_classed = _users(ref)
-            table = [[users, classed - users], [ref_users, ref_classed - ref_users]]
-            p_users = f"{_fisher(table):.3g}"
-        each = ", ".join(f"{r['ratio']:.2f}" for r in by_run.values())
-        rows.append(
-            [
-                md_escape(arm),
-                f"{len(_finite(vals['ratio']))} of {len(by_run)}",
-                _fmt(vals["F20"]),
-                _fmt(vals["F100"]),
-                _fmt(vals["ratio"]),
-                each,
-                _fmt(vals["blind_gain"]),
-                p_large,
-                p_ratio,
-                p_gain,
-                g_text,
-                f"{users} of {classed}",
-                p_users,
-            ]
-        )
+    rows = [_arm_row(arm, by_run, ref, reference) for arm, by_run in runs.items()]
     lines = [*markdown_table(header, rows), ""]
     lines.append(
         f"Mean ± sd over runs (each run: the mean of its trials per cell); p: "
@@ -192,6 +144,53 @@ def summary_markdown(
     )
     lines += ["", *_kinds_markdown(runs)]
     return "\n".join(lines)
+
+
+def _arm_row(arm: str, by_run: dict, ref: dict | None, reference: str) -> list[str]:
+    """One arm's row of summary_markdown, its tests against the reference arm's runs."""
+    vals = {k: [r[k] for r in by_run.values()] for k in ("F20", "F100", "ratio", "blind_gain")}
+    p_large = p_ratio = p_gain = g_text = "-"
+    tested = ("F100", "ratio", "blind_gain")
+    ref_vals = {k: _finite([r[k] for r in ref.values()]) for k in tested} if ref is not None else {}
+    mine = {k: _finite(vals[k]) for k in tested}
+    # runs whose retests are not all stored yet are left out of the tests
+    if (
+        ref is not None
+        and arm != reference
+        and min(map(len, (*mine.values(), *ref_vals.values()))) >= 2
+    ):
+        large = compare(mine["F100"], ref_vals["F100"])
+        ratio = compare(mine["ratio"], ref_vals["ratio"])
+        gain = compare(mine["blind_gain"], ref_vals["blind_gain"])
+        p_large, p_ratio = f"{large.welch.pvalue:.3g}", f"{ratio.welch.pvalue:.3g}"
+        p_gain = f"{gain.welch.pvalue:.3g}"
+        g_text = (
+            f"{ratio.hedges_g:.2f} [{ratio.g_ci_low:.2f}, {ratio.g_ci_high:.2f}]"
+            if math.isfinite(ratio.hedges_g)
+            else "-"
+        )
+    users, classed = _users(by_run)
+    p_users = "-"
+    if ref is not None and arm != reference and classed and _users(ref)[1]:
+        ref_users, ref_classed = _users(ref)
+        table = [[users, classed - users], [ref_users, ref_classed - ref_users]]
+        p_users = f"{_fisher(table):.3g}"
+    each = ", ".join(f"{r['ratio']:.2f}" for r in by_run.values())
+    return [
+        md_escape(arm),
+        f"{len(_finite(vals['ratio']))} of {len(by_run)}",
+        _fmt(vals["F20"]),
+        _fmt(vals["F100"]),
+        _fmt(vals["ratio"]),
+        each,
+        _fmt(vals["blind_gain"]),
+        p_large,
+        p_ratio,
+        p_gain,
+        g_text,
+        f"{users} of {classed}",
+        p_users,
+    ]
 
 
 def _users(by_run: dict[str, dict[str, float]]) -> tuple[int, int]:
