@@ -45,6 +45,15 @@ PAPER_JOBS = {
     # issue 19: the Scalability retest and every evolution run under 3 grown start rules
     "scalability_start": 3 * 7 * 4 * 2,
     "evolution_runs_start": 3 * 2 * 10 * 4 * 2,
+    # issue 33 (not the paper's): null controllers in the paper's cells, 7 methods x
+    # still / random genome / generation 0's mean / light-blind
+    "nulls_scalability": 7 * 4 * 4,  # x 10, 20, 50, 100 robots
+    "nulls_flexibility": 7 * 4 * 4,  # x 4 maps
+    "nulls_reality_gap": 7 * 4,
+    "nulls_architecture": 8 * 2,  # 8 architectures x random genome / generation 0's mean
+    "nulls_marl": 2 * 5 * 30,  # 2 envs x 5 null methods x 30 runs
+    # the best Recurrent at 10-100 robots x 5 feedback modes
+    "recurrent_probes": 4 * 5,
 }
 
 
@@ -73,7 +82,7 @@ BUDGET = {
 }
 
 
-MARL_SPECS = ("marl", "baseline-variants")
+MARL_SPECS = ("marl", "baseline-variants", "nulls_marl")
 
 
 @pytest.mark.parametrize(
