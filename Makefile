@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed-all
 CORE_STAMP := $(VENV)/.installed-core
 PROFILE ?= ci
 
-.PHONY: demo test bench lint paper-tables clean
+.PHONY: demo test bench bench-compare lint paper-tables clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -33,6 +33,14 @@ test: $(STAMP)
 
 bench: $(CORE_STAMP)
 	$(BIN)/hebbx bench
+
+# The simulator's speed against another commit, interleaved, as ratios (docs/speed.md):
+# make bench-compare REF=75aff8f [THREADS="1 2"] [REPEATS=7]
+THREADS ?= 1 2
+REPEATS ?= 7
+bench-compare: $(CORE_STAMP)
+	$(if $(REF),,$(error REF is required: make bench-compare REF=<commit>))
+	$(BIN)/python benchmarks/compare_commits.py $(REF) --threads $(THREADS) --repeats $(REPEATS)
 
 # Every paper experiment (references run first), then every table and figure, into results/.
 # PROFILE=ci (default) is the small budget CI runs; PROFILE=paper is the paper's budget;

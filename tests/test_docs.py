@@ -162,7 +162,8 @@ def test_every_quoted_repository_path_exists(page, path):
 # A number a page quotes from a command's output is marked beside it,
 #   <!-- prints: `hebbx COMMAND ...` => TEXT -->
 # and the command (read-only, on the published store) must print TEXT: change what it prints
-# and the page fails here until it follows.
+# and the page fails here until it follows. A `plan` without --results prices the jobs as a
+# fresh clone does (nothing stored under results/ at that profile): run on an empty store.
 PRINTS = re.compile(r"<!-- prints: `(hebbx [^`]+)` => (.+?) -->")
 
 
@@ -181,9 +182,13 @@ def test_the_docs_check_numbers_they_quote():
 @pytest.mark.parametrize(
     ("page", "command", "text"), _printed(), ids=[f"{p}: {t}" for p, _, t in _printed()]
 )
-def test_a_quoted_number_is_what_its_command_prints(page, command, text, monkeypatch):
+def test_a_quoted_number_is_what_its_command_prints(page, command, text, monkeypatch, tmp_path):
     words = _split(command)[1:]
-    assert words[0] in READ_ONLY and "results/published" in words, f"{page}: `{command}`"
+    if words[0] == "plan" and "--results" not in words:
+        words += ["--results", str(tmp_path / "empty")]
+    assert words[0] in READ_ONLY and (
+        "results/published" in words or words[0] == "plan"
+    ), f"{page}: `{command}`"
     monkeypatch.chdir(ROOT)
     monkeypatch.setenv("COLUMNS", "400")  # one line per row: the text is not wrapped apart
     result = CliRunner().invoke(app, words)
