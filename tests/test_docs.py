@@ -186,9 +186,9 @@ def test_a_quoted_number_is_what_its_command_prints(page, command, text, monkeyp
     words = _split(command)[1:]
     if words[0] == "plan" and "--results" not in words:
         words += ["--results", str(tmp_path / "empty")]
-    assert words[0] in READ_ONLY and (
-        "results/published" in words or words[0] == "plan"
-    ), f"{page}: `{command}`"
+    assert words[0] in READ_ONLY and ("results/published" in words or words[0] == "plan"), (
+        f"{page}: `{command}`"
+    )
     monkeypatch.chdir(ROOT)
     monkeypatch.setenv("COLUMNS", "400")  # one line per row: the text is not wrapped apart
     result = CliRunner().invoke(app, words)
