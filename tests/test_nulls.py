@@ -232,7 +232,7 @@ method = "controller"
 
 
 def test_the_report_marks_a_paper_number_inside_a_null_s_range(tmp_path: Path):
-    from hebbx.analysis.report import paper_vs_hebbx
+    from hebbx.analysis.report import Column, paper_vs_hebbx
 
     for name, text in (("evolution", EVOLUTION), ("tinynulls", NULLS)):
         (tmp_path / f"{name}.toml").write_text(text)
@@ -292,6 +292,36 @@ baseline_reservoir = [[{inside}, 0.01]]
     # a null method's level set beside every method of a table (as MARL's doing nothing)
     assert "Shared cells at a null level (`default`, 1 cells with null levels): " in text
     assert "Baseline (reservoir) at all" in text.split("Shared cells at a null level")[1]
+    # hebbx's own method not stored in the cell: no cell is called telling
+    assert text.count("not at the method): none.") == 2
+
+    # hebbx's own cells read from a null's trials: a level its own mean lies in is marked
+    # as reached, and a cell is telling only at a level its own mean lies outside
+    def own_as(analysis: str) -> str:
+        column = Column("default", (("tinynulls", "tinynulls", analysis),))
+        part = paper_vs_hebbx(Store(results), column, tmp_path / "values.toml", None)
+        return part.split("**Shared**")[0]
+
+    random_genome = values("hebbian", "random_genome")
+    ranges = {
+        "standing still": (lo, hi),
+        "random genome": tuple(np.percentile(random_genome, [2.5, 97.5])),
+    }
+    holding = [name for name, (a, b) in ranges.items() if a <= inside <= b]
+    for analysis, own in (
+        ("tinynulls_still", still),
+        ("tinynulls_random_genome", random_genome),
+    ):
+        part = own_as(analysis)
+        section = part.split(": null levels (`")[1].split("cells at a null level")[0]
+        row = [ln for ln in section.splitlines() if ln.startswith("| Hebbian |")][0]
+        reached = [n for n in holding if ranges[n][0] <= own.mean() <= ranges[n][1]]
+        assert (f"(hebbx's method too: {own.mean():.4f})" in row) == bool(reached), row
+        telling = part.split("not at the method): ")[1].split(".\n")[0]
+        unreached = [n for n in holding if n not in reached]
+        assert telling == (
+            f"Hebbian at all ({inside:.4f}): {', '.join(unreached)}" if unreached else "none"
+        ), telling
 
 
 def test_starts_and_random_genomes_need_only_the_referenced_plan(tmp_path: Path):

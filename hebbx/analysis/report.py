@@ -259,12 +259,14 @@ def nearest_null(levels: list[NullLevel], value: float) -> NullLevel | None:
     return min(levels, key=lambda lv: abs(lv.mean - value), default=None)
 
 
-def _null_section(table: dict, title: str, levels: dict, label: str) -> list[str]:
+def _null_section(table: dict, title: str, levels: dict, label: str, ours: dict) -> list[str]:
     """The table of each paper cell's nearest null level in one column, and the list of the
-    cells at a null level."""
+    cells at a null level. `ours`: hebbx's own cells of the column ({condition: {method:
+    values}}); a null level that hebbx's working controller reaches too (its mean inside the
+    range) is marked so: a paper number there tells no failure apart from the method."""
     mean_f, _ = _formats(table)
     header = [md_escape(h) for h in ["method", *table["conditions"]]]
-    rows, at = [], []
+    rows, at, telling = [], [], []
     for method, cells in paper_cells(table).items():
         row = [md_escape(method_label(method))]
         for cond, (mean, _std) in zip(table["conditions"], cells, strict=True):
@@ -273,9 +275,14 @@ def _null_section(table: dict, title: str, levels: dict, label: str) -> list[str
             if near is None:
                 row.append("not run")
                 continue
-            inside = [lv.name for lv in here if lv.holds(mean)]
+            inside = [lv for lv in here if lv.holds(mean)]
+            own = ours.get(cond, {}).get(method)
+            own_mean = describe(own).mean if own is not None and len(own) else None
+            reached = [lv.name for lv in inside if own_mean is not None and lv.holds(own_mean)]
+            names = ", ".join(lv.name for lv in inside)
             mark = (
-                f"**at: {', '.join(inside)}**"
+                f"**at: {names}**"
+                + (f" (hebbx's method too: {own_mean:{mean_f}})" if reached else "")
                 if inside
                 else "above"
                 if mean > near.high
@@ -286,9 +293,11 @@ def _null_section(table: dict, title: str, levels: dict, label: str) -> list[str
                 f"[{near.low:{mean_f}}, {near.high:{mean_f}}] {mark}"
             )
             if inside:
-                at.append(
-                    f"{method_label(method)} at {cond} ({mean:{mean_f}}): {', '.join(inside)}"
-                )
+                cell = f"{method_label(method)} at {cond} ({mean:{mean_f}})"
+                at.append(f"{cell}: {names}")
+                unreached = [lv.name for lv in inside if lv.name not in reached]
+                if own_mean is not None and unreached:
+                    telling.append(f"{cell}: {', '.join(unreached)}")
         rows.append(row)
     lines = [
         f"{title}: null levels (`{label}`): the paper's number, the nearest null level of the "
@@ -304,6 +313,14 @@ def _null_section(table: dict, title: str, levels: dict, label: str) -> list[str
         + ("; ".join(at) if at else "none")
         + "."
     )
+    if at:
+        lines.append("")
+        lines.append(
+            f"Of those, at a null level that hebbx's own method (stored in that cell) does not "
+            f"reach (`{label}`; the number points at a broken controller, not at the method): "
+            + ("; ".join(telling) if telling else "none")
+            + "."
+        )
     return [*lines, ""]
 
 
@@ -353,7 +370,7 @@ def paper_vs_hebbx(
         for c in columns if table.get("nulls") else ():
             levels = null_levels(store, table, c.profile)
             if levels:
-                lines += _null_section(table, title, levels, c.label)
+                lines += _null_section(table, title, levels, c.label, ours[c.label])
         if len(columns) > 1 or columns[0].substitutes:
             lines.append(
                 f"{title}: error to the paper (root mean square of hebbx's cell "
