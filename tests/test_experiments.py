@@ -52,6 +52,7 @@ PAPER_JOBS = {
     "nulls_reality_gap": 7 * 4,
     "nulls_architecture": 8 * 2,  # 8 architectures x random genome / generation 0's mean
     "nulls_marl": 2 * 5 * 30,  # 2 envs x 5 null methods x 30 runs
+    "nulls_ratios": 5 * 5 * 4,  # ratio table: 5 ratios x 5 starts x the 4 nulls
     # the best Recurrent at 10-100 robots x 5 feedback modes
     "recurrent_probes": 4 * 5,
 }

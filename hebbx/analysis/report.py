@@ -173,15 +173,23 @@ def _provenance(store, experiments: Sequence[str], profile: str, label: str | No
 
 def paper_cells(table: dict) -> dict[str, list[tuple[float, float]]]:
     """The paper's (mean, std) per method and condition, in hebbx's units: divided by the
-    table's `divide_by` of the condition (the paper's MARL sums over agents -> per agent)."""
+    table's `divide_by` of the condition (the paper's MARL sums over agents -> per agent).
+    A cell given as a plain number is a mean the paper prints without a STD (std NaN)."""
     divide = table.get("divide_by", {})
-    return {
-        method: [
-            (mean / divide.get(cond, 1), std / divide.get(cond, 1))
-            for cond, (mean, std) in zip(table["conditions"], cells, strict=True)
-        ]
-        for method, cells in table["values"].items()
-    }
+    out = {}
+    for method, cells in table["values"].items():
+        row = []
+        for cond, cell in zip(table["conditions"], cells, strict=True):
+            mean, std = (cell, math.nan) if isinstance(cell, int | float) else cell
+            row.append((mean / divide.get(cond, 1), std / divide.get(cond, 1)))
+        out[method] = row
+    return out
+
+
+def row_label(table: dict, method: str) -> str:
+    """A paper table's row name: its own `method_labels` (a table whose rows are not methods,
+    as the ratio table's start distances), else the method's paper spelling."""
+    return table.get("method_labels", {}).get(method) or method_label(method)
 
 
 def _formats(table: dict) -> tuple[str, str]:
@@ -195,7 +203,7 @@ def _rms_error_rows(table: dict, ours: dict[str, dict], labels: list[str]) -> li
     rows = []
     every: dict[str, list[float]] = {label: [] for label in labels}
     for method, cells in paper_cells(table).items():
-        row = [md_escape(method_label(method))]
+        row = [md_escape(row_label(table, method))]
         for label in labels:
             errors = []
             for cond, (mean, _std) in zip(table["conditions"], cells, strict=True):
@@ -265,10 +273,10 @@ def _null_section(table: dict, title: str, levels: dict, label: str, ours: dict)
     values}}); a null level that hebbx's working controller reaches too (its mean inside the
     range) is marked so: a paper number there tells no failure apart from the method."""
     mean_f, _ = _formats(table)
-    header = [md_escape(h) for h in ["method", *table["conditions"]]]
+    header = [md_escape(h) for h in [table.get("row_header", "method"), *table["conditions"]]]
     rows, at, telling = [], [], []
     for method, cells in paper_cells(table).items():
-        row = [md_escape(method_label(method))]
+        row = [md_escape(row_label(table, method))]
         for cond, (mean, _std) in zip(table["conditions"], cells, strict=True):
             here = levels.get((cond, method), [])
             near = nearest_null(here, mean)
@@ -293,7 +301,7 @@ def _null_section(table: dict, title: str, levels: dict, label: str, ours: dict)
                 f"[{near.low:{mean_f}}, {near.high:{mean_f}}] {mark}"
             )
             if inside:
-                cell = f"{method_label(method)} at {cond} ({mean:{mean_f}})"
+                cell = f"{row_label(table, method)} at {cond} ({mean:{mean_f}})"
                 at.append(f"{cell}: {names}")
                 unreached = [lv.name for lv in inside if lv.name not in reached]
                 if own_mean is not None and unreached:
@@ -349,13 +357,13 @@ def paper_vs_hebbx(
         title = table.get("title", name.capitalize())
         lines.append(f"**{title}** (paper | {shown}; mean ± std, N per cell)")
         lines.append("")
-        header = [md_escape(h) for h in ["method", *table["conditions"]]]
+        header = [md_escape(h) for h in [table.get("row_header", "method"), *table["conditions"]]]
         rows = []
         mean_f, std_f = _formats(table)
         for method, cells in paper_cells(table).items():
-            row = [md_escape(method_label(method))]
+            row = [md_escape(row_label(table, method))]
             for cond, (mean, std) in zip(table["conditions"], cells, strict=True):
-                parts = [f"{mean:{mean_f}} ± {std:{std_f}}"]
+                parts = [f"{mean:{mean_f}}" + ("" if math.isnan(std) else f" ± {std:{std_f}}")]
                 for label in labels:
                     values = ours[label].get(cond, {}).get(method)
                     if values is None or len(values) == 0:
