@@ -293,7 +293,7 @@ baseline_reservoir = [[{inside}, 0.01]]
     assert "Shared cells at a null level (`default`, 1 cells with null levels): " in text
     assert "Baseline (reservoir) at all" in text.split("Shared cells at a null level")[1]
     # hebbx's own method not stored in the cell: no cell is called telling
-    assert text.count("not at the method): none.") == 2
+    assert text.count("not the working method's): none.") == 2
 
     # hebbx's own cells read from a null's trials: a level its own mean lies in is marked
     # as reached, and a cell is telling only at a level its own mean lies outside
@@ -317,7 +317,7 @@ baseline_reservoir = [[{inside}, 0.01]]
         row = [ln for ln in section.splitlines() if ln.startswith("| Hebbian |")][0]
         reached = [n for n in holding if ranges[n][0] <= own.mean() <= ranges[n][1]]
         assert (f"(hebbx's method too: {own.mean():.4f})" in row) == bool(reached), row
-        telling = part.split("not at the method): ")[1].split(".\n")[0]
+        telling = part.split("not the working method's): ")[1].split(".\n")[0]
         unreached = [n for n in holding if n not in reached]
         assert telling == (
             f"Hebbian at all ({inside:.4f}): {', '.join(unreached)}" if unreached else "none"

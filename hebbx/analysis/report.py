@@ -325,7 +325,7 @@ def _null_section(table: dict, title: str, levels: dict, label: str, ours: dict)
         lines.append("")
         lines.append(
             f"Of those, at a null level that hebbx's own method (stored in that cell) does not "
-            f"reach (`{label}`; the number points at a broken controller, not at the method): "
+            f"reach (`{label}`; the paper's number is the null's, not the working method's): "
             + ("; ".join(telling) if telling else "none")
             + "."
         )
