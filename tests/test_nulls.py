@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+import scipy.stats
 from typer.testing import CliRunner
 
 from hebbx.cli import app
@@ -322,6 +323,43 @@ baseline_reservoir = [[{inside}, 0.01]]
         assert telling == (
             f"Hebbian at all ({inside:.4f}): {', '.join(unreached)}" if unreached else "none"
         ), telling
+    # null_interval = "mean": a level is the t-interval of a mean of the paper's n draws
+    n = 10_000  # intervals this narrow keep the two levels apart
+    nulls = {"standing still": still, "random genome": random_genome}
+    interval = {}
+    for name, v in nulls.items():
+        half = scipy.stats.t.ppf(0.975, n - 1) * np.std(v, ddof=1) / np.sqrt(n)
+        interval[name] = (v.mean() - half, v.mean() + half)
+    lower, upper = sorted(interval.values())
+    between = (lower[1] + upper[0]) / 2
+    null_rows = '"standing still" = {experiment = "tinynulls", analysis = "tinynulls_still"}\n'
+    null_rows += (
+        '"random genome" = {experiment = "tinynulls", analysis = "tinynulls_random_genome"}'
+    )
+    tables = ""
+    for name, value in (("at", still.mean()), ("between", between)):
+        tables += f"""
+[{name}]
+experiment = "tinynulls"
+conditions = ["all"]
+decimals = 4
+n = {n}
+null_interval = "mean"
+[{name}.values]
+hebbian = [[{value}, 0.01]]
+[{name}.nulls]
+{null_rows}
+"""
+    (tmp_path / "means.toml").write_text(tables)
+    text = paper_vs_hebbx(Store(results), "default", tmp_path / "means.toml", None)
+
+    def null_row(title: str) -> str:
+        section = text.split(f"{title}: null levels (`")[1].split("cells at a null level")[0]
+        return [ln for ln in section.splitlines() if ln.startswith("| Hebbian |")][0]
+
+    lo_s, hi_s = interval["standing still"]
+    assert f"[{lo_s:.4f}, {hi_s:.4f}] **at: standing still" in null_row("At")
+    assert null_row("Between").rstrip(" |").endswith("between null levels")
 
 
 def test_starts_and_random_genomes_need_only_the_referenced_plan(tmp_path: Path):

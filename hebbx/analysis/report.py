@@ -223,10 +223,21 @@ def _rms(errors: list[float]) -> str:
     return f"{math.sqrt(math.fsum(e * e for e in errors) / len(errors)):.3f} ({len(errors)})"
 
 
-# Which null level a paper cell sits at: inside the 95% range of the null's own trials
-# (2.5th to 97.5th percentile), which for a random genome is the spread of random
-# controllers, and for the others that of the starts and the noise.
+# Which null level a paper cell sits at (a table's `null_interval`):
+# - "trials" (the swarm tables): inside the 95% range of the null's own trials (2.5th to
+#   97.5th percentile), which for a random genome is the spread of random controllers, and
+#   for the others that of the starts and the noise. A paper cell is one controller's mean,
+#   and the paper's world differs from hebbx's in details that move a level by a few
+#   hundredths, so a level is read as a band, not as a mean;
+# - "mean" (MARL): the paper's number is the mean of its N runs (the table's `n`), each of
+#   which would be one draw of the null: the 95% t-interval of a mean of N such draws,
+#   mean +- t(0.975, N - 1) sd / sqrt(N).
 NULL_RANGE = (2.5, 97.5)
+NULL_INTERVALS = ("trials", "mean")
+_INTERVAL_WORDS = {
+    "trials": "95% range of its trials",
+    "mean": "95% interval of a mean of the paper's N draws",
+}
 
 
 @dataclass(frozen=True)
@@ -247,7 +258,11 @@ def null_levels(store, table: dict, profile: str) -> dict[tuple[str, str], list[
     own null, or with `method` that null method's level for every method of the table (a
     MARL policy that does nothing is no method's own)."""
     import numpy as np
+    import scipy.stats
 
+    interval = table.get("null_interval", "trials")
+    if interval not in NULL_INTERVALS:
+        raise ValueError(f"null_interval: {interval!r}, expected one of {NULL_INTERVALS}")
     out: dict[tuple[str, str], list[NullLevel]] = {}
     for name, where in table.get("nulls", {}).items():
         cells = _cells(store, where["experiment"], profile, where["analysis"])
@@ -257,8 +272,13 @@ def null_levels(store, table: dict, profile: str) -> dict[tuple[str, str], list[
             for method, values in methods.items():
                 if values is None or len(values) == 0:
                     continue
-                low, high = np.percentile(np.asarray(values, dtype=float), NULL_RANGE)
-                level = NullLevel(name, describe(values).mean, float(low), float(high), len(values))
+                stats = describe(values)
+                if interval == "trials":
+                    low, high = np.percentile(np.asarray(values, dtype=float), NULL_RANGE)
+                else:
+                    half = scipy.stats.t.ppf(0.975, table["n"] - 1) * stats.std / table["n"] ** 0.5
+                    low, high = stats.mean - half, stats.mean + half
+                level = NullLevel(name, stats.mean, float(low), float(high), len(values))
                 out.setdefault((cond, method), []).append(level)
     return out
 
@@ -288,14 +308,16 @@ def _null_section(table: dict, title: str, levels: dict, label: str, ours: dict)
             own_mean = describe(own).mean if own is not None and len(own) else None
             reached = [lv.name for lv in inside if own_mean is not None and lv.holds(own_mean)]
             names = ", ".join(lv.name for lv in inside)
-            mark = (
-                f"**at: {names}**"
-                + (f" (hebbx's method too: {own_mean:{mean_f}})" if reached else "")
-                if inside
-                else "above"
-                if mean > near.high
-                else "below"
-            )
+            if inside:
+                mark = f"**at: {names}**" + (
+                    f" (hebbx's method too: {own_mean:{mean_f}})" if reached else ""
+                )
+            elif mean > max(lv.high for lv in here):
+                mark = "above"
+            elif mean < min(lv.low for lv in here):
+                mark = "below"
+            else:  # no level's interval, but no better than the best null either
+                mark = "between null levels"
             row.append(
                 f"{mean:{mean_f}}: {md_escape(near.name)} {near.mean:{mean_f}} "
                 f"[{near.low:{mean_f}}, {near.high:{mean_f}}] {mark}"
@@ -309,8 +331,9 @@ def _null_section(table: dict, title: str, levels: dict, label: str, ours: dict)
         rows.append(row)
     lines = [
         f"{title}: null levels (`{label}`): the paper's number, the nearest null level of the "
-        "same method and cell (mean [95% range of its trials]), and where the paper's number "
-        "lies: at a null level (inside its range), above or below every level",
+        f"same method and cell (mean [{_INTERVAL_WORDS[table.get('null_interval', 'trials')]}]"
+        "), and where the paper's number lies: at a null level (inside that interval), "
+        "above or below every level, or between null levels",
         "",
         *markdown_table(header, rows),
         "",
