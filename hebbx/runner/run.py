@@ -81,7 +81,7 @@ class _Run(RunLoop):
             seed_entropy=str(job.entropy),
             spawn_key=list(job.spawn_key),
             spec_name=spec.path.name,
-            spec_path=str(spec.path),
+            spec_path=spec.recorded_path,
             spec_hash=spec.spec_hash,
             worker_host=outcome.host,
             worker_pid=outcome.pid,

@@ -203,6 +203,18 @@ class Spec:
         self.__dict__.update(state)
 
     @property
+    def recorded_path(self) -> str:
+        """The spec's path as a store records it (plan.json, each job's metadata, the repair
+        hints): relative to the git work tree that holds the file, so that a clone elsewhere
+        (or a run from another checkout) names it as `hebbx run` from the repository root
+        does; as given when no work tree holds it."""
+        resolved = self.path.resolve()
+        for folder in resolved.parents:
+            if (folder / ".git").exists():  # a directory, or a file in a linked worktree
+                return resolved.relative_to(folder).as_posix()
+        return str(self.path)
+
+    @property
     def profile_names(self) -> tuple[str, ...]:
         return (DEFAULT_PROFILE, *self.profiles)
 

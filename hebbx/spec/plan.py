@@ -105,7 +105,7 @@ class Plan:
             "profile": self.profile,
             "kind": self.spec.kind,
             "schema_version": SCHEMA_VERSION,
-            "spec_path": str(self.spec.path),
+            "spec_path": self.spec.recorded_path,
             "spec_hash": self.spec.spec_hash,
             "seed": self.spec.seed,
             "axes": [
