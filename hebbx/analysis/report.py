@@ -240,6 +240,16 @@ _INTERVAL_WORDS = {
 }
 
 
+def _null_interval(table: dict) -> str:
+    """A values table's `null_interval` ("trials" unless set); "mean" needs the paper's `n`."""
+    interval = table.get("null_interval", "trials")
+    if interval not in NULL_INTERVALS:
+        raise ValueError(f"null_interval: {interval!r}, expected one of {NULL_INTERVALS}")
+    if interval == "mean" and not isinstance(table.get("n"), int):
+        raise ValueError('null_interval = "mean": the table needs n, the paper\'s N per cell')
+    return interval
+
+
 @dataclass(frozen=True)
 class NullLevel:
     name: str  # "standing still"
@@ -260,9 +270,7 @@ def null_levels(store, table: dict, profile: str) -> dict[tuple[str, str], list[
     import numpy as np
     import scipy.stats
 
-    interval = table.get("null_interval", "trials")
-    if interval not in NULL_INTERVALS:
-        raise ValueError(f"null_interval: {interval!r}, expected one of {NULL_INTERVALS}")
+    interval = _null_interval(table)
     out: dict[tuple[str, str], list[NullLevel]] = {}
     for name, where in table.get("nulls", {}).items():
         cells = _cells(store, where["experiment"], profile, where["analysis"])
@@ -331,7 +339,7 @@ def _null_section(table: dict, title: str, levels: dict, label: str, ours: dict)
         rows.append(row)
     lines = [
         f"{title}: null levels (`{label}`): the paper's number, the nearest null level of the "
-        f"same method and cell (mean [{_INTERVAL_WORDS[table.get('null_interval', 'trials')]}]"
+        f"same method and cell (mean [{_INTERVAL_WORDS[_null_interval(table)]}]"
         "), and where the paper's number lies: at a null level (inside that interval), "
         "above or below every level, or between null levels",
         "",

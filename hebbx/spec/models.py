@@ -3,6 +3,7 @@ and the constants that name its parts. docs/spec-format.md documents every key."
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -202,7 +203,7 @@ class Spec:
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
 
-    @property
+    @functools.cached_property  # read for every stored job's record
     def recorded_path(self) -> str:
         """The spec's path as a store records it (plan.json, each job's metadata, the repair
         hints): relative to the git work tree that holds the file, so that a clone elsewhere
