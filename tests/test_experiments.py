@@ -51,6 +51,7 @@ PAPER_JOBS = {
     "nulls_flexibility": 7 * 4 * 4,  # x 4 maps
     "nulls_reality_gap": 7 * 4,
     "nulls_architecture": 8 * 2,  # 8 architectures x random genome / generation 0's mean
+    "architecture_retest": 8,  # the best of each architecture, 60 trials at 20 robots
     "nulls_marl": 2 * 5 * 30,  # 2 envs x 5 null methods x 30 runs
     "nulls_ratios": 5 * 5 * 4,  # ratio table: 5 ratios x 5 starts x the 4 nulls
     # the best Recurrent at 10-100 robots x 5 feedback modes

@@ -229,12 +229,18 @@ where = {variant = ["random_genome"]}
 table = "trials"
 value = "fitness"
 method = "controller"
+[[analysis]]
+name = "tinynulls_by_variant"
+table = "trials"
+value = "fitness"
+method = "controller"
+condition = "variant"
 """
 
 
-def test_the_report_marks_a_paper_number_inside_a_null_s_range(tmp_path: Path):
-    from hebbx.analysis.report import Column, paper_vs_hebbx
-
+def stored_nulls(tmp_path: Path):
+    """The tiny evolution and its nulls run through the CLI -> (the store's root, a reader of
+    one cell's stored trial fitnesses: values(controller, variant))."""
     for name, text in (("evolution", EVOLUTION), ("tinynulls", NULLS)):
         (tmp_path / f"{name}.toml").write_text(text)
     results = tmp_path / "results"
@@ -253,6 +259,14 @@ def test_the_report_marks_a_paper_number_inside_a_null_s_range(tmp_path: Path):
             if j["point"] == {"controller": method, "variant": variant}
         }
         return np.array([t["fitness"] for t in trials if t["job_id"] in ids])
+
+    return results, values
+
+
+def test_the_report_marks_a_paper_number_inside_a_null_s_range(tmp_path: Path):
+    from hebbx.analysis.report import Column, paper_vs_hebbx
+
+    results, values = stored_nulls(tmp_path)
 
     still = values("hebbian", "still")
     assert len(still) == 9
@@ -360,6 +374,62 @@ hebbian = [[{value}, 0.01]]
     lo_s, hi_s = interval["standing still"]
     assert f"[{lo_s:.4f}, {hi_s:.4f}] **at: standing still" in null_row("At")
     assert null_row("Between").rstrip(" |").endswith("between null levels")
+
+
+def test_a_table_without_the_paper_s_numbers_places_hebbx_s_own(tmp_path: Path):
+    """A table the paper draws without numbers (the architecture grid): hebbx's cells alone,
+    each set against the nulls of one condition of a null analysis (`condition`)."""
+    from hebbx.analysis.report import Column, paper_vs_hebbx
+
+    results, values = stored_nulls(tmp_path)
+
+    by_variant = '{experiment = "tinynulls", analysis = "tinynulls_by_variant", condition'
+    (tmp_path / "values.toml").write_text(
+        f"""
+[grid]
+title = "Grid"
+experiment = "tinynulls"
+row_header = "architecture"
+conditions = ["all"]
+condition_labels = {{all = "four robots"}}
+decimals = 4
+methods = ["hebbian", "baseline_reservoir", "recurrent"]
+[grid.nulls]
+"standing still" = {by_variant} = "still"}}
+"random genome" = {by_variant} = "random_genome"}}
+"""
+    )
+    # hebbx's own cells: the random genomes' trials, read as the grid's
+    column = Column("default", (("tinynulls", "tinynulls", "tinynulls_random_genome"),))
+    text = paper_vs_hebbx(Store(results), column, tmp_path / "values.toml", None)
+    grid, nulls = text.split("**Grid**")[1].split("Grid: null levels")
+    assert "the paper prints no number" in grid.splitlines()[0]
+    assert "| architecture | four robots |" in grid
+    assert "| Recurrent | not run |" in grid  # a row hebbx has not stored
+    at = []
+    for method in ("hebbian", "baseline_reservoir"):
+        own = values(method, "random_genome")
+        cell = f"{own.mean():.4f} ± {np.std(own, ddof=1):.4f} (N={len(own)})"  # decimals = 4
+        label = "Hebbian" if method == "hebbian" else "Baseline (reservoir)"
+        assert f"| {label} | {cell} |" in grid, grid
+        levels = {"standing still": values(method, "still"), "random genome": own}
+        near = min(levels, key=lambda n: abs(levels[n].mean() - own.mean()))
+        lo, hi = np.percentile(levels[near], [2.5, 97.5])
+        row = [ln for ln in nulls.splitlines() if ln.startswith(f"| {label} |")][0]
+        assert f"{own.mean():.4f}: {near} {levels[near].mean():.4f} [{lo:.4f}, {hi:.4f}]" in row
+        inside = [
+            n
+            for n, v in levels.items()
+            if np.percentile(v, 2.5) <= own.mean() <= np.percentile(v, 97.5)
+        ]
+        assert ("**at: " + ", ".join(inside)) in row if inside else "**at" not in row, row
+        if inside:
+            at.append(f"{label} at four robots ({own.mean():.4f}): {', '.join(inside)}")
+    assert "hebbx's number, the nearest null level" in nulls
+    listed = nulls.split("Grid cells at a null level (`")[1].split("\n")[0]
+    assert listed.split("): ", 1)[1] == ("; ".join(at) if at else "none") + "."
+    assert "Of those" not in nulls.split("**")[0]  # the number placed is hebbx's own
+    assert "error to the paper" not in text
 
 
 def test_starts_and_random_genomes_need_only_the_referenced_plan(tmp_path: Path):

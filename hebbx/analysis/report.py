@@ -18,6 +18,7 @@ import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
+from functools import partial
 from pathlib import Path
 
 from hebbx.analysis.claims import (
@@ -186,6 +187,48 @@ def paper_cells(table: dict) -> dict[str, list[tuple[float, float]]]:
     return out
 
 
+def row_keys(table: dict) -> list[str]:
+    """A table's rows: the methods the paper prints, or for a table the paper draws without
+    numbers (no `values`: hebbx's cells only, as the architecture grid) its `methods`."""
+    return list(table["values"]) if "values" in table else list(table["methods"])
+
+
+def column_label(table: dict, condition: str) -> str:
+    return table.get("condition_labels", {}).get(condition, condition)
+
+
+def _header(table: dict) -> list[str]:
+    words = [
+        table.get("row_header", "method"),
+        *map(partial(column_label, table), table["conditions"]),
+    ]
+    return [md_escape(w) for w in words]
+
+
+def _ours_text(values, mean_f: str, std_f: str) -> str:
+    if values is None or len(values) == 0:
+        return "not run"
+    s = describe(values)
+    spread = f" ± {s.std:{std_f}}" if s.n > 1 else ""  # no sd of one
+    return f"{s.mean:{mean_f}}{spread} (N={s.n})"
+
+
+def _placed(table: dict, ours: dict) -> dict[str, list[tuple[str, float | None]]]:
+    """{method: [(condition, the number a null section places)]}: the paper's cell means, or
+    in a table without the paper's numbers hebbx's own (None where not stored)."""
+    if "values" in table:
+        return {
+            method: [(c, mean) for c, (mean, _std) in zip(table["conditions"], cells, strict=True)]
+            for method, cells in paper_cells(table).items()
+        }
+    out = {}
+    for method in table["methods"]:
+        own = [ours.get(c, {}).get(method) for c in table["conditions"]]
+        means = [describe(v).mean if v is not None and len(v) else None for v in own]
+        out[method] = list(zip(table["conditions"], means, strict=True))
+    return out
+
+
 def row_label(table: dict, method: str) -> str:
     """A paper table's row name: its own `method_labels` (a table whose rows are not methods,
     as the ratio table's start distances), else the method's paper spelling."""
@@ -264,9 +307,11 @@ class NullLevel:
 
 def null_levels(store, table: dict, profile: str) -> dict[tuple[str, str], list[NullLevel]]:
     """{(condition, method): the stored null levels of that cell}, from the table's
-    `nulls` (label -> {experiment, analysis[, method]}) in paper_values.toml: each method's
-    own null, or with `method` that null method's level for every method of the table (a
-    MARL policy that does nothing is no method's own)."""
+    `nulls` (label -> {experiment, analysis[, method][, condition]}) in paper_values.toml:
+    each method's own null in the same condition; with `method` that null method's level for
+    every method of the table (a MARL policy that does nothing is no method's own); with
+    `condition` that condition of the null's analysis for every condition of the table (a
+    null experiment whose conditions are its null kinds, as nulls_architecture's)."""
     import numpy as np
     import scipy.stats
 
@@ -274,9 +319,12 @@ def null_levels(store, table: dict, profile: str) -> dict[tuple[str, str], list[
     out: dict[tuple[str, str], list[NullLevel]] = {}
     for name, where in table.get("nulls", {}).items():
         cells = _cells(store, where["experiment"], profile, where["analysis"])
+        if "condition" in where:  # one of the null's conditions for all the table's
+            picked = cells.get(where["condition"], {})
+            cells = {cond: picked for cond in table["conditions"]} if picked else {}
         for cond, methods in cells.items():
             if "method" in where:  # one null method for all the table's methods
-                methods = {m: methods.get(where["method"]) for m in table["values"]}
+                methods = {m: methods.get(where["method"]) for m in row_keys(table)}
             for method, values in methods.items():
                 if values is None or len(values) == 0:
                     continue
@@ -299,20 +347,22 @@ def _null_section(table: dict, title: str, levels: dict, label: str, ours: dict)
     """The table of each paper cell's nearest null level in one column, and the list of the
     cells at a null level. `ours`: hebbx's own cells of the column ({condition: {method:
     values}}); a null level that hebbx's working controller reaches too (its mean inside the
-    range) is marked so: a paper number there tells no failure apart from the method."""
+    range) is marked so: a paper number there tells no failure apart from the method. A
+    table without the paper's numbers places hebbx's own cell means instead."""
     mean_f, _ = _formats(table)
-    header = [md_escape(h) for h in [table.get("row_header", "method"), *table["conditions"]]]
+    papers = "values" in table
+    whose = "the paper's" if papers else "hebbx's"
     rows, at, telling = [], [], []
-    for method, cells in paper_cells(table).items():
+    for method, cells in _placed(table, ours).items():
         row = [md_escape(row_label(table, method))]
-        for cond, (mean, _std) in zip(table["conditions"], cells, strict=True):
+        for cond, mean in cells:
             here = levels.get((cond, method), [])
-            near = nearest_null(here, mean)
+            near = nearest_null(here, mean) if mean is not None else None
             if near is None:
                 row.append("not run")
                 continue
             inside = [lv for lv in here if lv.holds(mean)]
-            own = ours.get(cond, {}).get(method)
+            own = ours.get(cond, {}).get(method) if papers else None
             own_mean = describe(own).mean if own is not None and len(own) else None
             reached = [lv.name for lv in inside if own_mean is not None and lv.holds(own_mean)]
             names = ", ".join(lv.name for lv in inside)
@@ -331,19 +381,21 @@ def _null_section(table: dict, title: str, levels: dict, label: str, ours: dict)
                 f"[{near.low:{mean_f}}, {near.high:{mean_f}}] {mark}"
             )
             if inside:
-                cell = f"{row_label(table, method)} at {cond} ({mean:{mean_f}})"
+                cell = (
+                    f"{row_label(table, method)} at {column_label(table, cond)} ({mean:{mean_f}})"
+                )
                 at.append(f"{cell}: {names}")
                 unreached = [lv.name for lv in inside if lv.name not in reached]
                 if own_mean is not None and unreached:
                     telling.append(f"{cell}: {', '.join(unreached)}")
         rows.append(row)
     lines = [
-        f"{title}: null levels (`{label}`): the paper's number, the nearest null level of the "
+        f"{title}: null levels (`{label}`): {whose} number, the nearest null level of the "
         f"same method and cell (mean [{_INTERVAL_WORDS[_null_interval(table)]}]"
-        "), and where the paper's number lies: at a null level (inside that interval), "
+        f"), and where {whose} number lies: at a null level (inside that interval), "
         "above or below every level, or between null levels",
         "",
-        *markdown_table(header, rows),
+        *markdown_table(_header(table), rows),
         "",
     ]
     stored = sum(bool(v) for v in levels.values())
@@ -352,7 +404,7 @@ def _null_section(table: dict, title: str, levels: dict, label: str, ours: dict)
         + ("; ".join(at) if at else "none")
         + "."
     )
-    if at:
+    if at and papers:
         lines.append("")
         lines.append(
             f"Of those, at a null level that hebbx's own method (stored in that cell) does not "
@@ -386,31 +438,33 @@ def paper_vs_hebbx(
             for c in columns
         }
         title = table.get("title", name.capitalize())
-        lines.append(f"**{title}** (paper | {shown}; mean ± std, N per cell)")
-        lines.append("")
-        header = [md_escape(h) for h in [table.get("row_header", "method"), *table["conditions"]]]
-        rows = []
         mean_f, std_f = _formats(table)
-        for method, cells in paper_cells(table).items():
+        papers = paper_cells(table) if "values" in table else {}
+        lines.append(
+            f"**{title}** (paper | {shown}; mean ± std, N per cell)"
+            if papers  # else a table the paper draws without numbers: hebbx's cells only
+            else f"**{title}** (the paper prints no number; {shown}; mean ± std, N per cell)"
+        )
+        rows = []
+        for method in row_keys(table):
             row = [md_escape(row_label(table, method))]
-            for cond, (mean, std) in zip(table["conditions"], cells, strict=True):
-                parts = [f"{mean:{mean_f}}" + ("" if math.isnan(std) else f" ± {std:{std_f}}")]
+            for i, cond in enumerate(table["conditions"]):
+                parts = []
+                if papers:
+                    mean, std = papers[method][i]
+                    spread = "" if math.isnan(std) else f" ± {std:{std_f}}"
+                    parts.append(f"{mean:{mean_f}}{spread}")
                 for label in labels:
-                    values = ours[label].get(cond, {}).get(method)
-                    if values is None or len(values) == 0:
-                        parts.append("not run")
-                    else:
-                        s = describe(values)
-                        spread = f" ± {s.std:{std_f}}" if s.n > 1 else ""  # no sd of one
-                        parts.append(f"{s.mean:{mean_f}}{spread} (N={s.n})")
+                    parts.append(_ours_text(ours[label].get(cond, {}).get(method), mean_f, std_f))
                 row.append(" \\| ".join(parts))
             rows.append(row)
-        lines += [*markdown_table(header, rows), ""]
+        lines.append("")
+        lines += [*markdown_table(_header(table), rows), ""]
         for c in columns if table.get("nulls") else ():
             levels = null_levels(store, table, c.profile)
             if levels:
                 lines += _null_section(table, title, levels, c.label, ours[c.label])
-        if len(columns) > 1 or columns[0].substitutes:
+        if "values" in table and (len(columns) > 1 or columns[0].substitutes):
             lines.append(
                 f"{title}: error to the paper (root mean square of hebbx's cell "
                 "mean less the paper's, over the stored cells; their count in brackets)"
