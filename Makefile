@@ -35,12 +35,13 @@ bench: $(CORE_STAMP)
 	$(BIN)/hebbx bench
 
 # The simulator's speed against another commit, interleaved, as ratios (docs/speed.md):
-# make bench-compare REF=75aff8f [THREADS="1 2"] [REPEATS=7]
+# make bench-compare REF=75aff8f [THREADS="1 2"] [REPEATS=7] [CONTROL=1: an A/A side too]
 THREADS ?= 1 2
 REPEATS ?= 7
 bench-compare: $(CORE_STAMP)
 	$(if $(REF),,$(error REF is required: make bench-compare REF=<commit>))
-	$(BIN)/python benchmarks/compare_commits.py $(REF) --threads $(THREADS) --repeats $(REPEATS)
+	$(BIN)/python benchmarks/compare_commits.py $(REF) --threads $(THREADS) --repeats $(REPEATS) \
+		$(if $(CONTROL),--control)
 
 # Every paper experiment (references run first), then every table and figure, into results/.
 # PROFILE=ci (default) is the small budget CI runs; PROFILE=paper is the paper's budget;

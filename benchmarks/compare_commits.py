@@ -12,6 +12,11 @@ wall time and of the process's CPU time: on a machine loaded past its cores the 
 ratio holds better, since wall time then counts the waits for a core. The
 fitness sums of the timed steps are compared too: "identical" means bit for bit.
 
+--control adds a third side, a second process of the working tree, timed in the same
+alternation: its ratio to the new side (A/A) is what identical code reads in this run, the
+noise floor below which an old / new ratio measures nothing (process layout and a shared
+machine move it by a few percent).
+
 --isa avx2 compiles both sides for an AVX2-only CPU (NUMBA_CPU_NAME=haswell and the
 haswell feature set), so AVX2 code can be timed on an AVX-512 machine.
 """
@@ -66,16 +71,19 @@ class Side:
         self.proc.wait()
 
 
-def compare(old: Side, new: Side, workloads, threads, repeats, steps_scale, echo=print):
+def compare(
+    old: Side, new: Side, workloads, threads, repeats, steps_scale, echo=print, control=None
+):
+    sides = [("old", old), ("new", new)] + ([("control", control)] if control else [])
     rows = []
     for workload in workloads:
         steps = max(1, int(STEPS.get(workload, 100) * steps_scale))
         for t in threads:
-            best = {"old": float("inf"), "new": float("inf")}
+            best = {key: float("inf") for key, _ in sides}
             cpu = dict(best)
             fit = {}
             for _ in range(repeats):
-                for key, side in (("old", old), ("new", new)):
+                for key, side in sides:
                     reply = side.ask(workload, t, steps)
                     best[key] = min(best[key], reply["s_per_step"])
                     cpu[key] = min(cpu[key], reply["cpu_s_per_step"])
@@ -94,12 +102,23 @@ def compare(old: Side, new: Side, workloads, threads, repeats, steps_scale, echo
                 "cpu_ratio": cpu["old"] / cpu["new"],
                 "fitness": "identical" if same else f"max rel diff {diff:.1e}",
             }
+            if control:
+                row["control_ms"] = best["control"] * 1e3
+                row["aa_ratio"] = best["control"] / best["new"]
+                row["aa_cpu_ratio"] = cpu["control"] / cpu["new"]
+                if fit["control"] != fit["new"]:
+                    raise RuntimeError(f"{workload}: the working tree's two processes differ")
             rows.append(row)
             echo(
                 f"{workload:11s} {t} thr  old {row['old_ms']:9.3f} ms/step  new "
                 f"{row['new_ms']:9.3f} ms/step  x{row['ratio']:6.2f}  (CPU time "
                 f"{row['old_cpu_ms']:.3f} -> {row['new_cpu_ms']:.3f}, x{row['cpu_ratio']:.2f})  "
                 f"fitness {row['fitness']}"
+                + (
+                    f"  A/A x{row['aa_ratio']:.2f} (CPU x{row['aa_cpu_ratio']:.2f})"
+                    if control
+                    else ""
+                )
             )
     return rows
 
@@ -117,6 +136,11 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=5, help="alternations per figure")
     ap.add_argument("--steps-scale", type=float, default=1.0, help="scale the timed steps")
     ap.add_argument("--isa", choices=sorted(ISA_ENV), default="native")
+    ap.add_argument(
+        "--control",
+        action="store_true",
+        help="also time a second process of the working tree (A/A: the run's noise floor)",
+    )
     ap.add_argument("--json", type=Path, help="also write the rows here")
     args = ap.parse_args(argv)
     env = ISA_ENV[args.isa]
@@ -135,13 +159,24 @@ def main(argv=None):
         try:
             old = Side(f"old {sha}", tree, env)
             new = Side("new (working tree)", ROOT, env)
+            control = Side("control (working tree)", ROOT, env) if args.control else None
             print(
                 f"old = {sha}, new = working tree; isa {args.isa}; best of {args.repeats} "
-                f"interleaved; ratio = old / new"
+                "interleaved; ratio = old / new"
+                + ("; A/A = control / new (the same code)" if control else "")
             )
-            rows = compare(old, new, args.workloads, args.threads, args.repeats, args.steps_scale)
-            old.close()
-            new.close()
+            rows = compare(
+                old,
+                new,
+                args.workloads,
+                args.threads,
+                args.repeats,
+                args.steps_scale,
+                control=control,
+            )
+            for side in (old, new, control):
+                if side is not None:
+                    side.close()
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT)
     if args.json:
