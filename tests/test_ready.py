@@ -49,15 +49,21 @@ def _evolved_with_run_1_unfinished(spec: Path, results: Path):
     return run1
 
 
-def test_ready_runs_what_resolves_and_a_later_run_finishes(tmp_path: Path):
-    runner = CliRunner()
+def _retest_apart_with_run_1_unfinished(tmp_path: Path) -> tuple[Path, Path]:
+    """evo.toml evolved with its run 1 unfinished, and the retest spec in a folder apart
+    from it (so running the retest cannot run evo first) -> (retest spec, results)."""
     (tmp_path / "evo.toml").write_text(EVOLUTION)
-    # the retest spec lives apart from evo.toml, so running it cannot run evo first
     (tmp_path / "retests").mkdir()
     retest = tmp_path / "retests" / "each.toml"
     retest.write_text(RETEST)
     results = tmp_path / "results"
     _evolved_with_run_1_unfinished(tmp_path / "evo.toml", results)
+    return retest, results
+
+
+def test_ready_runs_what_resolves_and_a_later_run_finishes(tmp_path: Path):
+    runner = CliRunner()
+    retest, results = _retest_apart_with_run_1_unfinished(tmp_path)
     strict = runner.invoke(app, ["run", str(retest), "--results", str(results), "-j", "0"])
     assert strict.exit_code == 2 and "run:evo/1" in strict.output
     assert not (results / "each").exists()
@@ -109,3 +115,21 @@ def test_no_follow_runs_only_the_given_spec_and_leaves_its_references_alone(tmp_
     assert res.exit_code == 0, res.output
     assert run1.id in Store(results).completed("evo", "default")
     assert len(Store(results).completed("each", "default")) == 2
+
+
+def test_where_runs_the_chosen_jobs_whose_references_resolve(tmp_path: Path):
+    """`--where` naming only jobs whose references resolve runs them, though others of the
+    plan wait; naming one that waits is refused at its reference, nothing written."""
+    runner = CliRunner()
+    retest, results = _retest_apart_with_run_1_unfinished(tmp_path)
+    args = ["run", str(retest), "--results", str(results), "-j", "0", "--where"]
+    waiting = runner.invoke(app, [*args, "controller=1"])
+    assert waiting.exit_code == 2 and "run:evo/1" in waiting.output, waiting.output
+    assert not (results / "each").exists()
+    res = runner.invoke(app, [*args, "controller=0"])
+    assert res.exit_code == 0, res.output
+    assert "1 jobs wait for references that are not finished yet (outside --where)" in res.output
+    done = Store(results).completed("each", "default")
+    plan = build_plan(load_spec(retest), "default", Store(results), strict=False)
+    (run0,) = [j for j in plan.jobs if dict(j.point)["controller"] == "0"]
+    assert list(done) == [run0.id]

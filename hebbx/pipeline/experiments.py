@@ -288,20 +288,25 @@ def run_specs(
     them), yielding each RunSummary; stops after an interrupted run, or a failed one under
     ``fail_fast``. A plan is built only when its turn comes, so it sees the references the
     runs before it stored. With ``ready``, jobs whose references do not resolve yet wait
-    (``note`` says how many). Raises SpecError (an unloadable task kind too) and the
-    runner's StoreUnwritable and PoolUnavailable."""
+    (``note`` says how many); without it, so do those that ``options.only`` (``--where``)
+    leaves out, and a chosen one raises the SpecError naming its reference. Raises SpecError
+    (an unloadable task kind too) and the runner's StoreUnwritable and PoolUnavailable."""
     from hebbx.runner import RunOptions, TaskUnavailable, run_plan
 
     options = options or RunOptions()
     for spec in specs:
-        the_plan = build_plan(spec, profile, store, strict=not ready)
+        the_plan = build_plan(spec, profile, store, strict=False)
         check_only(the_plan, options.only)
-        if ready:
+        ids = the_plan.ids
+        if not ready and not all(ids[i] for i in the_plan.chosen(options.only)):
+            build_plan(spec, profile, store)  # raises the SpecError naming the reference
+        if not all(ids):  # --ready, or jobs outside --where that wait: they are not run
             the_plan, waiting = the_plan.resolved_only()
-            if waiting and note is not None:
+            if note is not None:
+                why = "--ready" if ready else "outside --where"
                 note(
                     f"{spec.name}[{profile}]: {waiting} jobs wait for references that are "
-                    "not finished yet (--ready)"
+                    f"not finished yet ({why})"
                 )
         try:
             summary = run_plan(the_plan, store, options, progress)
