@@ -426,10 +426,22 @@ methods = ["hebbian", "baseline_reservoir", "recurrent"]
         if inside:
             at.append(f"{label} at four robots ({own.mean():.4f}): {', '.join(inside)}")
     assert "hebbx's number, the nearest null level" in nulls
+    # the cells placed: the two stored, not the Recurrent's
+    assert (
+        "Grid cells at a null level (`default, tinynulls/tinynulls_random_genome`, 2 cells" in nulls
+    )
     listed = nulls.split("Grid cells at a null level (`")[1].split("\n")[0]
     assert listed.split("): ", 1)[1] == ("; ".join(at) if at else "none") + "."
     assert "Of those" not in nulls.split("**")[0]  # the number placed is hebbx's own
     assert "error to the paper" not in text
+    # a method the null analysis has but the table does not is no cell of the table
+    values = (tmp_path / "values.toml").read_text()
+    one = values.replace(
+        'methods = ["hebbian", "baseline_reservoir", "recurrent"]', 'methods = ["hebbian"]'
+    )
+    (tmp_path / "one.toml").write_text(one)
+    text = paper_vs_hebbx(Store(results), column, tmp_path / "one.toml", None)
+    assert "tinynulls_random_genome`, 1 cells with null levels)" in text
 
 
 def test_starts_and_random_genomes_need_only_the_referenced_plan(tmp_path: Path):

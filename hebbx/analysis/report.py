@@ -352,7 +352,7 @@ def _null_section(table: dict, title: str, levels: dict, label: str, ours: dict)
     mean_f, _ = _formats(table)
     papers = "values" in table
     whose = "the paper's" if papers else "hebbx's"
-    rows, at, telling = [], [], []
+    rows, at, telling, placed = [], [], [], 0
     for method, cells in _placed(table, ours).items():
         row = [md_escape(row_label(table, method))]
         for cond, mean in cells:
@@ -361,6 +361,7 @@ def _null_section(table: dict, title: str, levels: dict, label: str, ours: dict)
             if near is None:
                 row.append("not run")
                 continue
+            placed += 1
             inside = [lv for lv in here if lv.holds(mean)]
             own = ours.get(cond, {}).get(method) if papers else None
             own_mean = describe(own).mean if own is not None and len(own) else None
@@ -398,9 +399,8 @@ def _null_section(table: dict, title: str, levels: dict, label: str, ours: dict)
         *markdown_table(_header(table), rows),
         "",
     ]
-    stored = sum(bool(v) for v in levels.values())
     lines.append(
-        f"{title} cells at a null level (`{label}`, {stored} cells with null levels): "
+        f"{title} cells at a null level (`{label}`, {placed} cells with null levels): "
         + ("; ".join(at) if at else "none")
         + "."
     )
