@@ -6,8 +6,9 @@
 The old commit is checked out in a temporary `git worktree` (removed afterwards). Each side
 runs in its own persistent subprocess (benchmarks/_sim_worker.py with that side's `hebbx`
 first on the path, so each has its own numba cache) and compiles once; then the requests
-alternate old, new, old, new ... and each side keeps its best time, which cancels most of
-the noise of a shared machine. Ratios are old / new (> 1: the working tree is faster), of
+alternate old, new, old, new ... (who goes first rotating each round) and each side keeps
+its best time, which cancels most of the noise of a shared machine; the median of the
+rounds' ratios is printed beside it. Ratios are old / new (> 1: the working tree is faster), of
 wall time and of the process's CPU time: on a machine loaded past its cores the CPU-time
 ratio holds better, since wall time then counts the waits for a core. The
 fitness sums of the timed steps are compared too: "identical" means bit for bit.
@@ -26,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -40,7 +42,9 @@ STEPS = {
     "world100": 600,
     "world1000": 60,
     "world10000": 5,
-    "pile1000": 5,
+    # 20, not 5: over 5 steps (about 25 ms a request) two processes of the same code read
+    # 0.83-1.20 apart at 2 threads on a 2-core VM; over 20 the A/A stays near 1
+    "pile1000": 20,
 }
 ISA_ENV = {"native": {}, "avx2": {"NUMBA_CPU_NAME": "haswell", "NUMBA_CPU_FEATURES": ""}}
 
@@ -82,11 +86,15 @@ def compare(
             best = {key: float("inf") for key, _ in sides}
             cpu = dict(best)
             fit = {}
-            for _ in range(repeats):
-                for key, side in sides:
+            rounds = {key: [] for key, _ in sides}
+            for r in range(repeats):
+                # who goes first rotates: a side that always follows the same one reads up to
+                # 15% slower at 2 threads on a 2-core VM, whatever its code
+                for key, side in sides[r % len(sides) :] + sides[: r % len(sides)]:
                     reply = side.ask(workload, t, steps)
                     best[key] = min(best[key], reply["s_per_step"])
                     cpu[key] = min(cpu[key], reply["cpu_s_per_step"])
+                    rounds[key].append(reply["s_per_step"])
                     fit[key] = reply["fitness"]
             same = fit["old"] == fit["new"]
             pairs = zip(fit["old"], fit["new"], strict=True)
@@ -97,6 +105,11 @@ def compare(
                 "old_ms": best["old"] * 1e3,
                 "new_ms": best["new"] * 1e3,
                 "ratio": best["old"] / best["new"],
+                # the median of the rounds' old / new: a slow round on either side moves it
+                # less than it moves a best time
+                "median_ratio": statistics.median(
+                    o / n for o, n in zip(rounds["old"], rounds["new"], strict=True)
+                ),
                 "old_cpu_ms": cpu["old"] * 1e3,
                 "new_cpu_ms": cpu["new"] * 1e3,
                 "cpu_ratio": cpu["old"] / cpu["new"],
@@ -111,7 +124,8 @@ def compare(
             rows.append(row)
             echo(
                 f"{workload:11s} {t} thr  old {row['old_ms']:9.3f} ms/step  new "
-                f"{row['new_ms']:9.3f} ms/step  x{row['ratio']:6.2f}  (CPU time "
+                f"{row['new_ms']:9.3f} ms/step  x{row['ratio']:6.2f} (median x"
+                f"{row['median_ratio']:.2f})  (CPU time "
                 f"{row['old_cpu_ms']:.3f} -> {row['new_cpu_ms']:.3f}, x{row['cpu_ratio']:.2f})  "
                 f"fitness {row['fitness']}"
                 + (
