@@ -5,7 +5,7 @@
 
 The old commit is checked out in a temporary `git worktree` (removed afterwards). Each side
 runs in its own persistent subprocess (benchmarks/_sim_worker.py with that side's `hebbx`
-first on the path, so each has its own numba cache) and compiles once; then the requests
+first on the path) and compiles once, into its own empty numba cache; then the requests
 alternate old, new, old, new ... (who goes first rotating each round) and each side keeps
 its best time, which cancels most of the noise of a shared machine; the median of the
 rounds' ratios is printed beside it. Ratios are old / new (> 1: the working tree is faster), of
@@ -171,9 +171,17 @@ def main(argv=None):
             ["git", "worktree", "add", "--detach", "--quiet", str(tree), sha], cwd=ROOT, check=True
         )
         try:
-            old = Side(f"old {sha}", tree, env)
-            new = Side("new (working tree)", ROOT, env)
-            control = Side("control (working tree)", ROOT, env) if args.control else None
+            # every side compiles in its own process into its own empty numba cache: a side
+            # that loaded its kernels from a cache read up to 5% slower on the pile than one
+            # that compiled them (75aff8f against main, 2026-12-25), with the same code
+            def side(label, src, name):
+                return Side(label, src, {**env, "NUMBA_CACHE_DIR": str(Path(tmp) / name)})
+
+            old = side(f"old {sha}", tree, "cache-old")
+            new = side("new (working tree)", ROOT, "cache-new")
+            control = (
+                side("control (working tree)", ROOT, "cache-control") if args.control else None
+            )
             print(
                 f"old = {sha}, new = working tree; isa {args.isa}; best of {args.repeats} "
                 "interleaved; ratio = old / new"
