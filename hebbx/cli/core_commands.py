@@ -12,6 +12,14 @@ import typer
 
 from hebbx.cli import checks
 from hebbx.cli.app import app
+from hebbx.cli.options import (
+    ControllerOpt,
+    SeedOpt,
+    SourceProfileOpt,
+    SourceResultsOpt,
+    SwarmSizeOpt,
+    TrialSecondsOpt,
+)
 from hebbx.core.budget import GENERATIONS, POPULATION, REPEATS, SWARM_SIZE
 
 
@@ -25,13 +33,13 @@ def evolve(
     ] = "hebbian",
     generations: Annotated[int, typer.Option(min=1)] = GENERATIONS,
     population: Annotated[int, typer.Option(min=2)] = POPULATION,
-    swarm_size: Annotated[int, typer.Option(min=1)] = SWARM_SIZE,
+    swarm_size: SwarmSizeOpt = SWARM_SIZE,
     repeats: Annotated[int, typer.Option(min=1, help="Trials per evaluation (median).")] = REPEATS,
     arena: Annotated[str, typer.Option(help="Training arena preset.")] = "circular",
-    trial_s: Annotated[float, typer.Option(help="Trial length in seconds.")] = 600.0,
+    trial_s: TrialSecondsOpt = 600.0,
     depth: Annotated[int, typer.Option(help="mlp only: hidden layers.")] = 2,
     width: Annotated[int, typer.Option(help="mlp only: hidden width.")] = 9,
-    seed: Annotated[int, typer.Option()] = 0,
+    seed: SeedOpt = 0,
     results: Annotated[
         Path,
         typer.Option("--results", "--out", help="The results root (--out: its former name)."),
@@ -100,21 +108,17 @@ def simulate(
             ".json/.npy genome file."
         ),
     ],
-    controller: Annotated[
-        str | None, typer.Option(help="Controller kind; read from the run's metadata when omitted.")
-    ] = None,
+    controller: ControllerOpt = None,
     arena: Annotated[str, typer.Option()] = "circular",
     preset: Annotated[
         str, typer.Option(help="How the world is read: paper-text or authors-code.")
     ] = "paper-text",
-    swarm_size: Annotated[int, typer.Option(min=1)] = SWARM_SIZE,
+    swarm_size: SwarmSizeOpt = SWARM_SIZE,
     reps: Annotated[int, typer.Option(min=1)] = 3,
-    trial_s: Annotated[float, typer.Option()] = 600.0,
-    seed: Annotated[int, typer.Option()] = 0,
-    profile: Annotated[
-        str, typer.Option("--profile", "-p", help="Store profile for best:/run: sources.")
-    ] = "default",
-    results: Annotated[Path, typer.Option(help="The results store.")] = Path("results"),
+    trial_s: TrialSecondsOpt = 600.0,
+    seed: SeedOpt = 0,
+    profile: SourceProfileOpt = "default",
+    results: SourceResultsOpt = Path("results"),
 ) -> None:
     """Retest a controller: fitness of `reps` fresh trials in an arena."""
     import numpy as np

@@ -14,8 +14,17 @@ import typer
 
 from hebbx.cli import checks
 from hebbx.cli.app import app
-from hebbx.cli.options import ProfileOpt as SpecProfileOpt
-from hebbx.cli.options import load_specs_or_fail
+from hebbx.cli.options import (
+    ControllerOpt,
+    ProfileOpt,
+    SeedOpt,
+    SourceProfileOpt,
+    SourceResultsOpt,
+    SwarmSizeOpt,
+    SwitchSecondsOpt,
+    TrialSecondsOpt,
+    load_specs_or_fail,
+)
 from hebbx.core.budget import SWARM_SIZE
 
 figures_app = typer.Typer(help="Draw the paper's figures (PNG and PDF).", no_args_is_help=True)
@@ -31,15 +40,6 @@ SourceArg = Annotated[
         "folder or generations.parquet (best genome), or a .json/.npy genome file."
     ),
 ]
-ControllerOpt = Annotated[
-    str | None, typer.Option(help="Controller kind; read from the run's metadata when omitted.")
-]
-
-
-ProfileOpt = Annotated[
-    str, typer.Option("--profile", "-p", help="Store profile for best:/run: sources.")
-]
-ResultsOpt = Annotated[Path, typer.Option(help="The results store for best:/run: sources.")]
 
 
 def _load(
@@ -75,7 +75,7 @@ def maps(
         list[Path] | None,
         typer.Argument(help="Specs whose worlds to draw, rasters included (default: the paper's)."),
     ] = None,
-    profile: SpecProfileOpt = "default",
+    profile: ProfileOpt = "default",
     out: Annotated[Path, typer.Option(help=OUT_HELP)] = DEFAULT_FIG_DIR,
 ) -> None:
     """The light maps side by side: the paper's four and the moved light, or every world of
@@ -110,15 +110,12 @@ def trajectories(
         ),
     ] = None,
     controller: ControllerOpt = None,
-    profile: ProfileOpt = "default",
-    results: ResultsOpt = Path("results"),
-    swarm_size: Annotated[int, typer.Option(min=1)] = SWARM_SIZE,
-    seed: Annotated[int, typer.Option()] = 0,
-    trial_s: Annotated[float, typer.Option(help="Trial length in seconds.")] = 600.0,
-    switch_s: Annotated[
-        float | None,
-        typer.Option(help="Dynamic arena: time of the light switch (default: the preset's 300 s)."),
-    ] = None,
+    profile: SourceProfileOpt = "default",
+    results: SourceResultsOpt = Path("results"),
+    swarm_size: SwarmSizeOpt = SWARM_SIZE,
+    seed: SeedOpt = 0,
+    trial_s: TrialSecondsOpt = 600.0,
+    switch_s: SwitchSecondsOpt = None,
     every_s: Annotated[float, typer.Option(help="Seconds between path points.")] = 1.0,
     out: Annotated[Path, typer.Option(help=OUT_HELP)] = DEFAULT_FIG_DIR,
     name: Annotated[str, typer.Option(help="File name without extension.")] = "trajectories",
@@ -155,13 +152,13 @@ def trajectories(
 def dynamics(
     source: SourceArg,
     controller: ControllerOpt = None,
-    profile: ProfileOpt = "default",
-    results: ResultsOpt = Path("results"),
-    swarm_size: Annotated[int, typer.Option(min=1)] = SWARM_SIZE,
+    profile: SourceProfileOpt = "default",
+    results: SourceResultsOpt = Path("results"),
+    swarm_size: SwarmSizeOpt = SWARM_SIZE,
     seed: Annotated[
         int, typer.Option(help="One seed for both trials: identical until the switch.")
     ] = 0,
-    trial_s: Annotated[float, typer.Option(help="Trial length in seconds.")] = 600.0,
+    trial_s: TrialSecondsOpt = 600.0,
     switch_s: Annotated[float, typer.Option(help="Light switch time (dynamic trial).")] = 300.0,
     normalise: Annotated[
         bool, typer.Option(help="Plot c(tau)/c(0) instead of raw c(tau).")
@@ -266,15 +263,12 @@ def replay(
     source: SourceArg,
     arena: Annotated[str, typer.Option(help="Arena preset.")] = "circular",
     controller: ControllerOpt = None,
-    profile: ProfileOpt = "default",
-    results: ResultsOpt = Path("results"),
-    swarm_size: Annotated[int, typer.Option(min=1)] = SWARM_SIZE,
-    seed: Annotated[int, typer.Option()] = 0,
-    trial_s: Annotated[float, typer.Option(help="Trial length in seconds.")] = 600.0,
-    switch_s: Annotated[
-        float | None,
-        typer.Option(help="Dynamic arena: time of the light switch (default: the preset's 300 s)."),
-    ] = None,
+    profile: SourceProfileOpt = "default",
+    results: SourceResultsOpt = Path("results"),
+    swarm_size: SwarmSizeOpt = SWARM_SIZE,
+    seed: SeedOpt = 0,
+    trial_s: TrialSecondsOpt = 600.0,
+    switch_s: SwitchSecondsOpt = None,
     every: Annotated[int, typer.Option(min=1, help="Control steps per frame.")] = 30,
     fps: Annotated[int, typer.Option(min=1, help="Frames per second of the GIF.")] = 15,
     out: Annotated[Path, typer.Option(help="GIF file to write.")] = Path("trial.gif"),

@@ -33,6 +33,21 @@ SkipDamagedOpt = Annotated[
         "repairs them.",
     ),
 ]
+# The options of the commands that run a controller from a source (simulate, figures, replay)
+SourceProfileOpt = Annotated[
+    str, typer.Option("--profile", "-p", help="Store profile for best:/run: sources.")
+]
+SourceResultsOpt = Annotated[Path, typer.Option(help="The results store for best:/run: sources.")]
+ControllerOpt = Annotated[
+    str | None, typer.Option(help="Controller kind; read from the run's metadata when omitted.")
+]
+SwarmSizeOpt = Annotated[int, typer.Option(min=1, help="Robots in the swarm.")]
+SeedOpt = Annotated[int, typer.Option(help="The root seed (every random draw derives from it).")]
+TrialSecondsOpt = Annotated[float, typer.Option(help="Trial length in seconds.")]
+SwitchSecondsOpt = Annotated[
+    float | None,
+    typer.Option(help="Dynamic arena: time of the light switch (default: the preset's 300 s)."),
+]
 AllJobsOpt = Annotated[
     bool, typer.Option("--all", help=f"List every job, not only the first {LISTED_JOBS}.")
 ]
