@@ -197,6 +197,39 @@ def test_a_bad_claims_file_names_the_file_and_key(tmp_path):
         load_claims(bad)
 
 
+def test_a_claim_reads_the_analysis_it_names(stored, tmp_path):
+    """`analysis = NAME`: the claim's samples are that [[analysis]]'s cells (here the blind
+    trials), not those of the analysis named as the experiment (the sighted ones)."""
+    results, _claims = stored
+    path = tmp_path / "blind_claims.toml"
+    path.write_text(
+        """
+[[claim]]
+id = "blind"
+claim = "Hebbian beats Baseline, blind"
+paper = "p <= 0.4"
+experiment = "scalability"
+analysis = "scalability_blind"
+conditions = ["10"]
+a = {method = "hebbian"}
+b = {method = "baseline"}
+alpha = 0.4
+"""
+    )
+    (outcome,) = check_claims(Store(results), "default", load_claims(path))
+    a, b = (_sighted(results, c, "10", "blind") for c in ("hebbian", "baseline"))
+    sighted = [_sighted(results, c, "10") for c in ("hebbian", "baseline")]
+    assert a.mean() - b.mean() != pytest.approx(sighted[0].mean() - sighted[1].mean())
+    ref = sps.ttest_ind(a, b, alternative="greater")
+    assert (outcome.n_a, outcome.n_b) == (len(a), len(b)) == (6, 6)
+    assert outcome.diff == pytest.approx(a.mean() - b.mean(), abs=1e-12)
+    assert outcome.pvalue == pytest.approx(ref.pvalue, rel=1e-9)
+    bad = tmp_path / "bad_claims.toml"
+    bad.write_text(path.read_text().replace('"scalability_blind"', "3"))
+    with pytest.raises(ValueError, match=r"claim\[0\].analysis: must name an \[\[analysis\]\]"):
+        load_claims(bad)
+
+
 def test_a_column_reads_a_table_and_its_claims_from_another_analysis(stored):
     """--column PROFILE:scalability=scalability/scalability_blind: the Scalability cells and
     the claims on them come from the blind analysis; the error to the paper is the root mean
@@ -241,3 +274,23 @@ def test_a_malformed_column_is_one_line_exit_2(stored):
     )
     assert res.exit_code == 2
     assert "is not EXPERIMENT=SOURCE_EXPERIMENT/ANALYSIS" in res.output
+
+
+def test_the_tally_counts_the_swarm_the_architecture_grid_and_marl_apart():
+    from hebbx.analysis.claims import Outcome, Test
+
+    def outcome(experiment: str, verdict: str) -> Outcome:
+        cells = ((experiment, "a", "all"),)
+        test = Test(experiment, f"{experiment} claim", "p", "all", 0.05, "student", cells, cells)
+        return Outcome(test, verdict)
+
+    outcomes = [
+        outcome("scalability", "yes"),
+        outcome("architecture", "reversed"),
+        outcome("architecture", "not run"),
+        outcome("marl", "yes"),
+    ]
+    (tally,) = [line for line in claims_markdown({"p": outcomes}) if line.startswith("`p`:")]
+    assert "(swarm: 1 of 1 tests could run, yes 1;" in tally
+    assert "architecture grid: 1 of 2 tests could run, reversed 1, not run 1;" in tally
+    assert "MARL: 1 of 1 tests could run, yes 1)" in tally

@@ -44,6 +44,7 @@ class Test:
     a: tuple[tuple[str, str, str], ...]  # (experiment, method, condition) cells pooled
     b: tuple[tuple[str, str, str], ...]
     unit: str = "trial"  # "run": one value per run; the report adds Welch's p and g
+    analysis: str | None = None  # the experiment's [[analysis]] read (default: its namesake)
 
 
 @dataclass(frozen=True)
@@ -96,6 +97,9 @@ def load_claims(path: Path = PAPER_CLAIMS) -> list[Test]:
         unit = claim.get("unit", "trial")
         if unit not in ("trial", "run"):
             raise _fail(path, f"{at}.unit", "must be trial or run")
+        analysis = claim.get("analysis")
+        if analysis is not None and (not isinstance(analysis, str) or not analysis):
+            raise _fail(path, f"{at}.analysis", "must name an [[analysis]] of the experiment")
         experiments = claim["experiment"]
         if isinstance(experiments, str):
             experiments = [experiments]
@@ -126,6 +130,7 @@ def load_claims(path: Path = PAPER_CLAIMS) -> list[Test]:
                     _cells_of(claim["a"], members),
                     _cells_of(claim["b"], members),
                     unit,
+                    analysis,
                 )
             )
     return tests
@@ -141,9 +146,12 @@ class _Cells:
         self.source = source or (lambda experiment: (experiment, experiment))
         self._cache: dict[str, dict] = {}
 
-    def get(self, experiment: str) -> dict:
-        if experiment not in self._cache:
+    def get(self, experiment: str, analysis: str | None = None) -> dict:
+        key = (experiment, analysis)
+        if key not in self._cache:
             stored, name = self.source(experiment)
+            if analysis is not None and (stored, name) == (experiment, experiment):
+                name = analysis  # the claim's own analysis, unless the column reads another
             manifest = self.store.read_plan(stored, self.profile)
             analyses = [a for a in (manifest or {}).get("analysis", []) if a.get("name") == name]
             grouped = None
@@ -152,13 +160,13 @@ class _Cells:
                     grouped, _notes = analysis_cells(self.store, manifest, analyses[0])
                 except AnalysisError:
                     grouped = None  # nothing stored yet
-            self._cache[experiment] = grouped or {}
-        return self._cache[experiment]
+            self._cache[key] = grouped or {}
+        return self._cache[key]
 
-    def sample(self, cells) -> tuple[np.ndarray, list[str]]:
+    def sample(self, cells, analysis: str | None = None) -> tuple[np.ndarray, list[str]]:
         parts, missing = [], []
         for exp, method, cond in cells:
-            values = self.get(exp).get(cond, {}).get(method)
+            values = self.get(exp, analysis).get(cond, {}).get(method)
             if values is None or len(values) == 0:
                 missing.append(f"{exp}/{method}/{cond}")
             else:
@@ -176,8 +184,8 @@ def check_claims(store, profile: str, tests: list[Test], source=None) -> list[Ou
     cells = _Cells(store, profile, source)
     out = []
     for test in tests:
-        a, missing_a = cells.sample(test.a)
-        b, missing_b = cells.sample(test.b)
+        a, missing_a = cells.sample(test.a, test.analysis)
+        b, missing_b = cells.sample(test.b, test.analysis)
         if missing_a or missing_b:
             out.append(Outcome(test, "not run", missing=tuple(missing_a + missing_b)))
             continue
@@ -288,13 +296,21 @@ def claims_markdown(outcomes_by_profile: dict[str, list[Outcome]]) -> list[str]:
         rows.append(row)
     lines = markdown_table([md_escape(h) if "`" not in h else h for h in header], rows)
     for p, outcomes in outcomes_by_profile.items():
-        halves = {"swarm": [], "MARL": []}  # the paper's two halves, counted apart too
+        # the paper's two halves counted apart too, and its appendix's architecture grid
+        halves = {"swarm": [], "architecture grid": [], "MARL": []}
         for o in outcomes:
-            halves["MARL" if all(c[0] == "marl" for c in o.test.a) else "swarm"].append(o)
+            halves[_half(o.test)].append(o)
         parts = "; ".join(f"{half}: {_tally(part)}" for half, part in halves.items() if part)
         lines.append("")
         lines.append(f"`{p}`: {_tally(outcomes)} ({parts}).")
     return lines
+
+
+def _half(test: Test) -> str:
+    experiments = {cell[0] for cell in test.a}
+    if experiments == {"marl"}:
+        return "MARL"
+    return "architecture grid" if experiments == {"architecture"} else "swarm"
 
 
 def _tally(outcomes: list[Outcome]) -> str:
